@@ -1,0 +1,296 @@
+//! Backlash-like hysteresis of a TSS (the paper's eqs. (2)-(3), after Do et
+//! al.'s modified Dahl model):
+//!
+//! ```text
+//! dz/dt   = beta * dchi_in/dt - alpha * |dchi_in/dt| * z        (2)
+//! chi_out = c * chi_in + z + chi_offset                         (3)
+//! ```
+//!
+//! The model is rate independent, so it is advanced per input increment with
+//! the exact solution of (2) over a monotone increment, which is stable for
+//! any step size. With `beta < 0` the output lags the input (backlash); the
+//! half-gap between the branches is `-beta / alpha`.
+
+use serde::{Deserialize, Serialize};
+
+/// Parameters of (2)-(3).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct HysteresisParams {
+    /// Mean slope `dchi_out/dchi_in` of the branches.
+    pub c: f64,
+    /// Rate at which `z` reaches its branch, per metre of input travel.
+    pub alpha_per_m: f64,
+    /// Coupling of input rate into `z`; `-c/2 <= beta <= 0` for backlash.
+    pub beta: f64,
+    pub offset_m: f64,
+}
+
+impl HysteresisParams {
+    /// Builds parameters from the branch geometry: mean slope, half-gap and
+    /// the fraction of the slope lost right after a reversal
+    /// (`dead_fraction = 1` is a full dead zone, `beta = -c/2`).
+    pub fn from_shape(c: f64, half_gap_m: f64, dead_fraction: f64, offset_m: f64) -> Self {
+        let beta = -0.5 * c * dead_fraction.clamp(0.0, 1.0);
+        let alpha_per_m = if half_gap_m > 1e-12 {
+            -beta / half_gap_m
+        } else {
+            1e6
+        };
+        Self {
+            c,
+            alpha_per_m,
+            beta,
+            offset_m,
+        }
+    }
+
+    /// Half the vertical gap between the pull and release branches.
+    pub fn half_gap_m(&self) -> f64 {
+        -self.beta / self.alpha_per_m
+    }
+
+    /// Fraction of the mean slope lost right after a reversal.
+    pub fn dead_fraction(&self) -> f64 {
+        -2.0 * self.beta / self.c
+    }
+
+    /// The physically meaningful set: positive slope and rate, a tendon that
+    /// never moves backwards after a reversal, finite values.
+    pub fn is_valid(&self) -> bool {
+        [self.c, self.alpha_per_m, self.beta, self.offset_m]
+            .iter()
+            .all(|v| v.is_finite())
+            && self.c > 0.0
+            && self.alpha_per_m > 0.0
+            && self.beta >= -0.5 * self.c - 1e-12
+            && self.beta <= 0.0
+    }
+
+    /// Steady branch value of `z` for an input moving in direction `sign`.
+    fn z_branch(&self, sign: f64) -> f64 {
+        self.beta / self.alpha_per_m * sign
+    }
+
+    /// `z` after an input increment `d_m` from `z` (exact solution of (2)).
+    pub fn advance_z(&self, z: f64, d_m: f64) -> f64 {
+        if d_m == 0.0 {
+            return z;
+        }
+        let z_ss = self.z_branch(d_m.signum());
+        z_ss + (z - z_ss) * (-self.alpha_per_m * d_m.abs()).exp()
+    }
+
+    pub fn output_m(&self, chi_in_m: f64, z: f64) -> f64 {
+        self.c * chi_in_m + z + self.offset_m
+    }
+}
+
+/// The forward model (2)-(3) with its state.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Hysteresis {
+    pub params: HysteresisParams,
+    chi_in_m: f64,
+    z: f64,
+}
+
+impl Hysteresis {
+    /// Starts at `chi_in_m` with `z` at rest (centre of the loop).
+    pub fn new(params: HysteresisParams, chi_in_m: f64) -> Self {
+        Self {
+            params,
+            chi_in_m,
+            z: 0.0,
+        }
+    }
+
+    /// Starts on the branch the input last moved along.
+    pub fn on_branch(params: HysteresisParams, chi_in_m: f64, last_sign: f64) -> Self {
+        Self {
+            params,
+            chi_in_m,
+            z: params.z_branch(last_sign.signum()),
+        }
+    }
+
+    pub fn z(&self) -> f64 {
+        self.z
+    }
+
+    pub fn chi_in_m(&self) -> f64 {
+        self.chi_in_m
+    }
+
+    pub fn output_m(&self) -> f64 {
+        self.params.output_m(self.chi_in_m, self.z)
+    }
+
+    /// Moves the input to `chi_in_m` and returns the new output.
+    pub fn step(&mut self, chi_in_m: f64) -> f64 {
+        self.z = self.params.advance_z(self.z, chi_in_m - self.chi_in_m);
+        self.chi_in_m = chi_in_m;
+        self.output_m()
+    }
+
+    /// Swaps the parameters, keeping the output continuous: `z` keeps its
+    /// normalised position on the loop and the offset absorbs the rest.
+    pub fn reseed(&mut self, params: HysteresisParams) {
+        let old_gap = self.params.half_gap_m();
+        let frac = if old_gap > 1e-12 {
+            self.z / old_gap
+        } else {
+            0.0
+        };
+        self.params = params;
+        self.z = frac.clamp(-1.0, 1.0) * params.half_gap_m();
+    }
+}
+
+/// Causal inverse of (2)-(3): the input that makes the model output equal the
+/// reference, solved exactly per step (the output is monotone in the
+/// increment because `c + 2*beta >= 0`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HysteresisInverse {
+    model: Hysteresis,
+}
+
+impl HysteresisInverse {
+    pub fn new(params: HysteresisParams, chi_in_m: f64) -> Self {
+        Self {
+            model: Hysteresis::new(params, chi_in_m),
+        }
+    }
+
+    pub fn from_model(model: Hysteresis) -> Self {
+        Self { model }
+    }
+
+    pub fn model(&self) -> &Hysteresis {
+        &self.model
+    }
+
+    pub fn model_mut(&mut self) -> &mut Hysteresis {
+        &mut self.model
+    }
+
+    /// Input displacement that drives the modelled output to `chi_ref_m`.
+    pub fn step(&mut self, chi_ref_m: f64) -> f64 {
+        let p = self.model.params;
+        let (chi0, z0) = (self.model.chi_in_m, self.model.z);
+        let residual = |d: f64| p.output_m(chi0 + d, p.advance_z(z0, d)) - chi_ref_m;
+        let r0 = residual(0.0);
+        if r0 == 0.0 || !r0.is_finite() {
+            return chi0;
+        }
+        let dir = -r0.signum();
+        // Bracket: the mean slope c bounds how far the input must travel
+        // beyond the loop's full gap.
+        let mut span = (r0.abs() + 2.0 * p.half_gap_m().abs()) / p.c + 1e-9;
+        while residual(dir * span).signum() == r0.signum() && span < 1.0 {
+            span *= 2.0;
+        }
+        let (mut lo, mut hi) = (0.0_f64, span);
+        for _ in 0..60 {
+            let mid = 0.5 * (lo + hi);
+            if residual(dir * mid).signum() == r0.signum() {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+            if hi - lo < 1e-12 {
+                break;
+            }
+        }
+        let d = dir * hi;
+        self.model.step(chi0 + d);
+        chi0 + d
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn params() -> HysteresisParams {
+        HysteresisParams::from_shape(0.8, 0.6e-3, 0.9, 0.1e-3)
+    }
+
+    #[test]
+    fn steady_branches_are_separated_by_the_gap() {
+        let p = params();
+        let mut h = Hysteresis::new(p, 0.0);
+        for i in 0..=1000 {
+            h.step(i as f64 * 2e-5);
+        }
+        let up = h.output_m() - p.c * h.chi_in_m() - p.offset_m;
+        for i in (0..=1000).rev() {
+            h.step(i as f64 * 2e-5);
+        }
+        let down = h.output_m() - p.c * h.chi_in_m() - p.offset_m;
+        assert!((up + p.half_gap_m()).abs() < 1e-6, "pull branch below: {up}");
+        assert!((down - p.half_gap_m()).abs() < 1e-6, "release branch above: {down}");
+    }
+
+    #[test]
+    fn slope_after_reversal_is_c_plus_two_beta() {
+        let p = params();
+        let mut h = Hysteresis::new(p, 0.0);
+        for i in 0..=2000 {
+            h.step(i as f64 * 1e-5);
+        }
+        let y0 = h.output_m();
+        let x0 = h.chi_in_m();
+        let y1 = h.step(x0 - 1e-8);
+        let slope = (y1 - y0) / -1e-8;
+        assert!((slope - (p.c + 2.0 * p.beta)).abs() < 1e-3, "{slope}");
+    }
+
+    #[test]
+    fn advance_is_step_size_independent() {
+        let p = params();
+        let mut coarse = Hysteresis::new(p, 0.0);
+        let mut fine = Hysteresis::new(p, 0.0);
+        coarse.step(3e-3);
+        for i in 1..=3000 {
+            fine.step(i as f64 * 1e-6);
+        }
+        assert!((coarse.output_m() - fine.output_m()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn inverse_cancels_the_model() {
+        let p = params();
+        let mut inv = HysteresisInverse::new(p, 0.0);
+        let mut plant = Hysteresis::new(p, 0.0);
+        let mut worst = 0.0_f64;
+        for k in 0..20_000 {
+            let t = k as f64 * 1e-3;
+            let r = 3e-3 + 2e-3 * (0.7 * t).sin() + 0.5e-3 * (2.3 * t).sin();
+            let u = inv.step(r);
+            let y = plant.step(u);
+            worst = worst.max((y - r).abs());
+        }
+        assert!(worst < 1e-9, "inverse leaves {worst} m");
+    }
+
+    #[test]
+    fn reseed_keeps_the_loop_position() {
+        let mut h = Hysteresis::new(params(), 0.0);
+        h.step(5e-3);
+        let frac = h.z() / h.params.half_gap_m();
+        let mut p2 = params();
+        p2.alpha_per_m *= 0.5;
+        h.reseed(p2);
+        assert!((h.z() / h.params.half_gap_m() - frac).abs() < 1e-12);
+    }
+
+    #[test]
+    fn validity() {
+        assert!(params().is_valid());
+        let mut p = params();
+        p.beta = -0.6 * p.c;
+        assert!(!p.is_valid(), "tendon would move backwards after reversal");
+        p = params();
+        p.c = f64::NAN;
+        assert!(!p.is_valid());
+    }
+}
