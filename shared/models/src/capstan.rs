@@ -219,7 +219,10 @@ mod tests {
             .sum();
         let expected = integral / m.ea_n;
         let got = m.elongation_m(t_in, phi_l, Direction::Pull);
-        assert!((got - expected).abs() < 1e-6 * expected.abs().max(1e-9), "{got} vs {expected}");
+        assert!(
+            (got - expected).abs() < 1e-6 * expected.abs().max(1e-9),
+            "{got} vs {expected}"
+        );
     }
 
     #[test]

@@ -226,8 +226,14 @@ mod tests {
             h.step(i as f64 * 2e-5);
         }
         let down = h.output_m() - p.c * h.chi_in_m() - p.offset_m;
-        assert!((up + p.half_gap_m()).abs() < 1e-6, "pull branch below: {up}");
-        assert!((down - p.half_gap_m()).abs() < 1e-6, "release branch above: {down}");
+        assert!(
+            (up + p.half_gap_m()).abs() < 1e-6,
+            "pull branch below: {up}"
+        );
+        assert!(
+            (down - p.half_gap_m()).abs() < 1e-6,
+            "release branch above: {down}"
+        );
     }
 
     #[test]

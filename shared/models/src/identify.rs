@@ -16,9 +16,17 @@ use std::fmt;
 #[derive(Debug, Clone, PartialEq)]
 pub enum IdentifyError {
     /// Fewer samples than unknowns, or samples that do not excite them.
-    NotEnoughData { what: &'static str, needed: usize, got: usize },
+    NotEnoughData {
+        what: &'static str,
+        needed: usize,
+        got: usize,
+    },
     /// A sample holds a value outside its physical range.
-    BadSample { what: &'static str, index: usize, why: &'static str },
+    BadSample {
+        what: &'static str,
+        index: usize,
+        why: &'static str,
+    },
     /// The fit produced parameters outside the physical set.
     Unphysical { what: &'static str },
 }
@@ -27,7 +35,10 @@ impl fmt::Display for IdentifyError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             Self::NotEnoughData { what, needed, got } => {
-                write!(f, "{what}: need at least {needed} informative samples, got {got}")
+                write!(
+                    f,
+                    "{what}: need at least {needed} informative samples, got {got}"
+                )
             }
             Self::BadSample { what, index, why } => write!(f, "{what}: sample {index}: {why}"),
             Self::Unphysical { what } => write!(f, "{what}: fit gave unphysical parameters"),
@@ -114,7 +125,10 @@ pub struct ElongationSample {
 
 /// Fits `EA` and `T0` from `chi_in - chi_out = (L/EA)*(T_out*g - T0)`, where
 /// `g` is the branch's mean tension factor.
-pub fn fit_compliance(length_m: f64, samples: &[ElongationSample]) -> Result<(f64, f64), IdentifyError> {
+pub fn fit_compliance(
+    length_m: f64,
+    samples: &[ElongationSample],
+) -> Result<(f64, f64), IdentifyError> {
     const WHAT: &str = "compliance fit";
     if samples.len() < 2 {
         return Err(IdentifyError::NotEnoughData {
@@ -176,7 +190,11 @@ pub fn fit_hysteresis(
             got: chi_in_m.len().min(chi_out_m.len()),
         });
     }
-    if let Some(index) = chi_in_m.iter().chain(chi_out_m).position(|v| !v.is_finite()) {
+    if let Some(index) = chi_in_m
+        .iter()
+        .chain(chi_out_m)
+        .position(|v| !v.is_finite())
+    {
         return Err(IdentifyError::BadSample {
             what: WHAT,
             index: index % chi_in_m.len(),
@@ -191,7 +209,11 @@ pub fn fit_hysteresis(
     let best_i = (0..=grid)
         .min_by(|&a, &b| cost(at(a)).total_cmp(&cost(at(b))))
         .unwrap_or(0);
-    let ln_alpha = golden_section(cost, at(best_i.saturating_sub(1)), at((best_i + 1).min(grid)));
+    let ln_alpha = golden_section(
+        cost,
+        at(best_i.saturating_sub(1)),
+        at((best_i + 1).min(grid)),
+    );
     let (params, mse) = solve(ln_alpha).ok_or(IdentifyError::NotEnoughData {
         what: WHAT,
         needed: 3,
@@ -306,7 +328,10 @@ mod tests {
         for l in [0.04, 0.25, 0.5, 0.75, 1.0] {
             for deg in [48.0_f64, 90.0, 180.0, 450.0] {
                 for t_in in [4.0, 8.0, 12.0] {
-                    let m = CapstanModel { length_m: l, ..truth };
+                    let m = CapstanModel {
+                        length_m: l,
+                        ..truth
+                    };
                     let ratio = m.transmission_ratio(deg.to_radians(), Direction::Pull);
                     samples.push(TensionSample {
                         length_m: l,
@@ -319,7 +344,11 @@ mod tests {
         }
         let fit = fit_capstan(&samples).unwrap();
         assert!((fit.mu - 0.131).abs() < 0.002, "mu {}", fit.mu);
-        assert!((fit.penalty.p1_rad - 0.08).abs() < 0.02, "{:?}", fit.penalty);
+        assert!(
+            (fit.penalty.p1_rad - 0.08).abs() < 0.02,
+            "{:?}",
+            fit.penalty
+        );
         assert!((fit.penalty.p0_rad - 0.3).abs() < 0.03, "{:?}", fit.penalty);
     }
 
@@ -379,7 +408,10 @@ mod tests {
         let fit = fit_hysteresis(&xs, &ys, 500).unwrap();
         let p = fit.params;
         assert!((p.c - truth.c).abs() < 0.01 * truth.c, "{p:?}");
-        assert!((p.half_gap_m() - truth.half_gap_m()).abs() < 0.03 * truth.half_gap_m(), "{p:?}");
+        assert!(
+            (p.half_gap_m() - truth.half_gap_m()).abs() < 0.03 * truth.half_gap_m(),
+            "{p:?}"
+        );
         assert!((p.offset_m - truth.offset_m).abs() < 2e-5, "{p:?}");
         assert!(fit.rms_error_m < 2e-5, "rms {}", fit.rms_error_m);
     }

@@ -112,13 +112,28 @@ mod tests {
     #[test]
     fn finds_rosenbrock_minimum() {
         let rosen = |x: &[f64]| (1.0 - x[0]).powi(2) + 100.0 * (x[1] - x[0] * x[0]).powi(2);
-        let m = nelder_mead(rosen, &[-1.2, 1.0], &[0.5, 0.5], NelderMeadOptions::default());
-        assert!((m.x[0] - 1.0).abs() < 1e-4 && (m.x[1] - 1.0).abs() < 1e-4, "{:?}", m.x);
+        let m = nelder_mead(
+            rosen,
+            &[-1.2, 1.0],
+            &[0.5, 0.5],
+            NelderMeadOptions::default(),
+        );
+        assert!(
+            (m.x[0] - 1.0).abs() < 1e-4 && (m.x[1] - 1.0).abs() < 1e-4,
+            "{:?}",
+            m.x
+        );
     }
 
     #[test]
     fn infinite_cost_acts_as_a_wall() {
-        let f = |x: &[f64]| if x[0] < 0.5 { f64::NAN } else { (x[0] - 0.2).powi(2) };
+        let f = |x: &[f64]| {
+            if x[0] < 0.5 {
+                f64::NAN
+            } else {
+                (x[0] - 0.2).powi(2)
+            }
+        };
         let m = nelder_mead(f, &[2.0], &[0.5], NelderMeadOptions::default());
         assert!(m.x[0] >= 0.5 && m.x[0] < 0.51, "{:?}", m.x);
     }

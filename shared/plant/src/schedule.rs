@@ -1,0 +1,74 @@
+//! The configuration of the insertion tube over time: `Phi_L(t)`, changed
+//! quickly (by hand, in the paper) a few times during a run.
+
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ConfigChange {
+    /// Onset of the change.
+    pub at_s: f64,
+    pub to_phi_l_deg: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ConfigSchedule {
+    pub initial_phi_l_deg: f64,
+    pub changes: Vec<ConfigChange>,
+    /// How long one change takes (smooth, raised-cosine).
+    pub transition_s: f64,
+}
+
+impl ConfigSchedule {
+    pub fn constant(phi_l_deg: f64) -> Self {
+        Self {
+            initial_phi_l_deg: phi_l_deg,
+            changes: vec![],
+            transition_s: 0.3,
+        }
+    }
+
+    /// Accumulated bend angle of the insertion tube at `t_s`.
+    pub fn phi_l_rad(&self, t_s: f64) -> f64 {
+        let mut from = self.initial_phi_l_deg;
+        for c in &self.changes {
+            if t_s < c.at_s {
+                break;
+            }
+            let x = ((t_s - c.at_s) / self.transition_s.max(1e-6)).min(1.0);
+            let blend = 0.5 - 0.5 * (std::f64::consts::PI * x).cos();
+            if x < 1.0 {
+                return (from + (c.to_phi_l_deg - from) * blend).to_radians();
+            }
+            from = c.to_phi_l_deg;
+        }
+        from.to_radians()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn changes_smoothly_between_levels() {
+        let s = ConfigSchedule {
+            initial_phi_l_deg: 160.0,
+            changes: vec![
+                ConfigChange {
+                    at_s: 10.0,
+                    to_phi_l_deg: 90.0,
+                },
+                ConfigChange {
+                    at_s: 20.0,
+                    to_phi_l_deg: 45.0,
+                },
+            ],
+            transition_s: 0.4,
+        };
+        let deg = |t: f64| s.phi_l_rad(t).to_degrees();
+        assert!((deg(5.0) - 160.0).abs() < 1e-9);
+        assert!((deg(10.2) - 125.0).abs() < 1e-9, "half way");
+        assert!((deg(15.0) - 90.0).abs() < 1e-9);
+        assert!((deg(30.0) - 45.0).abs() < 1e-9);
+    }
+}
