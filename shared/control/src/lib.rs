@@ -1,1 +1,156 @@
+//! The four control schemes of the paper behind one [`Controller`] trait.
+//!
+//! Each scheme is a pure step function of (measurements, reference, dt). A
+//! controller sees only what the real system measures: the motor board's
+//! proximal readings and the angle-detecting system's shape samples
+//! ([`Measurements`]). This crate does not depend on the plant, so no scheme
+//! can reach the simulator's ground truth.
 
+pub mod adaptive;
+pub mod calibration;
+pub mod change;
+pub mod feedback;
+pub mod feedforward;
+pub mod filter;
+pub mod gains;
+pub mod lookup;
+pub mod mixed;
+pub mod position_loop;
+pub mod reference;
+
+use serde::{Deserialize, Serialize};
+use std::fmt;
+
+pub use calibration::{Calibration, DofCalibration};
+pub use gains::{AdaptiveGains, Gains, LoopGains};
+
+/// Number of bending DOFs driven at once.
+pub const DOFS: usize = 2;
+
+/// The motor board's reading of one axis, in SI units.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct Proximal {
+    pub chi_in_m: f64,
+    pub t_in_n: f64,
+}
+
+/// One sample of the angle-detecting system.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Shape {
+    /// When the IMUs were sampled (same clock as [`Measurements::time_s`]).
+    pub sample_time_s: f64,
+    pub theta_rad: [f64; DOFS],
+    pub phi_l_rad: f64,
+}
+
+/// Everything a controller may know at one cycle.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Measurements {
+    pub time_s: f64,
+    pub proximal: [Proximal; DOFS],
+    /// A shape sample that arrived since the last cycle.
+    pub shape: Option<Shape>,
+}
+
+/// The desired distal displacement per DOF and its rate.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct Reference {
+    pub chi_ref_m: [f64; DOFS],
+    pub chi_ref_rate_m_per_s: [f64; DOFS],
+}
+
+/// What one axis of the motor board is told.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct AxisSetpoint {
+    pub position_m: f64,
+    /// Expected tendon load above pre-tension, fed forward by the servo.
+    pub tension_ff_n: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct Command {
+    pub axes: [AxisSetpoint; DOFS],
+}
+
+impl Command {
+    /// Holds the measured positions with no feed-forward.
+    pub fn hold(m: &Measurements) -> Self {
+        Self {
+            axes: m.proximal.map(|p| AxisSetpoint {
+                position_m: p.chi_in_m,
+                tension_ff_n: 0.0,
+            }),
+        }
+    }
+
+    pub fn is_finite(&self) -> bool {
+        self.axes
+            .iter()
+            .all(|a| a.position_m.is_finite() && a.tension_ff_n.is_finite())
+    }
+}
+
+/// The four schemes compared in the paper.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Scheme {
+    Feedback,
+    Feedforward,
+    Adaptive,
+    Mixed,
+}
+
+impl Scheme {
+    pub const ALL: [Scheme; 4] = [Scheme::Feedback, Scheme::Feedforward, Scheme::Adaptive, Scheme::Mixed];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Scheme::Feedback => "feedback",
+            Scheme::Feedforward => "feedforward",
+            Scheme::Adaptive => "adaptive",
+            Scheme::Mixed => "mixed",
+        }
+    }
+}
+
+impl fmt::Display for Scheme {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for Scheme {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        Scheme::ALL
+            .into_iter()
+            .find(|k| k.name() == s)
+            .ok_or_else(|| format!("unknown scheme {s:?}: expected feedback, feedforward, adaptive or mixed"))
+    }
+}
+
+/// A control scheme: one step per control cycle.
+pub trait Controller: Send {
+    fn scheme(&self) -> Scheme;
+
+    /// Computes the board command for this cycle. Non-finite measurements
+    /// never produce a non-finite command: the scheme holds instead.
+    fn step(&mut self, m: &Measurements, r: &Reference, dt_s: f64) -> Command;
+}
+
+/// Builds a scheme from its calibration and tuned gains.
+pub fn build(scheme: Scheme, cal: &Calibration, gains: &Gains, dt_s: f64) -> Box<dyn Controller> {
+    match scheme {
+        Scheme::Feedback => Box::new(feedback::Feedback::new(gains.feedback, dt_s)),
+        Scheme::Feedforward => Box::new(feedforward::Feedforward::new(cal, gains.feedforward, dt_s)),
+        Scheme::Adaptive => Box::new(adaptive::Adaptive::new(cal, gains.adaptive, dt_s)),
+        Scheme::Mixed => Box::new(mixed::Mixed::new(cal, gains.mixed, dt_s)),
+    }
+}
+
+/// True when every proximal reading is finite.
+pub(crate) fn proximal_finite(m: &Measurements) -> bool {
+    m.proximal
+        .iter()
+        .all(|p| p.chi_in_m.is_finite() && p.t_in_n.is_finite())
+}

@@ -1,1 +1,13 @@
+//! The paper's experiment and evaluation: scenarios, the calibration
+//! protocol, runs, metrics, gain tuning, the study with its ANOVA, and plots.
 
+pub mod calibrate;
+pub mod metrics;
+pub mod run;
+pub mod scenario;
+
+pub use metrics::Metrics;
+pub use scenario::Scenario;
+pub mod experiment;
+pub mod plots;
+pub mod tune;

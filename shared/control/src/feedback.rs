@@ -1,0 +1,47 @@
+//! Conventional feedback: PID on the proximal position toward the
+//! reference, assuming `chi_out = chi_in`. It cannot see the sheath's lost
+//! motion, so it lags at every reversal and its error grows with `Phi_L`.
+
+use crate::gains::LoopGains;
+use crate::position_loop::PositionLoop;
+use crate::{proximal_finite, AxisSetpoint, Command, Controller, Measurements, Reference, Scheme};
+
+pub struct Feedback {
+    loops: [PositionLoop; 2],
+    last: Option<Command>,
+}
+
+impl Feedback {
+    pub fn new(gains: LoopGains, dt_s: f64) -> Self {
+        Self {
+            loops: [PositionLoop::new(gains, dt_s); 2],
+            last: None,
+        }
+    }
+}
+
+impl Controller for Feedback {
+    fn scheme(&self) -> Scheme {
+        Scheme::Feedback
+    }
+
+    fn step(&mut self, m: &Measurements, r: &Reference, dt_s: f64) -> Command {
+        if !proximal_finite(m) {
+            return *self.last.get_or_insert(Command::default());
+        }
+        let mut cmd = Command::default();
+        for (d, axis) in cmd.axes.iter_mut().enumerate() {
+            *axis = AxisSetpoint {
+                position_m: self.loops[d].step(
+                    r.chi_ref_m[d],
+                    r.chi_ref_rate_m_per_s[d],
+                    m.proximal[d].chi_in_m,
+                    dt_s,
+                ),
+                tension_ff_n: 0.0,
+            };
+        }
+        self.last = Some(cmd);
+        cmd
+    }
+}

@@ -1,0 +1,63 @@
+//! Feedforward: the inverse of the hysteresis model (2)-(3) with parameters
+//! identified offline at one configuration (160 deg), plus the motor
+//! position loop. Accurate there; over- or under-compensates elsewhere.
+
+use crate::calibration::Calibration;
+use crate::gains::LoopGains;
+use crate::position_loop::PositionLoop;
+use crate::{proximal_finite, AxisSetpoint, Command, Controller, Measurements, Reference, Scheme};
+use models::HysteresisInverse;
+
+/// Bound on the rate fed to the lead term, against numerical spikes.
+pub(crate) const MAX_RATE_M_PER_S: f64 = 0.1;
+
+pub struct Feedforward {
+    params: [models::HysteresisParams; 2],
+    inverse: Option<[HysteresisInverse; 2]>,
+    loops: [PositionLoop; 2],
+    previous_m: [f64; 2],
+    last: Option<Command>,
+}
+
+impl Feedforward {
+    pub fn new(cal: &Calibration, gains: LoopGains, dt_s: f64) -> Self {
+        Self {
+            params: [cal.dofs[0].feedforward, cal.dofs[1].feedforward],
+            inverse: None,
+            loops: [PositionLoop::new(gains, dt_s); 2],
+            previous_m: [0.0; 2],
+            last: None,
+        }
+    }
+}
+
+impl Controller for Feedforward {
+    fn scheme(&self) -> Scheme {
+        Scheme::Feedforward
+    }
+
+    fn step(&mut self, m: &Measurements, r: &Reference, dt_s: f64) -> Command {
+        if !proximal_finite(m) {
+            return *self.last.get_or_insert(Command::default());
+        }
+        if self.inverse.is_none() {
+            self.previous_m = m.proximal.map(|p| p.chi_in_m);
+        }
+        let params = self.params;
+        let inverse = self.inverse.get_or_insert_with(|| {
+            [0, 1].map(|d| HysteresisInverse::new(params[d], m.proximal[d].chi_in_m))
+        });
+        let mut cmd = Command::default();
+        for (d, axis) in cmd.axes.iter_mut().enumerate() {
+            let target = inverse[d].step(r.chi_ref_m[d]);
+            let rate = ((target - self.previous_m[d]) / dt_s).clamp(-MAX_RATE_M_PER_S, MAX_RATE_M_PER_S);
+            self.previous_m[d] = target;
+            *axis = AxisSetpoint {
+                position_m: self.loops[d].step(target, rate, m.proximal[d].chi_in_m, dt_s),
+                tension_ff_n: 0.0,
+            };
+        }
+        self.last = Some(cmd);
+        cmd
+    }
+}

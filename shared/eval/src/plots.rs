@@ -1,0 +1,208 @@
+//! PNG figures in the style of the paper's figures 11-16.
+
+use crate::run::Trace;
+use control::Scheme;
+use plotters::prelude::*;
+use std::path::Path;
+
+const SIZE: (u32, u32) = (1200, 700);
+/// Plot every n-th control cycle (1 kHz is far more than a figure shows).
+const DECIMATE: usize = 10;
+
+#[derive(Debug, thiserror::Error)]
+#[error("plot {path}: {message}")]
+pub struct PlotError {
+    path: String,
+    message: String,
+}
+
+fn plot_err(path: &Path, e: impl std::fmt::Display) -> PlotError {
+    PlotError {
+        path: path.display().to_string(),
+        message: e.to_string(),
+    }
+}
+
+const COLOURS: [RGBColor; 4] = [RGBColor(200, 60, 40), RGBColor(230, 150, 20), RGBColor(40, 110, 200), RGBColor(30, 150, 60)];
+
+fn colour(s: Scheme) -> RGBColor {
+    COLOURS[Scheme::ALL.iter().position(|&x| x == s).unwrap_or(0)]
+}
+
+/// Reference and real distal displacement of DOF-1, with `Phi_L` below
+/// (the paper's figures 11-14).
+pub fn tracking(path: &Path, scheme: Scheme, trace: &Trace) -> Result<(), PlotError> {
+    let root = BitMapBackend::new(path, SIZE).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| plot_err(path, e))?;
+    let (top, bottom) = root.split_vertically(500);
+    let end = trace.time_s.last().copied().unwrap_or(1.0);
+    let rows = || (0..trace.time_s.len()).step_by(DECIMATE);
+    let mut chart = ChartBuilder::on(&top)
+        .caption(format!("{scheme}: reference and distal displacement (DOF-1)"), ("sans-serif", 26))
+        .margin(10)
+        .x_label_area_size(35)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0.0..end, -1.0..10.0)
+        .map_err(|e| plot_err(path, e))?;
+    chart
+        .configure_mesh()
+        .x_desc("time (s)")
+        .y_desc("displacement (mm)")
+        .draw()
+        .map_err(|e| plot_err(path, e))?;
+    chart
+        .draw_series(LineSeries::new(rows().map(|i| (trace.time_s[i], trace.chi_ref_m[i][0] * 1e3)), BLACK.stroke_width(2)))
+        .map_err(|e| plot_err(path, e))?
+        .label("reference")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK));
+    chart
+        .draw_series(LineSeries::new(rows().map(|i| (trace.time_s[i], trace.chi_out_m[i][0] * 1e3)), colour(scheme).stroke_width(2)))
+        .map_err(|e| plot_err(path, e))?
+        .label("distal output")
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour(scheme)));
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
+        .map_err(|e| plot_err(path, e))?;
+    let mut phi = ChartBuilder::on(&bottom)
+        .margin(10)
+        .x_label_area_size(35)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0.0..end, 0.0..250.0)
+        .map_err(|e| plot_err(path, e))?;
+    phi.configure_mesh()
+        .x_desc("time (s)")
+        .y_desc("Phi_L (deg)")
+        .draw()
+        .map_err(|e| plot_err(path, e))?;
+    phi.draw_series(LineSeries::new(rows().map(|i| (trace.time_s[i], trace.phi_l_rad[i].to_degrees())), BLUE))
+        .map_err(|e| plot_err(path, e))?;
+    root.present().map_err(|e| plot_err(path, e))
+}
+
+/// Tracking error of DOF-1 for every scheme (the paper's figure 15).
+pub fn errors(path: &Path, traces: &[(Scheme, &Trace)]) -> Result<(), PlotError> {
+    let root = BitMapBackend::new(path, SIZE).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| plot_err(path, e))?;
+    let end = traces.first().and_then(|t| t.1.time_s.last().copied()).unwrap_or(1.0);
+    let mut chart = ChartBuilder::on(&root)
+        .caption("Displacement error of DOF-1, all schemes", ("sans-serif", 26))
+        .margin(10)
+        .x_label_area_size(35)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0.0..end, -4.0..4.0)
+        .map_err(|e| plot_err(path, e))?;
+    chart
+        .configure_mesh()
+        .x_desc("time (s)")
+        .y_desc("reference - output (mm)")
+        .draw()
+        .map_err(|e| plot_err(path, e))?;
+    for &(scheme, t) in traces {
+        let pts = (0..t.time_s.len())
+            .step_by(DECIMATE)
+            .map(|i| (t.time_s[i], (t.chi_ref_m[i][0] - t.chi_out_m[i][0]) * 1e3));
+        chart
+            .draw_series(LineSeries::new(pts, colour(scheme)))
+            .map_err(|e| plot_err(path, e))?
+            .label(scheme.name())
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour(scheme)));
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
+        .map_err(|e| plot_err(path, e))?;
+    root.present().map_err(|e| plot_err(path, e))
+}
+
+/// One box plot group: a label and per scheme its MSE values.
+pub struct BoxGroup {
+    pub label: String,
+    pub values: Vec<(Scheme, Vec<f64>)>,
+}
+
+/// Box plots of MSE per group and scheme (the paper's figure 16), log scale.
+pub fn boxes(path: &Path, title: &str, groups: &[BoxGroup]) -> Result<(), PlotError> {
+    let root = BitMapBackend::new(path, SIZE).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| plot_err(path, e))?;
+    let all = groups.iter().flat_map(|g| g.values.iter().flat_map(|v| v.1.iter().copied()));
+    let (lo, hi) = all.fold((f64::MAX, f64::MIN), |(a, b), v| (a.min(v), b.max(v)));
+    let (lo, hi) = (lo.max(1e-6).log10().floor(), hi.max(1e-5).log10().ceil());
+    let slots = groups.len() * (Scheme::ALL.len() + 1);
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 26))
+        .margin(10)
+        .x_label_area_size(40)
+        .y_label_area_size(70)
+        .build_cartesian_2d(0.0..slots as f64, lo..hi)
+        .map_err(|e| plot_err(path, e))?;
+    chart
+        .configure_mesh()
+        .disable_x_mesh()
+        .x_labels(groups.len() * 2)
+        .x_label_formatter(&|x| {
+            let g = (*x / (Scheme::ALL.len() + 1) as f64) as usize;
+            groups.get(g).map(|g| g.label.clone()).unwrap_or_default()
+        })
+        .y_desc("log10 MSE (mm^2)")
+        .draw()
+        .map_err(|e| plot_err(path, e))?;
+    for (gi, g) in groups.iter().enumerate() {
+        for (si, (scheme, values)) in g.values.iter().enumerate() {
+            let mut v: Vec<f64> = values.iter().map(|x| x.max(1e-6).log10()).collect();
+            if v.is_empty() {
+                continue;
+            }
+            v.sort_by(f64::total_cmp);
+            let q = |p: f64| v[((v.len() - 1) as f64 * p).round() as usize];
+            let x = (gi * (Scheme::ALL.len() + 1) + si) as f64 + 0.5;
+            let c = colour(*scheme);
+            chart
+                .draw_series([
+                    Rectangle::new([(x - 0.35, q(0.25)), (x + 0.35, q(0.75))], c.mix(0.5).filled()),
+                    Rectangle::new([(x - 0.35, q(0.25)), (x + 0.35, q(0.75))], c.stroke_width(2)),
+                ])
+                .map_err(|e| plot_err(path, e))?;
+            chart
+                .draw_series([
+                    PathElement::new(vec![(x - 0.35, q(0.5)), (x + 0.35, q(0.5))], BLACK.stroke_width(2)),
+                    PathElement::new(vec![(x, q(0.0)), (x, q(0.25))], c),
+                    PathElement::new(vec![(x, q(0.75)), (x, q(1.0))], c),
+                ])
+                .map_err(|e| plot_err(path, e))?;
+            if gi == 0 {
+                chart
+                    .draw_series(std::iter::once(Circle::new((x, q(0.5)), 0, c)))
+                    .map_err(|e| plot_err(path, e))?
+                    .label(scheme.name())
+                    .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 15, y + 5)], c.filled()));
+            }
+        }
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
+        .map_err(|e| plot_err(path, e))?;
+    root.present().map_err(|e| plot_err(path, e))
+}
+
+/// Writes figures 11-15 of an experiment into `dir`.
+pub fn experiment_figures(dir: &Path, traces: &[(Scheme, &Trace)]) -> Result<Vec<std::path::PathBuf>, PlotError> {
+    std::fs::create_dir_all(dir).map_err(|e| plot_err(dir, e))?;
+    let mut written = vec![];
+    for (n, &(scheme, t)) in traces.iter().enumerate() {
+        let p = dir.join(format!("fig{}_{}.png", 11 + n, scheme.name()));
+        tracking(&p, scheme, t)?;
+        written.push(p);
+    }
+    let p = dir.join("fig15_errors.png");
+    errors(&p, traces)?;
+    written.push(p);
+    Ok(written)
+}

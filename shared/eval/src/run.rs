@@ -1,0 +1,99 @@
+//! One run of one scheme on the simulated rig: the offline, faster than real
+//! time counterpart of the live system. Only this evaluation code touches
+//! the plant's truth; the controller gets [`Measurements`] built from the
+//! board and ADS readings.
+
+use crate::scenario::Scenario;
+use control::reference::RandomSmoothReference;
+use control::{Calibration, Command, Controller, Gains, Measurements, Proximal, Reference, Scheme, Shape};
+use plant::{AxisCommand, Endoscope, Rig, RigOutput};
+
+/// What a run leaves for metrics and plots, one row per control cycle.
+#[derive(Debug, Clone, Default)]
+pub struct Trace {
+    pub time_s: Vec<f64>,
+    pub chi_ref_m: Vec<[f64; 2]>,
+    pub chi_out_m: Vec<[f64; 2]>,
+    pub chi_in_m: Vec<[f64; 2]>,
+    pub phi_l_rad: Vec<f64>,
+}
+
+/// Seeds of the run's random sources, derived from one seed so every scheme
+/// sees the same reference and the same sensor noise.
+fn reference_seed(seed: u64, dof: u64) -> u64 {
+    seed.wrapping_mul(0x9e37_79b9_7f4a_7c15).wrapping_add(dof + 1)
+}
+
+/// The per-DOF references of a run.
+pub fn references(scenario: &Scenario, seed: u64) -> [RandomSmoothReference; 2] {
+    [0, 1].map(|d| RandomSmoothReference::new(scenario.reference_shape(), scenario.duration_s, reference_seed(seed, d)))
+}
+
+/// What the controller may see of one rig step.
+pub fn measurements(out: &RigOutput) -> Measurements {
+    Measurements {
+        time_s: out.truth.time_s,
+        proximal: out.board.axes.map(|a| Proximal {
+            chi_in_m: a.chi_in_m(),
+            t_in_n: a.t_in_n(),
+        }),
+        shape: out.ads.map(|a| Shape {
+            sample_time_s: a.sample_time_s,
+            theta_rad: a.theta_rad,
+            phi_l_rad: a.phi_l_rad,
+        }),
+    }
+}
+
+fn to_board(cmd: &Command) -> [AxisCommand; 2] {
+    cmd.axes.map(|a| AxisCommand {
+        position_m: a.position_m,
+        tension_ff_n: a.tension_ff_n,
+    })
+}
+
+/// Runs `controller` on `endoscope` through the scenario.
+pub fn run_controller(scenario: &Scenario, endoscope: Endoscope, controller: &mut dyn Controller, seed: u64) -> Trace {
+    let dt = scenario.control_period_s;
+    let steps = (scenario.duration_s / dt).round() as usize;
+    let refs = references(scenario, seed);
+    let mut rig = Rig::new(endoscope, scenario.schedule(), scenario.ads_params(), seed);
+    let mut trace = Trace {
+        time_s: Vec::with_capacity(steps),
+        chi_ref_m: Vec::with_capacity(steps),
+        chi_out_m: Vec::with_capacity(steps),
+        chi_in_m: Vec::with_capacity(steps),
+        phi_l_rad: Vec::with_capacity(steps),
+    };
+    let mut cmd = Command::default();
+    for _ in 0..steps {
+        let out = rig.step(to_board(&cmd), dt);
+        let t = out.truth.time_s;
+        let r = refs.each_ref().map(|r| r.at(t));
+        let reference = Reference {
+            chi_ref_m: r.map(|x| x.0),
+            chi_ref_rate_m_per_s: r.map(|x| x.1),
+        };
+        cmd = controller.step(&measurements(&out), &reference, dt);
+        trace.time_s.push(t);
+        trace.chi_ref_m.push(reference.chi_ref_m);
+        trace.chi_out_m.push(out.truth.chi_out_m);
+        trace.chi_in_m.push(out.truth.chi_in_m);
+        trace.phi_l_rad.push(out.truth.phi_l_rad);
+    }
+    trace
+}
+
+/// Runs one scheme, built from its calibration and gains.
+pub fn run_scheme(scenario: &Scenario, endoscope: Endoscope, cal: &Calibration, gains: &Gains, scheme: Scheme, seed: u64) -> Trace {
+    let mut controller = control::build(scheme, cal, gains, scenario.control_period_s);
+    run_controller(scenario, endoscope, controller.as_mut(), seed)
+}
+
+/// The endoscope a scenario runs on.
+pub fn endoscope_of(scenario: &Scenario) -> Endoscope {
+    match scenario.batch_seed {
+        Some(b) => Endoscope::from_batch(scenario.endoscope, scenario.tool, b),
+        None => Endoscope::nominal(scenario.endoscope, scenario.tool),
+    }
+}

@@ -1,0 +1,283 @@
+//! The experiment protocol as data. Units at this edge are mm, degrees and
+//! seconds, and every field says which.
+
+use control::reference::ReferenceShape;
+use plant::{AdsParams, ConfigChange, ConfigSchedule, EndoscopeKind, Tool};
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    pub duration_s: f64,
+    pub control_period_s: f64,
+    pub endoscope: EndoscopeKind,
+    pub tool: Tool,
+    /// Manufacturing batch of the endoscope; absent: the batch-mean
+    /// endoscope the calibration was made on.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub batch_seed: Option<u64>,
+    pub configuration: Configuration,
+    pub reference: ReferenceSpec,
+    pub ads: AdsSpec,
+    pub calibration: CalibrationSpec,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Configuration {
+    pub initial_phi_l_deg: f64,
+    pub transition_s: f64,
+    pub changes: Vec<Change>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Change {
+    pub at_s: f64,
+    pub to_phi_l_deg: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ReferenceSpec {
+    pub min_mm: f64,
+    pub max_mm: f64,
+    pub min_segment_s: f64,
+    pub max_segment_s: f64,
+    pub min_step_mm: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AdsSpec {
+    pub rate_hz: f64,
+    pub delay_s: f64,
+    pub theta_noise_deg: f64,
+    pub phi_l_noise_deg: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CalibrationSpec {
+    pub feedforward_phi_l_deg: f64,
+    pub adaptive_phi_l_deg: f64,
+}
+
+impl Scenario {
+    /// The paper's protocol: 40 s, L = 1 m (gastroscope),
+    /// `Phi_L` 160 -> 90 -> 45 -> 180 deg.
+    pub fn paper() -> Self {
+        Self {
+            duration_s: 40.0,
+            control_period_s: 1e-3,
+            endoscope: EndoscopeKind::Gastroscope,
+            tool: Tool::BiopsyForceps,
+            batch_seed: None,
+            configuration: Configuration {
+                initial_phi_l_deg: 160.0,
+                transition_s: 0.4,
+                changes: vec![
+                    Change { at_s: 10.0, to_phi_l_deg: 90.0 },
+                    Change { at_s: 20.0, to_phi_l_deg: 45.0 },
+                    Change { at_s: 30.0, to_phi_l_deg: 180.0 },
+                ],
+            },
+            reference: ReferenceSpec {
+                min_mm: 1.0,
+                max_mm: 7.0,
+                min_segment_s: 0.8,
+                max_segment_s: 2.0,
+                min_step_mm: 1.5,
+            },
+            ads: AdsSpec {
+                rate_hz: 100.0,
+                delay_s: 0.02,
+                theta_noise_deg: 0.3,
+                phi_l_noise_deg: 1.5,
+            },
+            calibration: CalibrationSpec {
+                feedforward_phi_l_deg: 160.0,
+                adaptive_phi_l_deg: 180.0,
+            },
+        }
+    }
+
+    /// The scenario gains are tuned on: another schedule (and the caller
+    /// uses another seed and batch), so no scheme is tuned on the test.
+    pub fn tuning() -> Self {
+        let mut s = Self::paper();
+        s.duration_s = 30.0;
+        s.batch_seed = Some(0x7u64);
+        s.configuration = Configuration {
+            initial_phi_l_deg: 120.0,
+            transition_s: 0.3,
+            changes: vec![
+                Change { at_s: 8.0, to_phi_l_deg: 200.0 },
+                Change { at_s: 15.0, to_phi_l_deg: 70.0 },
+                Change { at_s: 23.0, to_phi_l_deg: 140.0 },
+            ],
+        };
+        s
+    }
+
+    /// Parses and validates a scenario file; errors name the field.
+    pub fn from_toml(text: &str) -> Result<Self, String> {
+        let s: Scenario = toml::from_str(text).map_err(|e| format!("scenario: {e}"))?;
+        s.validate()?;
+        Ok(s)
+    }
+
+    pub fn validate(&self) -> Result<(), String> {
+        let check = |name: &str, v: f64, lo: f64, hi: f64| {
+            if v.is_finite() && v >= lo && v <= hi {
+                Ok(())
+            } else {
+                Err(format!("scenario: {name} = {v} is outside [{lo}, {hi}]"))
+            }
+        };
+        check("duration_s", self.duration_s, 1.0, 3600.0)?;
+        check("control_period_s", self.control_period_s, 1e-4, 1e-2)?;
+        let c = &self.configuration;
+        check("configuration.initial_phi_l_deg", c.initial_phi_l_deg, 0.0, 720.0)?;
+        check("configuration.transition_s", c.transition_s, 0.01, 5.0)?;
+        let mut last = 0.0;
+        for (i, ch) in c.changes.iter().enumerate() {
+            check(&format!("configuration.changes[{i}].at_s"), ch.at_s, last, self.duration_s)?;
+            check(&format!("configuration.changes[{i}].to_phi_l_deg"), ch.to_phi_l_deg, 0.0, 720.0)?;
+            last = ch.at_s + c.transition_s;
+        }
+        let r = &self.reference;
+        check("reference.min_mm", r.min_mm, 0.0, 15.0)?;
+        check("reference.max_mm", r.max_mm, r.min_mm + 0.1, 15.0)?;
+        check("reference.min_segment_s", r.min_segment_s, 0.1, 60.0)?;
+        check("reference.max_segment_s", r.max_segment_s, r.min_segment_s, 60.0)?;
+        check("reference.min_step_mm", r.min_step_mm, 0.0, r.max_mm - r.min_mm)?;
+        let a = &self.ads;
+        check("ads.rate_hz", a.rate_hz, 1.0, 1000.0)?;
+        check("ads.delay_s", a.delay_s, 0.0, 0.2)?;
+        check("ads.theta_noise_deg", a.theta_noise_deg, 0.0, 10.0)?;
+        check("ads.phi_l_noise_deg", a.phi_l_noise_deg, 0.0, 20.0)?;
+        let k = &self.calibration;
+        check("calibration.feedforward_phi_l_deg", k.feedforward_phi_l_deg, 0.0, 720.0)?;
+        check("calibration.adaptive_phi_l_deg", k.adaptive_phi_l_deg, 0.0, 720.0)?;
+        Ok(())
+    }
+
+    /// The scenario as TOML with every field commented with its unit.
+    pub fn to_commented_toml(&self) -> String {
+        let mut out = String::from("# Capstan scenario: the experiment protocol.\n");
+        let mut line = |comment: &str, entry: String| {
+            out.push_str(&format!("# {comment}\n{entry}\n"));
+        };
+        line("run length, s", format!("duration_s = {:?}", self.duration_s));
+        line("control period, s", format!("control_period_s = {:?}", self.control_period_s));
+        line("endoscope type: \"gastroscope\" (L = 1 m) or \"colonoscope\" (L = 1.4 m)", format!("endoscope = \"{}\"", self.endoscope));
+        line("tool in the working channel: \"biopsy_forceps\", \"snare\" or \"knife\"", format!("tool = \"{}\"", self.tool));
+        match self.batch_seed {
+            Some(b) => line("manufacturing batch of the endoscope (omit: the batch-mean endoscope)", format!("batch_seed = {b}")),
+            None => line("manufacturing batch of the endoscope, an integer (omitted: the batch-mean endoscope the calibration was made on)", "# batch_seed = 1".into()),
+        }
+        let c = &self.configuration;
+        out.push_str("\n# How the insertion tube is curled over time.\n[configuration]\n");
+        out.push_str(&format!("# accumulated bend angle Phi_L at the start, deg\ninitial_phi_l_deg = {:?}\n", c.initial_phi_l_deg));
+        out.push_str(&format!("# duration of one change, s\ntransition_s = {:?}\n", c.transition_s));
+        out.push_str("# changes: onset at_s (s) and the new Phi_L to_phi_l_deg (deg)\nchanges = [\n");
+        for ch in &c.changes {
+            out.push_str(&format!("    {{ at_s = {:?}, to_phi_l_deg = {:?} }},\n", ch.at_s, ch.to_phi_l_deg));
+        }
+        out.push_str("]\n");
+        let r = &self.reference;
+        out.push_str("\n# The random smooth reference of the distal displacement, per DOF.\n[reference]\n");
+        out.push_str(&format!("# lowest distal displacement, mm\nmin_mm = {:?}\n", r.min_mm));
+        out.push_str(&format!("# highest distal displacement, mm\nmax_mm = {:?}\n", r.max_mm));
+        out.push_str(&format!("# shortest segment between waypoints, s\nmin_segment_s = {:?}\n", r.min_segment_s));
+        out.push_str(&format!("# longest segment between waypoints, s\nmax_segment_s = {:?}\n", r.max_segment_s));
+        out.push_str(&format!("# smallest move between waypoints, mm\nmin_step_mm = {:?}\n", r.min_step_mm));
+        let a = &self.ads;
+        out.push_str("\n# The angle-detecting system.\n[ads]\n");
+        out.push_str(&format!("# output rate, Hz\nrate_hz = {:?}\n", a.rate_hz));
+        out.push_str(&format!("# delay from sampling to delivery, s\ndelay_s = {:?}\n", a.delay_s));
+        out.push_str(&format!("# bending-angle noise, one standard deviation, deg\ntheta_noise_deg = {:?}\n", a.theta_noise_deg));
+        out.push_str(&format!("# Phi_L noise, one standard deviation, deg\nphi_l_noise_deg = {:?}\n", a.phi_l_noise_deg));
+        let k = &self.calibration;
+        out.push_str("\n# Configurations of the offline identification.\n[calibration]\n");
+        out.push_str(&format!("# Phi_L the feedforward scheme is identified at, deg\nfeedforward_phi_l_deg = {:?}\n", k.feedforward_phi_l_deg));
+        out.push_str(&format!("# Phi_L the adaptive and mixed schemes start from, deg\nadaptive_phi_l_deg = {:?}\n", k.adaptive_phi_l_deg));
+        out
+    }
+
+    pub fn schedule(&self) -> ConfigSchedule {
+        ConfigSchedule {
+            initial_phi_l_deg: self.configuration.initial_phi_l_deg,
+            changes: self
+                .configuration
+                .changes
+                .iter()
+                .map(|c| ConfigChange {
+                    at_s: c.at_s,
+                    to_phi_l_deg: c.to_phi_l_deg,
+                })
+                .collect(),
+            transition_s: self.configuration.transition_s,
+        }
+    }
+
+    pub fn reference_shape(&self) -> ReferenceShape {
+        let r = &self.reference;
+        ReferenceShape {
+            min_m: r.min_mm * 1e-3,
+            max_m: r.max_mm * 1e-3,
+            min_segment_s: r.min_segment_s,
+            max_segment_s: r.max_segment_s,
+            min_step_m: r.min_step_mm * 1e-3,
+        }
+    }
+
+    pub fn ads_params(&self) -> AdsParams {
+        AdsParams {
+            rate_hz: self.ads.rate_hz,
+            delay_s: self.ads.delay_s,
+            theta_noise_rad: self.ads.theta_noise_deg.to_radians(),
+            phi_l_noise_rad: self.ads.phi_l_noise_deg.to_radians(),
+            ..AdsParams::default()
+        }
+    }
+
+    /// Onsets of the configuration changes.
+    pub fn change_onsets_s(&self) -> Vec<f64> {
+        self.configuration.changes.iter().map(|c| c.at_s).collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn commented_toml_round_trips_and_comments_every_field() {
+        let s = Scenario::paper();
+        let text = s.to_commented_toml();
+        assert_eq!(Scenario::from_toml(&text).unwrap(), s);
+        let lines: Vec<_> = text.lines().collect();
+        for (i, l) in lines.iter().enumerate() {
+            if l.contains(" = ") && !l.starts_with('#') && !l.starts_with(' ') {
+                assert!(lines[i - 1].starts_with('#'), "field without comment: {l}");
+            }
+        }
+        let tuning = Scenario::tuning();
+        assert_eq!(Scenario::from_toml(&tuning.to_commented_toml()).unwrap(), tuning);
+    }
+
+    #[test]
+    fn errors_name_the_field() {
+        let text = Scenario::paper().to_commented_toml();
+        let bad = text.replace("duration_s = 40.0", "duration_s = -1.0");
+        assert!(Scenario::from_toml(&bad).unwrap_err().contains("duration_s"));
+        let unknown = text.replace("rate_hz = 100.0", "rate_hz = 100.0\nbogus_field = 1");
+        assert!(Scenario::from_toml(&unknown).unwrap_err().contains("bogus_field"));
+        let late = text.replace("at_s = 30.0", "at_s = 90.0");
+        assert!(Scenario::from_toml(&late).unwrap_err().contains("changes[2].at_s"));
+        let kind = text.replace("\"gastroscope\"\n", "\"bronchoscope\"\n");
+        assert!(Scenario::from_toml(&kind).unwrap_err().contains("bronchoscope"));
+    }
+}

@@ -1,0 +1,91 @@
+//! The one automatic gain-tuning procedure every scheme goes through:
+//! Nelder-Mead (with restarts) minimising the mean tracking MSE over a few
+//! seeds of the *tuning* scenario, which differs from the evaluation
+//! scenario in schedule, seed and endoscope batch. No scheme is tuned by hand.
+
+use crate::metrics::metrics;
+use crate::run::{endoscope_of, run_scheme};
+use crate::scenario::Scenario;
+use control::gains::Bound;
+use control::{Calibration, Gains, Scheme};
+use models::optimize::{nelder_mead, NelderMeadOptions};
+use rayon::prelude::*;
+
+/// Seeds of the tuning runs (the evaluation uses others).
+pub const TUNING_SEEDS: [u64; 2] = [1001, 1002];
+/// Evaluations per Nelder-Mead start.
+const EVALS_PER_START: usize = 220;
+const STARTS: usize = 3;
+
+/// The tuned gains of one scheme and the cost they reached.
+#[derive(Debug, Clone)]
+pub struct Tuned {
+    pub scheme: Scheme,
+    pub gains: Vec<f64>,
+    pub mse_mm2: f64,
+    pub evals: usize,
+}
+
+/// Mean MSE of `scheme` with gains `x` on the tuning scenario.
+fn cost(scenario: &Scenario, cal: &Calibration, base: &Gains, scheme: Scheme, bounds: &[Bound], x: &[f64]) -> f64 {
+    if bounds.iter().zip(x).any(|(b, &v)| !(v >= b.min && v <= b.max)) {
+        return f64::INFINITY;
+    }
+    let gains = base.with_vector(scheme, x);
+    let endoscope = endoscope_of(scenario);
+    let onsets = scenario.change_onsets_s();
+    TUNING_SEEDS
+        .iter()
+        .map(|&seed| metrics(&run_scheme(scenario, endoscope, cal, &gains, scheme, seed), &onsets).mse_mm2)
+        .sum::<f64>()
+        / TUNING_SEEDS.len() as f64
+}
+
+/// Tunes one scheme from the common starting point.
+pub fn tune_scheme(scenario: &Scenario, cal: &Calibration, scheme: Scheme) -> Tuned {
+    let base = Gains::untuned();
+    let bounds = Gains::bounds(scheme);
+    let steps: Vec<f64> = bounds.iter().map(|b| 0.2 * (b.max - b.min)).collect();
+    let mut x = base.vector(scheme);
+    let mut best = f64::INFINITY;
+    let mut evals = 0;
+    for _ in 0..STARTS {
+        let m = nelder_mead(
+            |v| cost(scenario, cal, &base, scheme, &bounds, v),
+            &x,
+            &steps,
+            NelderMeadOptions {
+                max_evals: EVALS_PER_START,
+                f_tol: 1e-7,
+            },
+        );
+        evals += m.evals;
+        if m.cost < best {
+            best = m.cost;
+            x = m.x;
+        }
+    }
+    Tuned {
+        scheme,
+        gains: x,
+        mse_mm2: best,
+        evals,
+    }
+}
+
+/// Tunes every scheme (in parallel) and returns the gains file's content.
+pub fn tune_all(scenario: &Scenario, cal: &Calibration) -> (Gains, Vec<Tuned>) {
+    let tuned: Vec<Tuned> = Scheme::ALL.par_iter().map(|&s| tune_scheme(scenario, cal, s)).collect();
+    let gains = tuned
+        .iter()
+        .fold(Gains::untuned(), |g, t| g.with_vector(t.scheme, &t.gains));
+    (gains, tuned)
+}
+
+/// The gains file shipped with Capstan, produced by `capstan tune`.
+pub const TUNED_GAINS_TOML: &str = include_str!("../../../data/gains.toml");
+
+/// The shipped tuned gains.
+pub fn shipped_gains() -> Result<Gains, String> {
+    Gains::from_toml(TUNED_GAINS_TOML)
+}
