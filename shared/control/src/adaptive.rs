@@ -16,7 +16,9 @@ use crate::feedforward::MAX_RATE_M_PER_S;
 use crate::gains::AdaptiveGains;
 use crate::lookup::LookupTable;
 use crate::position_loop::PositionLoop;
-use crate::{proximal_finite, AxisSetpoint, Command, Controller, Measurements, Reference, Scheme, Shape};
+use crate::{
+    proximal_finite, AxisSetpoint, Command, Controller, Measurements, Reference, Scheme, Shape,
+};
 use models::{HysteresisInverse, HysteresisParams};
 
 /// Cycles of regressor history kept to match delayed ADS samples.
@@ -54,7 +56,12 @@ pub struct AdaptiveDof {
 }
 
 impl AdaptiveDof {
-    pub fn new(cal: &DofCalibration, start: HysteresisParams, gains: AdaptiveGains, dt_s: f64) -> Self {
+    pub fn new(
+        cal: &DofCalibration,
+        start: HysteresisParams,
+        gains: AdaptiveGains,
+        dt_s: f64,
+    ) -> Self {
         Self {
             gains,
             lookup: cal.lookup.clone(),
@@ -103,7 +110,9 @@ impl AdaptiveDof {
             self.previous_target_m = chi_in_m;
             self.started = true;
         }
-        self.zn = self.unit_loop().advance_z(self.zn, chi_in_m - self.last_chi_in_m);
+        self.zn = self
+            .unit_loop()
+            .advance_z(self.zn, chi_in_m - self.last_chi_in_m);
         self.last_chi_in_m = chi_in_m;
         self.history[self.head] = Regressor {
             time_s,
@@ -114,7 +123,8 @@ impl AdaptiveDof {
         self.head = (self.head + 1) % HISTORY;
         self.recorded = (self.recorded + 1).min(HISTORY);
         let target = self.inverse.step(chi_ref_m + self.track_m);
-        let rate = ((target - self.previous_target_m) / dt_s).clamp(-MAX_RATE_M_PER_S, MAX_RATE_M_PER_S);
+        let rate =
+            ((target - self.previous_target_m) / dt_s).clamp(-MAX_RATE_M_PER_S, MAX_RATE_M_PER_S);
         self.previous_target_m = target;
         self.position.step(target, rate, chi_in_m, dt_s)
     }
@@ -141,10 +151,14 @@ impl AdaptiveDof {
         // Work in millimetres so the regressors are of order one.
         let y = self.lookup.chi_out_m(theta_rad) * 1e3;
         let u = reg.chi_in_m * 1e3;
-        let (mut c, mut h, mut d) = (self.params.c, self.params.half_gap_m() * 1e3, self.params.offset_m * 1e3);
+        let (mut c, mut h, mut d) = (
+            self.params.c,
+            self.params.half_gap_m() * 1e3,
+            self.params.offset_m * 1e3,
+        );
         let g = &self.gains;
-        self.track_m =
-            (self.track_m + g.k_track_per_s * (reg.chi_ref_m - y * 1e-3) * dt_ads).clamp(-TRACK_LIMIT_M, TRACK_LIMIT_M);
+        self.track_m = (self.track_m + g.k_track_per_s * (reg.chi_ref_m - y * 1e-3) * dt_ads)
+            .clamp(-TRACK_LIMIT_M, TRACK_LIMIT_M);
         if !adapt {
             return;
         }
@@ -172,7 +186,8 @@ pub struct Adaptive {
 impl Adaptive {
     pub fn new(cal: &Calibration, gains: AdaptiveGains, dt_s: f64) -> Self {
         Self {
-            dofs: [0, 1].map(|d| AdaptiveDof::new(&cal.dofs[d], cal.dofs[d].adaptive_start, gains, dt_s)),
+            dofs: [0, 1]
+                .map(|d| AdaptiveDof::new(&cal.dofs[d], cal.dofs[d].adaptive_start, gains, dt_s)),
             last: None,
         }
     }

@@ -48,7 +48,10 @@ impl PhiMonitor {
             Some(s) if (mean - s).abs() <= self.threshold_rad => None,
             from_rad => {
                 self.seeded_rad = Some(mean);
-                Some(Moved { from_rad, to_rad: mean })
+                Some(Moved {
+                    from_rad,
+                    to_rad: mean,
+                })
             }
         }
     }

@@ -50,7 +50,8 @@ impl Controller for Feedforward {
         let mut cmd = Command::default();
         for (d, axis) in cmd.axes.iter_mut().enumerate() {
             let target = inverse[d].step(r.chi_ref_m[d]);
-            let rate = ((target - self.previous_m[d]) / dt_s).clamp(-MAX_RATE_M_PER_S, MAX_RATE_M_PER_S);
+            let rate =
+                ((target - self.previous_m[d]) / dt_s).clamp(-MAX_RATE_M_PER_S, MAX_RATE_M_PER_S);
             self.previous_m[d] = target;
             *axis = AxisSetpoint {
                 position_m: self.loops[d].step(target, rate, m.proximal[d].chi_in_m, dt_s),

@@ -53,18 +53,54 @@ pub struct Bound {
 }
 
 const LOOP_BOUNDS: [Bound; 4] = [
-    Bound { name: "kp", min: 0.0, max: 5.0 },
-    Bound { name: "ki_per_s", min: 0.0, max: 60.0 },
-    Bound { name: "lead_s", min: 0.0, max: 0.08 },
-    Bound { name: "output_filter_s", min: 0.0, max: 0.03 },
+    Bound {
+        name: "kp",
+        min: 0.0,
+        max: 5.0,
+    },
+    Bound {
+        name: "ki_per_s",
+        min: 0.0,
+        max: 60.0,
+    },
+    Bound {
+        name: "lead_s",
+        min: 0.0,
+        max: 0.08,
+    },
+    Bound {
+        name: "output_filter_s",
+        min: 0.0,
+        max: 0.03,
+    },
 ];
 
 const ADAPTIVE_BOUNDS: [Bound; 5] = [
-    Bound { name: "gamma_c", min: 0.0, max: 0.5 },
-    Bound { name: "gamma_h", min: 0.0, max: 0.5 },
-    Bound { name: "gamma_d", min: 0.0, max: 0.5 },
-    Bound { name: "k_track_per_s", min: 0.0, max: 20.0 },
-    Bound { name: "load_filter_s", min: 0.0, max: 0.2 },
+    Bound {
+        name: "gamma_c",
+        min: 0.0,
+        max: 0.5,
+    },
+    Bound {
+        name: "gamma_h",
+        min: 0.0,
+        max: 0.5,
+    },
+    Bound {
+        name: "gamma_d",
+        min: 0.0,
+        max: 0.5,
+    },
+    Bound {
+        name: "k_track_per_s",
+        min: 0.0,
+        max: 20.0,
+    },
+    Bound {
+        name: "load_filter_s",
+        min: 0.0,
+        max: 0.2,
+    },
 ];
 
 impl LoopGains {
@@ -85,7 +121,13 @@ impl LoopGains {
 impl AdaptiveGains {
     fn to_vec(self) -> Vec<f64> {
         let mut v = self.position.to_vec();
-        v.extend([self.gamma_c, self.gamma_h, self.gamma_d, self.k_track_per_s, self.load_filter_s]);
+        v.extend([
+            self.gamma_c,
+            self.gamma_h,
+            self.gamma_d,
+            self.k_track_per_s,
+            self.load_filter_s,
+        ]);
         v
     }
 
@@ -130,7 +172,11 @@ impl Gains {
     pub fn bounds(scheme: Scheme) -> Vec<Bound> {
         match scheme {
             Scheme::Feedback | Scheme::Feedforward => LOOP_BOUNDS.to_vec(),
-            Scheme::Adaptive | Scheme::Mixed => LOOP_BOUNDS.iter().chain(&ADAPTIVE_BOUNDS).copied().collect(),
+            Scheme::Adaptive | Scheme::Mixed => LOOP_BOUNDS
+                .iter()
+                .chain(&ADAPTIVE_BOUNDS)
+                .copied()
+                .collect(),
         }
     }
 
@@ -196,7 +242,10 @@ mod tests {
 
     #[test]
     fn out_of_range_gain_is_named() {
-        let g = Gains::untuned().with_vector(Scheme::Mixed, &[0.5, 5.0, 0.02, 0.005, 9.0, 0.0, 0.0, 1.0, 0.0]);
+        let g = Gains::untuned().with_vector(
+            Scheme::Mixed,
+            &[0.5, 5.0, 0.02, 0.005, 9.0, 0.0, 0.0, 1.0, 0.0],
+        );
         let err = g.validate().unwrap_err();
         assert!(err.contains("mixed.gamma_c"), "{err}");
         let err = Gains::from_toml("[feedback]\nkp = 1.0\nbogus = 2.0\n").unwrap_err();

@@ -101,7 +101,12 @@ pub enum Scheme {
 }
 
 impl Scheme {
-    pub const ALL: [Scheme; 4] = [Scheme::Feedback, Scheme::Feedforward, Scheme::Adaptive, Scheme::Mixed];
+    pub const ALL: [Scheme; 4] = [
+        Scheme::Feedback,
+        Scheme::Feedforward,
+        Scheme::Adaptive,
+        Scheme::Mixed,
+    ];
 
     pub fn name(self) -> &'static str {
         match self {
@@ -125,7 +130,9 @@ impl std::str::FromStr for Scheme {
         Scheme::ALL
             .into_iter()
             .find(|k| k.name() == s)
-            .ok_or_else(|| format!("unknown scheme {s:?}: expected feedback, feedforward, adaptive or mixed"))
+            .ok_or_else(|| {
+                format!("unknown scheme {s:?}: expected feedback, feedforward, adaptive or mixed")
+            })
     }
 }
 
@@ -142,7 +149,9 @@ pub trait Controller: Send {
 pub fn build(scheme: Scheme, cal: &Calibration, gains: &Gains, dt_s: f64) -> Box<dyn Controller> {
     match scheme {
         Scheme::Feedback => Box::new(feedback::Feedback::new(gains.feedback, dt_s)),
-        Scheme::Feedforward => Box::new(feedforward::Feedforward::new(cal, gains.feedforward, dt_s)),
+        Scheme::Feedforward => {
+            Box::new(feedforward::Feedforward::new(cal, gains.feedforward, dt_s))
+        }
         Scheme::Adaptive => Box::new(adaptive::Adaptive::new(cal, gains.adaptive, dt_s)),
         Scheme::Mixed => Box::new(mixed::Mixed::new(cal, gains.mixed, dt_s)),
     }

@@ -22,9 +22,17 @@ pub enum LookupError {
 }
 
 impl LookupTable {
-    pub fn new(theta_rad: Vec<f64>, chi_out_m: Vec<f64>, t_out_n: Vec<f64>) -> Result<Self, LookupError> {
+    pub fn new(
+        theta_rad: Vec<f64>,
+        chi_out_m: Vec<f64>,
+        t_out_n: Vec<f64>,
+    ) -> Result<Self, LookupError> {
         if theta_rad.len() != chi_out_m.len() || theta_rad.len() != t_out_n.len() {
-            return Err(LookupError::Ragged(theta_rad.len(), chi_out_m.len(), t_out_n.len()));
+            return Err(LookupError::Ragged(
+                theta_rad.len(),
+                chi_out_m.len(),
+                t_out_n.len(),
+            ));
         }
         if theta_rad.len() < 2 {
             return Err(LookupError::TooShort(theta_rad.len()));
@@ -77,7 +85,12 @@ mod tests {
 
     #[test]
     fn interpolates_and_extrapolates() {
-        let t = LookupTable::new(vec![0.0, 1.0, 2.0], vec![0.0, 3e-3, 7e-3], vec![2.0, 5.0, 9.0]).unwrap();
+        let t = LookupTable::new(
+            vec![0.0, 1.0, 2.0],
+            vec![0.0, 3e-3, 7e-3],
+            vec![2.0, 5.0, 9.0],
+        )
+        .unwrap();
         assert!((t.chi_out_m(0.5) - 1.5e-3).abs() < 1e-15);
         assert!((t.chi_out_m(3.0) - 11e-3).abs() < 1e-15);
         assert!((t.t_out_for_chi_n(5e-3) - 7.0).abs() < 1e-12);
@@ -89,6 +102,9 @@ mod tests {
             LookupTable::new(vec![0.0, 0.0], vec![0.0; 2], vec![0.0; 2]),
             Err(LookupError::NotIncreasing(1))
         );
-        assert!(matches!(LookupTable::new(vec![0.0], vec![], vec![]), Err(LookupError::Ragged(..))));
+        assert!(matches!(
+            LookupTable::new(vec![0.0], vec![], vec![]),
+            Err(LookupError::Ragged(..))
+        ));
     }
 }

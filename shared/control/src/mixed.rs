@@ -39,7 +39,8 @@ pub struct Mixed {
 impl Mixed {
     pub fn new(cal: &Calibration, gains: AdaptiveGains, dt_s: f64) -> Self {
         Self {
-            dofs: [0, 1].map(|d| AdaptiveDof::new(&cal.dofs[d], cal.dofs[d].adaptive_start, gains, dt_s)),
+            dofs: [0, 1]
+                .map(|d| AdaptiveDof::new(&cal.dofs[d], cal.dofs[d].adaptive_start, gains, dt_s)),
             monitor: PhiMonitor::new(CHANGE_THRESHOLD_DEG.to_radians()),
             params_phi_l_rad: cal.adaptive_phi_l_rad,
             phi_l_rad: None,
@@ -56,7 +57,9 @@ impl Mixed {
             return;
         };
         for (d, dof) in self.dofs.iter_mut().enumerate() {
-            let seeded = self.cal.transfer(d, dof.params(), self.params_phi_l_rad, moved.to_rad);
+            let seeded = self
+                .cal
+                .transfer(d, dof.params(), self.params_phi_l_rad, moved.to_rad);
             dof.reseed(seeded);
         }
         self.params_phi_l_rad = moved.to_rad;

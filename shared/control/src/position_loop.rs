@@ -28,15 +28,21 @@ impl PositionLoop {
     }
 
     /// Servo set-point that drives the proximal position toward `target_m`.
-    pub fn step(&mut self, target_m: f64, target_rate_m_per_s: f64, chi_in_m: f64, dt_s: f64) -> f64 {
+    pub fn step(
+        &mut self,
+        target_m: f64,
+        target_rate_m_per_s: f64,
+        chi_in_m: f64,
+        dt_s: f64,
+    ) -> f64 {
         if !self.started {
             self.fp.reset(chi_in_m);
             self.started = true;
         }
         let filtered = self.fp.step(chi_in_m);
         let error = target_m - filtered;
-        self.integral_m =
-            (self.integral_m + self.gains.ki_per_s * error * dt_s).clamp(-INTEGRAL_LIMIT_M, INTEGRAL_LIMIT_M);
+        self.integral_m = (self.integral_m + self.gains.ki_per_s * error * dt_s)
+            .clamp(-INTEGRAL_LIMIT_M, INTEGRAL_LIMIT_M);
         target_m + self.gains.lead_s * target_rate_m_per_s + self.gains.kp * error + self.integral_m
     }
 }

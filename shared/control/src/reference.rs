@@ -87,7 +87,10 @@ mod tests {
             let (v, rate) = r.at(k as f64 * 1e-3);
             assert!(v <= 8e-3 + 1e-12 && v >= -1e-12);
             assert!((v - last).abs() < 0.05e-3, "no steps");
-            assert!((v - last - rate * 1e-3).abs() < 1e-6, "rate is the derivative");
+            assert!(
+                (v - last - rate * 1e-3).abs() < 1e-6,
+                "rate is the derivative"
+            );
             last = v;
         }
     }

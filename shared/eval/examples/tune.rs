@@ -5,7 +5,12 @@ fn main() {
     let cal = calibration_for(&s).unwrap();
     let t = std::time::Instant::now();
     let (g, tuned) = eval::tune::tune_all(&s, &cal);
-    for x in &tuned { eprintln!("{} mse {:.4} evals {} {:?}", x.scheme, x.mse_mm2, x.evals, x.gains); }
+    for x in &tuned {
+        eprintln!(
+            "{} mse {:.4} evals {} {:?}",
+            x.scheme, x.mse_mm2, x.evals, x.gains
+        );
+    }
     eprintln!("tune {:?}", t.elapsed());
     std::fs::write("data/gains.toml", g.to_toml()).unwrap();
 }

@@ -4,6 +4,7 @@
 //! `EA`, and hysteresis sweeps at the configurations the schemes need. Every
 //! number the schemes use comes out of `models::identify` here.
 
+use control::calibration::{static_features, StaticMap};
 use control::lookup::{LookupError, LookupTable};
 use control::reference::{RandomSmoothReference, ReferenceShape};
 use control::{Calibration, DofCalibration};
@@ -34,7 +35,14 @@ struct Sweep {
     ads: Vec<(usize, [f64; 2])>,
 }
 
-fn sweep(endoscope: Endoscope, phi_l_deg: f64, ads: AdsParams, seed: u64, setpoint: impl Fn(f64) -> f64, duration_s: f64) -> Sweep {
+fn sweep(
+    endoscope: Endoscope,
+    phi_l_deg: f64,
+    ads: AdsParams,
+    seed: u64,
+    setpoint: impl Fn(f64) -> f64,
+    duration_s: f64,
+) -> Sweep {
     let mut rig = Rig::new(endoscope, ConfigSchedule::constant(phi_l_deg), ads, seed);
     let steps = (duration_s / DT_S) as usize;
     let mut s = Sweep {
@@ -45,12 +53,20 @@ fn sweep(endoscope: Endoscope, phi_l_deg: f64, ads: AdsParams, seed: u64, setpoi
     };
     for k in 0..steps {
         let x = setpoint(k as f64 * DT_S);
-        let out = rig.step([AxisCommand { position_m: x, tension_ff_n: 0.0 }; 2], DT_S);
+        let out = rig.step(
+            [AxisCommand {
+                position_m: x,
+                tension_ff_n: 0.0,
+            }; 2],
+            DT_S,
+        );
         s.chi_in_m.push(out.board.axes.map(|a| a.chi_in_m()));
         s.t_in_n.push(out.board.axes.map(|a| a.t_in_n()));
         s.bench.push(rig.bench_reading());
         if let Some(a) = out.ads {
-            let index = ((a.sample_time_s / DT_S).round() as usize).saturating_sub(1).min(k);
+            let index = ((a.sample_time_s / DT_S).round() as usize)
+                .saturating_sub(1)
+                .min(k);
             s.ads.push((index, a.theta_rad));
         }
     }
@@ -59,7 +75,12 @@ fn sweep(endoscope: Endoscope, phi_l_deg: f64, ads: AdsParams, seed: u64, setpoi
 
 /// Slow up-and-down sweep of a detached bending section: theta against the
 /// bench's displacement and tension, binned into a table.
-fn record_lookup(kind: EndoscopeKind, tool: Tool, ads: AdsParams, seed: u64) -> Result<[LookupTable; 2], CalibrationError> {
+fn record_lookup(
+    kind: EndoscopeKind,
+    tool: Tool,
+    ads: AdsParams,
+    seed: u64,
+) -> Result<[LookupTable; 2], CalibrationError> {
     let bench = Endoscope::nominal(kind, tool).with_length(0.04);
     let triangle = |t: f64| 12e-3 * (1.0 - (t / 5.0 - 1.0).abs());
     let s = sweep(bench, 0.0, ads, seed, triangle, 10.0);
@@ -68,9 +89,17 @@ fn record_lookup(kind: EndoscopeKind, tool: Tool, ads: AdsParams, seed: u64) -> 
         let rows: Vec<(f64, f64, f64)> = s
             .ads
             .iter()
-            .map(|&(k, theta)| (theta[dof], s.bench[k].chi_out_m[dof], s.bench[k].t_out_n[dof]))
+            .map(|&(k, theta)| {
+                (
+                    theta[dof],
+                    s.bench[k].chi_out_m[dof],
+                    s.bench[k].t_out_n[dof],
+                )
+            })
             .collect();
-        let (lo, hi) = rows.iter().fold((f64::MAX, f64::MIN), |(a, b), r| (a.min(r.0), b.max(r.0)));
+        let (lo, hi) = rows
+            .iter()
+            .fold((f64::MAX, f64::MIN), |(a, b), r| (a.min(r.0), b.max(r.0)));
         let mut sums = vec![(0.0, 0.0, 0.0, 0usize); BINS];
         for r in &rows {
             let i = (((r.0 - lo) / (hi - lo)) * BINS as f64).min(BINS as f64 - 1.0) as usize;
@@ -90,8 +119,14 @@ fn record_lookup(kind: EndoscopeKind, tool: Tool, ads: AdsParams, seed: u64) -> 
 }
 
 /// Means over consecutive windows of `width` ADS samples within `keep`.
-fn windows<'a>(s: &'a Sweep, width: usize, keep: impl Fn(usize) -> bool + 'a) -> impl Iterator<Item = &'a [(usize, [f64; 2])]> + 'a {
-    s.ads.chunks(width).filter(move |w| w.len() == width && w.iter().all(|(k, _)| keep(*k)))
+fn windows<'a>(
+    s: &'a Sweep,
+    width: usize,
+    keep: impl Fn(usize) -> bool + 'a,
+) -> impl Iterator<Item = &'a [(usize, [f64; 2])]> + 'a {
+    s.ads
+        .chunks(width)
+        .filter(move |w| w.len() == width && w.iter().all(|(k, _)| keep(*k)))
 }
 
 fn mean(values: impl Iterator<Item = f64>) -> f64 {
@@ -100,7 +135,13 @@ fn mean(values: impl Iterator<Item = f64>) -> f64 {
 }
 
 /// Pull-phase tension ratios over lengths and angles.
-fn tension_samples(kind: EndoscopeKind, tool: Tool, lookup: &[LookupTable; 2], ads: AdsParams, seed: u64) -> Vec<TensionSample> {
+fn tension_samples(
+    kind: EndoscopeKind,
+    tool: Tool,
+    lookup: &[LookupTable; 2],
+    ads: AdsParams,
+    seed: u64,
+) -> Vec<TensionSample> {
     let mut samples = vec![];
     for (i, &length_m) in LENGTHS_M.iter().enumerate() {
         for (j, &deg) in SWEEP_ANGLES_DEG.iter().enumerate() {
@@ -124,15 +165,31 @@ fn tension_samples(kind: EndoscopeKind, tool: Tool, lookup: &[LookupTable; 2], a
 }
 
 /// Elongation in full sliding, pulling and releasing, at the type's length.
-fn elongation_samples(kind: EndoscopeKind, tool: Tool, lookup: &[LookupTable; 2], capstan: &CapstanModel, ads: AdsParams, seed: u64) -> [Vec<ElongationSample>; 2] {
+fn elongation_samples(
+    kind: EndoscopeKind,
+    tool: Tool,
+    lookup: &[LookupTable; 2],
+    capstan: &CapstanModel,
+    ads: AdsParams,
+    seed: u64,
+) -> [Vec<ElongationSample>; 2] {
     let mut out = [vec![], vec![]];
     for (j, deg) in [90.0_f64, 180.0].into_iter().enumerate() {
         let e = Endoscope::nominal(kind, tool);
         // 0 -> 11 mm in 3 s, back to 1 mm in 3 s.
-        let triangle = |t: f64| if t < 3.0 { 11e-3 * t / 3.0 } else { 11e-3 - 10e-3 * (t - 3.0) / 3.0 };
+        let triangle = |t: f64| {
+            if t < 3.0 {
+                11e-3 * t / 3.0
+            } else {
+                11e-3 - 10e-3 * (t - 3.0) / 3.0
+            }
+        };
         let s = sweep(e, deg, ads, seed + 100 + j as u64, triangle, 6.0);
         let x = capstan.mu * capstan.effective_angle_rad(deg.to_radians());
-        for (direction, range) in [(Direction::Pull, 1500..3000), (Direction::Release, 4500..6000)] {
+        for (direction, range) in [
+            (Direction::Pull, 1500..3000),
+            (Direction::Release, 4500..6000),
+        ] {
             for w in windows(&s, 10, |k| range.contains(&k)) {
                 for dof in 0..2 {
                     let chi_out = mean(w.iter().map(|(_, th)| lookup[dof].chi_out_m(th[dof])));
@@ -166,12 +223,30 @@ const HYSTERESIS_SWEEP_S: f64 = 30.0;
 
 /// Identifies (2)-(3) at one configuration; returns the parameters per DOF
 /// and the mean input displacement of the sweep.
-fn identify_hysteresis(kind: EndoscopeKind, tool: Tool, phi_l_deg: f64, lookup: &[LookupTable; 2], ads: AdsParams, seed: u64) -> Result<([models::HysteresisParams; 2], f64), CalibrationError> {
+fn identify_hysteresis(
+    kind: EndoscopeKind,
+    tool: Tool,
+    phi_l_deg: f64,
+    lookup: &[LookupTable; 2],
+    ads: AdsParams,
+    seed: u64,
+) -> Result<([models::HysteresisParams; 2], f64), CalibrationError> {
     let input = excitation(seed);
-    let s = sweep(Endoscope::nominal(kind, tool), phi_l_deg, ads, seed, |t| input.at(t).0, HYSTERESIS_SWEEP_S);
+    let s = sweep(
+        Endoscope::nominal(kind, tool),
+        phi_l_deg,
+        ads,
+        seed,
+        |t| input.at(t).0,
+        HYSTERESIS_SWEEP_S,
+    );
     let fit = |dof: usize| {
         let chi_in: Vec<f64> = s.ads.iter().map(|(k, _)| s.chi_in_m[*k][dof]).collect();
-        let chi_out: Vec<f64> = s.ads.iter().map(|(_, th)| lookup[dof].chi_out_m(th[dof])).collect();
+        let chi_out: Vec<f64> = s
+            .ads
+            .iter()
+            .map(|(_, th)| lookup[dof].chi_out_m(th[dof]))
+            .collect();
         identify::fit_hysteresis(&chi_in, &chi_out, 200).map(|f| f.params)
     };
     let mid = mean(s.chi_in_m.iter().map(|x| x[0]));
@@ -180,7 +255,14 @@ fn identify_hysteresis(kind: EndoscopeKind, tool: Tool, phi_l_deg: f64, lookup: 
 
 /// Runs the whole protocol for one endoscope type and tool, on the batch-mean
 /// endoscope (the paper's "modified gastroscope / colonoscope").
-pub fn calibrate(kind: EndoscopeKind, tool: Tool, feedforward_phi_l_deg: f64, adaptive_phi_l_deg: f64, ads: AdsParams, seed: u64) -> Result<Calibration, CalibrationError> {
+pub fn calibrate(
+    kind: EndoscopeKind,
+    tool: Tool,
+    feedforward_phi_l_deg: f64,
+    adaptive_phi_l_deg: f64,
+    ads: AdsParams,
+    seed: u64,
+) -> Result<Calibration, CalibrationError> {
     let lookup = record_lookup(kind, tool, ads, seed)?;
     let fit = identify::fit_capstan(&tension_samples(kind, tool, &lookup, ads, seed + 1))?;
     let length_m = kind.length_m();
@@ -193,17 +275,30 @@ pub fn calibrate(kind: EndoscopeKind, tool: Tool, feedforward_phi_l_deg: f64, ad
         k_distal_n_per_m: 1.0,
     };
     let elongation = elongation_samples(kind, tool, &lookup, &first_guess, ads, seed + 2);
-    let (ff, mid_ff) = identify_hysteresis(kind, tool, feedforward_phi_l_deg, &lookup, ads, seed + 3)?;
+    let (ff, mid_ff) =
+        identify_hysteresis(kind, tool, feedforward_phi_l_deg, &lookup, ads, seed + 3)?;
     let (ad, mid_ad) = identify_hysteresis(kind, tool, adaptive_phi_l_deg, &lookup, ads, seed + 4)?;
+    let mid_stroke_m = 0.5 * (mid_ff + mid_ad);
+    let mut map_points = vec![];
+    for deg in MAP_ANGLES_DEG {
+        let (p, _) = identify_hysteresis(kind, tool, deg, &lookup, ads, seed + 5)?;
+        map_points.push((deg.to_radians(), p));
+    }
     let dof = |d: usize| -> Result<DofCalibration, CalibrationError> {
         let (ea_n, t0_n) = identify::fit_compliance(length_m, &elongation[d])?;
+        let capstan = CapstanModel {
+            ea_n,
+            t0_n,
+            k_distal_n_per_m: distal_stiffness(&lookup[d]),
+            ..first_guess
+        };
         Ok(DofCalibration {
-            capstan: CapstanModel {
-                ea_n,
-                t0_n,
-                k_distal_n_per_m: distal_stiffness(&lookup[d]),
-                ..first_guess
-            },
+            static_map: fit_static_map(
+                &capstan,
+                mid_stroke_m,
+                map_points.iter().map(|(phi, p)| (*phi, p[d])),
+            )?,
+            capstan,
             lookup: lookup[d].clone(),
             feedforward: ff[d],
             adaptive_start: ad[d],
@@ -213,17 +308,45 @@ pub fn calibrate(kind: EndoscopeKind, tool: Tool, feedforward_phi_l_deg: f64, ad
         dofs: [dof(0)?, dof(1)?],
         feedforward_phi_l_rad: feedforward_phi_l_deg.to_radians(),
         adaptive_phi_l_rad: adaptive_phi_l_deg.to_radians(),
-        mid_stroke_m: 0.5 * (mid_ff + mid_ad),
+        mid_stroke_m,
+    })
+}
+
+/// Configurations at which (2)-(3) are identified to fit the static map.
+const MAP_ANGLES_DEG: [f64; 5] = [45.0, 90.0, 135.0, 180.0, 270.0];
+
+/// Least-squares affine maps from the static features to each parameter.
+fn fit_static_map(
+    capstan: &CapstanModel,
+    mid_stroke_m: f64,
+    points: impl Iterator<Item = (f64, models::HysteresisParams)>,
+) -> Result<StaticMap, CalibrationError> {
+    let rows: Vec<((f64, f64), models::HysteresisParams)> = points
+        .map(|(phi, p)| (static_features(capstan, phi, mid_stroke_m), p))
+        .collect();
+    let line = |xs: Vec<f64>, ys: Vec<f64>| -> Result<[f64; 2], CalibrationError> {
+        let (a, b) = identify::fit_line(&xs, &ys)?;
+        Ok([a, b])
+    };
+    Ok(StaticMap {
+        c: line(
+            rows.iter().map(|r| r.0 .0).collect(),
+            rows.iter().map(|r| r.1.c).collect(),
+        )?,
+        half_gap: line(
+            rows.iter().map(|r| r.0 .1).collect(),
+            rows.iter().map(|r| r.1.half_gap_m()).collect(),
+        )?,
+        offset: line(
+            rows.iter().map(|r| r.0 .1).collect(),
+            rows.iter().map(|r| r.1.offset_m).collect(),
+        )?,
     })
 }
 
 /// Slope of `T_out` over `chi_out` in the lookup table (least squares).
 fn distal_stiffness(t: &LookupTable) -> f64 {
-    let n = t.chi_out_m.len() as f64;
-    let (mx, my) = (t.chi_out_m.iter().sum::<f64>() / n, t.t_out_n.iter().sum::<f64>() / n);
-    let sxy: f64 = t.chi_out_m.iter().zip(&t.t_out_n).map(|(x, y)| (x - mx) * (y - my)).sum();
-    let sxx: f64 = t.chi_out_m.iter().map(|x| (x - mx).powi(2)).sum();
-    sxy / sxx
+    identify::fit_line(&t.chi_out_m, &t.t_out_n).map_or(f64::NAN, |(_, slope)| slope)
 }
 
 #[cfg(test)]
@@ -232,12 +355,34 @@ mod tests {
 
     #[test]
     fn calibration_recovers_the_plant_physics() {
-        let cal = calibrate(EndoscopeKind::Gastroscope, Tool::BiopsyForceps, 160.0, 180.0, AdsParams::default(), 11).unwrap();
+        let cal = calibrate(
+            EndoscopeKind::Gastroscope,
+            Tool::BiopsyForceps,
+            160.0,
+            180.0,
+            AdsParams::default(),
+            11,
+        )
+        .unwrap();
         let truth = Endoscope::nominal(EndoscopeKind::Gastroscope, Tool::BiopsyForceps).dofs[0];
         let c = cal.dofs[0].capstan;
-        assert!((c.mu / truth.chain.mu - 1.0).abs() < 0.1, "mu {} vs {}", c.mu, truth.chain.mu);
-        assert!((c.k_distal_n_per_m / truth.chain.k_distal_n_per_m - 1.0).abs() < 0.05, "k {}", c.k_distal_n_per_m);
-        assert!((c.ea_n / truth.chain.ea_n - 1.0).abs() < 0.25, "EA {} vs {}", c.ea_n, truth.chain.ea_n);
+        assert!(
+            (c.mu / truth.chain.mu - 1.0).abs() < 0.1,
+            "mu {} vs {}",
+            c.mu,
+            truth.chain.mu
+        );
+        assert!(
+            (c.k_distal_n_per_m / truth.chain.k_distal_n_per_m - 1.0).abs() < 0.05,
+            "k {}",
+            c.k_distal_n_per_m
+        );
+        assert!(
+            (c.ea_n / truth.chain.ea_n - 1.0).abs() < 0.25,
+            "EA {} vs {}",
+            c.ea_n,
+            truth.chain.ea_n
+        );
         // The gap identified at 180 deg is wider than at 160 deg.
         assert!(cal.dofs[0].adaptive_start.half_gap_m() > cal.dofs[0].feedforward.half_gap_m());
     }

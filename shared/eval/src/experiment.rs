@@ -39,7 +39,12 @@ pub fn calibration_for(scenario: &Scenario) -> Result<Calibration, CalibrationEr
 }
 
 /// Runs every scheme (in parallel) and returns the report and the traces.
-pub fn run_experiment(scenario: &Scenario, cal: &Calibration, gains: &Gains, seed: u64) -> (ExperimentReport, Vec<Trace>) {
+pub fn run_experiment(
+    scenario: &Scenario,
+    cal: &Calibration,
+    gains: &Gains,
+    seed: u64,
+) -> (ExperimentReport, Vec<Trace>) {
     let endoscope = endoscope_of(scenario);
     let traces: Vec<Trace> = Scheme::ALL
         .par_iter()
@@ -66,7 +71,10 @@ pub fn run_experiment(scenario: &Scenario, cal: &Calibration, gains: &Gains, see
 
 /// The report as an aligned text table.
 pub fn table(report: &ExperimentReport) -> String {
-    let periods = report.schemes.first().map_or(0, |s| s.metrics.period_mse_mm2.len());
+    let periods = report
+        .schemes
+        .first()
+        .map_or(0, |s| s.metrics.period_mse_mm2.len());
     let mut out = format!("{:<12} {:>10} {:>9}", "scheme", "MSE mm^2", "max mm");
     for p in 0..periods {
         out.push_str(&format!(" {:>9}", format!("P{} mm^2", p + 1)));
@@ -77,7 +85,12 @@ pub fn table(report: &ExperimentReport) -> String {
     out.push('\n');
     for s in &report.schemes {
         let m = &s.metrics;
-        out.push_str(&format!("{:<12} {:>10.4} {:>9.3}", s.name.name(), m.mse_mm2, m.max_abs_error_mm));
+        out.push_str(&format!(
+            "{:<12} {:>10.4} {:>9.3}",
+            s.name.name(),
+            m.mse_mm2,
+            m.max_abs_error_mm
+        ));
         for p in &m.period_mse_mm2 {
             out.push_str(&format!(" {p:>9.4}"));
         }

@@ -8,6 +8,8 @@ pub mod scenario;
 
 pub use metrics::Metrics;
 pub use scenario::Scenario;
+pub mod anova;
 pub mod experiment;
 pub mod plots;
+pub mod study;
 pub mod tune;

@@ -29,7 +29,10 @@ fn errors_mm(trace: &Trace) -> (Vec<f64>, Vec<f64>) {
         .zip(&trace.chi_out_m)
         .map(|(r, y)| {
             let e = [(r[0] - y[0]) * 1e3, (r[1] - y[1]) * 1e3];
-            (0.5 * (e[0] * e[0] + e[1] * e[1]), e[0].abs().max(e[1].abs()))
+            (
+                0.5 * (e[0] * e[0] + e[1] * e[1]),
+                e[0].abs().max(e[1].abs()),
+            )
         })
         .unzip()
 }

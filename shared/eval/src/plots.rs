@@ -23,7 +23,12 @@ fn plot_err(path: &Path, e: impl std::fmt::Display) -> PlotError {
     }
 }
 
-const COLOURS: [RGBColor; 4] = [RGBColor(200, 60, 40), RGBColor(230, 150, 20), RGBColor(40, 110, 200), RGBColor(30, 150, 60)];
+const COLOURS: [RGBColor; 4] = [
+    RGBColor(200, 60, 40),
+    RGBColor(230, 150, 20),
+    RGBColor(40, 110, 200),
+    RGBColor(30, 150, 60),
+];
 
 fn colour(s: Scheme) -> RGBColor {
     COLOURS[Scheme::ALL.iter().position(|&x| x == s).unwrap_or(0)]
@@ -38,7 +43,10 @@ pub fn tracking(path: &Path, scheme: Scheme, trace: &Trace) -> Result<(), PlotEr
     let end = trace.time_s.last().copied().unwrap_or(1.0);
     let rows = || (0..trace.time_s.len()).step_by(DECIMATE);
     let mut chart = ChartBuilder::on(&top)
-        .caption(format!("{scheme}: reference and distal displacement (DOF-1)"), ("sans-serif", 26))
+        .caption(
+            format!("{scheme}: reference and distal displacement (DOF-1)"),
+            ("sans-serif", 26),
+        )
         .margin(10)
         .x_label_area_size(35)
         .y_label_area_size(60)
@@ -51,12 +59,18 @@ pub fn tracking(path: &Path, scheme: Scheme, trace: &Trace) -> Result<(), PlotEr
         .draw()
         .map_err(|e| plot_err(path, e))?;
     chart
-        .draw_series(LineSeries::new(rows().map(|i| (trace.time_s[i], trace.chi_ref_m[i][0] * 1e3)), BLACK.stroke_width(2)))
+        .draw_series(LineSeries::new(
+            rows().map(|i| (trace.time_s[i], trace.chi_ref_m[i][0] * 1e3)),
+            BLACK.stroke_width(2),
+        ))
         .map_err(|e| plot_err(path, e))?
         .label("reference")
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK));
     chart
-        .draw_series(LineSeries::new(rows().map(|i| (trace.time_s[i], trace.chi_out_m[i][0] * 1e3)), colour(scheme).stroke_width(2)))
+        .draw_series(LineSeries::new(
+            rows().map(|i| (trace.time_s[i], trace.chi_out_m[i][0] * 1e3)),
+            colour(scheme).stroke_width(2),
+        ))
         .map_err(|e| plot_err(path, e))?
         .label("distal output")
         .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour(scheme)));
@@ -77,8 +91,11 @@ pub fn tracking(path: &Path, scheme: Scheme, trace: &Trace) -> Result<(), PlotEr
         .y_desc("Phi_L (deg)")
         .draw()
         .map_err(|e| plot_err(path, e))?;
-    phi.draw_series(LineSeries::new(rows().map(|i| (trace.time_s[i], trace.phi_l_rad[i].to_degrees())), BLUE))
-        .map_err(|e| plot_err(path, e))?;
+    phi.draw_series(LineSeries::new(
+        rows().map(|i| (trace.time_s[i], trace.phi_l_rad[i].to_degrees())),
+        BLUE,
+    ))
+    .map_err(|e| plot_err(path, e))?;
     root.present().map_err(|e| plot_err(path, e))
 }
 
@@ -86,9 +103,15 @@ pub fn tracking(path: &Path, scheme: Scheme, trace: &Trace) -> Result<(), PlotEr
 pub fn errors(path: &Path, traces: &[(Scheme, &Trace)]) -> Result<(), PlotError> {
     let root = BitMapBackend::new(path, SIZE).into_drawing_area();
     root.fill(&WHITE).map_err(|e| plot_err(path, e))?;
-    let end = traces.first().and_then(|t| t.1.time_s.last().copied()).unwrap_or(1.0);
+    let end = traces
+        .first()
+        .and_then(|t| t.1.time_s.last().copied())
+        .unwrap_or(1.0);
     let mut chart = ChartBuilder::on(&root)
-        .caption("Displacement error of DOF-1, all schemes", ("sans-serif", 26))
+        .caption(
+            "Displacement error of DOF-1, all schemes",
+            ("sans-serif", 26),
+        )
         .margin(10)
         .x_label_area_size(35)
         .y_label_area_size(60)
@@ -129,7 +152,9 @@ pub struct BoxGroup {
 pub fn boxes(path: &Path, title: &str, groups: &[BoxGroup]) -> Result<(), PlotError> {
     let root = BitMapBackend::new(path, SIZE).into_drawing_area();
     root.fill(&WHITE).map_err(|e| plot_err(path, e))?;
-    let all = groups.iter().flat_map(|g| g.values.iter().flat_map(|v| v.1.iter().copied()));
+    let all = groups
+        .iter()
+        .flat_map(|g| g.values.iter().flat_map(|v| v.1.iter().copied()));
     let (lo, hi) = all.fold((f64::MAX, f64::MIN), |(a, b), v| (a.min(v), b.max(v)));
     let (lo, hi) = (lo.max(1e-6).log10().floor(), hi.max(1e-5).log10().ceil());
     let slots = groups.len() * (Scheme::ALL.len() + 1);
@@ -163,13 +188,22 @@ pub fn boxes(path: &Path, title: &str, groups: &[BoxGroup]) -> Result<(), PlotEr
             let c = colour(*scheme);
             chart
                 .draw_series([
-                    Rectangle::new([(x - 0.35, q(0.25)), (x + 0.35, q(0.75))], c.mix(0.5).filled()),
-                    Rectangle::new([(x - 0.35, q(0.25)), (x + 0.35, q(0.75))], c.stroke_width(2)),
+                    Rectangle::new(
+                        [(x - 0.35, q(0.25)), (x + 0.35, q(0.75))],
+                        c.mix(0.5).filled(),
+                    ),
+                    Rectangle::new(
+                        [(x - 0.35, q(0.25)), (x + 0.35, q(0.75))],
+                        c.stroke_width(2),
+                    ),
                 ])
                 .map_err(|e| plot_err(path, e))?;
             chart
                 .draw_series([
-                    PathElement::new(vec![(x - 0.35, q(0.5)), (x + 0.35, q(0.5))], BLACK.stroke_width(2)),
+                    PathElement::new(
+                        vec![(x - 0.35, q(0.5)), (x + 0.35, q(0.5))],
+                        BLACK.stroke_width(2),
+                    ),
                     PathElement::new(vec![(x, q(0.0)), (x, q(0.25))], c),
                     PathElement::new(vec![(x, q(0.75)), (x, q(1.0))], c),
                 ])
@@ -179,7 +213,9 @@ pub fn boxes(path: &Path, title: &str, groups: &[BoxGroup]) -> Result<(), PlotEr
                     .draw_series(std::iter::once(Circle::new((x, q(0.5)), 0, c)))
                     .map_err(|e| plot_err(path, e))?
                     .label(scheme.name())
-                    .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 15, y + 5)], c.filled()));
+                    .legend(move |(x, y)| {
+                        Rectangle::new([(x, y - 5), (x + 15, y + 5)], c.filled())
+                    });
             }
         }
     }
@@ -193,7 +229,10 @@ pub fn boxes(path: &Path, title: &str, groups: &[BoxGroup]) -> Result<(), PlotEr
 }
 
 /// Writes figures 11-15 of an experiment into `dir`.
-pub fn experiment_figures(dir: &Path, traces: &[(Scheme, &Trace)]) -> Result<Vec<std::path::PathBuf>, PlotError> {
+pub fn experiment_figures(
+    dir: &Path,
+    traces: &[(Scheme, &Trace)],
+) -> Result<Vec<std::path::PathBuf>, PlotError> {
     std::fs::create_dir_all(dir).map_err(|e| plot_err(dir, e))?;
     let mut written = vec![];
     for (n, &(scheme, t)) in traces.iter().enumerate() {

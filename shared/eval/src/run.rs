@@ -5,7 +5,9 @@
 
 use crate::scenario::Scenario;
 use control::reference::RandomSmoothReference;
-use control::{Calibration, Command, Controller, Gains, Measurements, Proximal, Reference, Scheme, Shape};
+use control::{
+    Calibration, Command, Controller, Gains, Measurements, Proximal, Reference, Scheme, Shape,
+};
 use plant::{AxisCommand, Endoscope, Rig, RigOutput};
 
 /// What a run leaves for metrics and plots, one row per control cycle.
@@ -21,12 +23,19 @@ pub struct Trace {
 /// Seeds of the run's random sources, derived from one seed so every scheme
 /// sees the same reference and the same sensor noise.
 fn reference_seed(seed: u64, dof: u64) -> u64 {
-    seed.wrapping_mul(0x9e37_79b9_7f4a_7c15).wrapping_add(dof + 1)
+    seed.wrapping_mul(0x9e37_79b9_7f4a_7c15)
+        .wrapping_add(dof + 1)
 }
 
 /// The per-DOF references of a run.
 pub fn references(scenario: &Scenario, seed: u64) -> [RandomSmoothReference; 2] {
-    [0, 1].map(|d| RandomSmoothReference::new(scenario.reference_shape(), scenario.duration_s, reference_seed(seed, d)))
+    [0, 1].map(|d| {
+        RandomSmoothReference::new(
+            scenario.reference_shape(),
+            scenario.duration_s,
+            reference_seed(seed, d),
+        )
+    })
 }
 
 /// What the controller may see of one rig step.
@@ -53,7 +62,12 @@ fn to_board(cmd: &Command) -> [AxisCommand; 2] {
 }
 
 /// Runs `controller` on `endoscope` through the scenario.
-pub fn run_controller(scenario: &Scenario, endoscope: Endoscope, controller: &mut dyn Controller, seed: u64) -> Trace {
+pub fn run_controller(
+    scenario: &Scenario,
+    endoscope: Endoscope,
+    controller: &mut dyn Controller,
+    seed: u64,
+) -> Trace {
     let dt = scenario.control_period_s;
     let steps = (scenario.duration_s / dt).round() as usize;
     let refs = references(scenario, seed);
@@ -85,7 +99,14 @@ pub fn run_controller(scenario: &Scenario, endoscope: Endoscope, controller: &mu
 }
 
 /// Runs one scheme, built from its calibration and gains.
-pub fn run_scheme(scenario: &Scenario, endoscope: Endoscope, cal: &Calibration, gains: &Gains, scheme: Scheme, seed: u64) -> Trace {
+pub fn run_scheme(
+    scenario: &Scenario,
+    endoscope: Endoscope,
+    cal: &Calibration,
+    gains: &Gains,
+    scheme: Scheme,
+    seed: u64,
+) -> Trace {
     let mut controller = control::build(scheme, cal, gains, scenario.control_period_s);
     run_controller(scenario, endoscope, controller.as_mut(), seed)
 }

@@ -77,9 +77,18 @@ impl Scenario {
                 initial_phi_l_deg: 160.0,
                 transition_s: 0.4,
                 changes: vec![
-                    Change { at_s: 10.0, to_phi_l_deg: 90.0 },
-                    Change { at_s: 20.0, to_phi_l_deg: 45.0 },
-                    Change { at_s: 30.0, to_phi_l_deg: 180.0 },
+                    Change {
+                        at_s: 10.0,
+                        to_phi_l_deg: 90.0,
+                    },
+                    Change {
+                        at_s: 20.0,
+                        to_phi_l_deg: 45.0,
+                    },
+                    Change {
+                        at_s: 30.0,
+                        to_phi_l_deg: 180.0,
+                    },
                 ],
             },
             reference: ReferenceSpec {
@@ -112,9 +121,18 @@ impl Scenario {
             initial_phi_l_deg: 120.0,
             transition_s: 0.3,
             changes: vec![
-                Change { at_s: 8.0, to_phi_l_deg: 200.0 },
-                Change { at_s: 15.0, to_phi_l_deg: 70.0 },
-                Change { at_s: 23.0, to_phi_l_deg: 140.0 },
+                Change {
+                    at_s: 8.0,
+                    to_phi_l_deg: 200.0,
+                },
+                Change {
+                    at_s: 15.0,
+                    to_phi_l_deg: 70.0,
+                },
+                Change {
+                    at_s: 23.0,
+                    to_phi_l_deg: 140.0,
+                },
             ],
         };
         s
@@ -138,28 +156,63 @@ impl Scenario {
         check("duration_s", self.duration_s, 1.0, 3600.0)?;
         check("control_period_s", self.control_period_s, 1e-4, 1e-2)?;
         let c = &self.configuration;
-        check("configuration.initial_phi_l_deg", c.initial_phi_l_deg, 0.0, 720.0)?;
+        check(
+            "configuration.initial_phi_l_deg",
+            c.initial_phi_l_deg,
+            0.0,
+            720.0,
+        )?;
         check("configuration.transition_s", c.transition_s, 0.01, 5.0)?;
         let mut last = 0.0;
         for (i, ch) in c.changes.iter().enumerate() {
-            check(&format!("configuration.changes[{i}].at_s"), ch.at_s, last, self.duration_s)?;
-            check(&format!("configuration.changes[{i}].to_phi_l_deg"), ch.to_phi_l_deg, 0.0, 720.0)?;
+            check(
+                &format!("configuration.changes[{i}].at_s"),
+                ch.at_s,
+                last,
+                self.duration_s,
+            )?;
+            check(
+                &format!("configuration.changes[{i}].to_phi_l_deg"),
+                ch.to_phi_l_deg,
+                0.0,
+                720.0,
+            )?;
             last = ch.at_s + c.transition_s;
         }
         let r = &self.reference;
         check("reference.min_mm", r.min_mm, 0.0, 15.0)?;
         check("reference.max_mm", r.max_mm, r.min_mm + 0.1, 15.0)?;
         check("reference.min_segment_s", r.min_segment_s, 0.1, 60.0)?;
-        check("reference.max_segment_s", r.max_segment_s, r.min_segment_s, 60.0)?;
-        check("reference.min_step_mm", r.min_step_mm, 0.0, r.max_mm - r.min_mm)?;
+        check(
+            "reference.max_segment_s",
+            r.max_segment_s,
+            r.min_segment_s,
+            60.0,
+        )?;
+        check(
+            "reference.min_step_mm",
+            r.min_step_mm,
+            0.0,
+            r.max_mm - r.min_mm,
+        )?;
         let a = &self.ads;
         check("ads.rate_hz", a.rate_hz, 1.0, 1000.0)?;
         check("ads.delay_s", a.delay_s, 0.0, 0.2)?;
         check("ads.theta_noise_deg", a.theta_noise_deg, 0.0, 10.0)?;
         check("ads.phi_l_noise_deg", a.phi_l_noise_deg, 0.0, 20.0)?;
         let k = &self.calibration;
-        check("calibration.feedforward_phi_l_deg", k.feedforward_phi_l_deg, 0.0, 720.0)?;
-        check("calibration.adaptive_phi_l_deg", k.adaptive_phi_l_deg, 0.0, 720.0)?;
+        check(
+            "calibration.feedforward_phi_l_deg",
+            k.feedforward_phi_l_deg,
+            0.0,
+            720.0,
+        )?;
+        check(
+            "calibration.adaptive_phi_l_deg",
+            k.adaptive_phi_l_deg,
+            0.0,
+            720.0,
+        )?;
         Ok(())
     }
 
@@ -169,40 +222,95 @@ impl Scenario {
         let mut line = |comment: &str, entry: String| {
             out.push_str(&format!("# {comment}\n{entry}\n"));
         };
-        line("run length, s", format!("duration_s = {:?}", self.duration_s));
-        line("control period, s", format!("control_period_s = {:?}", self.control_period_s));
-        line("endoscope type: \"gastroscope\" (L = 1 m) or \"colonoscope\" (L = 1.4 m)", format!("endoscope = \"{}\"", self.endoscope));
-        line("tool in the working channel: \"biopsy_forceps\", \"snare\" or \"knife\"", format!("tool = \"{}\"", self.tool));
+        line(
+            "run length, s",
+            format!("duration_s = {:?}", self.duration_s),
+        );
+        line(
+            "control period, s",
+            format!("control_period_s = {:?}", self.control_period_s),
+        );
+        line(
+            "endoscope type: \"gastroscope\" (L = 1 m) or \"colonoscope\" (L = 1.4 m)",
+            format!("endoscope = \"{}\"", self.endoscope),
+        );
+        line(
+            "tool in the working channel: \"biopsy_forceps\", \"snare\" or \"knife\"",
+            format!("tool = \"{}\"", self.tool),
+        );
         match self.batch_seed {
             Some(b) => line("manufacturing batch of the endoscope (omit: the batch-mean endoscope)", format!("batch_seed = {b}")),
             None => line("manufacturing batch of the endoscope, an integer (omitted: the batch-mean endoscope the calibration was made on)", "# batch_seed = 1".into()),
         }
         let c = &self.configuration;
         out.push_str("\n# How the insertion tube is curled over time.\n[configuration]\n");
-        out.push_str(&format!("# accumulated bend angle Phi_L at the start, deg\ninitial_phi_l_deg = {:?}\n", c.initial_phi_l_deg));
-        out.push_str(&format!("# duration of one change, s\ntransition_s = {:?}\n", c.transition_s));
-        out.push_str("# changes: onset at_s (s) and the new Phi_L to_phi_l_deg (deg)\nchanges = [\n");
+        out.push_str(&format!(
+            "# accumulated bend angle Phi_L at the start, deg\ninitial_phi_l_deg = {:?}\n",
+            c.initial_phi_l_deg
+        ));
+        out.push_str(&format!(
+            "# duration of one change, s\ntransition_s = {:?}\n",
+            c.transition_s
+        ));
+        out.push_str(
+            "# changes: onset at_s (s) and the new Phi_L to_phi_l_deg (deg)\nchanges = [\n",
+        );
         for ch in &c.changes {
-            out.push_str(&format!("    {{ at_s = {:?}, to_phi_l_deg = {:?} }},\n", ch.at_s, ch.to_phi_l_deg));
+            out.push_str(&format!(
+                "    {{ at_s = {:?}, to_phi_l_deg = {:?} }},\n",
+                ch.at_s, ch.to_phi_l_deg
+            ));
         }
         out.push_str("]\n");
         let r = &self.reference;
-        out.push_str("\n# The random smooth reference of the distal displacement, per DOF.\n[reference]\n");
-        out.push_str(&format!("# lowest distal displacement, mm\nmin_mm = {:?}\n", r.min_mm));
-        out.push_str(&format!("# highest distal displacement, mm\nmax_mm = {:?}\n", r.max_mm));
-        out.push_str(&format!("# shortest segment between waypoints, s\nmin_segment_s = {:?}\n", r.min_segment_s));
-        out.push_str(&format!("# longest segment between waypoints, s\nmax_segment_s = {:?}\n", r.max_segment_s));
-        out.push_str(&format!("# smallest move between waypoints, mm\nmin_step_mm = {:?}\n", r.min_step_mm));
+        out.push_str(
+            "\n# The random smooth reference of the distal displacement, per DOF.\n[reference]\n",
+        );
+        out.push_str(&format!(
+            "# lowest distal displacement, mm\nmin_mm = {:?}\n",
+            r.min_mm
+        ));
+        out.push_str(&format!(
+            "# highest distal displacement, mm\nmax_mm = {:?}\n",
+            r.max_mm
+        ));
+        out.push_str(&format!(
+            "# shortest segment between waypoints, s\nmin_segment_s = {:?}\n",
+            r.min_segment_s
+        ));
+        out.push_str(&format!(
+            "# longest segment between waypoints, s\nmax_segment_s = {:?}\n",
+            r.max_segment_s
+        ));
+        out.push_str(&format!(
+            "# smallest move between waypoints, mm\nmin_step_mm = {:?}\n",
+            r.min_step_mm
+        ));
         let a = &self.ads;
         out.push_str("\n# The angle-detecting system.\n[ads]\n");
         out.push_str(&format!("# output rate, Hz\nrate_hz = {:?}\n", a.rate_hz));
-        out.push_str(&format!("# delay from sampling to delivery, s\ndelay_s = {:?}\n", a.delay_s));
-        out.push_str(&format!("# bending-angle noise, one standard deviation, deg\ntheta_noise_deg = {:?}\n", a.theta_noise_deg));
-        out.push_str(&format!("# Phi_L noise, one standard deviation, deg\nphi_l_noise_deg = {:?}\n", a.phi_l_noise_deg));
+        out.push_str(&format!(
+            "# delay from sampling to delivery, s\ndelay_s = {:?}\n",
+            a.delay_s
+        ));
+        out.push_str(&format!(
+            "# bending-angle noise, one standard deviation, deg\ntheta_noise_deg = {:?}\n",
+            a.theta_noise_deg
+        ));
+        out.push_str(&format!(
+            "# Phi_L noise, one standard deviation, deg\nphi_l_noise_deg = {:?}\n",
+            a.phi_l_noise_deg
+        ));
         let k = &self.calibration;
         out.push_str("\n# Configurations of the offline identification.\n[calibration]\n");
-        out.push_str(&format!("# Phi_L the feedforward scheme is identified at, deg\nfeedforward_phi_l_deg = {:?}\n", k.feedforward_phi_l_deg));
-        out.push_str(&format!("# Phi_L the adaptive and mixed schemes start from, deg\nadaptive_phi_l_deg = {:?}\n", k.adaptive_phi_l_deg));
+        out.push_str(&format!(
+            "# Phi_L the feedforward scheme is identified at, deg\nfeedforward_phi_l_deg = {:?}\n",
+            k.feedforward_phi_l_deg
+        ));
+        out.push_str(&format!(
+            "# Phi_L the adaptive and mixed schemes start from, deg\nadaptive_phi_l_deg = {:?}\n",
+            k.adaptive_phi_l_deg
+        ));
         out
     }
 
@@ -265,19 +373,30 @@ mod tests {
             }
         }
         let tuning = Scenario::tuning();
-        assert_eq!(Scenario::from_toml(&tuning.to_commented_toml()).unwrap(), tuning);
+        assert_eq!(
+            Scenario::from_toml(&tuning.to_commented_toml()).unwrap(),
+            tuning
+        );
     }
 
     #[test]
     fn errors_name_the_field() {
         let text = Scenario::paper().to_commented_toml();
         let bad = text.replace("duration_s = 40.0", "duration_s = -1.0");
-        assert!(Scenario::from_toml(&bad).unwrap_err().contains("duration_s"));
+        assert!(Scenario::from_toml(&bad)
+            .unwrap_err()
+            .contains("duration_s"));
         let unknown = text.replace("rate_hz = 100.0", "rate_hz = 100.0\nbogus_field = 1");
-        assert!(Scenario::from_toml(&unknown).unwrap_err().contains("bogus_field"));
+        assert!(Scenario::from_toml(&unknown)
+            .unwrap_err()
+            .contains("bogus_field"));
         let late = text.replace("at_s = 30.0", "at_s = 90.0");
-        assert!(Scenario::from_toml(&late).unwrap_err().contains("changes[2].at_s"));
+        assert!(Scenario::from_toml(&late)
+            .unwrap_err()
+            .contains("changes[2].at_s"));
         let kind = text.replace("\"gastroscope\"\n", "\"bronchoscope\"\n");
-        assert!(Scenario::from_toml(&kind).unwrap_err().contains("bronchoscope"));
+        assert!(Scenario::from_toml(&kind)
+            .unwrap_err()
+            .contains("bronchoscope"));
     }
 }

@@ -15,7 +15,7 @@ use rayon::prelude::*;
 pub const TUNING_SEEDS: [u64; 2] = [1001, 1002];
 /// Evaluations per Nelder-Mead start.
 const EVALS_PER_START: usize = 220;
-const STARTS: usize = 3;
+const STARTS: usize = 1;
 
 /// The tuned gains of one scheme and the cost they reached.
 #[derive(Debug, Clone)]
@@ -27,8 +27,19 @@ pub struct Tuned {
 }
 
 /// Mean MSE of `scheme` with gains `x` on the tuning scenario.
-fn cost(scenario: &Scenario, cal: &Calibration, base: &Gains, scheme: Scheme, bounds: &[Bound], x: &[f64]) -> f64 {
-    if bounds.iter().zip(x).any(|(b, &v)| !(v >= b.min && v <= b.max)) {
+fn cost(
+    scenario: &Scenario,
+    cal: &Calibration,
+    base: &Gains,
+    scheme: Scheme,
+    bounds: &[Bound],
+    x: &[f64],
+) -> f64 {
+    if bounds
+        .iter()
+        .zip(x)
+        .any(|(b, &v)| !(v >= b.min && v <= b.max))
+    {
         return f64::INFINITY;
     }
     let gains = base.with_vector(scheme, x);
@@ -36,7 +47,13 @@ fn cost(scenario: &Scenario, cal: &Calibration, base: &Gains, scheme: Scheme, bo
     let onsets = scenario.change_onsets_s();
     TUNING_SEEDS
         .iter()
-        .map(|&seed| metrics(&run_scheme(scenario, endoscope, cal, &gains, scheme, seed), &onsets).mse_mm2)
+        .map(|&seed| {
+            metrics(
+                &run_scheme(scenario, endoscope, cal, &gains, scheme, seed),
+                &onsets,
+            )
+            .mse_mm2
+        })
         .sum::<f64>()
         / TUNING_SEEDS.len() as f64
 }
@@ -75,7 +92,10 @@ pub fn tune_scheme(scenario: &Scenario, cal: &Calibration, scheme: Scheme) -> Tu
 
 /// Tunes every scheme (in parallel) and returns the gains file's content.
 pub fn tune_all(scenario: &Scenario, cal: &Calibration) -> (Gains, Vec<Tuned>) {
-    let tuned: Vec<Tuned> = Scheme::ALL.par_iter().map(|&s| tune_scheme(scenario, cal, s)).collect();
+    let tuned: Vec<Tuned> = Scheme::ALL
+        .par_iter()
+        .map(|&s| tune_scheme(scenario, cal, s))
+        .collect();
     let gains = tuned
         .iter()
         .fold(Gains::untuned(), |g, t| g.with_vector(t.scheme, &t.gains));

@@ -112,6 +112,31 @@ pub fn fit_capstan(samples: &[TensionSample]) -> Result<CapstanFit, IdentifyErro
     })
 }
 
+/// Least-squares line `y = a + b*x`; returns `(a, b)`.
+pub fn fit_line(xs: &[f64], ys: &[f64]) -> Result<(f64, f64), IdentifyError> {
+    const WHAT: &str = "line fit";
+    if xs.len() != ys.len() || xs.len() < 2 {
+        return Err(IdentifyError::NotEnoughData {
+            what: WHAT,
+            needed: 2,
+            got: xs.len().min(ys.len()),
+        });
+    }
+    let n = xs.len() as f64;
+    let (mx, my) = (xs.iter().sum::<f64>() / n, ys.iter().sum::<f64>() / n);
+    let sxy: f64 = xs.iter().zip(ys).map(|(x, y)| (x - mx) * (y - my)).sum();
+    let sxx: f64 = xs.iter().map(|x| (x - mx).powi(2)).sum();
+    if !(sxx > 0.0) || !sxy.is_finite() {
+        return Err(IdentifyError::NotEnoughData {
+            what: WHAT,
+            needed: 2,
+            got: 1,
+        });
+    }
+    let b = sxy / sxx;
+    Ok((my - b * mx, b))
+}
+
 /// One full-sliding elongation measurement.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ElongationSample {

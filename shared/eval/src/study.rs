@@ -1,0 +1,286 @@
+//! The paper's full evaluation: subjects x tools x schemes x trials, both
+//! DOFs at once, with a two-way mixed ANOVA per tool.
+
+use crate::anova::{mixed_anova, AnovaError, Effect};
+use crate::calibrate::CalibrationError;
+use crate::experiment::calibration_for;
+use crate::metrics::metrics;
+use crate::run::run_scheme;
+use crate::scenario::Scenario;
+use control::{Calibration, Gains, Scheme};
+use plant::{EndoscopeKind, Subject, Tool};
+use rayon::prelude::*;
+use serde::Serialize;
+use std::collections::BTreeMap;
+
+/// Seed of the study's cohort of subjects.
+pub const COHORT_SEED: u64 = 2017;
+
+#[derive(Debug, Clone, Copy)]
+pub struct StudyPlan {
+    pub subjects: u32,
+    pub trials: u32,
+}
+
+impl Default for StudyPlan {
+    /// The paper's design: 20 subjects (10 + 10), 3 trials.
+    fn default() -> Self {
+        Self {
+            subjects: 20,
+            trials: 3,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Cell {
+    pub subject: u32,
+    pub endoscope: EndoscopeKind,
+    pub tool: Tool,
+    pub scheme: Scheme,
+    pub trial: u32,
+    pub mse_mm2: f64,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct ToolAnova {
+    pub tool: Tool,
+    pub effects: Vec<Effect>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct GroupMean {
+    pub tool: Tool,
+    pub endoscope: EndoscopeKind,
+    pub scheme: Scheme,
+    pub mean_mse_mm2: f64,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct StudyReport {
+    pub subjects: u32,
+    pub trials: u32,
+    pub cells: Vec<Cell>,
+    pub anova: Vec<ToolAnova>,
+    pub means: Vec<GroupMean>,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum StudyError {
+    #[error(transparent)]
+    Calibration(#[from] CalibrationError),
+    #[error("study: {0}")]
+    Anova(#[from] AnovaError),
+}
+
+/// The study's scenario for one subject, tool and trial: the paper's
+/// protocol on that subject's endoscope.
+fn scenario_for(subject: &Subject, tool: Tool) -> Scenario {
+    let mut s = Scenario::paper();
+    s.endoscope = subject.kind;
+    s.tool = tool;
+    s.batch_seed = Some(subject.batch_seed);
+    s
+}
+
+fn trial_seed(subject: &Subject, tool: Tool, trial: u32) -> u64 {
+    let t = Tool::ALL.iter().position(|&x| x == tool).unwrap_or(0) as u64;
+    (u64::from(subject.id) << 32) ^ (t << 16) ^ u64::from(trial) ^ 0x57d1
+}
+
+/// Runs the study; `progress` is called once per finished run.
+pub fn run_study(
+    plan: StudyPlan,
+    gains: &Gains,
+    progress: &(dyn Fn() + Sync),
+) -> Result<StudyReport, StudyError> {
+    let cohort = Subject::cohort(plan.subjects, COHORT_SEED);
+    let combos: Vec<(EndoscopeKind, Tool)> = EndoscopeKind::ALL
+        .iter()
+        .flat_map(|&k| Tool::ALL.iter().map(move |&t| (k, t)))
+        .collect();
+    let cals: Vec<Calibration> = combos
+        .par_iter()
+        .map(|&(kind, tool)| {
+            let mut s = Scenario::paper();
+            s.endoscope = kind;
+            s.tool = tool;
+            calibration_for(&s)
+        })
+        .collect::<Result<_, _>>()?;
+    let cal_of = |kind, tool| &cals[combos.iter().position(|&c| c == (kind, tool)).unwrap_or(0)];
+    let jobs: Vec<(Subject, Tool, Scheme, u32)> = cohort
+        .iter()
+        .flat_map(|s| {
+            Tool::ALL.iter().flat_map(move |&t| {
+                Scheme::ALL
+                    .iter()
+                    .flat_map(move |&k| (0..plan.trials).map(move |trial| (*s, t, k, trial)))
+            })
+        })
+        .collect();
+    let cells: Vec<Cell> = jobs
+        .par_iter()
+        .map(|&(subject, tool, scheme, trial)| {
+            let scenario = scenario_for(&subject, tool);
+            let endoscope = subject.endoscope(tool);
+            let trace = run_scheme(
+                &scenario,
+                endoscope,
+                cal_of(subject.kind, tool),
+                gains,
+                scheme,
+                trial_seed(&subject, tool, trial),
+            );
+            progress();
+            Cell {
+                subject: subject.id,
+                endoscope: subject.kind,
+                tool,
+                scheme,
+                trial,
+                mse_mm2: metrics(&trace, &scenario.change_onsets_s()).mse_mm2,
+            }
+        })
+        .collect();
+    let anova = Tool::ALL
+        .iter()
+        .map(|&tool| {
+            let groups = design(&cohort, &cells, tool);
+            Ok(ToolAnova {
+                tool,
+                effects: mixed_anova(&groups)?.to_vec(),
+            })
+        })
+        .collect::<Result<_, AnovaError>>()?;
+    let means = group_means(&cells);
+    Ok(StudyReport {
+        subjects: plan.subjects,
+        trials: plan.trials,
+        cells,
+        anova,
+        means,
+    })
+}
+
+/// `groups[kind][subject][scheme]`: MSE averaged over trials.
+fn design(cohort: &[Subject], cells: &[Cell], tool: Tool) -> Vec<Vec<Vec<f64>>> {
+    EndoscopeKind::ALL
+        .iter()
+        .map(|&kind| {
+            cohort
+                .iter()
+                .filter(|s| s.kind == kind)
+                .map(|s| {
+                    Scheme::ALL
+                        .iter()
+                        .map(|&scheme| {
+                            let v: Vec<f64> = cells
+                                .iter()
+                                .filter(|c| {
+                                    c.subject == s.id && c.tool == tool && c.scheme == scheme
+                                })
+                                .map(|c| c.mse_mm2)
+                                .collect();
+                            v.iter().sum::<f64>() / v.len().max(1) as f64
+                        })
+                        .collect()
+                })
+                .collect()
+        })
+        .collect()
+}
+
+fn group_means(cells: &[Cell]) -> Vec<GroupMean> {
+    let mut sums: BTreeMap<(Tool, EndoscopeKind, Scheme), (f64, usize)> = BTreeMap::new();
+    for c in cells {
+        let e = sums.entry((c.tool, c.endoscope, c.scheme)).or_default();
+        e.0 += c.mse_mm2;
+        e.1 += 1;
+    }
+    sums.into_iter()
+        .map(|((tool, endoscope, scheme), (s, n))| GroupMean {
+            tool,
+            endoscope,
+            scheme,
+            mean_mse_mm2: s / n as f64,
+        })
+        .collect()
+}
+
+/// The study as text: mean MSE per tool, endoscope and scheme, then ANOVA.
+pub fn table(report: &StudyReport) -> String {
+    let mut out = format!("{:<16} {:<12}", "tool", "endoscope");
+    for s in Scheme::ALL {
+        out.push_str(&format!(" {:>12}", s.name()));
+    }
+    out.push_str("   (mean MSE, mm^2)\n");
+    for tool in Tool::ALL {
+        for kind in EndoscopeKind::ALL {
+            out.push_str(&format!(
+                "{:<16} {:<12}",
+                tool.to_string(),
+                kind.to_string()
+            ));
+            for scheme in Scheme::ALL {
+                let m = report
+                    .means
+                    .iter()
+                    .find(|m| m.tool == tool && m.endoscope == kind && m.scheme == scheme)
+                    .map_or(f64::NAN, |m| m.mean_mse_mm2);
+                out.push_str(&format!(" {m:>12.4}"));
+            }
+            out.push('\n');
+        }
+    }
+    out.push_str("\ntwo-way mixed ANOVA (controller within, endoscope between), per tool\n");
+    for a in &report.anova {
+        for e in &a.effects {
+            out.push_str(&format!(
+                "{:<16} {:<12} F({:.0}, {:.0}) = {:>10.2}   p = {:.3e}\n",
+                a.tool.to_string(),
+                e.effect,
+                e.df_effect,
+                e.df_error,
+                e.f,
+                e.p
+            ));
+        }
+    }
+    out
+}
+
+/// Box plots of the study's MSE per tool and endoscope type (figure 16).
+pub fn box_plots(
+    dir: &std::path::Path,
+    report: &StudyReport,
+) -> Result<std::path::PathBuf, crate::plots::PlotError> {
+    std::fs::create_dir_all(dir).ok();
+    let path = dir.join("fig16_study_boxplots.png");
+    let mut groups = vec![];
+    for tool in Tool::ALL {
+        for kind in EndoscopeKind::ALL {
+            groups.push(crate::plots::BoxGroup {
+                label: format!("{tool} / {}", &kind.to_string()[..5]),
+                values: Scheme::ALL
+                    .iter()
+                    .map(|&s| {
+                        let v = report
+                            .cells
+                            .iter()
+                            .filter(|c| c.tool == tool && c.endoscope == kind && c.scheme == s)
+                            .map(|c| c.mse_mm2)
+                            .collect();
+                        (s, v)
+                    })
+                    .collect(),
+            });
+        }
+    }
+    crate::plots::boxes(
+        &path,
+        "Tracking MSE of the study, per tool and endoscope type",
+        &groups,
+    )?;
+    Ok(path)
+}
