@@ -102,17 +102,30 @@ impl AdaptiveDof {
         }
     }
 
-    /// One control cycle: the servo set-point for this DOF.
+    /// One control cycle: the servo set-point for this DOF, through the
+    /// inverse of (2)-(3) with the current parameters.
     pub fn step(&mut self, time_s: f64, chi_in_m: f64, chi_ref_m: f64, dt_s: f64) -> f64 {
+        self.step_with(time_s, chi_in_m, chi_ref_m, dt_s, None::<fn(f64) -> f64>)
+    }
+
+    /// One control cycle with the input target given by `static_inverse`
+    /// (distal displacement -> input) when present; the dynamic model still
+    /// follows, so the adaptive law keeps learning.
+    pub fn step_with(
+        &mut self,
+        time_s: f64,
+        chi_in_m: f64,
+        chi_ref_m: f64,
+        dt_s: f64,
+        static_inverse: Option<impl Fn(f64) -> f64>,
+    ) -> f64 {
         if !self.started {
             self.inverse = HysteresisInverse::new(self.params, chi_in_m);
             self.last_chi_in_m = chi_in_m;
             self.previous_target_m = chi_in_m;
             self.started = true;
         }
-        self.zn = self
-            .unit_loop()
-            .advance_z(self.zn, chi_in_m - self.last_chi_in_m);
+        self.zn = self.unit_loop().advance_z(self.zn, chi_in_m - self.last_chi_in_m);
         self.last_chi_in_m = chi_in_m;
         self.history[self.head] = Regressor {
             time_s,
@@ -122,9 +135,10 @@ impl AdaptiveDof {
         };
         self.head = (self.head + 1) % HISTORY;
         self.recorded = (self.recorded + 1).min(HISTORY);
-        let target = self.inverse.step(chi_ref_m + self.track_m);
-        let rate =
-            ((target - self.previous_target_m) / dt_s).clamp(-MAX_RATE_M_PER_S, MAX_RATE_M_PER_S);
+        let desired = chi_ref_m + self.track_m;
+        let dynamic = self.inverse.step(desired);
+        let target = static_inverse.map_or(dynamic, |f| f(desired));
+        let rate = ((target - self.previous_target_m) / dt_s).clamp(-MAX_RATE_M_PER_S, MAX_RATE_M_PER_S);
         self.previous_target_m = target;
         self.position.step(target, rate, chi_in_m, dt_s)
     }

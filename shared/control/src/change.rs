@@ -66,7 +66,7 @@ mod tests {
         let mut m = PhiMonitor::new(5f64.to_radians());
         let events: Vec<_> = (0..40)
             .filter_map(|k| {
-                let wobble = if k % 2 == 0 { 1.0 } else { -1.0 };
+                let wobble: f64 = if k % 2 == 0 { 1.0 } else { -1.0 };
                 let deg = if k < 20 { 160.0 } else { 90.0 };
                 m.update((deg + wobble).to_radians())
             })

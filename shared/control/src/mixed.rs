@@ -10,7 +10,7 @@
 //!   `T_in_ctrl = T_out_req(chi_ref) * exp(zeta*mu*(Phi_L + P))`, smoothed by
 //!   the load-disturbance filter `Fd` and fed forward to the servo.
 
-use crate::adaptive::{step_dofs, AdaptiveDof};
+use crate::adaptive::AdaptiveDof;
 use crate::calibration::Calibration;
 use crate::change::PhiMonitor;
 use crate::filter::SecondOrderFilter;
@@ -33,6 +33,7 @@ pub struct Mixed {
     phi_l_rad: Option<f64>,
     last_move_s: f64,
     load_filters: [SecondOrderFilter; 2],
+    direction: [Direction; 2],
     last: Option<Command>,
 }
 
@@ -47,6 +48,7 @@ impl Mixed {
             last_move_s: f64::NEG_INFINITY,
             load_filters: [SecondOrderFilter::new(gains.load_filter_s, dt_s); 2],
             cal: cal.clone(),
+            direction: [Direction::Pull; 2],
             last: None,
         }
     }
@@ -98,7 +100,26 @@ impl Controller for Mixed {
             self.track_configuration(m.time_s, s.phi_l_rad);
         }
         let adapt = m.time_s - self.last_move_s > ADAPT_HOLDOFF_S;
-        let mut cmd = step_dofs(&mut self.dofs, m, r, dt_s, m.shape.as_ref(), adapt);
+        let mut cmd = Command::default();
+        for d in 0..2 {
+            if let Some(s) = &m.shape {
+                self.dofs[d].observe(s.sample_time_s, s.theta_rad[d], adapt);
+            }
+            let dir = if r.chi_ref_rate_m_per_s[d] > 0.0 {
+                Direction::Pull
+            } else if r.chi_ref_rate_m_per_s[d] < 0.0 {
+                Direction::Release
+            } else {
+                self.direction[d]
+            };
+            self.direction[d] = dir;
+            let cal = &self.cal.dofs[d];
+            let phi = self.phi_l_rad;
+            let inverse = phi.map(|phi| {
+                move |y: f64| cal.capstan.sliding_input_m(y, cal.lookup.t_out_for_chi_n(y), phi, dir)
+            });
+            cmd.axes[d].position_m = self.dofs[d].step_with(m.time_s, m.proximal[d].chi_in_m, r.chi_ref_m[d], dt_s, inverse);
+        }
         for d in 0..2 {
             let signal = self.tension_signal_n(d, r);
             let ff = self.load_filters[d].step(if signal.is_finite() { signal } else { 0.0 });

@@ -25,7 +25,7 @@ fn main() {
         eprintln!(
             "{} tune-mse {:.4} {:?}",
             t.scheme,
-            t.mse_mm2,
+            t.cost,
             t.gains
                 .iter()
                 .map(|v| format!("{v:.4}"))

@@ -8,7 +8,7 @@ fn main() {
     for x in &tuned {
         eprintln!(
             "{} mse {:.4} evals {} {:?}",
-            x.scheme, x.mse_mm2, x.evals, x.gains
+            x.scheme, x.cost, x.evals, x.gains
         );
     }
     eprintln!("tune {:?}", t.elapsed());

@@ -221,6 +221,11 @@ fn excitation(seed: u64) -> RandomSmoothReference {
 
 const HYSTERESIS_SWEEP_S: f64 = 30.0;
 
+/// Seed of the hysteresis excitation: the same sweep at every
+/// configuration, so parameters identified at different `Phi_L` differ by
+/// the configuration, not by the motion.
+const EXCITATION_SEED: u64 = 0x5eeb;
+
 /// Identifies (2)-(3) at one configuration; returns the parameters per DOF
 /// and the mean input displacement of the sweep.
 fn identify_hysteresis(
@@ -231,7 +236,7 @@ fn identify_hysteresis(
     ads: AdsParams,
     seed: u64,
 ) -> Result<([models::HysteresisParams; 2], f64), CalibrationError> {
-    let input = excitation(seed);
+    let input = excitation(EXCITATION_SEED);
     let s = sweep(
         Endoscope::nominal(kind, tool),
         phi_l_deg,

@@ -45,6 +45,24 @@ fn mean(v: &[f64]) -> f64 {
     }
 }
 
+/// Mean squared proximal speed relative to the reference's: how much the
+/// motors work for the tracking they achieve (1.0 when they move exactly as
+/// the reference does).
+pub fn effort_ratio(trace: &Trace) -> f64 {
+    let rate_sq = |rows: &[[f64; 2]]| {
+        let dt = |i: usize| trace.time_s[i] - trace.time_s[i - 1];
+        let n = rows.len().saturating_sub(1).max(1) as f64;
+        (1..rows.len())
+            .map(|i| {
+                let d = [rows[i][0] - rows[i - 1][0], rows[i][1] - rows[i - 1][1]];
+                (d[0] * d[0] + d[1] * d[1]) / dt(i).powi(2)
+            })
+            .sum::<f64>()
+            / n
+    };
+    rate_sq(&trace.chi_in_m) / rate_sq(&trace.chi_ref_m).max(1e-18)
+}
+
 pub fn metrics(trace: &Trace, change_onsets_s: &[f64]) -> Metrics {
     let (sq, abs) = errors_mm(trace);
     let end_s = trace.time_s.last().copied().unwrap_or(0.0);

@@ -68,9 +68,27 @@ pub fn run_controller(
     controller: &mut dyn Controller,
     seed: u64,
 ) -> Trace {
+    let refs = references(scenario, seed);
+    run_with_reference(scenario, endoscope, controller, seed, |t| {
+        let r = refs.each_ref().map(|r| r.at(t));
+        Reference {
+            chi_ref_m: r.map(|x| x.0),
+            chi_ref_rate_m_per_s: r.map(|x| x.1),
+        }
+    })
+}
+
+/// Runs `controller` through the scenario's configuration schedule with
+/// the reference given as a function of time.
+pub fn run_with_reference(
+    scenario: &Scenario,
+    endoscope: Endoscope,
+    controller: &mut dyn Controller,
+    seed: u64,
+    reference_at: impl Fn(f64) -> Reference,
+) -> Trace {
     let dt = scenario.control_period_s;
     let steps = (scenario.duration_s / dt).round() as usize;
-    let refs = references(scenario, seed);
     let mut rig = Rig::new(endoscope, scenario.schedule(), scenario.ads_params(), seed);
     let mut trace = Trace {
         time_s: Vec::with_capacity(steps),
@@ -82,14 +100,9 @@ pub fn run_controller(
     let mut cmd = Command::default();
     for _ in 0..steps {
         let out = rig.step(to_board(&cmd), dt);
-        let t = out.truth.time_s;
-        let r = refs.each_ref().map(|r| r.at(t));
-        let reference = Reference {
-            chi_ref_m: r.map(|x| x.0),
-            chi_ref_rate_m_per_s: r.map(|x| x.1),
-        };
+        let reference = reference_at(out.truth.time_s);
         cmd = controller.step(&measurements(&out), &reference, dt);
-        trace.time_s.push(t);
+        trace.time_s.push(out.truth.time_s);
         trace.chi_ref_m.push(reference.chi_ref_m);
         trace.chi_out_m.push(out.truth.chi_out_m);
         trace.chi_in_m.push(out.truth.chi_in_m);

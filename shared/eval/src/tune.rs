@@ -1,9 +1,14 @@
 //! The one automatic gain-tuning procedure every scheme goes through:
-//! Nelder-Mead (with restarts) minimising the mean tracking MSE over a few
-//! seeds of the *tuning* scenario, which differs from the evaluation
-//! scenario in schedule, seed and endoscope batch. No scheme is tuned by hand.
+//! Nelder-Mead (with restarts) minimising the tracking MSE over a few seeds
+//! of the *tuning* scenario, which differs from the evaluation scenario in
+//! schedule, seed and endoscope batch. No scheme is tuned by hand.
+//!
+//! The cost is `MSE * sqrt(effort ratio)`: where the MSE is flat in the
+//! gains (feedback, whose error is the sheath's, not the loop's), the
+//! search would otherwise wander into oscillating loops that a clinical
+//! user would never accept.
 
-use crate::metrics::metrics;
+use crate::metrics::{effort_ratio, metrics};
 use crate::run::{endoscope_of, run_scheme};
 use crate::scenario::Scenario;
 use control::gains::Bound;
@@ -15,14 +20,15 @@ use rayon::prelude::*;
 pub const TUNING_SEEDS: [u64; 2] = [1001, 1002];
 /// Evaluations per Nelder-Mead start.
 const EVALS_PER_START: usize = 220;
-const STARTS: usize = 1;
+const STARTS: usize = 2;
 
 /// The tuned gains of one scheme and the cost they reached.
 #[derive(Debug, Clone)]
 pub struct Tuned {
     pub scheme: Scheme,
     pub gains: Vec<f64>,
-    pub mse_mm2: f64,
+    /// The tuning cost reached (MSE weighted by effort, mm^2).
+    pub cost: f64,
     pub evals: usize,
 }
 
@@ -85,7 +91,7 @@ pub fn tune_scheme(scenario: &Scenario, cal: &Calibration, scheme: Scheme) -> Tu
     Tuned {
         scheme,
         gains: x,
-        mse_mm2: best,
+        cost: best,
         evals,
     }
 }

@@ -126,14 +126,21 @@ impl CapstanModel {
         2.0 * self.length_m * t_out_n * (x.cosh() - 1.0) / (self.ea_n * x)
     }
 
+    /// Input displacement (from the rest state at `T0`) that holds the distal
+    /// end at `chi_out_m` under distal tension `t_out_n` while the tendon
+    /// slides in `dir`: the static model's inverse on one branch.
+    pub fn sliding_input_m(&self, chi_out_m: f64, t_out_n: f64, phi_l_rad: f64, dir: Direction) -> f64 {
+        let x = self.mu * self.effective_angle_rad(phi_l_rad);
+        chi_out_m + self.length_m / self.ea_n * (t_out_n * mean_tension_factor(x, dir) - self.t0_n)
+    }
+
     /// Full-sliding branches with the distal spring `T_out = T0 + k*chi_out`.
     pub fn branches(&self, phi_l_rad: f64) -> Branches {
         let x = self.mu * self.effective_angle_rad(phi_l_rad);
-        let (g_pull, g_release) = if x > 1e-9 {
-            ((x.exp() - 1.0) / x, (1.0 - (-x).exp()) / x)
-        } else {
-            (1.0, 1.0)
-        };
+        let (g_pull, g_release) = (
+            mean_tension_factor(x, Direction::Pull),
+            mean_tension_factor(x, Direction::Release),
+        );
         let compliance = self.length_m / self.ea_n;
         let branch = |g: f64| {
             (
@@ -149,6 +156,18 @@ impl CapstanModel {
             release_slope,
             release_intercept_m,
         }
+    }
+}
+
+/// Mean tension along a fully sliding tendon over its distal tension, for
+/// friction exponent `x = mu*Phi_eff`.
+pub fn mean_tension_factor(x: f64, dir: Direction) -> f64 {
+    if x < 1e-9 {
+        return 1.0;
+    }
+    match dir {
+        Direction::Pull => (x.exp() - 1.0) / x,
+        Direction::Release => (1.0 - (-x).exp()) / x,
     }
 }
 
@@ -223,6 +242,21 @@ mod tests {
             (got - expected).abs() < 1e-6 * expected.abs().max(1e-9),
             "{got} vs {expected}"
         );
+    }
+
+    #[test]
+    fn sliding_input_inverts_the_branches() {
+        let m = model();
+        let phi = 2.0;
+        let b = m.branches(phi);
+        for chi_out in [1e-3, 4e-3, 7e-3] {
+            let t_out = m.t0_n + m.k_distal_n_per_m * chi_out;
+            let pull = m.sliding_input_m(chi_out, t_out, phi, Direction::Pull);
+            let release = m.sliding_input_m(chi_out, t_out, phi, Direction::Release);
+            let (o_pull, o_release) = (b.outputs_m(pull).0, b.outputs_m(release).1);
+            assert!((o_pull - chi_out).abs() < 1e-12 && (o_release - chi_out).abs() < 1e-12);
+            assert!(pull > release, "pulling needs more input than releasing");
+        }
     }
 
     #[test]

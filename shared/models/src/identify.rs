@@ -8,7 +8,7 @@
 //! - [`fit_hysteresis`]: the parameters of (2)-(3) from one input/output sweep
 //!   at a fixed configuration (Nelder-Mead on the simulated output error).
 
-use crate::capstan::{Direction, LengthPenalty};
+use crate::capstan::{mean_tension_factor, Direction, LengthPenalty};
 use crate::hysteresis::{Hysteresis, HysteresisParams};
 use nalgebra::{DMatrix, DVector};
 use std::fmt;
@@ -162,17 +162,7 @@ pub fn fit_compliance(
             got: samples.len(),
         });
     }
-    let g = |s: &ElongationSample| {
-        let x = s.friction_exponent;
-        if x < 1e-9 {
-            1.0
-        } else {
-            match s.direction {
-                Direction::Pull => (x.exp() - 1.0) / x,
-                Direction::Release => (1.0 - (-x).exp()) / x,
-            }
-        }
-    };
+    let g = |s: &ElongationSample| mean_tension_factor(s.friction_exponent, s.direction);
     let a = DMatrix::from_fn(samples.len(), 2, |r, c| {
         if c == 0 {
             samples[r].t_out_n * g(&samples[r])

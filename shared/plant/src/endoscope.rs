@@ -112,9 +112,9 @@ fn nominal_chain(kind: EndoscopeKind) -> ChainParams {
         length_m: kind.length_m(),
         mu: 0.131,
         // Effective: tendon, sheath compression and terminations together.
-        ea_n: 1.5e3,
-        t0_n: 4.0,
-        k_distal_n_per_m: 0.6e3,
+        ea_n: 2.0e3,
+        t0_n: 8.0,
+        k_distal_n_per_m: 0.3e3,
         k_contact_n_per_m: 1.0e5,
         f0_n_per_m: 0.3,
     }

@@ -1,0 +1,84 @@
+//! The `capstan` binary end to end: scenario printing and parsing, the
+//! offline experiment's JSON and its determinism, clear errors.
+
+use std::process::Command;
+
+fn capstan(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_capstan"))
+        .args(args)
+        .output()
+        .expect("capstan runs")
+}
+
+fn temp(name: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("capstan-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join(name)
+}
+
+#[test]
+fn default_scenario_round_trips_through_the_cli() {
+    let out = capstan(&["scenario", "default"]);
+    assert!(out.status.success());
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert!(text.contains("initial_phi_l_deg = 160.0"));
+    let path = temp("scenario.toml");
+    std::fs::write(&path, text.replace("duration_s = 40.0", "duration_s = 4.0")).unwrap();
+    let out = capstan(&["experiment", "--offline", "--scenario", path.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+}
+
+#[test]
+fn bad_scenario_field_is_named() {
+    let text = String::from_utf8(capstan(&["scenario", "default"]).stdout).unwrap();
+    let path = temp("bad.toml");
+    std::fs::write(&path, text.replace("rate_hz = ", "rate_hx = ")).unwrap();
+    let out = capstan(&["experiment", "--offline", "--scenario", path.to_str().unwrap()]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("rate_hx"), "{err}");
+}
+
+#[test]
+fn experiment_json_has_every_scheme_and_is_bit_identical_across_runs() {
+    let (a, b) = (temp("a.json"), temp("b.json"));
+    for p in [&a, &b] {
+        let out = capstan(&["experiment", "--offline", "--seed", "7", "--json", p.to_str().unwrap()]);
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    }
+    let (ta, tb) = (std::fs::read_to_string(&a).unwrap(), std::fs::read_to_string(&b).unwrap());
+    assert_eq!(ta, tb, "same scenario and seed must give identical JSON");
+    let v: serde_json::Value = serde_json::from_str(&ta).unwrap();
+    assert_eq!(v["seed"], 7);
+    let schemes = v["schemes"].as_array().unwrap();
+    let names: Vec<_> = schemes.iter().map(|s| s["name"].as_str().unwrap()).collect();
+    assert_eq!(names, ["feedback", "feedforward", "adaptive", "mixed"]);
+    for s in schemes {
+        assert_eq!(s["period_mse_mm2"].as_array().unwrap().len(), 4);
+        assert_eq!(s["recovery_s"].as_array().unwrap().len(), 3);
+        assert!(s["mse_mm2"].as_f64().unwrap() >= 0.0);
+        assert!(s["max_abs_error_mm"].as_f64().unwrap() >= 0.0);
+    }
+}
+
+#[test]
+fn small_study_writes_every_cell_and_the_anova() {
+    let json = temp("study.json");
+    let out = capstan(&["study", "--subjects", "4", "--trials", "1", "--json", json.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(v["cells"].as_array().unwrap().len(), 4 * 3 * 4);
+    let anova = v["anova"].as_array().unwrap();
+    assert_eq!(anova.len(), 3);
+    for a in anova {
+        let effects: Vec<_> = a["effects"].as_array().unwrap().iter().map(|e| e["effect"].as_str().unwrap()).collect();
+        assert_eq!(effects, ["endoscope", "controller", "interaction"]);
+    }
+}
+
+#[test]
+fn live_mode_is_refused_clearly() {
+    let out = capstan(&["experiment"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--offline"));
+}
