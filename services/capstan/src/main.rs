@@ -163,9 +163,9 @@ fn tune(out: &Path) -> Result<()> {
     let (gains, tuned) = eval::tune::tune_all(&scenario, &cal);
     for t in &tuned {
         eprintln!(
-            "{:<12} tuning MSE {:.4} mm^2 after {} runs",
+            "{:<12} tuning cost {:.4} mm^2 after {} runs",
             t.scheme.name(),
-            t.mse_mm2,
+            t.cost,
             t.evals
         );
     }

@@ -23,9 +23,18 @@ fn default_scenario_round_trips_through_the_cli() {
     let text = String::from_utf8(out.stdout).unwrap();
     assert!(text.contains("initial_phi_l_deg = 160.0"));
     let path = temp("scenario.toml");
-    std::fs::write(&path, text.replace("duration_s = 40.0", "duration_s = 4.0")).unwrap();
-    let out = capstan(&["experiment", "--offline", "--scenario", path.to_str().unwrap()]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    std::fs::write(&path, text.replace("duration_s = 40.0", "duration_s = 31.0")).unwrap();
+    let out = capstan(&[
+        "experiment",
+        "--offline",
+        "--scenario",
+        path.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
 }
 
 #[test]
@@ -33,7 +42,12 @@ fn bad_scenario_field_is_named() {
     let text = String::from_utf8(capstan(&["scenario", "default"]).stdout).unwrap();
     let path = temp("bad.toml");
     std::fs::write(&path, text.replace("rate_hz = ", "rate_hx = ")).unwrap();
-    let out = capstan(&["experiment", "--offline", "--scenario", path.to_str().unwrap()]);
+    let out = capstan(&[
+        "experiment",
+        "--offline",
+        "--scenario",
+        path.to_str().unwrap(),
+    ]);
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("rate_hx"), "{err}");
@@ -43,15 +57,32 @@ fn bad_scenario_field_is_named() {
 fn experiment_json_has_every_scheme_and_is_bit_identical_across_runs() {
     let (a, b) = (temp("a.json"), temp("b.json"));
     for p in [&a, &b] {
-        let out = capstan(&["experiment", "--offline", "--seed", "7", "--json", p.to_str().unwrap()]);
-        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let out = capstan(&[
+            "experiment",
+            "--offline",
+            "--seed",
+            "7",
+            "--json",
+            p.to_str().unwrap(),
+        ]);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
     }
-    let (ta, tb) = (std::fs::read_to_string(&a).unwrap(), std::fs::read_to_string(&b).unwrap());
+    let (ta, tb) = (
+        std::fs::read_to_string(&a).unwrap(),
+        std::fs::read_to_string(&b).unwrap(),
+    );
     assert_eq!(ta, tb, "same scenario and seed must give identical JSON");
     let v: serde_json::Value = serde_json::from_str(&ta).unwrap();
     assert_eq!(v["seed"], 7);
     let schemes = v["schemes"].as_array().unwrap();
-    let names: Vec<_> = schemes.iter().map(|s| s["name"].as_str().unwrap()).collect();
+    let names: Vec<_> = schemes
+        .iter()
+        .map(|s| s["name"].as_str().unwrap())
+        .collect();
     assert_eq!(names, ["feedback", "feedforward", "adaptive", "mixed"]);
     for s in schemes {
         assert_eq!(s["period_mse_mm2"].as_array().unwrap().len(), 4);
@@ -64,14 +95,32 @@ fn experiment_json_has_every_scheme_and_is_bit_identical_across_runs() {
 #[test]
 fn small_study_writes_every_cell_and_the_anova() {
     let json = temp("study.json");
-    let out = capstan(&["study", "--subjects", "4", "--trials", "1", "--json", json.to_str().unwrap()]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let out = capstan(&[
+        "study",
+        "--subjects",
+        "4",
+        "--trials",
+        "1",
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     assert_eq!(v["cells"].as_array().unwrap().len(), 4 * 3 * 4);
     let anova = v["anova"].as_array().unwrap();
     assert_eq!(anova.len(), 3);
     for a in anova {
-        let effects: Vec<_> = a["effects"].as_array().unwrap().iter().map(|e| e["effect"].as_str().unwrap()).collect();
+        let effects: Vec<_> = a["effects"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|e| e["effect"].as_str().unwrap())
+            .collect();
         assert_eq!(effects, ["endoscope", "controller", "interaction"]);
     }
 }

@@ -8,9 +8,6 @@ use crate::position_loop::PositionLoop;
 use crate::{proximal_finite, AxisSetpoint, Command, Controller, Measurements, Reference, Scheme};
 use models::HysteresisInverse;
 
-/// Bound on the rate fed to the lead term, against numerical spikes.
-pub(crate) const MAX_RATE_M_PER_S: f64 = 0.1;
-
 pub struct Feedforward {
     params: [models::HysteresisParams; 2],
     inverse: Option<[HysteresisInverse; 2]>,
@@ -50,8 +47,7 @@ impl Controller for Feedforward {
         let mut cmd = Command::default();
         for (d, axis) in cmd.axes.iter_mut().enumerate() {
             let target = inverse[d].step(r.chi_ref_m[d]);
-            let rate =
-                ((target - self.previous_m[d]) / dt_s).clamp(-MAX_RATE_M_PER_S, MAX_RATE_M_PER_S);
+            let rate = (target - self.previous_m[d]) / dt_s;
             self.previous_m[d] = target;
             *axis = AxisSetpoint {
                 position_m: self.loops[d].step(target, rate, m.proximal[d].chi_in_m, dt_s),

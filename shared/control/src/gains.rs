@@ -17,7 +17,7 @@ pub struct LoopGains {
     pub output_filter_s: f64,
 }
 
-/// The adaptive law and its position loop (adaptive and mixed schemes).
+/// The adaptive law and its position loop (adaptive scheme).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct AdaptiveGains {
@@ -31,7 +31,21 @@ pub struct AdaptiveGains {
     pub gamma_d: f64,
     /// Integral action on the distal tracking error.
     pub k_track_per_s: f64,
-    /// Time constant of the load-disturbance filter `Fd` (mixed only).
+}
+
+/// The mixed scheme's refinement law and its position loop.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MixedGains {
+    #[serde(rename = "loop")]
+    pub position: LoopGains,
+    /// Adaptation rate of the static model's compliance scale.
+    pub gamma_compliance: f64,
+    /// Adaptation rate of the static model's input offset.
+    pub gamma_offset: f64,
+    /// Integral action on the distal tracking error.
+    pub k_track_per_s: f64,
+    /// Time constant of the load-disturbance filter `Fd`.
     pub load_filter_s: f64,
 }
 
@@ -41,7 +55,7 @@ pub struct Gains {
     pub feedback: LoopGains,
     pub feedforward: LoopGains,
     pub adaptive: AdaptiveGains,
-    pub mixed: AdaptiveGains,
+    pub mixed: MixedGains,
 }
 
 /// A tunable gain: its name and its admissible range.
@@ -75,7 +89,7 @@ const LOOP_BOUNDS: [Bound; 4] = [
     },
 ];
 
-const ADAPTIVE_BOUNDS: [Bound; 5] = [
+const ADAPTIVE_BOUNDS: [Bound; 4] = [
     Bound {
         name: "gamma_c",
         min: 0.0,
@@ -88,6 +102,24 @@ const ADAPTIVE_BOUNDS: [Bound; 5] = [
     },
     Bound {
         name: "gamma_d",
+        min: 0.0,
+        max: 0.5,
+    },
+    Bound {
+        name: "k_track_per_s",
+        min: 0.0,
+        max: 20.0,
+    },
+];
+
+const MIXED_BOUNDS: [Bound; 4] = [
+    Bound {
+        name: "gamma_compliance",
+        min: 0.0,
+        max: 0.5,
+    },
+    Bound {
+        name: "gamma_offset",
         min: 0.0,
         max: 0.5,
     },
@@ -121,13 +153,7 @@ impl LoopGains {
 impl AdaptiveGains {
     fn to_vec(self) -> Vec<f64> {
         let mut v = self.position.to_vec();
-        v.extend([
-            self.gamma_c,
-            self.gamma_h,
-            self.gamma_d,
-            self.k_track_per_s,
-            self.load_filter_s,
-        ]);
+        v.extend([self.gamma_c, self.gamma_h, self.gamma_d, self.k_track_per_s]);
         v
     }
 
@@ -138,7 +164,29 @@ impl AdaptiveGains {
             gamma_h: x[5],
             gamma_d: x[6],
             k_track_per_s: x[7],
-            load_filter_s: x[8],
+        }
+    }
+}
+
+impl MixedGains {
+    fn to_vec(self) -> Vec<f64> {
+        let mut v = self.position.to_vec();
+        v.extend([
+            self.gamma_compliance,
+            self.gamma_offset,
+            self.k_track_per_s,
+            self.load_filter_s,
+        ]);
+        v
+    }
+
+    fn from_slice(x: &[f64]) -> Self {
+        Self {
+            position: LoopGains::from_slice(&x[..4]),
+            gamma_compliance: x[4],
+            gamma_offset: x[5],
+            k_track_per_s: x[6],
+            load_filter_s: x[7],
         }
     }
 }
@@ -152,19 +200,23 @@ impl Gains {
             lead_s: 0.02,
             output_filter_s: 0.005,
         };
-        let adaptive = AdaptiveGains {
-            position,
-            gamma_c: 0.02,
-            gamma_h: 0.05,
-            gamma_d: 0.05,
-            k_track_per_s: 1.0,
-            load_filter_s: 0.02,
-        };
         Self {
             feedback: position,
             feedforward: position,
-            adaptive,
-            mixed: adaptive,
+            adaptive: AdaptiveGains {
+                position,
+                gamma_c: 0.02,
+                gamma_h: 0.05,
+                gamma_d: 0.05,
+                k_track_per_s: 1.0,
+            },
+            mixed: MixedGains {
+                position,
+                gamma_compliance: 0.02,
+                gamma_offset: 0.05,
+                k_track_per_s: 1.0,
+                load_filter_s: 0.02,
+            },
         }
     }
 
@@ -172,11 +224,12 @@ impl Gains {
     pub fn bounds(scheme: Scheme) -> Vec<Bound> {
         match scheme {
             Scheme::Feedback | Scheme::Feedforward => LOOP_BOUNDS.to_vec(),
-            Scheme::Adaptive | Scheme::Mixed => LOOP_BOUNDS
+            Scheme::Adaptive => LOOP_BOUNDS
                 .iter()
                 .chain(&ADAPTIVE_BOUNDS)
                 .copied()
                 .collect(),
+            Scheme::Mixed => LOOP_BOUNDS.iter().chain(&MIXED_BOUNDS).copied().collect(),
         }
     }
 
@@ -195,7 +248,7 @@ impl Gains {
             Scheme::Feedback => self.feedback = LoopGains::from_slice(x),
             Scheme::Feedforward => self.feedforward = LoopGains::from_slice(x),
             Scheme::Adaptive => self.adaptive = AdaptiveGains::from_slice(x),
-            Scheme::Mixed => self.mixed = AdaptiveGains::from_slice(x),
+            Scheme::Mixed => self.mixed = MixedGains::from_slice(x),
         }
         self
     }

@@ -9,6 +9,7 @@
 pub mod adaptive;
 pub mod calibration;
 pub mod change;
+pub mod distal;
 pub mod feedback;
 pub mod feedforward;
 pub mod filter;
@@ -22,7 +23,7 @@ use serde::{Deserialize, Serialize};
 use std::fmt;
 
 pub use calibration::{Calibration, DofCalibration};
-pub use gains::{AdaptiveGains, Gains, LoopGains};
+pub use gains::{AdaptiveGains, Gains, LoopGains, MixedGains};
 
 /// Number of bending DOFs driven at once.
 pub const DOFS: usize = 2;

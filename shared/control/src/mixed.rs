@@ -1,89 +1,217 @@
-//! The mixed scheme (the paper's contribution): the adaptive scheme plus the
-//! discrete static model driven by the measured `Phi_L`.
+//! The mixed scheme (the paper's contribution): the discrete static model,
+//! driven by the measured `Phi_L`, combined with a continuous dynamic
+//! friction model and an adaptive law.
 //!
-//! - When the configuration moves, the static capstan model re-seeds the
-//!   continuous model's parameters at once (slope, gap, offset transferred
-//!   from the configuration they were valid at to the measured one); the
-//!   adaptive law then refines them. While the tube is still moving the
-//!   regression is inconsistent, so adaptation pauses briefly.
-//! - Beside the displacement signal it supplies the tension control signal
-//!   `T_in_ctrl = T_out_req(chi_ref) * exp(zeta*mu*(Phi_L + P))`, smoothed by
-//!   the load-disturbance filter `Fd` and fed forward to the servo.
+//! - Displacement signal `chi_in_ctrl`: the static capstan model inverted on
+//!   the branch the tendon slides along (pull or release, from the
+//!   reference's direction): `chi_in = chi_out + (L/EA)*(T_out*g - T0)`,
+//!   with `T_out` from the calibration lookup table and the mean tension
+//!   factor `g` from `mu*(Phi_L + P(L))`. It needs only `Phi_L`, so the moment
+//!   the configuration changes the command follows; at a reversal it jumps
+//!   across the dead zone instead of creeping through it.
+//! - Tension signal `T_in_ctrl = T_out_req + F`: the simplified Dahl model
+//!   with its Coulomb level from the capstan model supplies the sheath
+//!   friction `F`, continuous through reversals; filtered by `Fd`, it is
+//!   fed forward to the servo as the expected load.
+//! - Adaptive refinement: an integral on the distal error (from the ADS) and
+//!   a normalised gradient law on the static model's own compliance scale and
+//!   offset, learnt only in full sliding and paused while the tube moves.
 
-use crate::adaptive::AdaptiveDof;
-use crate::calibration::Calibration;
+use crate::calibration::{Calibration, DofCalibration};
 use crate::change::PhiMonitor;
+use crate::distal::DistalTracker;
 use crate::filter::SecondOrderFilter;
-use crate::gains::AdaptiveGains;
-use crate::{proximal_finite, Command, Controller, Measurements, Reference, Scheme};
-use models::Direction;
+use crate::gains::MixedGains;
+use crate::position_loop::PositionLoop;
+use crate::{proximal_finite, AxisSetpoint, Command, Controller, Measurements, Reference, Scheme};
+use models::{CapstanModel, Dahl, Direction};
 
 /// A move of the averaged `Phi_L` beyond this is a configuration change
 /// (about seven standard deviations of the averaged ADS noise).
 const CHANGE_THRESHOLD_DEG: f64 = 5.0;
 /// Adaptation pauses for this long after the last detected move.
 const ADAPT_HOLDOFF_S: f64 = 0.25;
+/// After a reversal the tendon is in the dead zone, not sliding, for about
+/// the servo's traversal time; samples from then are not learnt from.
+const SLIDING_AFTER_S: f64 = 0.25;
+/// Reference speed below which the tendon is taken as not sliding.
+const MIN_SLIDING_SPEED_M_PER_S: f64 = 0.5e-3;
+
+#[derive(Debug, Clone, Copy, Default)]
+struct Regressor {
+    chi_in_m: f64,
+    pulling: bool,
+    sliding: bool,
+}
+
+fn direction(pulling: bool) -> Direction {
+    if pulling {
+        Direction::Pull
+    } else {
+        Direction::Release
+    }
+}
+
+#[derive(Debug, Clone)]
+struct MixedDof {
+    gains: MixedGains,
+    capstan: CapstanModel,
+    distal: DistalTracker<Regressor>,
+    /// Learnt scale of the static model's elongation (compliance).
+    compliance_scale: f64,
+    /// Learnt input offset, metres.
+    offset_m: f64,
+    dahl: Dahl,
+    position: PositionLoop,
+    load_filter: SecondOrderFilter,
+    pulling: bool,
+    last_reversal_s: f64,
+    previous_target_m: Option<f64>,
+}
+
+impl MixedDof {
+    fn new(cal: &DofCalibration, gains: MixedGains, dt_s: f64) -> Self {
+        Self {
+            gains,
+            capstan: cal.capstan,
+            distal: DistalTracker::new(cal.lookup.clone(), gains.k_track_per_s),
+            compliance_scale: 1.0,
+            offset_m: 0.0,
+            dahl: Dahl::new(1.0, 1.0),
+            position: PositionLoop::new(gains.position, dt_s),
+            load_filter: SecondOrderFilter::new(gains.load_filter_s, dt_s),
+            pulling: true,
+            last_reversal_s: f64::NEG_INFINITY,
+            previous_target_m: None,
+        }
+    }
+
+    /// Elongation the static model predicts at distal displacement `y_m`.
+    fn elongation_m(&self, y_m: f64, phi_l_rad: f64, dir: Direction) -> f64 {
+        let t_out = self.distal.lookup().t_out_for_chi_n(y_m);
+        self.capstan.sliding_input_m(y_m, t_out, phi_l_rad, dir) - y_m
+    }
+
+    /// The static inverse with the learnt refinement.
+    fn input_for_m(&self, y_m: f64, phi_l_rad: f64, dir: Direction) -> f64 {
+        y_m + self.compliance_scale * self.elongation_m(y_m, phi_l_rad, dir) + self.offset_m
+    }
+
+    fn step(
+        &mut self,
+        time_s: f64,
+        chi_in_m: f64,
+        r_m: f64,
+        rate_m_per_s: f64,
+        phi_l_rad: f64,
+        dt_s: f64,
+    ) -> AxisSetpoint {
+        let pulling = if rate_m_per_s != 0.0 {
+            rate_m_per_s > 0.0
+        } else {
+            self.pulling
+        };
+        if pulling != self.pulling {
+            self.last_reversal_s = time_s;
+        }
+        self.pulling = pulling;
+        let sliding = time_s - self.last_reversal_s > SLIDING_AFTER_S
+            && rate_m_per_s.abs() > MIN_SLIDING_SPEED_M_PER_S;
+        self.distal.record(
+            time_s,
+            r_m,
+            Regressor {
+                chi_in_m,
+                pulling,
+                sliding,
+            },
+        );
+        let dir = direction(pulling);
+        let y = r_m + self.distal.track_m();
+        let target = self.input_for_m(y, phi_l_rad, dir);
+        let before = self.previous_target_m.replace(target).unwrap_or(chi_in_m);
+        // Tension signal: distal demand plus the Dahl friction, whose Coulomb
+        // level and transition stiffness come from the capstan model.
+        let t_out = self.distal.lookup().t_out_for_chi_n(y);
+        let t_in_pull = self
+            .capstan
+            .required_input_tension(t_out, phi_l_rad, Direction::Pull);
+        let fc = Dahl::coulomb_from_capstan(&self.capstan, t_in_pull, phi_l_rad);
+        let width = self.capstan.backlash_width_m(t_out, phi_l_rad).max(1e-5);
+        self.dahl.sigma0_n_per_m = 3.0 * fc / width;
+        self.dahl.set_coulomb(fc);
+        let friction = self.dahl.step(target - before);
+        let load = self.load_filter.step(t_out + friction - self.capstan.t0_n);
+        AxisSetpoint {
+            position_m: self
+                .position
+                .step(target, (target - before) / dt_s, chi_in_m, dt_s),
+            tension_ff_n: if load.is_finite() { load } else { 0.0 },
+        }
+    }
+
+    /// Learns from one ADS sample: the distal integral always, the static
+    /// refinement only in full sliding and when `adapt`.
+    fn observe(&mut self, sample_time_s: f64, theta_rad: f64, phi_l_rad: f64, adapt: bool) {
+        let Some(obs) = self.distal.observe(sample_time_s, theta_rad) else {
+            return;
+        };
+        if !(adapt && obs.regressor.sliding) {
+            return;
+        }
+        let dir = direction(obs.regressor.pulling);
+        // Residual in input space, in millimetres.
+        let e = self.elongation_m(obs.chi_out_m, phi_l_rad, dir) * 1e3;
+        let predicted = obs.chi_out_m * 1e3 + self.compliance_scale * e + self.offset_m * 1e3;
+        let residual = obs.regressor.chi_in_m * 1e3 - predicted;
+        let g = &self.gains;
+        let norm = 1.0 + g.gamma_compliance * e * e + g.gamma_offset;
+        self.compliance_scale =
+            (self.compliance_scale + g.gamma_compliance * e * residual / norm).clamp(0.5, 2.0);
+        self.offset_m =
+            (self.offset_m + g.gamma_offset * residual / norm * 1e-3).clamp(-3e-3, 3e-3);
+    }
+}
 
 pub struct Mixed {
-    cal: Calibration,
-    dofs: [AdaptiveDof; 2],
+    dofs: [MixedDof; 2],
     monitor: PhiMonitor,
-    /// The configuration the current parameters are valid at.
-    params_phi_l_rad: f64,
-    phi_l_rad: Option<f64>,
+    /// Latest `Phi_L` estimate (mean of the last ADS samples); until the
+    /// first one, the configuration of the offline learning.
+    phi_l_rad: f64,
+    window: [f64; 4],
+    samples: usize,
     last_move_s: f64,
-    load_filters: [SecondOrderFilter; 2],
-    direction: [Direction; 2],
     last: Option<Command>,
 }
 
 impl Mixed {
-    pub fn new(cal: &Calibration, gains: AdaptiveGains, dt_s: f64) -> Self {
+    pub fn new(cal: &Calibration, gains: MixedGains, dt_s: f64) -> Self {
         Self {
-            dofs: [0, 1]
-                .map(|d| AdaptiveDof::new(&cal.dofs[d], cal.dofs[d].adaptive_start, gains, dt_s)),
+            dofs: [0, 1].map(|d| MixedDof::new(&cal.dofs[d], gains, dt_s)),
             monitor: PhiMonitor::new(CHANGE_THRESHOLD_DEG.to_radians()),
-            params_phi_l_rad: cal.adaptive_phi_l_rad,
-            phi_l_rad: None,
+            phi_l_rad: cal.adaptive_phi_l_rad,
+            window: [0.0; 4],
+            samples: 0,
             last_move_s: f64::NEG_INFINITY,
-            load_filters: [SecondOrderFilter::new(gains.load_filter_s, dt_s); 2],
-            cal: cal.clone(),
-            direction: [Direction::Pull; 2],
             last: None,
         }
     }
 
-    /// Re-seeds both DOFs from the static model when `Phi_L` has moved.
+    /// Follows the measured configuration at once; reports changes.
     fn track_configuration(&mut self, time_s: f64, phi_l_rad: f64) {
-        let Some(moved) = self.monitor.update(phi_l_rad) else {
+        if !phi_l_rad.is_finite() {
             return;
-        };
-        for (d, dof) in self.dofs.iter_mut().enumerate() {
-            let seeded = self
-                .cal
-                .transfer(d, dof.params(), self.params_phi_l_rad, moved.to_rad);
-            dof.reseed(seeded);
         }
-        self.params_phi_l_rad = moved.to_rad;
-        self.phi_l_rad = Some(moved.to_rad);
-        if moved.from_rad.is_some() {
-            self.last_move_s = time_s;
+        self.window[self.samples % self.window.len()] = phi_l_rad;
+        self.samples += 1;
+        let n = self.samples.min(self.window.len());
+        self.phi_l_rad = self.window[..n].iter().sum::<f64>() / n as f64;
+        if let Some(moved) = self.monitor.update(phi_l_rad) {
+            if moved.from_rad.is_some() {
+                self.last_move_s = time_s;
+            }
         }
-    }
-
-    /// The static model's tension signal for one DOF, above pre-tension.
-    fn tension_signal_n(&self, dof: usize, r: &Reference) -> f64 {
-        let Some(phi) = self.phi_l_rad else {
-            return 0.0;
-        };
-        let cal = &self.cal.dofs[dof];
-        let t_out = cal.lookup.t_out_for_chi_n(r.chi_ref_m[dof]);
-        let dir = if r.chi_ref_rate_m_per_s[dof] >= 0.0 {
-            Direction::Pull
-        } else {
-            Direction::Release
-        };
-        cal.capstan.required_input_tension(t_out, phi, dir) - cal.capstan.t0_n
     }
 }
 
@@ -101,29 +229,18 @@ impl Controller for Mixed {
         }
         let adapt = m.time_s - self.last_move_s > ADAPT_HOLDOFF_S;
         let mut cmd = Command::default();
-        for d in 0..2 {
+        for (d, dof) in self.dofs.iter_mut().enumerate() {
             if let Some(s) = &m.shape {
-                self.dofs[d].observe(s.sample_time_s, s.theta_rad[d], adapt);
+                dof.observe(s.sample_time_s, s.theta_rad[d], self.phi_l_rad, adapt);
             }
-            let dir = if r.chi_ref_rate_m_per_s[d] > 0.0 {
-                Direction::Pull
-            } else if r.chi_ref_rate_m_per_s[d] < 0.0 {
-                Direction::Release
-            } else {
-                self.direction[d]
-            };
-            self.direction[d] = dir;
-            let cal = &self.cal.dofs[d];
-            let phi = self.phi_l_rad;
-            let inverse = phi.map(|phi| {
-                move |y: f64| cal.capstan.sliding_input_m(y, cal.lookup.t_out_for_chi_n(y), phi, dir)
-            });
-            cmd.axes[d].position_m = self.dofs[d].step_with(m.time_s, m.proximal[d].chi_in_m, r.chi_ref_m[d], dt_s, inverse);
-        }
-        for d in 0..2 {
-            let signal = self.tension_signal_n(d, r);
-            let ff = self.load_filters[d].step(if signal.is_finite() { signal } else { 0.0 });
-            cmd.axes[d].tension_ff_n = ff;
+            cmd.axes[d] = dof.step(
+                m.time_s,
+                m.proximal[d].chi_in_m,
+                r.chi_ref_m[d],
+                r.chi_ref_rate_m_per_s[d],
+                self.phi_l_rad,
+                dt_s,
+            );
         }
         self.last = Some(cmd);
         cmd

@@ -8,6 +8,9 @@ use crate::gains::LoopGains;
 
 /// Bound on the integral correction: more than this is a fault, not lag.
 const INTEGRAL_LIMIT_M: f64 = 3e-3;
+/// Bound on the target rate fed to the lead term: a target that jumps (a
+/// re-seeded model, a branch switch) must not kick the servo.
+const MAX_RATE_M_PER_S: f64 = 0.1;
 
 #[derive(Debug, Clone, Copy)]
 pub struct PositionLoop {
@@ -43,6 +46,7 @@ impl PositionLoop {
         let error = target_m - filtered;
         self.integral_m = (self.integral_m + self.gains.ki_per_s * error * dt_s)
             .clamp(-INTEGRAL_LIMIT_M, INTEGRAL_LIMIT_M);
-        target_m + self.gains.lead_s * target_rate_m_per_s + self.gains.kp * error + self.integral_m
+        let rate = target_rate_m_per_s.clamp(-MAX_RATE_M_PER_S, MAX_RATE_M_PER_S);
+        target_m + self.gains.lead_s * rate + self.gains.kp * error + self.integral_m
     }
 }

@@ -27,7 +27,10 @@ fn measurements_hold_only_sensor_readings() {
         proximal,
         shape,
     } = control::Measurements::default();
-    let [control::Proximal { chi_in_m: _, t_in_n: _ }, _] = proximal;
+    let [control::Proximal {
+        chi_in_m: _,
+        t_in_n: _,
+    }, _] = proximal;
     if let Some(control::Shape {
         sample_time_s: _,
         theta_rad: _,

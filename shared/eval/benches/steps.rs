@@ -22,7 +22,10 @@ fn controller_steps(c: &mut Criterion) {
                 let x = 4e-3 + 2e-3 * (t * 1.3).sin();
                 let m = Measurements {
                     time_s: t,
-                    proximal: [Proximal { chi_in_m: x * 1.2, t_in_n: 9.0 }; 2],
+                    proximal: [Proximal {
+                        chi_in_m: x * 1.2,
+                        t_in_n: 9.0,
+                    }; 2],
                     // A shape sample every tenth cycle, as from a 100 Hz ADS.
                     shape: (k % 10 == 0).then_some(Shape {
                         sample_time_s: t - 0.02,
@@ -30,7 +33,10 @@ fn controller_steps(c: &mut Criterion) {
                         phi_l_rad: 2.8,
                     }),
                 };
-                let r = Reference { chi_ref_m: [x; 2], chi_ref_rate_m_per_s: [2.6e-3; 2] };
+                let r = Reference {
+                    chi_ref_m: [x; 2],
+                    chi_ref_rate_m_per_s: [2.6e-3; 2],
+                };
                 black_box(ctl.step(black_box(&m), &r, dt))
             })
         });
@@ -39,13 +45,24 @@ fn controller_steps(c: &mut Criterion) {
 
 fn plant_step(c: &mut Criterion) {
     let scenario = Scenario::paper();
-    let mut rig = Rig::new(eval::run::endoscope_of(&scenario), scenario.schedule(), scenario.ads_params(), 1);
+    let mut rig = Rig::new(
+        eval::run::endoscope_of(&scenario),
+        scenario.schedule(),
+        scenario.ads_params(),
+        1,
+    );
     let mut k = 0u64;
     c.bench_function("plant_step/two_chains_n50", |b| {
         b.iter(|| {
             k += 1;
             let x = 4e-3 + 3e-3 * (k as f64 * 1e-3).sin();
-            black_box(rig.step([AxisCommand { position_m: x, tension_ff_n: 0.0 }; 2], 1e-3))
+            black_box(rig.step(
+                [AxisCommand {
+                    position_m: x,
+                    tension_ff_n: 0.0,
+                }; 2],
+                1e-3,
+            ))
         })
     });
 }

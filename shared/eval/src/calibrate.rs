@@ -4,7 +4,6 @@
 //! `EA`, and hysteresis sweeps at the configurations the schemes need. Every
 //! number the schemes use comes out of `models::identify` here.
 
-use control::calibration::{static_features, StaticMap};
 use control::lookup::{LookupError, LookupTable};
 use control::reference::{RandomSmoothReference, ReferenceShape};
 use control::{Calibration, DofCalibration};
@@ -226,8 +225,7 @@ const HYSTERESIS_SWEEP_S: f64 = 30.0;
 /// the configuration, not by the motion.
 const EXCITATION_SEED: u64 = 0x5eeb;
 
-/// Identifies (2)-(3) at one configuration; returns the parameters per DOF
-/// and the mean input displacement of the sweep.
+/// Identifies (2)-(3) at one configuration, per DOF.
 fn identify_hysteresis(
     kind: EndoscopeKind,
     tool: Tool,
@@ -235,7 +233,7 @@ fn identify_hysteresis(
     lookup: &[LookupTable; 2],
     ads: AdsParams,
     seed: u64,
-) -> Result<([models::HysteresisParams; 2], f64), CalibrationError> {
+) -> Result<[models::HysteresisParams; 2], CalibrationError> {
     let input = excitation(EXCITATION_SEED);
     let s = sweep(
         Endoscope::nominal(kind, tool),
@@ -254,8 +252,7 @@ fn identify_hysteresis(
             .collect();
         identify::fit_hysteresis(&chi_in, &chi_out, 200).map(|f| f.params)
     };
-    let mid = mean(s.chi_in_m.iter().map(|x| x[0]));
-    Ok(([fit(0)?, fit(1)?], mid))
+    Ok([fit(0)?, fit(1)?])
 }
 
 /// Runs the whole protocol for one endoscope type and tool, on the batch-mean
@@ -280,15 +277,8 @@ pub fn calibrate(
         k_distal_n_per_m: 1.0,
     };
     let elongation = elongation_samples(kind, tool, &lookup, &first_guess, ads, seed + 2);
-    let (ff, mid_ff) =
-        identify_hysteresis(kind, tool, feedforward_phi_l_deg, &lookup, ads, seed + 3)?;
-    let (ad, mid_ad) = identify_hysteresis(kind, tool, adaptive_phi_l_deg, &lookup, ads, seed + 4)?;
-    let mid_stroke_m = 0.5 * (mid_ff + mid_ad);
-    let mut map_points = vec![];
-    for deg in MAP_ANGLES_DEG {
-        let (p, _) = identify_hysteresis(kind, tool, deg, &lookup, ads, seed + 5)?;
-        map_points.push((deg.to_radians(), p));
-    }
+    let ff = identify_hysteresis(kind, tool, feedforward_phi_l_deg, &lookup, ads, seed + 3)?;
+    let ad = identify_hysteresis(kind, tool, adaptive_phi_l_deg, &lookup, ads, seed + 4)?;
     let dof = |d: usize| -> Result<DofCalibration, CalibrationError> {
         let (ea_n, t0_n) = identify::fit_compliance(length_m, &elongation[d])?;
         let capstan = CapstanModel {
@@ -298,11 +288,6 @@ pub fn calibrate(
             ..first_guess
         };
         Ok(DofCalibration {
-            static_map: fit_static_map(
-                &capstan,
-                mid_stroke_m,
-                map_points.iter().map(|(phi, p)| (*phi, p[d])),
-            )?,
             capstan,
             lookup: lookup[d].clone(),
             feedforward: ff[d],
@@ -313,39 +298,6 @@ pub fn calibrate(
         dofs: [dof(0)?, dof(1)?],
         feedforward_phi_l_rad: feedforward_phi_l_deg.to_radians(),
         adaptive_phi_l_rad: adaptive_phi_l_deg.to_radians(),
-        mid_stroke_m,
-    })
-}
-
-/// Configurations at which (2)-(3) are identified to fit the static map.
-const MAP_ANGLES_DEG: [f64; 5] = [45.0, 90.0, 135.0, 180.0, 270.0];
-
-/// Least-squares affine maps from the static features to each parameter.
-fn fit_static_map(
-    capstan: &CapstanModel,
-    mid_stroke_m: f64,
-    points: impl Iterator<Item = (f64, models::HysteresisParams)>,
-) -> Result<StaticMap, CalibrationError> {
-    let rows: Vec<((f64, f64), models::HysteresisParams)> = points
-        .map(|(phi, p)| (static_features(capstan, phi, mid_stroke_m), p))
-        .collect();
-    let line = |xs: Vec<f64>, ys: Vec<f64>| -> Result<[f64; 2], CalibrationError> {
-        let (a, b) = identify::fit_line(&xs, &ys)?;
-        Ok([a, b])
-    };
-    Ok(StaticMap {
-        c: line(
-            rows.iter().map(|r| r.0 .0).collect(),
-            rows.iter().map(|r| r.1.c).collect(),
-        )?,
-        half_gap: line(
-            rows.iter().map(|r| r.0 .1).collect(),
-            rows.iter().map(|r| r.1.half_gap_m()).collect(),
-        )?,
-        offset: line(
-            rows.iter().map(|r| r.0 .1).collect(),
-            rows.iter().map(|r| r.1.offset_m).collect(),
-        )?,
     })
 }
 

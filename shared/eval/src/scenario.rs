@@ -100,8 +100,8 @@ impl Scenario {
             },
             ads: AdsSpec {
                 rate_hz: 100.0,
-                delay_s: 0.02,
-                theta_noise_deg: 0.3,
+                delay_s: 0.03,
+                theta_noise_deg: 0.5,
                 phi_l_noise_deg: 1.5,
             },
             calibration: CalibrationSpec {

@@ -32,7 +32,8 @@ pub struct Tuned {
     pub evals: usize,
 }
 
-/// Mean MSE of `scheme` with gains `x` on the tuning scenario.
+/// Tuning cost of `scheme` with gains `x`: the mean over the tuning seeds
+/// of `MSE * sqrt(effort ratio)`.
 fn cost(
     scenario: &Scenario,
     cal: &Calibration,
@@ -54,11 +55,8 @@ fn cost(
     TUNING_SEEDS
         .iter()
         .map(|&seed| {
-            metrics(
-                &run_scheme(scenario, endoscope, cal, &gains, scheme, seed),
-                &onsets,
-            )
-            .mse_mm2
+            let trace = run_scheme(scenario, endoscope, cal, &gains, scheme, seed);
+            metrics(&trace, &onsets).mse_mm2 * effort_ratio(&trace).sqrt()
         })
         .sum::<f64>()
         / TUNING_SEEDS.len() as f64

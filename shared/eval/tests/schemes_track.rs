@@ -32,7 +32,9 @@ fn track(scheme: Scheme, phi_l_deg: f64) -> (f64, f64) {
     let mut c = control::build(scheme, &cal, &gains, s.control_period_s);
     let t = run_with_reference(&s, endoscope_of(&s), c.as_mut(), 3, sine);
     let rows: Vec<usize> = (0..t.time_s.len()).filter(|&i| t.time_s[i] > 5.0).collect();
-    let rms = |f: &dyn Fn(usize) -> f64| (rows.iter().map(|&i| f(i).powi(2)).sum::<f64>() / rows.len() as f64).sqrt() * 1e3;
+    let rms = |f: &dyn Fn(usize) -> f64| {
+        (rows.iter().map(|&i| f(i).powi(2)).sum::<f64>() / rows.len() as f64).sqrt() * 1e3
+    };
     (
         rms(&|i| t.chi_ref_m[i][0] - t.chi_out_m[i][0]),
         rms(&|i| t.chi_ref_m[i][0] - t.chi_in_m[i][0]),
@@ -51,7 +53,10 @@ fn feedback_tracks_the_proximal_end_but_not_the_tip() {
 fn model_based_schemes_track_the_tip() {
     for scheme in [Scheme::Feedforward, Scheme::Adaptive, Scheme::Mixed] {
         let (distal, _) = track(scheme, 160.0);
-        assert!(distal < 0.3, "{scheme}: distal RMS {distal} mm at its calibration angle");
+        assert!(
+            distal < 0.3,
+            "{scheme}: distal RMS {distal} mm at its calibration angle"
+        );
     }
     for scheme in [Scheme::Adaptive, Scheme::Mixed] {
         let (distal, _) = track(scheme, 90.0);

@@ -129,7 +129,13 @@ impl CapstanModel {
     /// Input displacement (from the rest state at `T0`) that holds the distal
     /// end at `chi_out_m` under distal tension `t_out_n` while the tendon
     /// slides in `dir`: the static model's inverse on one branch.
-    pub fn sliding_input_m(&self, chi_out_m: f64, t_out_n: f64, phi_l_rad: f64, dir: Direction) -> f64 {
+    pub fn sliding_input_m(
+        &self,
+        chi_out_m: f64,
+        t_out_n: f64,
+        phi_l_rad: f64,
+        dir: Direction,
+    ) -> f64 {
         let x = self.mu * self.effective_angle_rad(phi_l_rad);
         chi_out_m + self.length_m / self.ea_n * (t_out_n * mean_tension_factor(x, dir) - self.t0_n)
     }
