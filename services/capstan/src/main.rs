@@ -61,6 +61,10 @@ enum Command {
     Tune {
         #[arg(long, default_value = "data/gains.toml")]
         out: PathBuf,
+        /// Evaluation scenario whose ADS, endoscope and calibration the
+        /// tuning scenario takes (default: the paper's).
+        #[arg(long)]
+        scenario: Option<PathBuf>,
     },
 }
 
@@ -87,6 +91,9 @@ fn load_scenario(path: Option<&Path>) -> Result<Scenario> {
 }
 
 fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<()> {
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
     let text = serde_json::to_string_pretty(value)?;
     std::fs::write(path, text + "\n").with_context(|| format!("writing {}", path.display()))
 }
@@ -156,8 +163,8 @@ fn study(
     Ok(())
 }
 
-fn tune(out: &Path) -> Result<()> {
-    let scenario = Scenario::tuning();
+fn tune(out: &Path, evaluation: Option<&Path>) -> Result<()> {
+    let scenario = Scenario::tuning_for(&load_scenario(evaluation)?);
     let cal = calibration_for(&scenario)?;
     eprintln!("tuning every scheme on the tuning scenario (this takes minutes)...");
     let (gains, tuned) = eval::tune::tune_all(&scenario, &cal);
@@ -215,6 +222,6 @@ fn main() -> Result<()> {
             plots.as_deref(),
             gains.as_deref(),
         ),
-        Command::Tune { out } => tune(&out),
+        Command::Tune { out, scenario } => tune(&out, scenario.as_deref()),
     }
 }

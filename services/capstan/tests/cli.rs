@@ -23,7 +23,11 @@ fn default_scenario_round_trips_through_the_cli() {
     let text = String::from_utf8(out.stdout).unwrap();
     assert!(text.contains("initial_phi_l_deg = 160.0"));
     let path = temp("scenario.toml");
-    std::fs::write(&path, text.replace("duration_s = 40.0", "duration_s = 31.0")).unwrap();
+    std::fs::write(
+        &path,
+        text.replace("duration_s = 40.0", "duration_s = 31.0"),
+    )
+    .unwrap();
     let out = capstan(&[
         "experiment",
         "--offline",

@@ -14,7 +14,7 @@ impl SecondOrderFilter {
     /// A filter with time constant `tf_s` at sample period `dt_s`; `tf_s <= 0`
     /// passes the input through.
     pub fn new(tf_s: f64, dt_s: f64) -> Self {
-        if !(tf_s > 0.0) {
+        if tf_s.is_nan() || tf_s <= 0.0 {
             return Self {
                 b: [1.0, 0.0, 0.0],
                 a: [0.0, 0.0],

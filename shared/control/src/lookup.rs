@@ -37,7 +37,10 @@ impl LookupTable {
         if theta_rad.len() < 2 {
             return Err(LookupError::TooShort(theta_rad.len()));
         }
-        if let Some(i) = theta_rad.windows(2).position(|w| !(w[1] > w[0])) {
+        if let Some(i) = theta_rad
+            .windows(2)
+            .position(|w| w[1].partial_cmp(&w[0]) != Some(std::cmp::Ordering::Greater))
+        {
             return Err(LookupError::NotIncreasing(i + 1));
         }
         Ok(Self {

@@ -85,7 +85,7 @@ mod tests {
         let mut last = r.at(0.0).0;
         for k in 1..40_000 {
             let (v, rate) = r.at(k as f64 * 1e-3);
-            assert!(v <= 8e-3 + 1e-12 && v >= -1e-12);
+            assert!((-1e-12..=8e-3 + 1e-12).contains(&v));
             assert!((v - last).abs() < 0.05e-3, "no steps");
             assert!(
                 (v - last - rate * 1e-3).abs() < 1e-6,

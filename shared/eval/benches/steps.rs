@@ -27,7 +27,7 @@ fn controller_steps(c: &mut Criterion) {
                         t_in_n: 9.0,
                     }; 2],
                     // A shape sample every tenth cycle, as from a 100 Hz ADS.
-                    shape: (k % 10 == 0).then_some(Shape {
+                    shape: k.is_multiple_of(10).then_some(Shape {
                         sample_time_s: t - 0.02,
                         theta_rad: [x / 3.5e-3; 2],
                         phi_l_rad: 2.8,

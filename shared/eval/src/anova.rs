@@ -39,7 +39,7 @@ fn p_value(f: f64, df1: f64, df2: f64) -> f64 {
     if !f.is_finite() {
         return 0.0;
     }
-    FisherSnedecor::new(df1, df2).map_or(f64::NAN, |d| 1.0 - d.cdf(f))
+    FisherSnedecor::new(df1, df2).map_or(f64::NAN, |d| d.sf(f))
 }
 
 /// `groups[g][i][j]`: subject `i` of group `g` at within level `j`.

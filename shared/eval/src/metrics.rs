@@ -75,9 +75,9 @@ pub fn metrics(trace: &Trace, change_onsets_s: &[f64]) -> Metrics {
         .iter()
         .map(|&onset| {
             let mut inside_since: Option<f64> = None;
-            for i in index_at(onset)..abs.len() {
-                let t = trace.time_s[i];
-                if abs[i] < RECOVERY_BAND_MM {
+            let from = index_at(onset);
+            for (&t, &error) in trace.time_s[from..].iter().zip(&abs[from..]) {
+                if error < RECOVERY_BAND_MM {
                     let since = *inside_since.get_or_insert(t);
                     if t - since >= RECOVERY_HOLD_S {
                         return since - onset;

@@ -168,14 +168,21 @@ pub fn boxes(path: &Path, title: &str, groups: &[BoxGroup]) -> Result<(), PlotEr
     chart
         .configure_mesh()
         .disable_x_mesh()
-        .x_labels(groups.len() * 2)
-        .x_label_formatter(&|x| {
-            let g = (*x / (Scheme::ALL.len() + 1) as f64) as usize;
-            groups.get(g).map(|g| g.label.clone()).unwrap_or_default()
-        })
+        .x_labels(0)
         .y_desc("log10 MSE (mm^2)")
         .draw()
         .map_err(|e| plot_err(path, e))?;
+    let per_group = (Scheme::ALL.len() + 1) as f64;
+    for (gi, g) in groups.iter().enumerate() {
+        let centre = gi as f64 * per_group + 0.5 * Scheme::ALL.len() as f64;
+        chart
+            .draw_series(std::iter::once(Text::new(
+                g.label.clone(),
+                (centre - 1.4, lo + 0.04 * (hi - lo)),
+                ("sans-serif", 15),
+            )))
+            .map_err(|e| plot_err(path, e))?;
+    }
     for (gi, g) in groups.iter().enumerate() {
         for (si, (scheme, values)) in g.values.iter().enumerate() {
             let mut v: Vec<f64> = values.iter().map(|x| x.max(1e-6).log10()).collect();
@@ -221,6 +228,7 @@ pub fn boxes(path: &Path, title: &str, groups: &[BoxGroup]) -> Result<(), PlotEr
     }
     chart
         .configure_series_labels()
+        .position(SeriesLabelPosition::LowerRight)
         .background_style(WHITE.mix(0.8))
         .border_style(BLACK)
         .draw()

@@ -98,9 +98,10 @@ impl Scenario {
                 max_segment_s: 2.0,
                 min_step_mm: 1.5,
             },
+            // The paper's ADS: three MPU-9250 modules read at 10-12 Hz.
             ads: AdsSpec {
-                rate_hz: 100.0,
-                delay_s: 0.03,
+                rate_hz: 12.0,
+                delay_s: 0.06,
                 theta_noise_deg: 0.5,
                 phi_l_noise_deg: 1.5,
             },
@@ -111,10 +112,16 @@ impl Scenario {
         }
     }
 
-    /// The scenario gains are tuned on: another schedule (and the caller
-    /// uses another seed and batch), so no scheme is tuned on the test.
+    /// The scenario gains are tuned on: another schedule, batch and length
+    /// (the caller uses other seeds), so no scheme is tuned on the test.
     pub fn tuning() -> Self {
-        let mut s = Self::paper();
+        Self::tuning_for(&Self::paper())
+    }
+
+    /// The tuning scenario for an evaluation scenario: its endoscope type,
+    /// tool, ADS and calibration, with the tuning schedule and batch.
+    pub fn tuning_for(evaluation: &Scenario) -> Self {
+        let mut s = evaluation.clone();
         s.duration_s = 30.0;
         s.batch_seed = Some(0x7u64);
         s.configuration = Configuration {

@@ -126,7 +126,7 @@ pub fn fit_line(xs: &[f64], ys: &[f64]) -> Result<(f64, f64), IdentifyError> {
     let (mx, my) = (xs.iter().sum::<f64>() / n, ys.iter().sum::<f64>() / n);
     let sxy: f64 = xs.iter().zip(ys).map(|(x, y)| (x - mx) * (y - my)).sum();
     let sxx: f64 = xs.iter().map(|x| (x - mx).powi(2)).sum();
-    if !(sxx > 0.0) || !sxy.is_finite() {
+    if sxx.is_nan() || sxx <= 0.0 || !sxy.is_finite() {
         return Err(IdentifyError::NotEnoughData {
             what: WHAT,
             needed: 2,
@@ -274,16 +274,29 @@ fn linear_part(
         _ => 1.0,
     });
     let b = DVector::from_column_slice(&chi_out_m[warmup..]);
-    let x = least_squares(a, b)?;
-    let (c, h, offset_m) = (x[0], x[1].max(0.0), x[2]);
-    if !(c > 0.0) {
+    let x = least_squares(a, b.clone())?;
+    let (mut c, mut h, mut offset_m) = (x[0], x[1].max(0.0), x[2]);
+    if alpha_per_m * h > 0.5 * c {
+        // The gap would make the tendon move backwards after a reversal:
+        // solve on the boundary h = c/(2*alpha), linear in (c, offset).
+        let a = DMatrix::from_fn(n, 2, |r, col| {
+            if col == 0 {
+                rows[r].0 + rows[r].1 / (2.0 * alpha_per_m)
+            } else {
+                1.0
+            }
+        });
+        let x = least_squares(a, b)?;
+        (c, offset_m) = (x[0], x[1]);
+        h = c / (2.0 * alpha_per_m);
+    }
+    if c.is_nan() || c <= 0.0 {
         return None;
     }
-    let beta = (-alpha_per_m * h).max(-0.5 * c);
     let params = HysteresisParams {
         c,
         alpha_per_m,
-        beta,
+        beta: (-alpha_per_m * h).max(-0.5 * c),
         offset_m,
     };
     let mut model = Hysteresis::new(params, chi_in_m[0]);
@@ -411,7 +424,16 @@ mod tests {
 
     #[test]
     fn hysteresis_fit_recovers_known_parameters() {
-        let truth = HysteresisParams::from_shape(0.85, 0.7e-3, 0.8, 0.2e-3);
+        recovers(HysteresisParams::from_shape(0.85, 0.7e-3, 0.8, 0.2e-3));
+    }
+
+    #[test]
+    fn hysteresis_fit_recovers_a_full_dead_zone() {
+        // On the boundary beta = -c/2 the fit is constrained, not clipped.
+        recovers(HysteresisParams::from_shape(0.8, 0.9e-3, 1.0, -0.3e-3));
+    }
+
+    fn recovers(truth: HysteresisParams) {
         let mut model = Hysteresis::new(truth, 4e-3);
         let (mut xs, mut ys) = (vec![], vec![]);
         for k in 0..8000 {

@@ -194,7 +194,7 @@ impl Subject {
     /// `count` subjects, the first half gastroscopes and the rest colonoscopes,
     /// each from its own batch, reproducibly from `seed`.
     pub fn cohort(count: u32, seed: u64) -> Vec<Subject> {
-        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_c0_4e_11);
+        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x005e_edc0_4e11);
         (0..count)
             .map(|id| Subject {
                 id,

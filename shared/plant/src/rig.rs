@@ -99,10 +99,9 @@ impl Rig {
     pub fn step(&mut self, commands: [AxisCommand; 2], dt_s: f64) -> RigOutput {
         self.time_s += dt_s;
         let phi_l = self.schedule.phi_l_rad(self.time_s);
-        for dof in 0..2 {
+        for (dof, cmd) in commands.into_iter().enumerate() {
             let chain = &mut self.chains[dof];
             let load = chain.t_in_n() - chain.params().t0_n;
-            let cmd = commands[dof];
             if cmd.position_m.is_finite() {
                 self.held_setpoint_m[dof] = cmd.position_m;
             }
