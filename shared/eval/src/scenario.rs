@@ -393,7 +393,7 @@ mod tests {
         assert!(Scenario::from_toml(&bad)
             .unwrap_err()
             .contains("duration_s"));
-        let unknown = text.replace("rate_hz = 100.0", "rate_hz = 100.0\nbogus_field = 1");
+        let unknown = text.replace("[ads]\n", "[ads]\nbogus_field = 1\n");
         assert!(Scenario::from_toml(&unknown)
             .unwrap_err()
             .contains("bogus_field"));

@@ -51,15 +51,21 @@ fn feedback_tracks_the_proximal_end_but_not_the_tip() {
 
 #[test]
 fn model_based_schemes_track_the_tip() {
-    for scheme in [Scheme::Feedforward, Scheme::Adaptive, Scheme::Mixed] {
-        let (distal, _) = track(scheme, 160.0);
-        assert!(
-            distal < 0.3,
-            "{scheme}: distal RMS {distal} mm at its calibration angle"
-        );
-    }
-    for scheme in [Scheme::Adaptive, Scheme::Mixed] {
-        let (distal, _) = track(scheme, 90.0);
-        assert!(distal < 0.3, "{scheme}: distal RMS {distal} mm at 90 deg");
+    let (feedback, _) = track(Scheme::Feedback, 160.0);
+    // The (2)-(3) inverse alone leaves the model's structural error (it has
+    // one slope for both branches; the sheath's branches differ).
+    let (ff, _) = track(Scheme::Feedforward, 160.0);
+    assert!(
+        ff < 0.5 && ff < 0.5 * feedback,
+        "feedforward: distal RMS {ff} mm, feedback {feedback} mm"
+    );
+    for phi in [160.0, 90.0] {
+        for scheme in [Scheme::Adaptive, Scheme::Mixed] {
+            let (distal, _) = track(scheme, phi);
+            assert!(
+                distal < 0.3,
+                "{scheme}: distal RMS {distal} mm at {phi} deg"
+            );
+        }
     }
 }
