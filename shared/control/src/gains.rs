@@ -80,7 +80,7 @@ const LOOP_BOUNDS: [Bound; 4] = [
     Bound {
         name: "lead_s",
         min: 0.0,
-        max: 0.08,
+        max: 0.2,
     },
     Bound {
         name: "output_filter_s",
@@ -93,17 +93,17 @@ const ADAPTIVE_BOUNDS: [Bound; 4] = [
     Bound {
         name: "gamma_c",
         min: 0.0,
-        max: 0.5,
+        max: 1.5,
     },
     Bound {
         name: "gamma_h",
         min: 0.0,
-        max: 0.5,
+        max: 1.5,
     },
     Bound {
         name: "gamma_d",
         min: 0.0,
-        max: 0.5,
+        max: 1.5,
     },
     Bound {
         name: "k_track_per_s",
@@ -116,12 +116,12 @@ const MIXED_BOUNDS: [Bound; 4] = [
     Bound {
         name: "gamma_compliance",
         min: 0.0,
-        max: 0.5,
+        max: 1.5,
     },
     Bound {
         name: "gamma_offset",
         min: 0.0,
-        max: 0.5,
+        max: 1.5,
     },
     Bound {
         name: "k_track_per_s",
