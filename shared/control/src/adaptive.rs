@@ -15,7 +15,7 @@ use crate::calibration::{Calibration, DofCalibration};
 use crate::distal::DistalTracker;
 use crate::gains::AdaptiveGains;
 use crate::position_loop::PositionLoop;
-use crate::{proximal_finite, AxisSetpoint, Command, Controller, Measurements, Reference, Scheme};
+use crate::{inputs_finite, AxisSetpoint, Command, Controller, Measurements, Reference, Scheme};
 use models::{HysteresisInverse, HysteresisParams};
 
 /// What the adaptive law needs of one cycle.
@@ -153,7 +153,7 @@ impl Controller for Adaptive {
     }
 
     fn step(&mut self, m: &Measurements, r: &Reference, dt_s: f64) -> Command {
-        if !proximal_finite(m) {
+        if !inputs_finite(m, r) {
             return *self.last.get_or_insert(Command::default());
         }
         let mut cmd = Command::default();

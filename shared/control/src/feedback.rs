@@ -4,7 +4,7 @@
 
 use crate::gains::LoopGains;
 use crate::position_loop::PositionLoop;
-use crate::{proximal_finite, AxisSetpoint, Command, Controller, Measurements, Reference, Scheme};
+use crate::{inputs_finite, AxisSetpoint, Command, Controller, Measurements, Reference, Scheme};
 
 pub struct Feedback {
     loops: [PositionLoop; 2],
@@ -26,7 +26,7 @@ impl Controller for Feedback {
     }
 
     fn step(&mut self, m: &Measurements, r: &Reference, dt_s: f64) -> Command {
-        if !proximal_finite(m) {
+        if !inputs_finite(m, r) {
             return *self.last.get_or_insert(Command::default());
         }
         let mut cmd = Command::default();

@@ -5,7 +5,7 @@
 use crate::calibration::Calibration;
 use crate::gains::LoopGains;
 use crate::position_loop::PositionLoop;
-use crate::{proximal_finite, AxisSetpoint, Command, Controller, Measurements, Reference, Scheme};
+use crate::{inputs_finite, AxisSetpoint, Command, Controller, Measurements, Reference, Scheme};
 use models::HysteresisInverse;
 
 pub struct Feedforward {
@@ -34,7 +34,7 @@ impl Controller for Feedforward {
     }
 
     fn step(&mut self, m: &Measurements, r: &Reference, dt_s: f64) -> Command {
-        if !proximal_finite(m) {
+        if !inputs_finite(m, r) {
             return *self.last.get_or_insert(Command::default());
         }
         if self.inverse.is_none() {

@@ -158,9 +158,15 @@ pub fn build(scheme: Scheme, cal: &Calibration, gains: &Gains, dt_s: f64) -> Box
     }
 }
 
-/// True when every proximal reading is finite.
-pub(crate) fn proximal_finite(m: &Measurements) -> bool {
-    m.proximal
-        .iter()
-        .all(|p| p.chi_in_m.is_finite() && p.t_in_n.is_finite())
+/// True when every proximal reading and the reference are finite: the
+/// inputs a scheme cannot do without. (A bad ADS sample is merely skipped.)
+pub(crate) fn inputs_finite(m: &Measurements, r: &Reference) -> bool {
+    m.time_s.is_finite()
+        && m.proximal
+            .iter()
+            .all(|p| p.chi_in_m.is_finite() && p.t_in_n.is_finite())
+        && r.chi_ref_m
+            .iter()
+            .chain(&r.chi_ref_rate_m_per_s)
+            .all(|v| v.is_finite())
 }

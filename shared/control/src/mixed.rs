@@ -23,7 +23,7 @@ use crate::distal::DistalTracker;
 use crate::filter::SecondOrderFilter;
 use crate::gains::MixedGains;
 use crate::position_loop::PositionLoop;
-use crate::{proximal_finite, AxisSetpoint, Command, Controller, Measurements, Reference, Scheme};
+use crate::{inputs_finite, AxisSetpoint, Command, Controller, Measurements, Reference, Scheme};
 use models::{CapstanModel, Dahl, Direction};
 
 /// A move of the averaged `Phi_L` beyond this is a configuration change
@@ -221,7 +221,7 @@ impl Controller for Mixed {
     }
 
     fn step(&mut self, m: &Measurements, r: &Reference, dt_s: f64) -> Command {
-        if !proximal_finite(m) {
+        if !inputs_finite(m, r) {
             return *self.last.get_or_insert(Command::default());
         }
         if let Some(s) = &m.shape {
