@@ -2,6 +2,8 @@
 
 use crate::run::Trace;
 use control::Scheme;
+use plotters::coord::types::RangedCoordf64;
+use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::Path;
 
@@ -34,6 +36,34 @@ fn colour(s: Scheme) -> RGBColor {
     COLOURS[Scheme::ALL.iter().position(|&x| x == s).unwrap_or(0)]
 }
 
+type TimeChart<'a, 'b> =
+    ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// Axes over time `0..end_s` with a caption (may be empty) and a y label.
+fn time_axes<'a, 'b>(
+    area: &'a DrawingArea<BitMapBackend<'b>, Shift>,
+    path: &Path,
+    caption: &str,
+    end_s: f64,
+    y: std::ops::Range<f64>,
+    y_desc: &str,
+) -> Result<TimeChart<'a, 'b>, PlotError> {
+    let mut chart = ChartBuilder::on(area)
+        .caption(caption, ("sans-serif", 26))
+        .margin(10)
+        .x_label_area_size(35)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0.0..end_s, y)
+        .map_err(|e| plot_err(path, e))?;
+    chart
+        .configure_mesh()
+        .x_desc("time (s)")
+        .y_desc(y_desc)
+        .draw()
+        .map_err(|e| plot_err(path, e))?;
+    Ok(chart)
+}
+
 /// Reference and real distal displacement of DOF-1, with `Phi_L` below
 /// (the paper's figures 11-14).
 pub fn tracking(path: &Path, scheme: Scheme, trace: &Trace) -> Result<(), PlotError> {
@@ -42,22 +72,8 @@ pub fn tracking(path: &Path, scheme: Scheme, trace: &Trace) -> Result<(), PlotEr
     let (top, bottom) = root.split_vertically(500);
     let end = trace.time_s.last().copied().unwrap_or(1.0);
     let rows = || (0..trace.time_s.len()).step_by(DECIMATE);
-    let mut chart = ChartBuilder::on(&top)
-        .caption(
-            format!("{scheme}: reference and distal displacement (DOF-1)"),
-            ("sans-serif", 26),
-        )
-        .margin(10)
-        .x_label_area_size(35)
-        .y_label_area_size(60)
-        .build_cartesian_2d(0.0..end, -1.0..10.0)
-        .map_err(|e| plot_err(path, e))?;
-    chart
-        .configure_mesh()
-        .x_desc("time (s)")
-        .y_desc("displacement (mm)")
-        .draw()
-        .map_err(|e| plot_err(path, e))?;
+    let caption = format!("{scheme}: reference and distal displacement (DOF-1)");
+    let mut chart = time_axes(&top, path, &caption, end, -1.0..10.0, "displacement (mm)")?;
     chart
         .draw_series(LineSeries::new(
             rows().map(|i| (trace.time_s[i], trace.chi_ref_m[i][0] * 1e3)),
@@ -80,17 +96,7 @@ pub fn tracking(path: &Path, scheme: Scheme, trace: &Trace) -> Result<(), PlotEr
         .border_style(BLACK)
         .draw()
         .map_err(|e| plot_err(path, e))?;
-    let mut phi = ChartBuilder::on(&bottom)
-        .margin(10)
-        .x_label_area_size(35)
-        .y_label_area_size(60)
-        .build_cartesian_2d(0.0..end, 0.0..250.0)
-        .map_err(|e| plot_err(path, e))?;
-    phi.configure_mesh()
-        .x_desc("time (s)")
-        .y_desc("Phi_L (deg)")
-        .draw()
-        .map_err(|e| plot_err(path, e))?;
+    let mut phi = time_axes(&bottom, path, "", end, 0.0..250.0, "Phi_L (deg)")?;
     phi.draw_series(LineSeries::new(
         rows().map(|i| (trace.time_s[i], trace.phi_l_rad[i].to_degrees())),
         BLUE,
@@ -107,22 +113,15 @@ pub fn errors(path: &Path, traces: &[(Scheme, &Trace)]) -> Result<(), PlotError>
         .first()
         .and_then(|t| t.1.time_s.last().copied())
         .unwrap_or(1.0);
-    let mut chart = ChartBuilder::on(&root)
-        .caption(
-            "Displacement error of DOF-1, all schemes",
-            ("sans-serif", 26),
-        )
-        .margin(10)
-        .x_label_area_size(35)
-        .y_label_area_size(60)
-        .build_cartesian_2d(0.0..end, -4.0..4.0)
-        .map_err(|e| plot_err(path, e))?;
-    chart
-        .configure_mesh()
-        .x_desc("time (s)")
-        .y_desc("reference - output (mm)")
-        .draw()
-        .map_err(|e| plot_err(path, e))?;
+    let caption = "Displacement error of DOF-1, all schemes";
+    let mut chart = time_axes(
+        &root,
+        path,
+        caption,
+        end,
+        -4.0..4.0,
+        "reference - output (mm)",
+    )?;
     for &(scheme, t) in traces {
         let pts = (0..t.time_s.len())
             .step_by(DECIMATE)

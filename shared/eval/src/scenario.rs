@@ -226,98 +226,152 @@ impl Scenario {
     /// The scenario as TOML with every field commented with its unit.
     pub fn to_commented_toml(&self) -> String {
         let mut out = String::from("# Capstan scenario: the experiment protocol.\n");
-        let mut line = |comment: &str, entry: String| {
-            out.push_str(&format!("# {comment}\n{entry}\n"));
-        };
-        line(
+        let mut field =
+            |comment: &str, key: &str, value: String| push_field(&mut out, comment, key, &value);
+        field(
             "run length, s",
-            format!("duration_s = {:?}", self.duration_s),
+            "duration_s",
+            format!("{:?}", self.duration_s),
         );
-        line(
+        field(
             "control period, s",
-            format!("control_period_s = {:?}", self.control_period_s),
+            "control_period_s",
+            format!("{:?}", self.control_period_s),
         );
-        line(
+        field(
             "endoscope type: \"gastroscope\" (L = 1 m) or \"colonoscope\" (L = 1.4 m)",
-            format!("endoscope = \"{}\"", self.endoscope),
+            "endoscope",
+            format!("\"{}\"", self.endoscope),
         );
-        line(
+        field(
             "tool in the working channel: \"biopsy_forceps\", \"snare\" or \"knife\"",
-            format!("tool = \"{}\"", self.tool),
+            "tool",
+            format!("\"{}\"", self.tool),
         );
         match self.batch_seed {
-            Some(b) => line("manufacturing batch of the endoscope (omit: the batch-mean endoscope)", format!("batch_seed = {b}")),
-            None => line("manufacturing batch of the endoscope, an integer (omitted: the batch-mean endoscope the calibration was made on)", "# batch_seed = 1".into()),
+            Some(b) => field(
+                "manufacturing batch of the endoscope (omit: the batch-mean endoscope)",
+                "batch_seed",
+                b.to_string(),
+            ),
+            None => field(
+                "manufacturing batch of the endoscope, an integer (omitted: the batch-mean endoscope the calibration was made on)",
+                "# batch_seed",
+                "1".into(),
+            ),
         }
         let c = &self.configuration;
-        out.push_str("\n# How the insertion tube is curled over time.\n[configuration]\n");
-        out.push_str(&format!(
-            "# accumulated bend angle Phi_L at the start, deg\ninitial_phi_l_deg = {:?}\n",
-            c.initial_phi_l_deg
-        ));
-        out.push_str(&format!(
-            "# duration of one change, s\ntransition_s = {:?}\n",
-            c.transition_s
-        ));
-        out.push_str(
-            "# changes: onset at_s (s) and the new Phi_L to_phi_l_deg (deg)\nchanges = [\n",
-        );
-        for ch in &c.changes {
-            out.push_str(&format!(
-                "    {{ at_s = {:?}, to_phi_l_deg = {:?} }},\n",
-                ch.at_s, ch.to_phi_l_deg
-            ));
-        }
-        out.push_str("]\n");
+        let changes: String = c
+            .changes
+            .iter()
+            .map(|ch| {
+                format!(
+                    "    {{ at_s = {:?}, to_phi_l_deg = {:?} }},\n",
+                    ch.at_s, ch.to_phi_l_deg
+                )
+            })
+            .collect();
         let r = &self.reference;
-        out.push_str(
-            "\n# The random smooth reference of the distal displacement, per DOF.\n[reference]\n",
-        );
-        out.push_str(&format!(
-            "# lowest distal displacement, mm\nmin_mm = {:?}\n",
-            r.min_mm
-        ));
-        out.push_str(&format!(
-            "# highest distal displacement, mm\nmax_mm = {:?}\n",
-            r.max_mm
-        ));
-        out.push_str(&format!(
-            "# shortest segment between waypoints, s\nmin_segment_s = {:?}\n",
-            r.min_segment_s
-        ));
-        out.push_str(&format!(
-            "# longest segment between waypoints, s\nmax_segment_s = {:?}\n",
-            r.max_segment_s
-        ));
-        out.push_str(&format!(
-            "# smallest move between waypoints, mm\nmin_step_mm = {:?}\n",
-            r.min_step_mm
-        ));
         let a = &self.ads;
-        out.push_str("\n# The angle-detecting system.\n[ads]\n");
-        out.push_str(&format!("# output rate, Hz\nrate_hz = {:?}\n", a.rate_hz));
-        out.push_str(&format!(
-            "# delay from sampling to delivery, s\ndelay_s = {:?}\n",
-            a.delay_s
-        ));
-        out.push_str(&format!(
-            "# bending-angle noise, one standard deviation, deg\ntheta_noise_deg = {:?}\n",
-            a.theta_noise_deg
-        ));
-        out.push_str(&format!(
-            "# Phi_L noise, one standard deviation, deg\nphi_l_noise_deg = {:?}\n",
-            a.phi_l_noise_deg
-        ));
         let k = &self.calibration;
-        out.push_str("\n# Configurations of the offline identification.\n[calibration]\n");
-        out.push_str(&format!(
-            "# Phi_L the feedforward scheme is identified at, deg\nfeedforward_phi_l_deg = {:?}\n",
-            k.feedforward_phi_l_deg
-        ));
-        out.push_str(&format!(
-            "# Phi_L the adaptive and mixed schemes start from, deg\nadaptive_phi_l_deg = {:?}\n",
-            k.adaptive_phi_l_deg
-        ));
+        let sections: [(&str, &str, Vec<(&str, &str, String)>); 4] = [
+            (
+                "How the insertion tube is curled over time.",
+                "configuration",
+                vec![
+                    (
+                        "accumulated bend angle Phi_L at the start, deg",
+                        "initial_phi_l_deg",
+                        format!("{:?}", c.initial_phi_l_deg),
+                    ),
+                    (
+                        "duration of one change, s",
+                        "transition_s",
+                        format!("{:?}", c.transition_s),
+                    ),
+                    (
+                        "changes: onset at_s (s) and the new Phi_L to_phi_l_deg (deg)",
+                        "changes",
+                        format!("[\n{changes}]"),
+                    ),
+                ],
+            ),
+            (
+                "The random smooth reference of the distal displacement, per DOF.",
+                "reference",
+                vec![
+                    (
+                        "lowest distal displacement, mm",
+                        "min_mm",
+                        format!("{:?}", r.min_mm),
+                    ),
+                    (
+                        "highest distal displacement, mm",
+                        "max_mm",
+                        format!("{:?}", r.max_mm),
+                    ),
+                    (
+                        "shortest segment between waypoints, s",
+                        "min_segment_s",
+                        format!("{:?}", r.min_segment_s),
+                    ),
+                    (
+                        "longest segment between waypoints, s",
+                        "max_segment_s",
+                        format!("{:?}", r.max_segment_s),
+                    ),
+                    (
+                        "smallest move between waypoints, mm",
+                        "min_step_mm",
+                        format!("{:?}", r.min_step_mm),
+                    ),
+                ],
+            ),
+            (
+                "The angle-detecting system.",
+                "ads",
+                vec![
+                    ("output rate, Hz", "rate_hz", format!("{:?}", a.rate_hz)),
+                    (
+                        "delay from sampling to delivery, s",
+                        "delay_s",
+                        format!("{:?}", a.delay_s),
+                    ),
+                    (
+                        "bending-angle noise, one standard deviation, deg",
+                        "theta_noise_deg",
+                        format!("{:?}", a.theta_noise_deg),
+                    ),
+                    (
+                        "Phi_L noise, one standard deviation, deg",
+                        "phi_l_noise_deg",
+                        format!("{:?}", a.phi_l_noise_deg),
+                    ),
+                ],
+            ),
+            (
+                "Configurations of the offline identification.",
+                "calibration",
+                vec![
+                    (
+                        "Phi_L the feedforward scheme is identified at, deg",
+                        "feedforward_phi_l_deg",
+                        format!("{:?}", k.feedforward_phi_l_deg),
+                    ),
+                    (
+                        "Phi_L the adaptive scheme starts from, deg",
+                        "adaptive_phi_l_deg",
+                        format!("{:?}", k.adaptive_phi_l_deg),
+                    ),
+                ],
+            ),
+        ];
+        for (title, table, fields) in sections {
+            out.push_str(&format!("\n# {title}\n[{table}]\n"));
+            for (comment, key, value) in fields {
+                push_field(&mut out, comment, key, &value);
+            }
+        }
         out
     }
 
@@ -362,6 +416,11 @@ impl Scenario {
     pub fn change_onsets_s(&self) -> Vec<f64> {
         self.configuration.changes.iter().map(|c| c.at_s).collect()
     }
+}
+
+/// One TOML entry with its comment line above it.
+fn push_field(out: &mut String, comment: &str, key: &str, value: &str) {
+    out.push_str(&format!("# {comment}\n{key} = {value}\n"));
 }
 
 #[cfg(test)]
