@@ -274,7 +274,7 @@ impl Scenario {
         let r = &self.reference;
         let a = &self.ads;
         let k = &self.calibration;
-        let sections: [(&str, &str, Vec<(&str, &str, String)>); 4] = [
+        let sections: [Section; 4] = [
             (
                 "How the insertion tube is curled over time.",
                 "configuration",
@@ -417,6 +417,10 @@ impl Scenario {
         self.configuration.changes.iter().map(|c| c.at_s).collect()
     }
 }
+
+/// A commented TOML table: its comment, its name and its fields
+/// (comment, key, value).
+type Section<'a> = (&'a str, &'a str, Vec<(&'a str, &'a str, String)>);
 
 /// One TOML entry with its comment line above it.
 fn push_field(out: &mut String, comment: &str, key: &str, value: &str) {
