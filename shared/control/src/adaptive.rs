@@ -27,7 +27,7 @@ struct Regressor {
 
 /// The adaptive law and inverse for one DOF.
 #[derive(Debug, Clone)]
-pub struct AdaptiveDof {
+struct AdaptiveDof {
     gains: AdaptiveGains,
     distal: DistalTracker<Regressor>,
     params: HysteresisParams,
@@ -57,10 +57,6 @@ impl AdaptiveDof {
         }
     }
 
-    pub fn params(&self) -> HysteresisParams {
-        self.params
-    }
-
     /// Replaces the parameters, keeping the inverse's place on its loop.
     fn reseed(&mut self, params: HysteresisParams) {
         if params.is_valid() {
@@ -79,7 +75,7 @@ impl AdaptiveDof {
     }
 
     /// One control cycle: the servo set-point for this DOF.
-    pub fn step(&mut self, time_s: f64, chi_in_m: f64, chi_ref_m: f64, dt_s: f64) -> f64 {
+    fn step(&mut self, time_s: f64, chi_in_m: f64, chi_ref_m: f64, dt_s: f64) -> f64 {
         if !self.started {
             self.inverse = HysteresisInverse::new(self.params, chi_in_m);
             self.last_chi_in_m = chi_in_m;
@@ -104,7 +100,7 @@ impl AdaptiveDof {
     }
 
     /// Learns from one ADS sample of this DOF's bending angle.
-    pub fn observe(&mut self, sample_time_s: f64, theta_rad: f64) {
+    fn observe(&mut self, sample_time_s: f64, theta_rad: f64) {
         let Some(obs) = self.distal.observe(sample_time_s, theta_rad) else {
             return;
         };

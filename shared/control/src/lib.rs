@@ -74,16 +74,6 @@ pub struct Command {
 }
 
 impl Command {
-    /// Holds the measured positions with no feed-forward.
-    pub fn hold(m: &Measurements) -> Self {
-        Self {
-            axes: m.proximal.map(|p| AxisSetpoint {
-                position_m: p.chi_in_m,
-                tension_ff_n: 0.0,
-            }),
-        }
-    }
-
     pub fn is_finite(&self) -> bool {
         self.axes
             .iter()

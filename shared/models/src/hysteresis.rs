@@ -103,15 +103,6 @@ impl Hysteresis {
         }
     }
 
-    /// Starts on the branch the input last moved along.
-    pub fn on_branch(params: HysteresisParams, chi_in_m: f64, last_sign: f64) -> Self {
-        Self {
-            params,
-            chi_in_m,
-            z: params.z_branch(last_sign.signum()),
-        }
-    }
-
     pub fn z(&self) -> f64 {
         self.z
     }

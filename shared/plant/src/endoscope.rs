@@ -246,3 +246,43 @@ mod tests {
         assert!(nominal.dofs[0].chain.mu > 0.131, "tools add friction");
     }
 }
+
+#[cfg(test)]
+mod calibration_tests {
+    use super::*;
+    use crate::chain::SheathChain;
+
+    /// Input travel after a reversal at 4 mm of distal displacement before
+    /// the distal end moves back by 1 um: the lost motion.
+    fn lost_motion_m(phi_l_deg: f64) -> f64 {
+        let chain =
+            Endoscope::nominal(EndoscopeKind::Gastroscope, Tool::BiopsyForceps).dofs[0].chain;
+        let dphi = phi_l_deg.to_radians() / (chain.nodes - 1) as f64;
+        let mut c = SheathChain::new(chain);
+        let mut x = 0.0;
+        while c.chi_out_m() < 4e-3 {
+            x += 2e-6;
+            c.step(x, |_| dphi);
+        }
+        let top = c.chi_out_m();
+        let start = x;
+        while c.chi_out_m() > top - 1e-6 && start - x < 20e-3 {
+            x -= 2e-6;
+            c.step(x, |_| dphi);
+        }
+        start - x
+    }
+
+    #[test]
+    fn nominal_lost_motion_has_the_documented_magnitudes() {
+        // README: about 0.7 mm at 45 deg, 2 mm at 160 deg, 5.5 mm at 450 deg.
+        let (a, b, c) = (
+            lost_motion_m(45.0),
+            lost_motion_m(160.0),
+            lost_motion_m(450.0),
+        );
+        assert!((0.5e-3..1.0e-3).contains(&a), "45 deg: {a}");
+        assert!((1.6e-3..2.5e-3).contains(&b), "160 deg: {b}");
+        assert!((4.5e-3..7.0e-3).contains(&c), "450 deg: {c}");
+    }
+}
