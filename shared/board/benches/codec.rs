@@ -8,14 +8,20 @@ fn sample(seq: u16) -> Message {
         seq,
         board_time_us: 123_456,
         ack_seq: seq,
-        axes: [AxisState { encoder_count: 40_000, torque_count: 5, ..Default::default() }; 3],
+        axes: [AxisState {
+            encoder_count: 40_000,
+            torque_count: 5,
+            ..Default::default()
+        }; 3],
         ..Default::default()
     })
 }
 
 fn codec(c: &mut Criterion) {
     let mut out = [0u8; MAX_WIRE];
-    c.bench_function("frame/encode_state", |b| b.iter(|| encode(black_box(&sample(7)), &mut out)));
+    c.bench_function("frame/encode_state", |b| {
+        b.iter(|| encode(black_box(&sample(7)), &mut out))
+    });
     let n = encode(&sample(7), &mut out);
     let bytes = out[..n].to_vec();
     let mut decoder = FrameDecoder::new();

@@ -14,7 +14,7 @@
 use crate::calibration::{Calibration, DofCalibration};
 use crate::distal::DistalTracker;
 use crate::gains::AdaptiveGains;
-use crate::position_loop::PositionLoop;
+use crate::position_loop::{Fade, PositionLoop};
 use crate::{inputs_finite, AxisSetpoint, Command, Controller, Measurements, Reference, Scheme};
 use models::{HysteresisInverse, HysteresisParams};
 
@@ -33,6 +33,7 @@ struct AdaptiveDof {
     params: HysteresisParams,
     inverse: HysteresisInverse,
     position: PositionLoop,
+    fade: Fade,
     zn: f64,
     last_chi_in_m: f64,
     started: bool,
@@ -51,6 +52,7 @@ impl AdaptiveDof {
             params: start,
             inverse: HysteresisInverse::new(start, 0.0),
             position: PositionLoop::new(gains.position, dt_s),
+            fade: Fade::default(),
             zn: 0.0,
             last_chi_in_m: 0.0,
             started: false,
@@ -159,10 +161,18 @@ impl Controller for Adaptive {
             }
             cmd.axes[d] = AxisSetpoint {
                 position_m: dof.step(m.time_s, m.proximal[d].chi_in_m, r.chi_ref_m[d], dt_s),
-                tension_ff_n: 0.0,
+                tension_ff_n: dof.fade.step(dt_s),
             };
         }
         self.last = Some(cmd);
         cmd
+    }
+
+    fn take_over(&mut self, last: &Command) {
+        for (dof, a) in self.dofs.iter_mut().zip(&last.axes) {
+            dof.position.take_over(a.position_m);
+            dof.fade.take_over(a.tension_ff_n);
+        }
+        self.last = Some(*last);
     }
 }

@@ -3,11 +3,12 @@
 //! motion, so it lags at every reversal and its error grows with `Phi_L`.
 
 use crate::gains::LoopGains;
-use crate::position_loop::PositionLoop;
+use crate::position_loop::{Fade, PositionLoop};
 use crate::{inputs_finite, AxisSetpoint, Command, Controller, Measurements, Reference, Scheme};
 
 pub struct Feedback {
     loops: [PositionLoop; 2],
+    fades: [Fade; 2],
     last: Option<Command>,
 }
 
@@ -15,6 +16,7 @@ impl Feedback {
     pub fn new(gains: LoopGains, dt_s: f64) -> Self {
         Self {
             loops: [PositionLoop::new(gains, dt_s); 2],
+            fades: [Fade::default(); 2],
             last: None,
         }
     }
@@ -38,10 +40,18 @@ impl Controller for Feedback {
                     m.proximal[d].chi_in_m,
                     dt_s,
                 ),
-                tension_ff_n: 0.0,
+                tension_ff_n: self.fades[d].step(dt_s),
             };
         }
         self.last = Some(cmd);
         cmd
+    }
+
+    fn take_over(&mut self, last: &Command) {
+        for ((l, f), a) in self.loops.iter_mut().zip(&mut self.fades).zip(&last.axes) {
+            l.take_over(a.position_m);
+            f.take_over(a.tension_ff_n);
+        }
+        self.last = Some(*last);
     }
 }

@@ -134,6 +134,11 @@ pub trait Controller: Send {
     /// Computes the board command for this cycle. Non-finite measurements
     /// never produce a non-finite command: the scheme holds instead.
     fn step(&mut self, m: &Measurements, r: &Reference, dt_s: f64) -> Command;
+
+    /// Bumpless transfer: this scheme replaces another whose last command
+    /// was `last`; its next command continues from it. (Every scheme
+    /// initialises its models from the measurements at its first step.)
+    fn take_over(&mut self, last: &Command);
 }
 
 /// Builds a scheme from its calibration and tuned gains.

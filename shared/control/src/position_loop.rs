@@ -18,6 +18,10 @@ pub struct PositionLoop {
     fp: SecondOrderFilter,
     integral_m: f64,
     started: bool,
+    /// Set-point to continue from at the next step (bumpless take-over).
+    take_over_m: Option<f64>,
+    /// What the replaced loop's command differed by, fading out.
+    transfer: Fade,
 }
 
 impl PositionLoop {
@@ -27,6 +31,18 @@ impl PositionLoop {
             fp: SecondOrderFilter::new(gains.output_filter_s, dt_s),
             integral_m: 0.0,
             started: false,
+            take_over_m: None,
+            transfer: Fade::default(),
+        }
+    }
+
+    /// Makes the next set-point equal `last_setpoint_m` (the command of the
+    /// loop this one replaces); the difference to this loop's own set-point
+    /// then fades out over [`FADE_TAU_S`], so the servo sees no jump and the
+    /// new scheme is in full control within a few tenths of a second.
+    pub fn take_over(&mut self, last_setpoint_m: f64) {
+        if last_setpoint_m.is_finite() {
+            self.take_over_m = Some(last_setpoint_m);
         }
     }
 
@@ -46,7 +62,95 @@ impl PositionLoop {
         let error = target_m - filtered;
         self.integral_m = (self.integral_m + self.gains.ki_per_s * error * dt_s)
             .clamp(-INTEGRAL_LIMIT_M, INTEGRAL_LIMIT_M);
-        let rate = target_rate_m_per_s.clamp(-MAX_RATE_M_PER_S, MAX_RATE_M_PER_S);
-        target_m + self.gains.lead_s * rate + self.gains.kp * error + self.integral_m
+        // The first target rate after a switch is an artefact of the switch.
+        let rate = if self.take_over_m.is_some() {
+            0.0
+        } else {
+            target_rate_m_per_s.clamp(-MAX_RATE_M_PER_S, MAX_RATE_M_PER_S)
+        };
+        let own = target_m + self.gains.lead_s * rate + self.gains.kp * error + self.integral_m;
+        if let Some(last) = self.take_over_m.take() {
+            self.transfer.take_over(last - own);
+            return last;
+        }
+        own + self.transfer.step(dt_s)
+    }
+}
+
+/// What a take-over inherits from the replaced scheme's command, fading
+/// out: the position difference inside [`PositionLoop`], and the tension
+/// feed-forward of schemes that feed none themselves.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Fade {
+    value: f64,
+}
+
+/// Time constant of the fade: a few servo periods.
+pub const FADE_TAU_S: f64 = 0.1;
+
+impl Fade {
+    pub fn take_over(&mut self, inherited: f64) {
+        self.value = if inherited.is_finite() {
+            inherited
+        } else {
+            0.0
+        };
+    }
+
+    pub fn step(&mut self, dt_s: f64) -> f64 {
+        self.value *= (-dt_s / FADE_TAU_S).exp();
+        self.value
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn gains() -> LoopGains {
+        LoopGains {
+            kp: 0.5,
+            ki_per_s: 5.0,
+            lead_s: 0.05,
+            output_filter_s: 0.005,
+        }
+    }
+
+    #[test]
+    fn take_over_continues_from_the_last_set_point() {
+        let mut l = PositionLoop::new(gains(), 1e-3);
+        for _ in 0..100 {
+            l.step(4e-3, 0.0, 3.9e-3, 1e-3);
+        }
+        l.take_over(4.7e-3);
+        let first = l.step(4e-3, 0.05, 3.9e-3, 1e-3);
+        assert!((first - 4.7e-3).abs() < 1e-12, "{first}");
+        let second = l.step(4e-3, 0.0, 3.9e-3, 1e-3);
+        assert!((second - first).abs() < 2e-5, "no jump after: {second}");
+        let mut own = PositionLoop::new(gains(), 1e-3);
+        for _ in 0..100 {
+            own.step(4e-3, 0.0, 3.9e-3, 1e-3);
+        }
+        own.step(4e-3, 0.05, 3.9e-3, 1e-3);
+        own.step(4e-3, 0.0, 3.9e-3, 1e-3);
+        let (mut a, mut b) = (0.0, 0.0);
+        for _ in 0..1000 {
+            a = l.step(4e-3, 0.0, 3.9e-3, 1e-3);
+            b = own.step(4e-3, 0.0, 3.9e-3, 1e-3);
+        }
+        assert!(
+            (a - b).abs() < 1e-7,
+            "the inherited difference fades out: {a} vs {b}"
+        );
+    }
+
+    #[test]
+    fn inherited_tension_fades_out() {
+        let mut f = Fade::default();
+        f.take_over(3.0);
+        let first = f.step(1e-3);
+        assert!((first - 3.0).abs() < 0.05);
+        let later = (0..1000).map(|_| f.step(1e-3)).last().unwrap();
+        assert!(later.abs() < 1e-3);
     }
 }

@@ -54,7 +54,7 @@ pub fn measurements(out: &RigOutput) -> Measurements {
     }
 }
 
-fn to_board(cmd: &Command) -> [AxisCommand; 2] {
+pub fn to_board(cmd: &Command) -> [AxisCommand; 2] {
     cmd.axes.map(|a| AxisCommand {
         position_m: a.position_m,
         tension_ff_n: a.tension_ff_n,
