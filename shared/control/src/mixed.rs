@@ -37,18 +37,20 @@ const SLIDING_AFTER_S: f64 = 0.25;
 /// Reference speed below which the tendon is taken as not sliding.
 const MIN_SLIDING_SPEED_M_PER_S: f64 = 0.5e-3;
 
-#[derive(Debug, Clone, Copy, Default)]
+#[derive(Debug, Clone, Copy)]
 struct Regressor {
     chi_in_m: f64,
-    pulling: bool,
+    dir: Direction,
     sliding: bool,
 }
 
-fn direction(pulling: bool) -> Direction {
-    if pulling {
-        Direction::Pull
-    } else {
-        Direction::Release
+impl Default for Regressor {
+    fn default() -> Self {
+        Self {
+            chi_in_m: 0.0,
+            dir: Direction::Pull,
+            sliding: false,
+        }
     }
 }
 
@@ -64,7 +66,7 @@ struct MixedDof {
     dahl: Dahl,
     position: PositionLoop,
     load_filter: SecondOrderFilter,
-    pulling: bool,
+    dir: Direction,
     last_reversal_s: f64,
     previous_target_m: Option<f64>,
 }
@@ -80,7 +82,7 @@ impl MixedDof {
             dahl: Dahl::new(1.0, 1.0),
             position: PositionLoop::new(gains.position, dt_s),
             load_filter: SecondOrderFilter::new(gains.load_filter_s, dt_s),
-            pulling: true,
+            dir: Direction::Pull,
             last_reversal_s: f64::NEG_INFINITY,
             previous_target_m: None,
         }
@@ -106,15 +108,15 @@ impl MixedDof {
         phi_l_rad: f64,
         dt_s: f64,
     ) -> AxisSetpoint {
-        let pulling = if rate_m_per_s != 0.0 {
-            rate_m_per_s > 0.0
-        } else {
-            self.pulling
+        let dir = match rate_m_per_s.partial_cmp(&0.0) {
+            Some(std::cmp::Ordering::Greater) => Direction::Pull,
+            Some(std::cmp::Ordering::Less) => Direction::Release,
+            _ => self.dir,
         };
-        if pulling != self.pulling {
+        if dir != self.dir {
             self.last_reversal_s = time_s;
         }
-        self.pulling = pulling;
+        self.dir = dir;
         let sliding = time_s - self.last_reversal_s > SLIDING_AFTER_S
             && rate_m_per_s.abs() > MIN_SLIDING_SPEED_M_PER_S;
         self.distal.record(
@@ -122,17 +124,27 @@ impl MixedDof {
             r_m,
             Regressor {
                 chi_in_m,
-                pulling,
+                dir,
                 sliding,
             },
         );
-        let dir = direction(pulling);
         let y = r_m + self.distal.track_m();
         let target = self.input_for_m(y, phi_l_rad, dir);
         let before = self.previous_target_m.replace(target).unwrap_or(chi_in_m);
-        // Tension signal: distal demand plus the Dahl friction, whose Coulomb
-        // level and transition stiffness come from the capstan model.
-        let t_out = self.distal.lookup().t_out_for_chi_n(y);
+        let load = self.tension_signal_n(y, target - before, phi_l_rad);
+        AxisSetpoint {
+            position_m: self
+                .position
+                .step(target, (target - before) / dt_s, chi_in_m, dt_s),
+            tension_ff_n: if load.is_finite() { load } else { 0.0 },
+        }
+    }
+
+    /// `T_in_ctrl - T0`, filtered by `Fd`: the distal demand plus the Dahl
+    /// friction, whose Coulomb level and transition stiffness come from the
+    /// capstan model, advanced by the commanded input increment.
+    fn tension_signal_n(&mut self, y_m: f64, input_increment_m: f64, phi_l_rad: f64) -> f64 {
+        let t_out = self.distal.lookup().t_out_for_chi_n(y_m);
         let t_in_pull = self
             .capstan
             .required_input_tension(t_out, phi_l_rad, Direction::Pull);
@@ -140,14 +152,8 @@ impl MixedDof {
         let width = self.capstan.backlash_width_m(t_out, phi_l_rad).max(1e-5);
         self.dahl.sigma0_n_per_m = 3.0 * fc / width;
         self.dahl.set_coulomb(fc);
-        let friction = self.dahl.step(target - before);
-        let load = self.load_filter.step(t_out + friction - self.capstan.t0_n);
-        AxisSetpoint {
-            position_m: self
-                .position
-                .step(target, (target - before) / dt_s, chi_in_m, dt_s),
-            tension_ff_n: if load.is_finite() { load } else { 0.0 },
-        }
+        let friction = self.dahl.step(input_increment_m);
+        self.load_filter.step(t_out + friction - self.capstan.t0_n)
     }
 
     /// Learns from one ADS sample: the distal integral always, the static
@@ -159,7 +165,7 @@ impl MixedDof {
         if !(adapt && obs.regressor.sliding) {
             return;
         }
-        let dir = direction(obs.regressor.pulling);
+        let dir = obs.regressor.dir;
         // Residual in input space, in millimetres.
         let e = self.elongation_m(obs.chi_out_m, phi_l_rad, dir) * 1e3;
         let predicted = obs.chi_out_m * 1e3 + self.compliance_scale * e + self.offset_m * 1e3;
