@@ -14,7 +14,7 @@
 use crate::calibration::{Calibration, DofCalibration};
 use crate::distal::DistalTracker;
 use crate::gains::AdaptiveGains;
-use crate::position_loop::{Fade, PositionLoop};
+use crate::position_loop::PositionLoop;
 use crate::{inputs_finite, AxisSetpoint, Command, Controller, Measurements, Reference, Scheme};
 use models::{HysteresisInverse, HysteresisParams};
 
@@ -33,7 +33,6 @@ struct AdaptiveDof {
     params: HysteresisParams,
     inverse: HysteresisInverse,
     position: PositionLoop,
-    fade: Fade,
     zn: f64,
     last_chi_in_m: f64,
     started: bool,
@@ -52,7 +51,6 @@ impl AdaptiveDof {
             params: start,
             inverse: HysteresisInverse::new(start, 0.0),
             position: PositionLoop::new(gains.position, dt_s),
-            fade: Fade::default(),
             zn: 0.0,
             last_chi_in_m: 0.0,
             started: false,
@@ -161,7 +159,7 @@ impl Controller for Adaptive {
             }
             cmd.axes[d] = AxisSetpoint {
                 position_m: dof.step(m.time_s, m.proximal[d].chi_in_m, r.chi_ref_m[d], dt_s),
-                tension_ff_n: dof.fade.step(dt_s),
+                tension_ff_n: dof.position.inherited_tension_n(dt_s),
             };
         }
         self.last = Some(cmd);
@@ -170,8 +168,7 @@ impl Controller for Adaptive {
 
     fn take_over(&mut self, last: &Command) {
         for (dof, a) in self.dofs.iter_mut().zip(&last.axes) {
-            dof.position.take_over(a.position_m);
-            dof.fade.take_over(a.tension_ff_n);
+            dof.position.take_over(a);
         }
         self.last = Some(*last);
     }

@@ -3,12 +3,11 @@
 //! motion, so it lags at every reversal and its error grows with `Phi_L`.
 
 use crate::gains::LoopGains;
-use crate::position_loop::{Fade, PositionLoop};
+use crate::position_loop::PositionLoop;
 use crate::{inputs_finite, AxisSetpoint, Command, Controller, Measurements, Reference, Scheme};
 
 pub struct Feedback {
     loops: [PositionLoop; 2],
-    fades: [Fade; 2],
     last: Option<Command>,
 }
 
@@ -16,7 +15,6 @@ impl Feedback {
     pub fn new(gains: LoopGains, dt_s: f64) -> Self {
         Self {
             loops: [PositionLoop::new(gains, dt_s); 2],
-            fades: [Fade::default(); 2],
             last: None,
         }
     }
@@ -40,7 +38,7 @@ impl Controller for Feedback {
                     m.proximal[d].chi_in_m,
                     dt_s,
                 ),
-                tension_ff_n: self.fades[d].step(dt_s),
+                tension_ff_n: self.loops[d].inherited_tension_n(dt_s),
             };
         }
         self.last = Some(cmd);
@@ -48,9 +46,8 @@ impl Controller for Feedback {
     }
 
     fn take_over(&mut self, last: &Command) {
-        for ((l, f), a) in self.loops.iter_mut().zip(&mut self.fades).zip(&last.axes) {
-            l.take_over(a.position_m);
-            f.take_over(a.tension_ff_n);
+        for (l, a) in self.loops.iter_mut().zip(&last.axes) {
+            l.take_over(a);
         }
         self.last = Some(*last);
     }

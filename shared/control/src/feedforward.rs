@@ -4,7 +4,7 @@
 
 use crate::calibration::Calibration;
 use crate::gains::LoopGains;
-use crate::position_loop::{Fade, PositionLoop};
+use crate::position_loop::PositionLoop;
 use crate::{inputs_finite, AxisSetpoint, Command, Controller, Measurements, Reference, Scheme};
 use models::HysteresisInverse;
 
@@ -12,7 +12,6 @@ pub struct Feedforward {
     params: [models::HysteresisParams; 2],
     inverse: Option<[HysteresisInverse; 2]>,
     loops: [PositionLoop; 2],
-    fades: [Fade; 2],
     previous_m: [f64; 2],
     last: Option<Command>,
 }
@@ -23,7 +22,6 @@ impl Feedforward {
             params: [cal.dofs[0].feedforward, cal.dofs[1].feedforward],
             inverse: None,
             loops: [PositionLoop::new(gains, dt_s); 2],
-            fades: [Fade::default(); 2],
             previous_m: [0.0; 2],
             last: None,
         }
@@ -53,7 +51,7 @@ impl Controller for Feedforward {
             self.previous_m[d] = target;
             *axis = AxisSetpoint {
                 position_m: self.loops[d].step(target, rate, m.proximal[d].chi_in_m, dt_s),
-                tension_ff_n: self.fades[d].step(dt_s),
+                tension_ff_n: self.loops[d].inherited_tension_n(dt_s),
             };
         }
         self.last = Some(cmd);
@@ -61,9 +59,8 @@ impl Controller for Feedforward {
     }
 
     fn take_over(&mut self, last: &Command) {
-        for ((l, f), a) in self.loops.iter_mut().zip(&mut self.fades).zip(&last.axes) {
-            l.take_over(a.position_m);
-            f.take_over(a.tension_ff_n);
+        for (l, a) in self.loops.iter_mut().zip(&last.axes) {
+            l.take_over(a);
         }
         self.last = Some(*last);
     }

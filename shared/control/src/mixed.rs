@@ -254,7 +254,7 @@ impl Controller for Mixed {
 
     fn take_over(&mut self, last: &Command) {
         for (dof, a) in self.dofs.iter_mut().zip(&last.axes) {
-            dof.position.take_over(a.position_m);
+            dof.position.take_over(a);
             dof.load_filter.reset(a.tension_ff_n);
         }
         self.last = Some(*last);

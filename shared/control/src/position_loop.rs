@@ -5,6 +5,7 @@
 
 use crate::filter::SecondOrderFilter;
 use crate::gains::LoopGains;
+use crate::AxisSetpoint;
 
 /// Bound on the integral correction: more than this is a fault, not lag.
 const INTEGRAL_LIMIT_M: f64 = 3e-3;
@@ -22,6 +23,8 @@ pub struct PositionLoop {
     take_over_m: Option<f64>,
     /// What the replaced loop's command differed by, fading out.
     transfer: Fade,
+    /// The replaced scheme's tension feed-forward, fading out.
+    inherited_tension: Fade,
 }
 
 impl PositionLoop {
@@ -33,6 +36,7 @@ impl PositionLoop {
             started: false,
             take_over_m: None,
             transfer: Fade::default(),
+            inherited_tension: Fade::default(),
         }
     }
 
@@ -40,10 +44,17 @@ impl PositionLoop {
     /// loop this one replaces); the difference to this loop's own set-point
     /// then fades out over [`FADE_TAU_S`], so the servo sees no jump and the
     /// new scheme is in full control within a few tenths of a second.
-    pub fn take_over(&mut self, last_setpoint_m: f64) {
-        if last_setpoint_m.is_finite() {
-            self.take_over_m = Some(last_setpoint_m);
+    pub fn take_over(&mut self, last: &AxisSetpoint) {
+        if last.position_m.is_finite() {
+            self.take_over_m = Some(last.position_m);
         }
+        self.inherited_tension.take_over(last.tension_ff_n);
+    }
+
+    /// The replaced scheme's tension feed-forward, fading out: what a scheme
+    /// that feeds no tension of its own sends after a take-over.
+    pub fn inherited_tension_n(&mut self, dt_s: f64) -> f64 {
+        self.inherited_tension.step(dt_s)
     }
 
     /// Servo set-point that drives the proximal position toward `target_m`.
@@ -78,18 +89,18 @@ impl PositionLoop {
 }
 
 /// What a take-over inherits from the replaced scheme's command, fading
-/// out: the position difference inside [`PositionLoop`], and the tension
-/// feed-forward of schemes that feed none themselves.
+/// out: the position difference, and the tension feed-forward (for schemes
+/// that feed none themselves).
 #[derive(Debug, Clone, Copy, Default)]
-pub struct Fade {
+struct Fade {
     value: f64,
 }
 
 /// Time constant of the fade: a few servo periods.
-pub const FADE_TAU_S: f64 = 0.1;
+const FADE_TAU_S: f64 = 0.1;
 
 impl Fade {
-    pub fn take_over(&mut self, inherited: f64) {
+    fn take_over(&mut self, inherited: f64) {
         self.value = if inherited.is_finite() {
             inherited
         } else {
@@ -97,7 +108,7 @@ impl Fade {
         };
     }
 
-    pub fn step(&mut self, dt_s: f64) -> f64 {
+    fn step(&mut self, dt_s: f64) -> f64 {
         self.value *= (-dt_s / FADE_TAU_S).exp();
         self.value
     }
@@ -122,7 +133,10 @@ mod tests {
         for _ in 0..100 {
             l.step(4e-3, 0.0, 3.9e-3, 1e-3);
         }
-        l.take_over(4.7e-3);
+        l.take_over(&AxisSetpoint {
+            position_m: 4.7e-3,
+            tension_ff_n: 0.0,
+        });
         let first = l.step(4e-3, 0.05, 3.9e-3, 1e-3);
         assert!((first - 4.7e-3).abs() < 1e-12, "{first}");
         let second = l.step(4e-3, 0.0, 3.9e-3, 1e-3);
