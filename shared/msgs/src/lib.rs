@@ -1,0 +1,227 @@
+//! Every message of the live system, and nothing else: `#[repr(C)]`
+//! zero-copy types whose iceoryx2 type names carry their version, the
+//! service names and the QoS. Each sample starts with a [`Header`]: a
+//! sequence number (gaps show loss) and the CLOCK_MONOTONIC time at which
+//! its data was sampled. All types also serialise (serde) and describe
+//! themselves (JSON Schema) so the logger writes them without glue.
+//!
+//! Units are SI and in the field names.
+
+use iceoryx2::prelude::ZeroCopySend;
+use schemars::JsonSchema;
+use serde::Serialize;
+
+/// Bending DOFs driven at once.
+pub const DOFS: usize = 2;
+/// IMU modules the ADS reads (modules 1-2 on the bending section, 3 at the
+/// proximal end of the insertion section, one spare along the tube).
+pub const IMU_MODULES: usize = 4;
+
+/// Starts every sample.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Serialize, JsonSchema)]
+#[repr(C)]
+pub struct Header {
+    /// Per publisher, +1 per sample.
+    pub seq: u64,
+    /// CLOCK_MONOTONIC when the data was sampled, nanoseconds.
+    pub sample_time_ns: u64,
+}
+
+/// One motor axis as `motor-io` reports it.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, JsonSchema)]
+#[repr(C)]
+pub struct MotorAxisState {
+    pub chi_in_m: f64,
+    pub t_in_n: f64,
+    pub encoder_count: i64,
+    pub torque_count: i32,
+    /// The board's per-axis status bits.
+    pub status: u8,
+    /// The mode the axis is in (see [`AxisMode`]).
+    pub mode: u8,
+}
+
+/// `motor/state`: the board's sample, converted to SI, at the board rate.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, JsonSchema)]
+#[type_name("capstan.MotorState.v1")]
+#[repr(C)]
+pub struct MotorState {
+    pub header: Header,
+    pub board_time_us: u32,
+    /// Sequence number of the last command the board applied.
+    pub ack_seq: u16,
+    /// Board-level status bits.
+    pub board_flags: u8,
+    /// `motor-io`'s own flags ([`MotorState::HOLDING`], ...).
+    pub io_flags: u8,
+    pub axes: [MotorAxisState; DOFS],
+}
+
+impl MotorState {
+    /// `motor-io` holds: stale, non-finite or unleased commands.
+    pub const HOLDING: u8 = 1 << 0;
+    /// The serial link is down; `motor-io` is reconnecting.
+    pub const LINK_DOWN: u8 = 1 << 1;
+}
+
+/// What an axis is told to do.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u8)]
+pub enum AxisMode {
+    Off = 0,
+    Hold = 1,
+    Position = 2,
+    Tension = 3,
+}
+
+impl AxisMode {
+    pub fn from_u8(v: u8) -> Option<Self> {
+        [Self::Off, Self::Hold, Self::Position, Self::Tension]
+            .into_iter()
+            .find(|m| *m as u8 == v)
+    }
+}
+
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, JsonSchema)]
+#[repr(C)]
+pub struct MotorAxisCommand {
+    pub position_m: f64,
+    /// Expected tendon load above pre-tension, fed forward by the servo.
+    pub tension_ff_n: f64,
+    /// See [`AxisMode`].
+    pub mode: u8,
+}
+
+/// `motor/command`: from the controller instance that holds the lease.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, JsonSchema)]
+#[type_name("capstan.MotorCommand.v1")]
+#[repr(C)]
+pub struct MotorCommand {
+    pub header: Header,
+    /// The sender's instance id and lease epoch: `motor-io` obeys only the
+    /// holder of the current lease.
+    pub instance_id: u64,
+    pub lease_epoch: u64,
+    /// The `motor/state` sample this command answers.
+    pub state_seq: u64,
+    pub axes: [MotorAxisCommand; DOFS],
+}
+
+/// `reference`: the desired distal displacement per DOF.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, JsonSchema)]
+#[type_name("capstan.Reference.v1")]
+#[repr(C)]
+pub struct Reference {
+    pub header: Header,
+    pub chi_ref_m: [f64; DOFS],
+    pub chi_ref_rate_m_per_s: [f64; DOFS],
+}
+
+/// `ads/shape`: bending angles and the accumulated angle of the tube.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, JsonSchema)]
+#[type_name("capstan.AdsShape.v1")]
+#[repr(C)]
+pub struct AdsShape {
+    pub header: Header,
+    pub theta_rad: [f64; DOFS],
+    pub phi_l_rad: f64,
+    /// Bit `i` set: module `i` failed and its contribution is missing.
+    pub failed_modules: u8,
+}
+
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, JsonSchema)]
+#[repr(C)]
+pub struct ImuSample {
+    pub accel_m_per_s2: [f32; 3],
+    pub gyro_rad_per_s: [f32; 3],
+    pub mag_ut: [f32; 3],
+    pub temp_c: f32,
+    /// 0: no fresh data from this module in this cycle.
+    pub valid: u8,
+}
+
+/// `ads/imu`: the raw samples, for logs.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, JsonSchema)]
+#[type_name("capstan.AdsImu.v1")]
+#[repr(C)]
+pub struct AdsImu {
+    pub header: Header,
+    pub modules: [ImuSample; IMU_MODULES],
+}
+
+/// `config/state`: the change detector's view of the configuration.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, JsonSchema)]
+#[type_name("capstan.ConfigState.v1")]
+#[repr(C)]
+pub struct ConfigState {
+    pub header: Header,
+    pub phi_l_rad: f64,
+    /// 1 settled, 0 changing.
+    pub settled: u8,
+    /// Onset of the current or last change, CLOCK_MONOTONIC ns.
+    pub onset_time_ns: u64,
+    pub magnitude_rad: f64,
+}
+
+/// `controller/status`: what an instance runs and whether it commands.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, JsonSchema)]
+#[type_name("capstan.ControllerStatus.v1")]
+#[repr(C)]
+pub struct ControllerStatus {
+    pub header: Header,
+    pub instance_id: u64,
+    pub lease_epoch: u64,
+    /// 0 feedback, 1 feedforward, 2 adaptive, 3 mixed.
+    pub scheme: u8,
+    /// 1 holds the lease, 0 standby.
+    pub active: u8,
+}
+
+/// `truth/*`: the simulator's ground truth, for evaluation only.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, JsonSchema)]
+#[type_name("capstan.Truth.v1")]
+#[repr(C)]
+pub struct Truth {
+    pub header: Header,
+    pub phi_l_rad: f64,
+    pub chi_in_m: [f64; DOFS],
+    pub chi_out_m: [f64; DOFS],
+    pub t_out_n: [f64; DOFS],
+    pub theta_rad: [f64; DOFS],
+}
+
+/// Service names, all in one place.
+pub mod service {
+    pub const MOTOR_STATE: &str = "capstan/motor/state";
+    pub const MOTOR_COMMAND: &str = "capstan/motor/command";
+    pub const REFERENCE: &str = "capstan/reference";
+    pub const ADS_SHAPE: &str = "capstan/ads/shape";
+    pub const ADS_IMU: &str = "capstan/ads/imu";
+    pub const CONFIG_STATE: &str = "capstan/config/state";
+    pub const CONFIG_CHANGE: &str = "capstan/config/change";
+    pub const CONTROLLER_STATUS: &str = "capstan/controller/status";
+    pub const TRUTH: &str = "capstan/truth/state";
+
+    /// Every publish-subscribe topic, for the logger and `capstan status`.
+    pub const TOPICS: [&str; 8] = [
+        MOTOR_STATE,
+        MOTOR_COMMAND,
+        REFERENCE,
+        ADS_SHAPE,
+        ADS_IMU,
+        CONFIG_STATE,
+        CONTROLLER_STATUS,
+        TRUTH,
+    ];
+}
+
+/// Quality of service, all in one place.
+pub mod qos {
+    /// Samples a late subscriber receives on connecting.
+    pub const HISTORY: usize = 1;
+    /// Samples a subscriber buffers before the oldest is dropped: the
+    /// logger's margin for a slow disk before it counts losses.
+    pub const SUBSCRIBER_BUFFER: usize = 64;
+    /// Publishers per topic: one active and one standby controller.
+    pub const MAX_PUBLISHERS: usize = 2;
+}

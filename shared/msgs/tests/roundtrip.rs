@@ -1,0 +1,94 @@
+//! Messages cross iceoryx2 unchanged, versions are enforced by type name,
+//! and every message serialises with a schema for the logger.
+
+use iceoryx2::prelude::*;
+use msgs::*;
+
+fn unique(name: &str) -> ServiceName {
+    format!("capstan-test/{}/{name}", std::process::id())
+        .as_str()
+        .try_into()
+        .expect("valid service name")
+}
+
+#[test]
+fn motor_state_crosses_shared_memory_unchanged() {
+    let node = NodeBuilder::new().create::<ipc::Service>().unwrap();
+    let service = node
+        .service_builder(&unique("state"))
+        .publish_subscribe::<MotorState>()
+        .open_or_create()
+        .unwrap();
+    let publisher = service.publisher_builder().create().unwrap();
+    let subscriber = service.subscriber_builder().create().unwrap();
+    let mut sent = MotorState {
+        header: Header {
+            seq: 41,
+            sample_time_ns: 123_456_789,
+        },
+        board_time_us: 77,
+        ack_seq: 40,
+        ..Default::default()
+    };
+    sent.axes[1].chi_in_m = 4.2e-3;
+    sent.axes[1].encoder_count = -9;
+    publisher
+        .loan_uninit()
+        .unwrap()
+        .write_payload(sent)
+        .send()
+        .unwrap();
+    let got = subscriber.receive().unwrap().expect("one sample");
+    assert_eq!(*got, sent);
+}
+
+#[test]
+fn a_different_message_version_cannot_open_the_service() {
+    #[derive(Debug, Clone, Copy, Default, ZeroCopySend)]
+    #[type_name("capstan.MotorState.v0")]
+    #[repr(C)]
+    struct OldMotorState {
+        header: Header,
+    }
+    let node = NodeBuilder::new().create::<ipc::Service>().unwrap();
+    let name = unique("versioned");
+    let _current = node
+        .service_builder(&name)
+        .publish_subscribe::<MotorState>()
+        .open_or_create()
+        .unwrap();
+    let old = node
+        .service_builder(&name)
+        .publish_subscribe::<OldMotorState>()
+        .open();
+    assert!(old.is_err(), "a v0 peer must not attach to a v1 service");
+}
+
+#[test]
+fn messages_serialise_and_describe_themselves() {
+    let json = serde_json::to_value(AdsShape {
+        phi_l_rad: 2.8,
+        ..Default::default()
+    })
+    .unwrap();
+    assert_eq!(json["phi_l_rad"], 2.8);
+    assert!(json["header"]["seq"].is_u64());
+    let schema = serde_json::to_value(schemars::schema_for!(MotorCommand)).unwrap();
+    let props = &schema["properties"];
+    for field in ["header", "instance_id", "lease_epoch", "state_seq", "axes"] {
+        assert!(props.get(field).is_some(), "schema lacks {field}: {schema}");
+    }
+}
+
+#[test]
+fn axis_modes_round_trip_through_their_wire_value() {
+    for m in [
+        AxisMode::Off,
+        AxisMode::Hold,
+        AxisMode::Position,
+        AxisMode::Tension,
+    ] {
+        assert_eq!(AxisMode::from_u8(m as u8), Some(m));
+    }
+    assert_eq!(AxisMode::from_u8(9), None);
+}
