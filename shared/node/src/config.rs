@@ -1,0 +1,44 @@
+//! Service configuration files: TOML into a `#[serde(deny_unknown_fields)]`
+//! type, so a misspelt or unknown field is an error that names it.
+
+use serde::de::DeserializeOwned;
+use std::path::{Path, PathBuf};
+
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    #[error("config {path}: {source}")]
+    Read {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("config {path}: {message}")]
+    Parse { path: PathBuf, message: String },
+    #[error("config {path}: {field}: {message}")]
+    Invalid {
+        path: PathBuf,
+        field: String,
+        message: String,
+    },
+}
+
+/// Reads and parses `path`; `validate` checks ranges and returns the
+/// offending field and why.
+pub fn load_toml<T: DeserializeOwned>(
+    path: &Path,
+    validate: impl FnOnce(&T) -> Result<(), (String, String)>,
+) -> Result<T, ConfigError> {
+    let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+        path: path.into(),
+        source,
+    })?;
+    let value: T = toml::from_str(&text).map_err(|e| ConfigError::Parse {
+        path: path.into(),
+        message: e.to_string(),
+    })?;
+    validate(&value).map_err(|(field, message)| ConfigError::Invalid {
+        path: path.into(),
+        field,
+        message,
+    })?;
+    Ok(value)
+}

@@ -1,0 +1,78 @@
+//! The scaffolding every Capstan service uses, so a service's `main` is a
+//! few lines: `--config FILE` (TOML, validated, errors name the field) and
+//! `--domain NAME` (isolates parallel systems), tracing, an iceoryx2 node in
+//! the domain with dead-node cleanup, systemd readiness and watchdog pings
+//! (no-ops outside systemd), and optional real-time setup.
+//!
+//! SIGTERM and SIGINT end a service through iceoryx2 itself: `Node::wait`
+//! and `WaitSet` return when a termination request arrives.
+
+pub mod config;
+pub mod domain;
+pub mod realtime;
+pub mod systemd;
+
+pub use config::{load_toml, ConfigError};
+pub use domain::{Domain, DomainError};
+pub use realtime::{Realtime, RealtimeError};
+pub use systemd::Watchdog;
+
+use iceoryx2::prelude::*;
+use std::path::PathBuf;
+
+/// The command-line options every service takes.
+#[derive(Debug, Clone, clap::Args)]
+pub struct ServiceArgs {
+    /// Configuration file (TOML).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Isolates this system's shared memory from any other on the machine.
+    #[arg(long, default_value = "capstan")]
+    pub domain: String,
+    /// Directory for iceoryx2's files (deployment: under /run).
+    #[arg(long)]
+    pub ipc_root: Option<PathBuf>,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum NodeError {
+    #[error(transparent)]
+    Domain(#[from] DomainError),
+    #[error("node name {0:?}: {1:?}")]
+    Name(String, SemanticStringError),
+    #[error("creating the iceoryx2 node {name:?} in domain {domain}: {message}")]
+    Create {
+        name: String,
+        domain: String,
+        message: String,
+    },
+}
+
+/// Starts logging to stderr (`RUST_LOG` overrides the `info` default).
+pub fn init_tracing() {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    // A second call (tests) keeps the first subscriber.
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .try_init();
+}
+
+/// An iceoryx2 node named `name` in `domain`. Creating it removes what dead
+/// nodes of the domain left behind (their shared memory), so a restarted
+/// service never trips over its crashed predecessor.
+pub fn open_node(domain: &Domain, name: &str) -> Result<Node<ipc::Service>, NodeError> {
+    let node_name = NodeName::new(name).map_err(|e| NodeError::Name(name.into(), e))?;
+    let mut config = domain.iceoryx_config()?;
+    config.global.node.cleanup_dead_nodes_on_creation = true;
+    NodeBuilder::new()
+        .name(&node_name)
+        .config(&config)
+        .create::<ipc::Service>()
+        .map_err(|e| NodeError::Create {
+            name: name.into(),
+            domain: domain.to_string(),
+            message: format!("{e:?}"),
+        })
+}
