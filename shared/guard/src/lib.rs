@@ -1,0 +1,389 @@
+//! The command guard: what `motor-io` enforces on every command, whichever
+//! controller sent it (defence in depth: the board has its own heartbeat
+//! timeout, controllers reject non-finite values, and this guard trusts
+//! neither).
+//!
+//! - Only the holder of the current lease (instance id + epoch) commands.
+//! - A command with any non-finite value is rejected.
+//! - Positions are clamped to the stroke, tension feed-forward to its bound.
+//! - The set-point moves at most `max_speed * dt` per cycle.
+//! - No accepted command for `command_timeout_s`: hold the last set-point
+//!   with no feed-forward, until a fresh command arrives.
+//!
+//! Pure: time comes in as an argument, so every rule is tested exactly.
+
+use serde::Deserialize;
+
+pub const AXES: usize = 2;
+
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Limits {
+    pub position_min_m: f64,
+    pub position_max_m: f64,
+    /// Bound on |tension feed-forward|.
+    pub tension_ff_max_n: f64,
+    pub max_speed_m_per_s: f64,
+    pub command_timeout_s: f64,
+}
+
+impl Default for Limits {
+    fn default() -> Self {
+        Self {
+            position_min_m: -2e-3,
+            position_max_m: 18e-3,
+            tension_ff_max_n: 20.0,
+            max_speed_m_per_s: 0.1,
+            command_timeout_s: 0.02,
+        }
+    }
+}
+
+impl Limits {
+    /// Checks the limits themselves; the error names the field.
+    pub fn validate(&self) -> Result<(), String> {
+        let finite = [
+            self.position_min_m,
+            self.position_max_m,
+            self.tension_ff_max_n,
+            self.max_speed_m_per_s,
+            self.command_timeout_s,
+        ]
+        .iter()
+        .all(|v| v.is_finite());
+        if !finite {
+            return Err("limits: every limit must be finite".into());
+        }
+        if self.position_min_m >= self.position_max_m {
+            return Err("limits.position_min_m: must be below position_max_m".into());
+        }
+        if self.tension_ff_max_n < 0.0 {
+            return Err("limits.tension_ff_max_n: must not be negative".into());
+        }
+        if self.max_speed_m_per_s <= 0.0 {
+            return Err("limits.max_speed_m_per_s: must be positive".into());
+        }
+        if self.command_timeout_s <= 0.0 {
+            return Err("limits.command_timeout_s: must be positive".into());
+        }
+        Ok(())
+    }
+}
+
+/// Who may command: handed over by request-response at a cycle boundary.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Lease {
+    pub instance_id: u64,
+    pub epoch: u64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct AxisSetpoint {
+    pub position_m: f64,
+    pub tension_ff_n: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Command {
+    pub from: Lease,
+    pub axes: [AxisSetpoint; AXES],
+}
+
+/// Why a command was refused.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Rejection {
+    NotLeaseHolder { instance_id: u64, epoch: u64 },
+    NonFinite { axis: usize },
+}
+
+impl std::fmt::Display for Rejection {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::NotLeaseHolder { instance_id, epoch } => {
+                write!(
+                    f,
+                    "command from instance {instance_id} epoch {epoch}, which holds no lease"
+                )
+            }
+            Self::NonFinite { axis } => write!(f, "axis {axis}: non-finite position or tension"),
+        }
+    }
+}
+
+/// What the guard did, for `motor/state` flags and logs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct GuardStats {
+    pub accepted: u64,
+    pub rejected_lease: u64,
+    pub rejected_non_finite: u64,
+    /// Cycles held for want of a fresh command.
+    pub stale_cycles: u64,
+    pub clamped: u64,
+    pub slew_limited: u64,
+}
+
+#[derive(Debug, Clone)]
+pub struct CommandGuard {
+    limits: Limits,
+    lease: Option<Lease>,
+    pending: Option<(f64, [AxisSetpoint; AXES])>,
+    output: [AxisSetpoint; AXES],
+    stats: GuardStats,
+}
+
+/// One cycle's output to the board.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Output {
+    pub axes: [AxisSetpoint; AXES],
+    /// True when holding for want of a fresh command.
+    pub holding: bool,
+}
+
+impl CommandGuard {
+    /// Starts holding at the measured positions, with no lease granted.
+    pub fn new(limits: Limits, measured_positions_m: [f64; AXES]) -> Self {
+        Self {
+            limits,
+            lease: None,
+            pending: None,
+            output: measured_positions_m.map(|p| AxisSetpoint {
+                position_m: if p.is_finite() { p } else { 0.0 },
+                tension_ff_n: 0.0,
+            }),
+            stats: GuardStats::default(),
+        }
+    }
+
+    pub fn stats(&self) -> GuardStats {
+        self.stats
+    }
+
+    pub fn lease(&self) -> Option<Lease> {
+        self.lease
+    }
+
+    /// Hands the lease to `lease` (the previous holder's commands are now
+    /// refused); the set-point continues from where it is.
+    pub fn grant(&mut self, lease: Lease) {
+        self.lease = Some(lease);
+        self.pending = None;
+    }
+
+    /// Takes a command received at `now_s`.
+    pub fn accept(&mut self, now_s: f64, cmd: &Command) -> Result<(), Rejection> {
+        if self.lease != Some(cmd.from) {
+            self.stats.rejected_lease += 1;
+            return Err(Rejection::NotLeaseHolder {
+                instance_id: cmd.from.instance_id,
+                epoch: cmd.from.epoch,
+            });
+        }
+        if let Some(axis) = cmd
+            .axes
+            .iter()
+            .position(|a| !(a.position_m.is_finite() && a.tension_ff_n.is_finite()))
+        {
+            self.stats.rejected_non_finite += 1;
+            return Err(Rejection::NonFinite { axis });
+        }
+        self.stats.accepted += 1;
+        self.pending = Some((now_s, cmd.axes));
+        Ok(())
+    }
+
+    /// The set-points for this cycle.
+    pub fn output(&mut self, now_s: f64, dt_s: f64) -> Output {
+        let fresh = self
+            .pending
+            .filter(|(t, _)| now_s - t <= self.limits.command_timeout_s);
+        let Some((_, wanted)) = fresh else {
+            self.stats.stale_cycles += 1;
+            for a in &mut self.output {
+                a.tension_ff_n = 0.0;
+            }
+            return Output {
+                axes: self.output,
+                holding: true,
+            };
+        };
+        let l = self.limits;
+        let step = l.max_speed_m_per_s * dt_s.max(0.0);
+        for (out, want) in self.output.iter_mut().zip(wanted) {
+            let clamped = want.position_m.clamp(l.position_min_m, l.position_max_m);
+            let tension = want
+                .tension_ff_n
+                .clamp(-l.tension_ff_max_n, l.tension_ff_max_n);
+            if clamped != want.position_m || tension != want.tension_ff_n {
+                self.stats.clamped += 1;
+            }
+            let limited = clamped.clamp(out.position_m - step, out.position_m + step);
+            if limited != clamped {
+                self.stats.slew_limited += 1;
+            }
+            *out = AxisSetpoint {
+                position_m: limited,
+                tension_ff_n: tension,
+            };
+        }
+        Output {
+            axes: self.output,
+            holding: false,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const DT: f64 = 1e-3;
+    const A: Lease = Lease {
+        instance_id: 1,
+        epoch: 1,
+    };
+
+    fn command(from: Lease, position_m: f64, tension_ff_n: f64) -> Command {
+        Command {
+            from,
+            axes: [AxisSetpoint {
+                position_m,
+                tension_ff_n,
+            }; AXES],
+        }
+    }
+
+    fn guard() -> CommandGuard {
+        let mut g = CommandGuard::new(Limits::default(), [1e-3, 1e-3]);
+        g.grant(A);
+        g
+    }
+
+    #[test]
+    fn only_the_lease_holder_commands() {
+        let mut g = guard();
+        let rogue = Lease {
+            instance_id: 9,
+            epoch: 1,
+        };
+        assert!(matches!(
+            g.accept(0.0, &command(rogue, 5e-3, 0.0)),
+            Err(Rejection::NotLeaseHolder { .. })
+        ));
+        let old_epoch = Lease {
+            instance_id: 1,
+            epoch: 0,
+        };
+        assert!(g.accept(0.0, &command(old_epoch, 5e-3, 0.0)).is_err());
+        assert!(g.output(0.0, DT).holding, "nothing accepted: hold");
+        assert_eq!(g.stats().rejected_lease, 2);
+        let b = Lease {
+            instance_id: 2,
+            epoch: 2,
+        };
+        g.grant(b);
+        assert!(
+            g.accept(0.0, &command(A, 1e-3, 0.0)).is_err(),
+            "the old holder lost the lease"
+        );
+        assert!(g.accept(0.0, &command(b, 1e-3, 0.0)).is_ok());
+    }
+
+    #[test]
+    fn non_finite_commands_are_rejected_and_the_guard_holds() {
+        let mut g = guard();
+        for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            assert_eq!(
+                g.accept(0.0, &command(A, bad, 0.0)),
+                Err(Rejection::NonFinite { axis: 0 })
+            );
+            assert_eq!(
+                g.accept(0.0, &command(A, 1e-3, bad)),
+                Err(Rejection::NonFinite { axis: 0 })
+            );
+        }
+        let out = g.output(0.0, DT);
+        assert!(
+            out.holding
+                && out
+                    .axes
+                    .iter()
+                    .all(|a| a.position_m == 1e-3 && a.tension_ff_n == 0.0)
+        );
+        assert_eq!(g.stats().rejected_non_finite, 6);
+    }
+
+    #[test]
+    fn positions_and_tensions_are_clamped() {
+        let mut g = guard();
+        for k in 0..1000 {
+            let t = k as f64 * DT;
+            g.accept(t, &command(A, 1.0, 500.0)).unwrap();
+            g.output(t, DT);
+        }
+        let out = g.output(0.999, DT);
+        assert_eq!(out.axes[0].position_m, Limits::default().position_max_m);
+        assert_eq!(out.axes[0].tension_ff_n, Limits::default().tension_ff_max_n);
+        assert!(g.stats().clamped > 0);
+    }
+
+    #[test]
+    fn slew_rate_is_limited() {
+        let mut g = guard();
+        g.accept(0.0, &command(A, 10e-3, 0.0)).unwrap();
+        let first = g.output(0.0, DT).axes[0].position_m;
+        assert!((first - (1e-3 + 0.1 * DT)).abs() < 1e-12, "{first}");
+        assert_eq!(g.stats().slew_limited, AXES as u64);
+    }
+
+    #[test]
+    fn a_stale_command_makes_the_guard_hold_within_the_timeout() {
+        let mut g = guard();
+        g.accept(0.0, &command(A, 1.05e-3, 3.0)).unwrap();
+        let moving = g.output(0.001, DT);
+        assert!(!moving.holding);
+        assert_eq!(moving.axes[0].tension_ff_n, 3.0);
+        // The controller falls silent: within the timeout, hold.
+        let timeout = Limits::default().command_timeout_s;
+        let held = g.output(0.0 + timeout + 1e-6, DT);
+        assert!(held.holding);
+        assert_eq!(
+            held.axes[0].position_m, moving.axes[0].position_m,
+            "holds the last set-point"
+        );
+        assert_eq!(
+            held.axes[0].tension_ff_n, 0.0,
+            "no feed-forward while holding"
+        );
+        assert!(g.stats().stale_cycles >= 1);
+        // A fresh command resumes.
+        g.accept(0.1, &command(A, 1.05e-3, 0.0)).unwrap();
+        assert!(!g.output(0.1, DT).holding);
+    }
+
+    #[test]
+    fn starts_holding_at_the_measured_position() {
+        let mut g = CommandGuard::new(Limits::default(), [2e-3, f64::NAN]);
+        let out = g.output(0.0, DT);
+        assert!(out.holding);
+        assert_eq!(out.axes[0].position_m, 2e-3);
+        assert_eq!(
+            out.axes[1].position_m, 0.0,
+            "a non-finite reading starts from zero"
+        );
+    }
+
+    #[test]
+    fn bad_limits_name_the_field() {
+        let bad = Limits {
+            position_min_m: 1.0,
+            ..Limits::default()
+        };
+        assert!(bad.validate().unwrap_err().contains("position_min_m"));
+        let bad = Limits {
+            command_timeout_s: 0.0,
+            ..Limits::default()
+        };
+        assert!(bad.validate().unwrap_err().contains("command_timeout_s"));
+        assert!(Limits::default().validate().is_ok());
+    }
+}
