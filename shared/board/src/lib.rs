@@ -8,6 +8,7 @@
 
 pub mod cobs;
 pub mod crc;
+pub mod emulator;
 pub mod frame;
 pub mod message;
 
