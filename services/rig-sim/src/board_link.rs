@@ -1,0 +1,144 @@
+//! The emulated motor board: the pseudo-terminal, the protocol's board side
+//! and the plant it drives.
+
+use anyhow::{Context, Result};
+use board::emulator::{BoardLogic, Drive};
+use board::{AxisState, BoardState, FrameDecoder, Message, MAX_WIRE};
+use plant::sensors::metres_per_count;
+use plant::{AxisCommand, Rig, Truth};
+use serialport::{SerialPort, TTYPort};
+use std::io::{ErrorKind, Read, Write};
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+/// What went wrong on the link, for the log at exit.
+#[derive(Debug, Default, Clone, Copy)]
+pub struct LinkStats {
+    pub frames_in: u64,
+    pub bad_frames_in: u64,
+    /// State frames dropped because nobody read the port.
+    pub frames_dropped: u64,
+    pub tension_mode_refused: u64,
+}
+
+pub struct BoardLink {
+    master: TTYPort,
+    link: PathBuf,
+    rig: Rig,
+    logic: BoardLogic,
+    decoder: FrameDecoder,
+    seq: u16,
+    stats: LinkStats,
+    encoder: [i64; 2],
+}
+
+impl BoardLink {
+    /// Creates the PTY pair and points `link` at its slave.
+    pub fn open(link: &Path, rig: Rig) -> Result<Self> {
+        let (mut master, mut slave) =
+            TTYPort::pair().context("creating the pseudo-terminal pair")?;
+        master.set_timeout(Duration::ZERO)?;
+        // The client (motor-io) opens the slave path exclusively.
+        slave.set_exclusive(false)?;
+        let slave_path = slave.name().context("the pseudo-terminal has no name")?;
+        if link.symlink_metadata().is_ok() {
+            std::fs::remove_file(link).with_context(|| format!("replacing {}", link.display()))?;
+        }
+        std::os::unix::fs::symlink(&slave_path, link)
+            .with_context(|| format!("linking {} to {slave_path}", link.display()))?;
+        Ok(Self {
+            master,
+            link: link.into(),
+            rig,
+            logic: BoardLogic::new(),
+            decoder: FrameDecoder::new(),
+            seq: 0,
+            stats: LinkStats::default(),
+            encoder: [0; 2],
+        })
+    }
+
+    pub fn stats(&self) -> LinkStats {
+        self.stats
+    }
+
+    /// One board period: read commands, drive the plant, send a state frame.
+    pub fn cycle(&mut self, now: Duration, dt_s: f64) -> Truth {
+        let now_us = now.as_micros() as u32;
+        self.read_commands(now_us);
+        let hold = self.encoder.map(|c| c as i32);
+        let drives = self.logic.drive(now_us, [hold[0], hold[1], 0]);
+        let commands = [0, 1].map(|d| self.axis_command(drives[d], d));
+        let out = self.rig.step(commands, dt_s);
+        self.encoder = out.board.axes.map(|a| a.encoder_count);
+        self.send_state(now_us, &out.board);
+        out.truth
+    }
+
+    fn read_commands(&mut self, now_us: u32) {
+        let mut buf = [0u8; 1024];
+        loop {
+            match self.master.read(&mut buf) {
+                Ok(0) => break,
+                Ok(n) => {
+                    let (logic, stats) = (&mut self.logic, &mut self.stats);
+                    self.decoder.push_all(&buf[..n], |r| match r {
+                        Ok(msg) => {
+                            stats.frames_in += 1;
+                            logic.receive(now_us, &msg);
+                        }
+                        Err(_) => stats.bad_frames_in += 1,
+                    });
+                }
+                Err(e) if matches!(e.kind(), ErrorKind::TimedOut | ErrorKind::WouldBlock) => break,
+                Err(_) => break, // no client attached (EIO): nothing to read
+            }
+        }
+    }
+
+    fn axis_command(&mut self, drive: Drive, dof: usize) -> AxisCommand {
+        let position_m = match drive {
+            Drive::Position(counts) => f64::from(counts) * metres_per_count(),
+            // The simulated servo is a position servo: rest is at pre-tension.
+            Drive::Relax | Drive::Off => 0.0,
+            Drive::Tension(_) => {
+                self.stats.tension_mode_refused += 1;
+                self.encoder[dof] as f64 * metres_per_count()
+            }
+        };
+        AxisCommand {
+            position_m,
+            tension_ff_n: 0.0,
+        }
+    }
+
+    fn send_state(&mut self, now_us: u32, board: &plant::BoardReading) {
+        self.seq = self.seq.wrapping_add(1);
+        let mut axes = [AxisState::default(); board::AXES];
+        for (a, r) in axes.iter_mut().zip(&board.axes) {
+            a.encoder_count =
+                r.encoder_count
+                    .clamp(i64::from(i32::MIN), i64::from(i32::MAX)) as i32;
+            a.torque_count =
+                r.torque_count
+                    .clamp(i32::from(i16::MIN), i32::from(i16::MAX)) as i16;
+        }
+        let msg = Message::State(BoardState {
+            seq: self.seq,
+            board_time_us: now_us,
+            ack_seq: self.logic.ack_seq(),
+            flags: self.logic.flags(),
+            axes,
+        });
+        let mut out = [0u8; MAX_WIRE];
+        let n = board::encode(&msg, &mut out);
+        if self.master.write_all(&out[..n]).is_err() {
+            self.stats.frames_dropped += 1;
+        }
+    }
+
+    /// Removes the link.
+    pub fn close(self) {
+        let _ = std::fs::remove_file(&self.link);
+    }
+}

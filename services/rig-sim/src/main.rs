@@ -1,0 +1,101 @@
+//! `rig-sim`: the truth plant in real time, behind an emulated motor board
+//! on a real pseudo-terminal. The board's serial port appears at `--link`
+//! (a symlink to the PTY's slave), so `motor-io` opens it exactly as it
+//! would open `/dev/ttyUSB0`. Ground truth goes out on `truth/*`, for
+//! evaluation only.
+
+mod board_link;
+
+use anyhow::{Context, Result};
+use clap::Parser;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+#[derive(Parser)]
+#[command(name = "rig-sim", about = "The simulated endoscope rig")]
+struct Args {
+    #[command(flatten)]
+    service: node::ServiceArgs,
+    /// Where the emulated board's serial port appears (a symlink).
+    #[arg(long)]
+    link: PathBuf,
+    /// Scenario (endoscope, tool, configuration schedule, ADS); default: the paper's.
+    #[arg(long)]
+    scenario: Option<PathBuf>,
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+}
+
+const PERIOD: Duration = Duration::from_millis(1);
+
+fn main() -> Result<()> {
+    node::init_tracing();
+    let args = Args::parse();
+    let scenario = match &args.scenario {
+        Some(p) => {
+            let text =
+                std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+            eval::Scenario::from_toml(&text).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?
+        }
+        None => eval::Scenario::paper(),
+    };
+    let mut domain = node::Domain::new(&args.service.domain)?;
+    if let Some(root) = &args.service.ipc_root {
+        domain = domain.with_root(root)?;
+    }
+    let node = node::open_node(&domain, "rig-sim")?;
+    let truth = node
+        .service_builder(&msgs::service::TRUTH.try_into()?)
+        .publish_subscribe::<msgs::Truth>()
+        .open_or_create()
+        .map_err(|e| anyhow::anyhow!("truth service: {e:?}"))?
+        .publisher_builder()
+        .create()
+        .map_err(|e| anyhow::anyhow!("truth publisher: {e:?}"))?;
+    let rig = plant::Rig::new(
+        eval::run::endoscope_of(&scenario),
+        scenario.schedule(),
+        scenario.ads_params(),
+        args.seed,
+    );
+    let mut link = board_link::BoardLink::open(&args.link, rig)?;
+    tracing::info!(link = %args.link.display(), domain = %domain, "rig-sim ready");
+    node::systemd::notify_ready();
+    let mut watchdog = node::Watchdog::from_env();
+    let start = Instant::now();
+    let mut next = start;
+    let mut seq = 0u64;
+    // `Node::wait` returns an error on SIGTERM or SIGINT.
+    while node.wait(Duration::ZERO).is_ok() {
+        let now = start.elapsed();
+        let t = link.cycle(now, PERIOD.as_secs_f64());
+        seq += 1;
+        let sample = truth_sample(seq, now, &t);
+        if let Ok(s) = truth.loan_uninit() {
+            let _ = s.write_payload(sample).send();
+        }
+        watchdog.tick();
+        next += PERIOD;
+        match next.checked_duration_since(Instant::now()) {
+            Some(wait) => std::thread::sleep(wait),
+            None => next = Instant::now(), // overran: do not try to catch up
+        }
+    }
+    tracing::info!(stats = ?link.stats(), "rig-sim stopping");
+    link.close();
+    Ok(())
+}
+
+fn truth_sample(seq: u64, now: Duration, t: &plant::Truth) -> msgs::Truth {
+    msgs::Truth {
+        header: msgs::Header {
+            seq,
+            sample_time_ns: now.as_nanos() as u64,
+        },
+        phi_l_rad: t.phi_l_rad,
+        chi_in_m: t.chi_in_m,
+        chi_out_m: t.chi_out_m,
+        t_out_n: t.t_out_n,
+        theta_rad: t.theta_rad,
+    }
+}

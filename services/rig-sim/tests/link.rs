@@ -1,0 +1,139 @@
+//! `rig-sim` as a process: its board appears on a pseudo-terminal at the
+//! configured path, follows position commands, relaxes when they stop, and
+//! exits cleanly on SIGTERM.
+
+use board::{AxisMode, AxisSetpoint, FrameDecoder, Message, AXES, MAX_WIRE};
+use std::path::PathBuf;
+use std::process::{Child, Command};
+use std::time::{Duration, Instant};
+
+struct RigSim {
+    child: Child,
+    link: PathBuf,
+}
+
+impl RigSim {
+    fn start(tag: &str) -> Self {
+        let dir = std::env::temp_dir().join(format!("capstan-rigsim-{}-{tag}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let link = dir.join("board.tty");
+        let child = Command::new(env!("CARGO_BIN_EXE_rig-sim"))
+            .args([
+                "--domain",
+                &format!("t{}{tag}", std::process::id()),
+                "--link",
+            ])
+            .arg(&link)
+            .spawn()
+            .expect("rig-sim starts");
+        let deadline = Instant::now() + Duration::from_secs(10);
+        while link.symlink_metadata().is_err() {
+            assert!(
+                Instant::now() < deadline,
+                "rig-sim never created {}",
+                link.display()
+            );
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        Self { child, link }
+    }
+
+    fn terminate(mut self) -> std::process::ExitStatus {
+        // SAFETY: signalling our own child process.
+        unsafe { libc::kill(self.child.id() as i32, libc::SIGTERM) };
+        let deadline = Instant::now() + Duration::from_secs(5);
+        loop {
+            if let Some(status) = self.child.try_wait().unwrap() {
+                return status;
+            }
+            assert!(Instant::now() < deadline, "rig-sim ignored SIGTERM");
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+}
+
+impl Drop for RigSim {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+    }
+}
+
+/// Reads state frames for `duration`, sending `command` (if any) every 1 ms.
+fn exchange(
+    port: &mut dyn serialport::SerialPort,
+    command: Option<i32>,
+    duration: Duration,
+) -> Vec<board::BoardState> {
+    let mut decoder = FrameDecoder::new();
+    let mut states = vec![];
+    let mut buf = [0u8; 4096];
+    let mut out = [0u8; MAX_WIRE];
+    let start = Instant::now();
+    let mut seq = 0u16;
+    while start.elapsed() < duration {
+        if let Some(counts) = command {
+            seq = seq.wrapping_add(1);
+            let msg = Message::Command {
+                seq,
+                axes: [AxisSetpoint {
+                    mode: AxisMode::Position,
+                    value: counts,
+                }; AXES],
+            };
+            let n = board::encode(&msg, &mut out);
+            port.write_all(&out[..n]).unwrap();
+        }
+        if let Ok(n) = port.read(&mut buf) {
+            decoder.push_all(&buf[..n], |r| {
+                if let Ok(Message::State(s)) = r {
+                    states.push(s);
+                }
+            });
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    states
+}
+
+#[test]
+fn the_emulated_board_follows_commands_and_relaxes_without_them() {
+    let rig = RigSim::start("a");
+    let mut port = serialport::new(rig.link.to_string_lossy(), board::DEFAULT_BAUD)
+        .timeout(Duration::from_millis(2))
+        .open()
+        .expect("the board's port opens like a real one");
+    port.clear(serialport::ClearBuffer::Input).unwrap();
+    // 3 mm of tendon in encoder counts (about 7.7 um per count).
+    let target = (3e-3 / plant::sensors::metres_per_count()).round() as i32;
+    let states = exchange(port.as_mut(), Some(target), Duration::from_millis(600));
+    assert!(
+        states.len() > 300,
+        "about one state per ms, got {}",
+        states.len()
+    );
+    let last = states.last().unwrap();
+    assert!(!last.flags.has(board::BoardFlags::HEARTBEAT_TIMEOUT));
+    assert!(last.ack_seq > 0, "commands are acknowledged");
+    let reached = last.axes[0].encoder_count;
+    assert!(
+        (reached - target).abs() < target / 10,
+        "encoder {reached} vs target {target}"
+    );
+    // Silence: after 50 ms the board relaxes toward rest.
+    let states = exchange(port.as_mut(), None, Duration::from_millis(400));
+    let last = states.last().unwrap();
+    assert!(last.flags.has(board::BoardFlags::HEARTBEAT_TIMEOUT));
+    assert!(
+        last.axes[0].encoder_count < target / 2,
+        "relaxed to {}",
+        last.axes[0].encoder_count
+    );
+    drop(port);
+    let link = rig.link.clone();
+    let status = rig.terminate();
+    assert!(status.success(), "clean exit on SIGTERM: {status}");
+    assert!(
+        link.symlink_metadata().is_err(),
+        "the link is removed at exit"
+    );
+}
