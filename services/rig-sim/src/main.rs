@@ -44,11 +44,8 @@ fn main() -> Result<()> {
         domain = domain.with_root(root)?;
     }
     let node = node::open_node(&domain, "rig-sim")?;
-    let truth = node
-        .service_builder(&msgs::service::TRUTH.try_into()?)
-        .publish_subscribe::<msgs::Truth>()
-        .open_or_create()
-        .map_err(|e| anyhow::anyhow!("truth service: {e:?}"))?
+    let truth = msgs::open_topic::<msgs::Truth>(&node, msgs::service::TRUTH)
+        .map_err(anyhow::Error::msg)?
         .publisher_builder()
         .create()
         .map_err(|e| anyhow::anyhow!("truth publisher: {e:?}"))?;

@@ -107,6 +107,24 @@ pub struct MotorCommand {
     pub axes: [MotorAxisCommand; DOFS],
 }
 
+/// `motor/lease` request: a controller instance asks to command.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Serialize, JsonSchema)]
+#[type_name("capstan.LeaseRequest.v1")]
+#[repr(C)]
+pub struct LeaseRequest {
+    pub instance_id: u64,
+}
+
+/// `motor/lease` response: the lease (and its epoch) now belongs to
+/// `instance_id`; commands carrying any other pair are ignored.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Serialize, JsonSchema)]
+#[type_name("capstan.LeaseGrant.v1")]
+#[repr(C)]
+pub struct LeaseGrant {
+    pub instance_id: u64,
+    pub lease_epoch: u64,
+}
+
 /// `reference`: the desired distal displacement per DOF.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, JsonSchema)]
 #[type_name("capstan.Reference.v1")]
@@ -194,6 +212,8 @@ pub struct Truth {
 pub mod service {
     pub const MOTOR_STATE: &str = "capstan/motor/state";
     pub const MOTOR_COMMAND: &str = "capstan/motor/command";
+    /// Request-response: who may command the motors.
+    pub const MOTOR_LEASE: &str = "capstan/motor/lease";
     pub const REFERENCE: &str = "capstan/reference";
     pub const ADS_SHAPE: &str = "capstan/ads/shape";
     pub const ADS_IMU: &str = "capstan/ads/imu";
@@ -215,6 +235,33 @@ pub mod service {
     ];
 }
 
+/// Opens (or creates) a publish-subscribe topic with the project's QoS, so
+/// every process asks for the same settings and none is refused for a
+/// mismatch.
+pub fn open_topic<T: std::fmt::Debug + ZeroCopySend>(
+    node: &iceoryx2::node::Node<iceoryx2::service::ipc::Service>,
+    name: &str,
+) -> Result<
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<
+        iceoryx2::service::ipc::Service,
+        T,
+        (),
+    >,
+    String,
+> {
+    let service_name: iceoryx2::service::service_name::ServiceName = name
+        .try_into()
+        .map_err(|e| format!("service name {name:?}: {e:?}"))?;
+    node.service_builder(&service_name)
+        .publish_subscribe::<T>()
+        .max_publishers(qos::MAX_PUBLISHERS)
+        .max_subscribers(qos::MAX_SUBSCRIBERS)
+        .history_size(qos::HISTORY)
+        .subscriber_max_buffer_size(qos::SUBSCRIBER_BUFFER)
+        .open_or_create()
+        .map_err(|e| format!("topic {name}: {e:?}"))
+}
+
 /// Quality of service, all in one place.
 pub mod qos {
     /// Samples a late subscriber receives on connecting.
@@ -222,6 +269,9 @@ pub mod qos {
     /// Samples a subscriber buffers before the oldest is dropped: the
     /// logger's margin for a slow disk before it counts losses.
     pub const SUBSCRIBER_BUFFER: usize = 64;
-    /// Publishers per topic: one active and one standby controller.
-    pub const MAX_PUBLISHERS: usize = 2;
+    /// Publishers per topic: an active and a standby controller, the CLI,
+    /// and room for one rogue (ignored without the lease, not refused).
+    pub const MAX_PUBLISHERS: usize = 4;
+    /// Subscribers per topic: the consumers, the logger, `capstan` tools.
+    pub const MAX_SUBSCRIBERS: usize = 8;
 }

@@ -1,0 +1,134 @@
+//! The serial side: frames in and out, and the conversions between board
+//! counts and SI units.
+
+use anyhow::{Context, Result};
+use board::{AxisMode, AxisSetpoint, BoardState, FrameDecoder, Message, MAX_WIRE};
+use plant::sensors::{metres_per_count, REEL_RADIUS_M, TORQUE_RESOLUTION_NM};
+use std::collections::VecDeque;
+use std::io::ErrorKind;
+use std::path::Path;
+use std::time::Duration;
+
+/// A read waits at most this long for the board (it sends every 1 ms).
+const READ_TIMEOUT: Duration = Duration::from_millis(5);
+
+pub struct BoardLink {
+    port: Box<dyn serialport::SerialPort>,
+    decoder: FrameDecoder,
+    states: VecDeque<BoardState>,
+    seq: u16,
+}
+
+impl BoardLink {
+    pub fn open(path: &Path, baud: u32) -> Result<Self> {
+        let port = serialport::new(path.to_string_lossy(), baud)
+            .timeout(READ_TIMEOUT)
+            .open()
+            .with_context(|| format!("opening the board's serial port {}", path.display()))?;
+        port.clear(serialport::ClearBuffer::Input)
+            .with_context(|| format!("flushing {}", path.display()))?;
+        Ok(Self {
+            port,
+            decoder: FrameDecoder::new(),
+            states: VecDeque::with_capacity(8),
+            seq: 0,
+        })
+    }
+
+    pub fn stats(&self) -> board::DecodeStats {
+        self.decoder.stats()
+    }
+
+    /// The next state frame; `None` when the board stayed silent for the
+    /// read timeout. Stale frames queued behind the newest are dropped.
+    pub fn next_state(&mut self) -> Result<Option<BoardState>> {
+        let mut buf = [0u8; 512];
+        while self.states.is_empty() {
+            let n = match self.port.read(&mut buf) {
+                Ok(n) => n,
+                // A signal (SIGTERM) interrupts the read: let the caller look.
+                Err(e) if matches!(e.kind(), ErrorKind::TimedOut | ErrorKind::Interrupted) => {
+                    return Ok(None)
+                }
+                Err(e) => return Err(e).context("reading the board"),
+            };
+            let states = &mut self.states;
+            self.decoder.push_all(&buf[..n], |r| {
+                if let Ok(Message::State(s)) = r {
+                    states.push_back(s);
+                }
+            });
+        }
+        let newest = self.states.pop_back();
+        self.states.clear();
+        Ok(newest)
+    }
+
+    pub fn send_command(&mut self, out: &guard::Output) -> Result<()> {
+        self.seq = self.seq.wrapping_add(1);
+        let mut axes = [AxisSetpoint::default(); board::AXES];
+        for (a, o) in axes.iter_mut().zip(&out.axes) {
+            *a = AxisSetpoint {
+                mode: AxisMode::Position,
+                value: (o.position_m / metres_per_count()).round() as i32,
+            };
+        }
+        let mut bytes = [0u8; MAX_WIRE];
+        let n = board::encode(
+            &Message::Command {
+                seq: self.seq,
+                axes,
+            },
+            &mut bytes,
+        );
+        self.port
+            .write_all(&bytes[..n])
+            .context("writing to the board")
+    }
+}
+
+pub fn positions_m(state: &BoardState) -> [f64; 2] {
+    [0, 1].map(|d| f64::from(state.axes[d].encoder_count) * metres_per_count())
+}
+
+pub fn to_guard(cmd: &msgs::MotorCommand) -> guard::Command {
+    guard::Command {
+        from: guard::Lease {
+            instance_id: cmd.instance_id,
+            epoch: cmd.lease_epoch,
+        },
+        axes: cmd.axes.map(|a| guard::AxisSetpoint {
+            position_m: a.position_m,
+            tension_ff_n: a.tension_ff_n,
+        }),
+    }
+}
+
+pub fn motor_state(seq: u64, now: Duration, s: &BoardState, holding: bool) -> msgs::MotorState {
+    let mut m = msgs::MotorState {
+        header: msgs::Header {
+            seq,
+            sample_time_ns: now.as_nanos() as u64,
+        },
+        board_time_us: s.board_time_us,
+        ack_seq: s.ack_seq,
+        board_flags: s.flags.0,
+        io_flags: if holding {
+            msgs::MotorState::HOLDING
+        } else {
+            0
+        },
+        ..Default::default()
+    };
+    for (out, a) in m.axes.iter_mut().zip(&s.axes) {
+        *out = msgs::MotorAxisState {
+            chi_in_m: f64::from(a.encoder_count) * metres_per_count(),
+            t_in_n: f64::from(a.torque_count) * TORQUE_RESOLUTION_NM / REEL_RADIUS_M,
+            encoder_count: i64::from(a.encoder_count),
+            torque_count: i32::from(a.torque_count),
+            status: a.status.0,
+            mode: AxisMode::Position as u8,
+        };
+    }
+    m
+}
