@@ -104,11 +104,16 @@ pub fn to_guard(cmd: &msgs::MotorCommand) -> guard::Command {
     }
 }
 
-pub fn motor_state(seq: u64, now: Duration, s: &BoardState, holding: bool) -> msgs::MotorState {
+pub fn motor_state(
+    seq: u64,
+    sample_time_ns: u64,
+    s: &BoardState,
+    holding: bool,
+) -> msgs::MotorState {
     let mut m = msgs::MotorState {
         header: msgs::Header {
             seq,
-            sample_time_ns: now.as_nanos() as u64,
+            sample_time_ns,
         },
         board_time_us: s.board_time_us,
         ack_seq: s.ack_seq,

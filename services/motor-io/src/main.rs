@@ -137,7 +137,7 @@ fn main() -> Result<()> {
         let out = guard.output(now, dt);
         link.send_command(&out)?;
         seq += 1;
-        let message = link::motor_state(seq, start.elapsed(), &state, out.holding);
+        let message = link::motor_state(seq, node::monotonic_ns(), &state, out.holding);
         if let Ok(s) = state_pub.loan_uninit() {
             let _ = s.write_payload(message).send();
         }

@@ -67,7 +67,7 @@ fn main() -> Result<()> {
         let now = start.elapsed();
         let t = link.cycle(now, PERIOD.as_secs_f64());
         seq += 1;
-        let sample = truth_sample(seq, now, &t);
+        let sample = truth_sample(seq, node::monotonic_ns(), &t);
         if let Ok(s) = truth.loan_uninit() {
             let _ = s.write_payload(sample).send();
         }
@@ -83,11 +83,11 @@ fn main() -> Result<()> {
     Ok(())
 }
 
-fn truth_sample(seq: u64, now: Duration, t: &plant::Truth) -> msgs::Truth {
+fn truth_sample(seq: u64, sample_time_ns: u64, t: &plant::Truth) -> msgs::Truth {
     msgs::Truth {
         header: msgs::Header {
             seq,
-            sample_time_ns: now.as_nanos() as u64,
+            sample_time_ns,
         },
         phi_l_rad: t.phi_l_rad,
         chi_in_m: t.chi_in_m,

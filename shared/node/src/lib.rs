@@ -48,6 +48,20 @@ pub enum NodeError {
     },
 }
 
+/// CLOCK_MONOTONIC now, in nanoseconds: the one clock every process stamps
+/// its samples with, so stamps compare across processes.
+pub fn monotonic_ns() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: valid clock id and a valid out-pointer.
+    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
+    (ts.tv_sec as u64)
+        .saturating_mul(1_000_000_000)
+        .saturating_add(ts.tv_nsec as u64)
+}
+
 /// Starts logging to stderr (`RUST_LOG` overrides the `info` default).
 pub fn init_tracing() {
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()

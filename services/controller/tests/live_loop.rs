@@ -1,0 +1,156 @@
+//! The live loop as processes: rig-sim, motor-io, reference and the
+//! feedback controller, each its own process in one domain. The proximal
+//! end follows the reference on the real serial path.
+
+use std::path::PathBuf;
+use std::process::{Child, Command};
+use std::time::{Duration, Instant};
+
+struct Proc(Child);
+
+impl Proc {
+    fn spawn(bin: PathBuf, args: &[&str]) -> Self {
+        Self(
+            Command::new(bin)
+                .args(args)
+                .spawn()
+                .expect("service starts"),
+        )
+    }
+
+    fn terminate(mut self) -> std::process::ExitStatus {
+        // SAFETY: signalling our own child process.
+        unsafe { libc::kill(self.0.id() as i32, libc::SIGTERM) };
+        let deadline = Instant::now() + Duration::from_secs(5);
+        loop {
+            if let Some(s) = self.0.try_wait().unwrap() {
+                return s;
+            }
+            assert!(Instant::now() < deadline, "ignored SIGTERM");
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+}
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+    }
+}
+
+fn binary(name: &str) -> PathBuf {
+    let path = PathBuf::from(env!("CARGO_BIN_EXE_controller")).with_file_name(name);
+    assert!(
+        path.exists(),
+        "{} missing: build the workspace (cargo test --workspace)",
+        path.display()
+    );
+    path
+}
+
+#[test]
+fn adaptive_and_mixed_refuse_without_the_sensing_path() {
+    for scheme in ["adaptive", "mixed"] {
+        let out = Command::new(env!("CARGO_BIN_EXE_controller"))
+            .args([
+                "--domain",
+                &format!("r{}", std::process::id()),
+                "--scheme",
+                scheme,
+            ])
+            .output()
+            .unwrap();
+        assert!(!out.status.success());
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains("ads/shape"), "{scheme}: {err}");
+    }
+}
+
+#[test]
+fn feedback_drives_the_proximal_end_along_the_reference() {
+    let tag = format!("l{}", std::process::id());
+    let dir = std::env::temp_dir().join(format!("capstan-live-{tag}"));
+    std::fs::create_dir_all(&dir).unwrap();
+    let link = dir.join("board.tty");
+    let link_s = link.to_string_lossy().to_string();
+    let rig = Proc::spawn(binary("rig-sim"), &["--domain", &tag, "--link", &link_s]);
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while link.symlink_metadata().is_err() {
+        assert!(Instant::now() < deadline, "rig-sim never made its port");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let io = Proc::spawn(binary("motor-io"), &["--domain", &tag, "--port", &link_s]);
+    let reference = Proc::spawn(binary("reference"), &["--domain", &tag, "--seed", "3"]);
+    let controller = Proc::spawn(
+        binary("controller"),
+        &["--domain", &tag, "--scheme", "feedback"],
+    );
+
+    let node = node::open_node(&node::Domain::new(&tag).unwrap(), "test-observer").unwrap();
+    let truth = msgs::open_topic::<msgs::Truth>(&node, msgs::service::TRUTH)
+        .unwrap()
+        .subscriber_builder()
+        .create()
+        .unwrap();
+    let refs = msgs::open_topic::<msgs::Reference>(&node, msgs::service::REFERENCE)
+        .unwrap()
+        .subscriber_builder()
+        .create()
+        .unwrap();
+    let commands = msgs::open_topic::<msgs::MotorCommand>(&node, msgs::service::MOTOR_COMMAND)
+        .unwrap()
+        .subscriber_builder()
+        .create()
+        .unwrap();
+
+    // Wait until the controller commands, then record 3 s.
+    let deadline = Instant::now() + Duration::from_secs(15);
+    while commands.receive().unwrap().is_none() {
+        assert!(Instant::now() < deadline, "the controller never commanded");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let (mut truth_rows, mut ref_rows) = (vec![], vec![]);
+    let start = Instant::now();
+    while start.elapsed() < Duration::from_secs(3) {
+        while let Ok(Some(t)) = truth.receive() {
+            truth_rows.push((t.header.sample_time_ns, t.chi_in_m[0], t.chi_out_m[0]));
+        }
+        while let Ok(Some(r)) = refs.receive() {
+            ref_rows.push((r.header.sample_time_ns, r.chi_ref_m[0]));
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    assert!(
+        truth_rows.len() > 1000 && ref_rows.len() > 1000,
+        "{} truth, {} reference samples",
+        truth_rows.len(),
+        ref_rows.len()
+    );
+    // Compare over the last 2 s, each truth sample with the reference
+    // sampled at the same CLOCK_MONOTONIC time.
+    let from = truth_rows.last().unwrap().0 - 2_000_000_000;
+    let mut proximal = vec![];
+    let mut distal = vec![];
+    for &(t, chi_in, chi_out) in truth_rows.iter().filter(|r| r.0 > from) {
+        let i = ref_rows.partition_point(|r| r.0 <= t);
+        if i == 0 {
+            continue;
+        }
+        let r = ref_rows[i - 1].1;
+        proximal.push((r - chi_in) * 1e3);
+        distal.push((r - chi_out) * 1e3);
+    }
+    let rms = |v: &[f64]| (v.iter().map(|e| e * e).sum::<f64>() / v.len() as f64).sqrt();
+    assert!(rms(&proximal) < 0.5, "proximal RMS {} mm", rms(&proximal));
+    // Feedback assumes chi_out = chi_in: the sheath's lost motion remains.
+    assert!(
+        rms(&distal) > rms(&proximal),
+        "distal {} vs proximal {}",
+        rms(&distal),
+        rms(&proximal)
+    );
+
+    for p in [controller, reference, io, rig] {
+        assert!(p.terminate().success());
+    }
+}

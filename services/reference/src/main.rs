@@ -1,0 +1,64 @@
+//! `reference`: the paper's random smooth reference per DOF (seeded, the
+//! same as the offline experiment's), published on `reference` at 1 kHz.
+
+use anyhow::Result;
+use clap::Parser;
+use std::time::{Duration, Instant};
+
+#[derive(Parser)]
+#[command(name = "reference", about = "The reference generator")]
+struct Args {
+    #[command(flatten)]
+    service: node::ServiceArgs,
+    /// Seed of the reference (the experiment's seed).
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+}
+
+const PERIOD: Duration = Duration::from_millis(1);
+
+fn main() -> Result<()> {
+    node::init_tracing();
+    let args = Args::parse();
+    let mut domain = node::Domain::new(&args.service.domain)?;
+    if let Some(root) = &args.service.ipc_root {
+        domain = domain.with_root(root)?;
+    }
+    let node = node::open_node(&domain, "reference")?;
+    let publisher = msgs::open_topic::<msgs::Reference>(&node, msgs::service::REFERENCE)
+        .map_err(anyhow::Error::msg)?
+        .publisher_builder()
+        .create()
+        .map_err(|e| anyhow::anyhow!("reference publisher: {e:?}"))?;
+    let scenario = eval::Scenario::paper();
+    let refs = eval::run::references(&scenario, args.seed);
+    node::systemd::notify_ready();
+    let mut watchdog = node::Watchdog::from_env();
+    let start = Instant::now();
+    let mut next = start;
+    let mut seq = 0u64;
+    tracing::info!(seed = args.seed, "reference ready");
+    while node.wait(Duration::ZERO).is_ok() {
+        let t = start.elapsed().as_secs_f64();
+        let r = refs.each_ref().map(|r| r.at(t));
+        seq += 1;
+        let sample = msgs::Reference {
+            header: msgs::Header {
+                seq,
+                sample_time_ns: node::monotonic_ns(),
+            },
+            chi_ref_m: r.map(|x| x.0),
+            chi_ref_rate_m_per_s: r.map(|x| x.1),
+        };
+        if let Ok(s) = publisher.loan_uninit() {
+            let _ = s.write_payload(sample).send();
+        }
+        watchdog.tick();
+        next += PERIOD;
+        match next.checked_duration_since(Instant::now()) {
+            Some(wait) => std::thread::sleep(wait),
+            None => next = Instant::now(),
+        }
+    }
+    Ok(())
+}
