@@ -42,7 +42,7 @@ fn binary(name: &str) -> PathBuf {
     let path = PathBuf::from(env!("CARGO_BIN_EXE_controller")).with_file_name(name);
     assert!(
         path.exists(),
-        "{} missing: build the workspace (cargo test --workspace)",
+        "{} missing: build every service first (cargo build --workspace --release --bins; .ci/run does)",
         path.display()
     );
     path

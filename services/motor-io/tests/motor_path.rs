@@ -35,7 +35,7 @@ fn sibling_binary(name: &str) -> PathBuf {
     let path = me.with_file_name(name);
     assert!(
         path.exists(),
-        "{} missing: build the workspace (cargo test --workspace)",
+        "{} missing: build every service first (cargo build --workspace --release --bins; .ci/run does)",
         path.display()
     );
     path
