@@ -56,6 +56,12 @@ enum Command {
         #[arg(long)]
         gains: Option<PathBuf>,
     },
+    /// Switch the running controller to SCHEME at its next cycle, bumpless.
+    Switch {
+        scheme: Scheme,
+        #[arg(long, default_value = "capstan")]
+        domain: String,
+    },
     /// Tune every scheme's gains by the same automatic procedure on the
     /// tuning scenario and write the gains file.
     Tune {
@@ -183,6 +189,40 @@ fn tune(out: &Path, evaluation: Option<&Path>) -> Result<()> {
     Ok(())
 }
 
+fn switch(scheme: Scheme, domain: &str) -> Result<()> {
+    let domain = node::Domain::new(domain)?;
+    let node = node::open_node(&domain, "capstan-cli")?;
+    let client = node
+        .service_builder(&msgs::service::CONTROLLER_SWITCH.try_into()?)
+        .request_response::<msgs::SwitchRequest, msgs::SwitchReply>()
+        .open_or_create()
+        .map_err(|e| anyhow::anyhow!("controller/switch: {e:?}"))?
+        .client_builder()
+        .create()
+        .map_err(|e| anyhow::anyhow!("controller/switch client: {e:?}"))?;
+    let code = Scheme::ALL.iter().position(|&s| s == scheme).unwrap_or(0) as u8;
+    let pending = client
+        .send_copy(msgs::SwitchRequest { scheme: code })
+        .map_err(|e| anyhow::anyhow!("sending the switch request: {e:?}"))?;
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(2);
+    while std::time::Instant::now() < deadline {
+        if let Ok(Some(reply)) = pending.receive() {
+            return match (reply.accepted, reply.reason) {
+                (1, _) => {
+                    println!("switched to {scheme}");
+                    Ok(())
+                }
+                (_, msgs::SwitchReply::NEEDS_SENSING) => {
+                    bail!("{scheme} needs ads/shape, which this system does not publish yet")
+                }
+                (_, r) => bail!("the controller refused {scheme} (reason {r})"),
+            };
+        }
+        std::thread::sleep(std::time::Duration::from_millis(2));
+    }
+    bail!("no controller answered in domain {domain} within 2 s")
+}
+
 fn main() -> Result<()> {
     match Cli::parse().command {
         Command::Scenario { which } => {
@@ -223,5 +263,6 @@ fn main() -> Result<()> {
             gains.as_deref(),
         ),
         Command::Tune { out, scenario } => tune(&out, scenario.as_deref()),
+        Command::Switch { scheme, domain } => switch(scheme, &domain),
     }
 }

@@ -2,8 +2,12 @@
 //! the lease from `motor-io`, then answers every `motor/state` sample with a
 //! `motor/command` computed from it and the latest `reference`.
 //!
+//! `capstan switch SCHEME` swaps the scheme at the next cycle boundary,
+//! bumpless (`Controller::take_over`).
+//!
 //! First part: feedback and feedforward (which need no ADS). The adaptive
-//! and mixed schemes refuse to start until `ads/shape` exists.
+//! and mixed schemes refuse to start, or to be switched to, until
+//! `ads/shape` exists.
 
 use anyhow::{bail, Context, Result};
 use clap::Parser;
@@ -54,6 +58,14 @@ fn main() -> Result<()> {
         .publisher_builder()
         .create()
         .map_err(|e| anyhow::anyhow!("motor/command publisher: {e:?}"))?;
+    let switches = node
+        .service_builder(&msgs::service::CONTROLLER_SWITCH.try_into()?)
+        .request_response::<msgs::SwitchRequest, msgs::SwitchReply>()
+        .open_or_create()
+        .map_err(|e| anyhow::anyhow!("controller/switch: {e:?}"))?
+        .server_builder()
+        .create()
+        .map_err(|e| anyhow::anyhow!("controller/switch server: {e:?}"))?;
     let lease = request_lease(&node, args.instance)?;
     tracing::info!(scheme = %args.scheme, instance = args.instance, epoch = lease.lease_epoch, "controller has the lease");
 
@@ -62,12 +74,30 @@ fn main() -> Result<()> {
     let gains = eval::tune::shipped_gains().map_err(anyhow::Error::msg)?;
     let dt = scenario.control_period_s;
     let mut scheme = control::build(args.scheme, &cal, &gains, dt);
+    let mut pending_switch: Option<Scheme> = None;
+    let mut last_command = control::Command::default();
     node::systemd::notify_ready();
     let mut watchdog = node::Watchdog::from_env();
     let mut reference = Reference::default();
     let start_ns = node::monotonic_ns();
     let mut seq = 0u64;
     while node.wait(POLL).is_ok() {
+        while let Ok(Some(request)) = switches.receive() {
+            let reply = match switch_target(request.scheme) {
+                Ok(target) => {
+                    pending_switch = Some(target);
+                    msgs::SwitchReply {
+                        accepted: 1,
+                        reason: 0,
+                    }
+                }
+                Err(reason) => msgs::SwitchReply {
+                    accepted: 0,
+                    reason,
+                },
+            };
+            let _ = request.send_copy(reply);
+        }
         while let Ok(Some(r)) = references.receive() {
             reference = Reference {
                 chi_ref_m: r.chi_ref_m,
@@ -89,7 +119,15 @@ fn main() -> Result<()> {
             }),
             shape: None,
         };
+        if let Some(target) = pending_switch.take() {
+            // At the cycle boundary: the new scheme continues from the last
+            // command (bumpless) and initialises its models from `m`.
+            scheme = control::build(target, &cal, &gains, dt);
+            scheme.take_over(&last_command);
+            tracing::info!(scheme = %target, "switched");
+        }
         let cmd = scheme.step(&m, &reference, dt);
+        last_command = cmd;
         seq += 1;
         let sample = msgs::MotorCommand {
             header: msgs::Header {
@@ -111,6 +149,15 @@ fn main() -> Result<()> {
         watchdog.tick();
     }
     Ok(())
+}
+
+/// The scheme a switch request names, or why it cannot run here.
+fn switch_target(code: u8) -> Result<Scheme, u8> {
+    match Scheme::ALL.get(usize::from(code)) {
+        None => Err(msgs::SwitchReply::UNKNOWN_SCHEME),
+        Some(Scheme::Adaptive | Scheme::Mixed) => Err(msgs::SwitchReply::NEEDS_SENSING),
+        Some(&s) => Ok(s),
+    }
 }
 
 /// Asks `motor-io` for the lease until it answers (10 s at most).

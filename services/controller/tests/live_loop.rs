@@ -143,11 +143,48 @@ fn feedback_drives_the_proximal_end_along_the_reference() {
     let rms = |v: &[f64]| (v.iter().map(|e| e * e).sum::<f64>() / v.len() as f64).sqrt();
     assert!(rms(&proximal) < 0.5, "proximal RMS {} mm", rms(&proximal));
     // Feedback assumes chi_out = chi_in: the sheath's lost motion remains.
+    let feedback_distal = rms(&distal);
     assert!(
-        rms(&distal) > rms(&proximal),
-        "distal {} vs proximal {}",
-        rms(&distal),
+        feedback_distal > rms(&proximal),
+        "distal {feedback_distal} vs proximal {}",
         rms(&proximal)
+    );
+
+    // Hot swap to feedforward at runtime; mixed is refused (no ADS yet).
+    let capstan = |args: &[&str]| Command::new(binary("capstan")).args(args).output().unwrap();
+    let refused = capstan(&["switch", "mixed", "--domain", &tag]);
+    assert!(!refused.status.success());
+    assert!(String::from_utf8_lossy(&refused.stderr).contains("ads/shape"));
+    let switched = capstan(&["switch", "feedforward", "--domain", &tag]);
+    assert!(
+        switched.status.success(),
+        "{}",
+        String::from_utf8_lossy(&switched.stderr)
+    );
+    let (mut truth_rows, mut ref_rows) = (vec![], vec![]);
+    let start = Instant::now();
+    while start.elapsed() < Duration::from_secs(3) {
+        while let Ok(Some(t)) = truth.receive() {
+            truth_rows.push((t.header.sample_time_ns, t.chi_out_m[0]));
+        }
+        while let Ok(Some(r)) = refs.receive() {
+            ref_rows.push((r.header.sample_time_ns, r.chi_ref_m[0]));
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    let from = truth_rows.last().unwrap().0 - 2_000_000_000;
+    let distal: Vec<f64> = truth_rows
+        .iter()
+        .filter(|r| r.0 > from)
+        .filter_map(|&(t, chi_out)| {
+            let i = ref_rows.partition_point(|r| r.0 <= t);
+            (i > 0).then(|| (ref_rows[i - 1].1 - chi_out) * 1e3)
+        })
+        .collect();
+    let feedforward_distal = rms(&distal);
+    assert!(
+        feedforward_distal < 0.6 * feedback_distal,
+        "after the switch the tip tracks better: feedforward {feedforward_distal} mm vs feedback {feedback_distal} mm"
     );
 
     for p in [controller, reference, io, rig] {

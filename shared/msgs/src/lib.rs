@@ -125,6 +125,32 @@ pub struct LeaseGrant {
     pub lease_epoch: u64,
 }
 
+/// `controller/switch` request: run this scheme from the next cycle on
+/// (0 feedback, 1 feedforward, 2 adaptive, 3 mixed).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Serialize, JsonSchema)]
+#[type_name("capstan.SwitchRequest.v1")]
+#[repr(C)]
+pub struct SwitchRequest {
+    pub scheme: u8,
+}
+
+/// `controller/switch` response.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Serialize, JsonSchema)]
+#[type_name("capstan.SwitchReply.v1")]
+#[repr(C)]
+pub struct SwitchReply {
+    /// 1 accepted (takes effect at the next cycle), 0 refused.
+    pub accepted: u8,
+    /// Why refused: see [`SwitchReply::NEEDS_SENSING`] and friends.
+    pub reason: u8,
+}
+
+impl SwitchReply {
+    pub const UNKNOWN_SCHEME: u8 = 1;
+    /// The scheme needs `ads/shape`, which nobody publishes yet.
+    pub const NEEDS_SENSING: u8 = 2;
+}
+
 /// `reference`: the desired distal displacement per DOF.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, JsonSchema)]
 #[type_name("capstan.Reference.v1")]
@@ -220,6 +246,8 @@ pub mod service {
     pub const CONFIG_STATE: &str = "capstan/config/state";
     pub const CONFIG_CHANGE: &str = "capstan/config/change";
     pub const CONTROLLER_STATUS: &str = "capstan/controller/status";
+    /// Request-response: switch the running scheme.
+    pub const CONTROLLER_SWITCH: &str = "capstan/controller/switch";
     pub const TRUTH: &str = "capstan/truth/state";
 
     /// Every publish-subscribe topic, for the logger and `capstan status`.
