@@ -38,10 +38,7 @@ fn main() -> Result<()> {
             args.scheme
         );
     }
-    let mut domain = node::Domain::new(&args.service.domain)?;
-    if let Some(root) = &args.service.ipc_root {
-        domain = domain.with_root(root)?;
-    }
+    let domain = args.service.domain()?;
     let node = node::open_node(&domain, "controller")?;
     let states = msgs::open_topic::<msgs::MotorState>(&node, msgs::service::MOTOR_STATE)
         .map_err(anyhow::Error::msg)?

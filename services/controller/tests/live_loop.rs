@@ -3,49 +3,12 @@
 //! end follows the reference on the real serial path.
 
 use std::path::PathBuf;
-use std::process::{Child, Command};
+use std::process::Command;
 use std::time::{Duration, Instant};
-
-struct Proc(Child);
-
-impl Proc {
-    fn spawn(bin: PathBuf, args: &[&str]) -> Self {
-        Self(
-            Command::new(bin)
-                .args(args)
-                .spawn()
-                .expect("service starts"),
-        )
-    }
-
-    fn terminate(mut self) -> std::process::ExitStatus {
-        // SAFETY: signalling our own child process.
-        unsafe { libc::kill(self.0.id() as i32, libc::SIGTERM) };
-        let deadline = Instant::now() + Duration::from_secs(5);
-        loop {
-            if let Some(s) = self.0.try_wait().unwrap() {
-                return s;
-            }
-            assert!(Instant::now() < deadline, "ignored SIGTERM");
-            std::thread::sleep(Duration::from_millis(10));
-        }
-    }
-}
-
-impl Drop for Proc {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-    }
-}
+use testkit::Proc;
 
 fn binary(name: &str) -> PathBuf {
-    let path = PathBuf::from(env!("CARGO_BIN_EXE_controller")).with_file_name(name);
-    assert!(
-        path.exists(),
-        "{} missing: build every service first (cargo build --workspace --release --bins; .ci/run does)",
-        path.display()
-    );
-    path
+    testkit::sibling_binary(env!("CARGO_BIN_EXE_controller"), name)
 }
 
 #[test]
@@ -69,20 +32,14 @@ fn adaptive_and_mixed_refuse_without_the_sensing_path() {
 #[test]
 fn feedback_drives_the_proximal_end_along_the_reference() {
     let tag = format!("l{}", std::process::id());
-    let dir = std::env::temp_dir().join(format!("capstan-live-{tag}"));
-    std::fs::create_dir_all(&dir).unwrap();
-    let link = dir.join("board.tty");
+    let link = testkit::scratch_dir("live").join("board.tty");
     let link_s = link.to_string_lossy().to_string();
-    let rig = Proc::spawn(binary("rig-sim"), &["--domain", &tag, "--link", &link_s]);
-    let deadline = Instant::now() + Duration::from_secs(10);
-    while link.symlink_metadata().is_err() {
-        assert!(Instant::now() < deadline, "rig-sim never made its port");
-        std::thread::sleep(Duration::from_millis(10));
-    }
-    let io = Proc::spawn(binary("motor-io"), &["--domain", &tag, "--port", &link_s]);
-    let reference = Proc::spawn(binary("reference"), &["--domain", &tag, "--seed", "3"]);
+    let rig = Proc::spawn(&binary("rig-sim"), &["--domain", &tag, "--link", &link_s]);
+    testkit::wait_for_path(&link, "rig-sim");
+    let io = Proc::spawn(&binary("motor-io"), &["--domain", &tag, "--port", &link_s]);
+    let reference = Proc::spawn(&binary("reference"), &["--domain", &tag, "--seed", "3"]);
     let controller = Proc::spawn(
-        binary("controller"),
+        &binary("controller"),
         &["--domain", &tag, "--scheme", "feedback"],
     );
 

@@ -71,10 +71,7 @@ fn main() -> Result<()> {
         .clone()
         .context("no serial port: give --port or `port` in the config")?;
     config.realtime.apply()?;
-    let mut domain = node::Domain::new(&args.service.domain)?;
-    if let Some(root) = &args.service.ipc_root {
-        domain = domain.with_root(root)?;
-    }
+    let domain = args.service.domain()?;
     let node = node::open_node(&domain, "motor-io")?;
     let iox = |e: &dyn std::fmt::Debug| anyhow::anyhow!("iceoryx2: {e:?}");
     let state_pub = msgs::open_topic::<msgs::MotorState>(&node, msgs::service::MOTOR_STATE)

@@ -3,43 +3,8 @@
 //! the tendon; a rogue publisher is ignored; when the controller falls
 //! silent, `motor-io` holds.
 
-use std::path::PathBuf;
-use std::process::{Child, Command};
 use std::time::{Duration, Instant};
-
-struct Proc(Child);
-
-impl Proc {
-    fn terminate(mut self) -> std::process::ExitStatus {
-        // SAFETY: signalling our own child process.
-        unsafe { libc::kill(self.0.id() as i32, libc::SIGTERM) };
-        let deadline = Instant::now() + Duration::from_secs(5);
-        loop {
-            if let Some(s) = self.0.try_wait().unwrap() {
-                return s;
-            }
-            assert!(Instant::now() < deadline, "ignored SIGTERM");
-            std::thread::sleep(Duration::from_millis(10));
-        }
-    }
-}
-
-impl Drop for Proc {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-    }
-}
-
-fn sibling_binary(name: &str) -> PathBuf {
-    let me = PathBuf::from(env!("CARGO_BIN_EXE_motor-io"));
-    let path = me.with_file_name(name);
-    assert!(
-        path.exists(),
-        "{} missing: build every service first (cargo build --workspace --release --bins; .ci/run does)",
-        path.display()
-    );
-    path
-}
+use testkit::Proc;
 
 fn command(instance_id: u64, lease_epoch: u64, position_m: f64) -> msgs::MotorCommand {
     msgs::MotorCommand {
@@ -57,27 +22,16 @@ fn command(instance_id: u64, lease_epoch: u64, position_m: f64) -> msgs::MotorCo
 #[test]
 fn only_the_lease_holder_moves_the_tendon_and_silence_holds() {
     let tag = format!("m{}", std::process::id());
-    let dir = std::env::temp_dir().join(format!("capstan-motorpath-{tag}"));
-    std::fs::create_dir_all(&dir).unwrap();
-    let link = dir.join("board.tty");
-    let rig = Proc(
-        Command::new(sibling_binary("rig-sim"))
-            .args(["--domain", &tag, "--link"])
-            .arg(&link)
-            .spawn()
-            .unwrap(),
+    let link = testkit::scratch_dir("motorpath").join("board.tty");
+    let link_s = link.to_string_lossy().to_string();
+    let rig = Proc::spawn(
+        &testkit::sibling_binary(env!("CARGO_BIN_EXE_motor-io"), "rig-sim"),
+        &["--domain", &tag, "--link", &link_s],
     );
-    let deadline = Instant::now() + Duration::from_secs(10);
-    while link.symlink_metadata().is_err() {
-        assert!(Instant::now() < deadline, "rig-sim never made its port");
-        std::thread::sleep(Duration::from_millis(10));
-    }
-    let io = Proc(
-        Command::new(env!("CARGO_BIN_EXE_motor-io"))
-            .args(["--domain", &tag, "--port"])
-            .arg(&link)
-            .spawn()
-            .unwrap(),
+    testkit::wait_for_path(&link, "rig-sim");
+    let io = Proc::spawn(
+        std::path::Path::new(env!("CARGO_BIN_EXE_motor-io")),
+        &["--domain", &tag, "--port", &link_s],
     );
 
     let node = node::open_node(&node::Domain::new(&tag).unwrap(), "test-controller").unwrap();

@@ -20,10 +20,7 @@ const PERIOD: Duration = Duration::from_millis(1);
 fn main() -> Result<()> {
     node::init_tracing();
     let args = Args::parse();
-    let mut domain = node::Domain::new(&args.service.domain)?;
-    if let Some(root) = &args.service.ipc_root {
-        domain = domain.with_root(root)?;
-    }
+    let domain = args.service.domain()?;
     let node = node::open_node(&domain, "reference")?;
     let publisher = msgs::open_topic::<msgs::Reference>(&node, msgs::service::REFERENCE)
         .map_err(anyhow::Error::msg)?
@@ -35,7 +32,7 @@ fn main() -> Result<()> {
     node::systemd::notify_ready();
     let mut watchdog = node::Watchdog::from_env();
     let start = Instant::now();
-    let mut next = start;
+    let mut ticker = node::Ticker::new(PERIOD);
     let mut seq = 0u64;
     tracing::info!(seed = args.seed, "reference ready");
     while node.wait(Duration::ZERO).is_ok() {
@@ -54,11 +51,7 @@ fn main() -> Result<()> {
             let _ = s.write_payload(sample).send();
         }
         watchdog.tick();
-        next += PERIOD;
-        match next.checked_duration_since(Instant::now()) {
-            Some(wait) => std::thread::sleep(wait),
-            None => next = Instant::now(),
-        }
+        ticker.wait();
     }
     Ok(())
 }

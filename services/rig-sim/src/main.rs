@@ -39,10 +39,7 @@ fn main() -> Result<()> {
         }
         None => eval::Scenario::paper(),
     };
-    let mut domain = node::Domain::new(&args.service.domain)?;
-    if let Some(root) = &args.service.ipc_root {
-        domain = domain.with_root(root)?;
-    }
+    let domain = args.service.domain()?;
     let node = node::open_node(&domain, "rig-sim")?;
     let truth = msgs::open_topic::<msgs::Truth>(&node, msgs::service::TRUTH)
         .map_err(anyhow::Error::msg)?
@@ -60,7 +57,7 @@ fn main() -> Result<()> {
     node::systemd::notify_ready();
     let mut watchdog = node::Watchdog::from_env();
     let start = Instant::now();
-    let mut next = start;
+    let mut ticker = node::Ticker::new(PERIOD);
     let mut seq = 0u64;
     // `Node::wait` returns an error on SIGTERM or SIGINT.
     while node.wait(Duration::ZERO).is_ok() {
@@ -72,11 +69,7 @@ fn main() -> Result<()> {
             let _ = s.write_payload(sample).send();
         }
         watchdog.tick();
-        next += PERIOD;
-        match next.checked_duration_since(Instant::now()) {
-            Some(wait) => std::thread::sleep(wait),
-            None => next = Instant::now(), // overran: do not try to catch up
-        }
+        ticker.wait();
     }
     tracing::info!(stats = ?link.stats(), "rig-sim stopping");
     link.close();

@@ -4,58 +4,19 @@
 
 use board::{AxisMode, AxisSetpoint, FrameDecoder, Message, AXES, MAX_WIRE};
 use std::path::PathBuf;
-use std::process::{Child, Command};
 use std::time::{Duration, Instant};
+use testkit::Proc;
 
-struct RigSim {
-    child: Child,
-    link: PathBuf,
-}
-
-impl RigSim {
-    fn start(tag: &str) -> Self {
-        let dir = std::env::temp_dir().join(format!("capstan-rigsim-{}-{tag}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let link = dir.join("board.tty");
-        let child = Command::new(env!("CARGO_BIN_EXE_rig-sim"))
-            .args([
-                "--domain",
-                &format!("t{}{tag}", std::process::id()),
-                "--link",
-            ])
-            .arg(&link)
-            .spawn()
-            .expect("rig-sim starts");
-        let deadline = Instant::now() + Duration::from_secs(10);
-        while link.symlink_metadata().is_err() {
-            assert!(
-                Instant::now() < deadline,
-                "rig-sim never created {}",
-                link.display()
-            );
-            std::thread::sleep(Duration::from_millis(10));
-        }
-        Self { child, link }
-    }
-
-    fn terminate(mut self) -> std::process::ExitStatus {
-        // SAFETY: signalling our own child process.
-        unsafe { libc::kill(self.child.id() as i32, libc::SIGTERM) };
-        let deadline = Instant::now() + Duration::from_secs(5);
-        loop {
-            if let Some(status) = self.child.try_wait().unwrap() {
-                return status;
-            }
-            assert!(Instant::now() < deadline, "rig-sim ignored SIGTERM");
-            std::thread::sleep(Duration::from_millis(10));
-        }
-    }
-}
-
-impl Drop for RigSim {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-    }
+/// rig-sim with its board's port at a private path.
+fn start(tag: &str) -> (Proc, PathBuf) {
+    let link = testkit::scratch_dir(&format!("rigsim-{tag}")).join("board.tty");
+    let domain = format!("t{}{tag}", std::process::id());
+    let rig = Proc::spawn(
+        std::path::Path::new(env!("CARGO_BIN_EXE_rig-sim")),
+        &["--domain", &domain, "--link", &link.to_string_lossy()],
+    );
+    testkit::wait_for_path(&link, "rig-sim");
+    (rig, link)
 }
 
 /// Reads state frames for `duration`, sending `command` (if any) every 1 ms.
@@ -97,8 +58,8 @@ fn exchange(
 
 #[test]
 fn the_emulated_board_follows_commands_and_relaxes_without_them() {
-    let rig = RigSim::start("a");
-    let mut port = serialport::new(rig.link.to_string_lossy(), board::DEFAULT_BAUD)
+    let (rig, link) = start("a");
+    let mut port = serialport::new(link.to_string_lossy(), board::DEFAULT_BAUD)
         .timeout(Duration::from_millis(2))
         .open()
         .expect("the board's port opens like a real one");
@@ -129,7 +90,6 @@ fn the_emulated_board_follows_commands_and_relaxes_without_them() {
         last.axes[0].encoder_count
     );
     drop(port);
-    let link = rig.link.clone();
     let status = rig.terminate();
     assert!(status.success(), "clean exit on SIGTERM: {status}");
     assert!(

@@ -34,6 +34,17 @@ pub struct ServiceArgs {
     pub ipc_root: Option<PathBuf>,
 }
 
+impl ServiceArgs {
+    /// The domain these options name, with its root when given.
+    pub fn domain(&self) -> Result<Domain, DomainError> {
+        let domain = Domain::new(&self.domain)?;
+        match &self.ipc_root {
+            Some(root) => domain.with_root(root),
+            None => Ok(domain),
+        }
+    }
+}
+
 #[derive(Debug, thiserror::Error)]
 pub enum NodeError {
     #[error(transparent)]
@@ -46,6 +57,33 @@ pub enum NodeError {
         domain: String,
         message: String,
     },
+}
+
+/// Paces a fixed-period loop on absolute deadlines, so the period does not
+/// drift with the work done per cycle; after an overrun it starts afresh
+/// rather than bursting to catch up.
+#[derive(Debug)]
+pub struct Ticker {
+    period: std::time::Duration,
+    next: std::time::Instant,
+}
+
+impl Ticker {
+    pub fn new(period: std::time::Duration) -> Self {
+        Self {
+            period,
+            next: std::time::Instant::now(),
+        }
+    }
+
+    /// Sleeps until the next deadline.
+    pub fn wait(&mut self) {
+        self.next += self.period;
+        match self.next.checked_duration_since(std::time::Instant::now()) {
+            Some(left) => std::thread::sleep(left),
+            None => self.next = std::time::Instant::now(),
+        }
+    }
 }
 
 /// CLOCK_MONOTONIC now, in nanoseconds: the one clock every process stamps

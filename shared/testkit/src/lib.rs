@@ -1,0 +1,80 @@
+//! What every multi-process test needs: the service binaries beside the
+//! test's own, a child process that is stopped like systemd stops it
+//! (SIGTERM) and killed if the test fails, and a private scratch folder.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus};
+use std::time::{Duration, Instant};
+
+/// A running service; killed on drop if the test did not stop it.
+pub struct Proc(Child);
+
+impl Proc {
+    pub fn spawn(binary: &Path, args: &[&str]) -> Self {
+        let child = Command::new(binary)
+            .args(args)
+            .spawn()
+            .unwrap_or_else(|e| panic!("starting {}: {e}", binary.display()));
+        Self(child)
+    }
+
+    pub fn id(&self) -> u32 {
+        self.0.id()
+    }
+
+    /// SIGTERM, then waits up to 5 s for the exit.
+    pub fn terminate(mut self) -> ExitStatus {
+        // SAFETY: signalling our own child process.
+        unsafe { libc::kill(self.0.id() as i32, libc::SIGTERM) };
+        let deadline = Instant::now() + Duration::from_secs(5);
+        loop {
+            if let Some(status) = self.0.try_wait().expect("waiting for the child") {
+                return status;
+            }
+            assert!(
+                Instant::now() < deadline,
+                "pid {} ignored SIGTERM",
+                self.0.id()
+            );
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+}
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// The service binary `name` beside `own_binary` (a `CARGO_BIN_EXE_*`).
+pub fn sibling_binary(own_binary: &str, name: &str) -> PathBuf {
+    let path = Path::new(own_binary).with_file_name(name);
+    assert!(
+        path.exists(),
+        "{} missing: build every service first (cargo build --workspace --release --bins; .ci/run does)",
+        path.display()
+    );
+    path
+}
+
+/// Waits until `path` exists (a symlink counts), or panics naming `what`.
+pub fn wait_for_path(path: &Path, what: &str) {
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while path.symlink_metadata().is_err() {
+        assert!(
+            Instant::now() < deadline,
+            "{what} never created {}",
+            path.display()
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+/// A scratch folder private to this test process and `tag`.
+pub fn scratch_dir(tag: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("capstan-{tag}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("creating the scratch folder");
+    dir
+}
