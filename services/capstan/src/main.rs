@@ -35,13 +35,8 @@ enum Command {
         scenario: Option<PathBuf>,
         #[arg(long, default_value_t = 1)]
         seed: u64,
-        #[arg(long)]
-        json: Option<PathBuf>,
-        #[arg(long)]
-        plots: Option<PathBuf>,
-        /// Gains file (default: the tuned gains shipped with Capstan).
-        #[arg(long)]
-        gains: Option<PathBuf>,
+        #[command(flatten)]
+        outputs: Outputs,
     },
     /// The full evaluation: subjects x tools x schemes x trials, with ANOVA.
     Study {
@@ -49,12 +44,8 @@ enum Command {
         subjects: u32,
         #[arg(long, default_value_t = 3)]
         trials: u32,
-        #[arg(long)]
-        json: Option<PathBuf>,
-        #[arg(long)]
-        plots: Option<PathBuf>,
-        #[arg(long)]
-        gains: Option<PathBuf>,
+        #[command(flatten)]
+        outputs: Outputs,
     },
     /// Switch the running controller to SCHEME at its next cycle, bumpless.
     Switch {
@@ -72,6 +63,20 @@ enum Command {
         #[arg(long)]
         scenario: Option<PathBuf>,
     },
+}
+
+/// Where a run writes its results, and which gains it runs with.
+#[derive(clap::Args)]
+struct Outputs {
+    /// Write the results as JSON here.
+    #[arg(long)]
+    json: Option<PathBuf>,
+    /// Write the PNG figures into this folder.
+    #[arg(long)]
+    plots: Option<PathBuf>,
+    /// Gains file (default: the tuned gains shipped with Capstan).
+    #[arg(long)]
+    gains: Option<PathBuf>,
 }
 
 fn load_gains(path: Option<&Path>) -> Result<Gains> {
@@ -104,26 +109,19 @@ fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<()> {
     std::fs::write(path, text + "\n").with_context(|| format!("writing {}", path.display()))
 }
 
-fn experiment(
-    offline: bool,
-    scenario: Option<&Path>,
-    seed: u64,
-    json: Option<&Path>,
-    plots: Option<&Path>,
-    gains: Option<&Path>,
-) -> Result<()> {
+fn experiment(offline: bool, scenario: Option<&Path>, seed: u64, out: &Outputs) -> Result<()> {
     if !offline {
-        bail!("only --offline is available: the live system arrives with the motor-path issue");
+        bail!("only --offline is available: the live experiment is not implemented yet");
     }
     let scenario = load_scenario(scenario)?;
-    let gains = load_gains(gains)?;
+    let gains = load_gains(out.gains.as_deref())?;
     let cal = calibration_for(&scenario)?;
     let (report, traces) = run_experiment(&scenario, &cal, &gains, seed);
     print!("{}", table(&report));
-    if let Some(p) = json {
+    if let Some(p) = &out.json {
         write_json(p, &report)?;
     }
-    if let Some(dir) = plots {
+    if let Some(dir) = &out.plots {
         let pairs: Vec<_> = Scheme::ALL.iter().copied().zip(traces.iter()).collect();
         for p in eval::plots::experiment_figures(dir, &pairs)? {
             eprintln!("wrote {}", p.display());
@@ -132,17 +130,11 @@ fn experiment(
     Ok(())
 }
 
-fn study(
-    subjects: u32,
-    trials: u32,
-    json: Option<&Path>,
-    plots: Option<&Path>,
-    gains: Option<&Path>,
-) -> Result<()> {
+fn study(subjects: u32, trials: u32, out: &Outputs) -> Result<()> {
     if subjects < 4 || trials < 1 {
         bail!("--subjects must be at least 4 (two per endoscope type) and --trials at least 1");
     }
-    let gains = load_gains(gains)?;
+    let gains = load_gains(out.gains.as_deref())?;
     let runs = u64::from(subjects) * 3 * 4 * u64::from(trials);
     let bar = ProgressBar::new(runs).with_style(
         ProgressStyle::with_template("{bar:40} {pos}/{len} runs, {elapsed} elapsed, eta {eta}")
@@ -160,10 +152,10 @@ fn study(
         Scenario::paper().duration_s,
         start.elapsed().as_secs_f64()
     );
-    if let Some(p) = json {
+    if let Some(p) = &out.json {
         write_json(p, &report)?;
     }
-    if let Some(dir) = plots {
+    if let Some(dir) = &out.plots {
         eprintln!("wrote {}", eval::study::box_plots(dir, &report)?.display());
     }
     Ok(())
@@ -238,30 +230,13 @@ fn main() -> Result<()> {
             offline,
             scenario,
             seed,
-            json,
-            plots,
-            gains,
-        } => experiment(
-            offline,
-            scenario.as_deref(),
-            seed,
-            json.as_deref(),
-            plots.as_deref(),
-            gains.as_deref(),
-        ),
+            outputs,
+        } => experiment(offline, scenario.as_deref(), seed, &outputs),
         Command::Study {
             subjects,
             trials,
-            json,
-            plots,
-            gains,
-        } => study(
-            subjects,
-            trials,
-            json.as_deref(),
-            plots.as_deref(),
-            gains.as_deref(),
-        ),
+            outputs,
+        } => study(subjects, trials, &outputs),
         Command::Tune { out, scenario } => tune(&out, scenario.as_deref()),
         Command::Switch { scheme, domain } => switch(scheme, &domain),
     }
