@@ -24,6 +24,9 @@ struct Args {
     /// This instance's id (the lease is granted to it).
     #[arg(long, default_value_t = 1)]
     instance: u64,
+    /// Scenario whose endoscope and calibration protocol to use; default: the paper's.
+    #[arg(long)]
+    scenario: Option<std::path::PathBuf>,
 }
 
 /// How often the loop looks for a new `motor/state` sample.
@@ -66,7 +69,7 @@ fn main() -> Result<()> {
     let lease = request_lease(&node, args.instance)?;
     tracing::info!(scheme = %args.scheme, instance = args.instance, epoch = lease.lease_epoch, "controller has the lease");
 
-    let scenario = eval::Scenario::paper();
+    let scenario = eval::Scenario::load(args.scenario.as_deref()).map_err(anyhow::Error::msg)?;
     let cal = eval::experiment::calibration_for(&scenario).context("calibration")?;
     let gains = eval::tune::shipped_gains().map_err(anyhow::Error::msg)?;
     let dt = scenario.control_period_s;

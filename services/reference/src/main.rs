@@ -3,7 +3,7 @@
 
 use anyhow::Result;
 use clap::Parser;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 #[derive(Parser)]
 #[command(name = "reference", about = "The reference generator")]
@@ -13,6 +13,11 @@ struct Args {
     /// Seed of the reference (the experiment's seed).
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Scenario whose reference shape to follow; default: the paper's.
+    #[arg(long)]
+    scenario: Option<std::path::PathBuf>,
+    #[command(flatten)]
+    epoch: node::EpochArgs,
 }
 
 const PERIOD: Duration = Duration::from_millis(1);
@@ -27,22 +32,23 @@ fn main() -> Result<()> {
         .publisher_builder()
         .create()
         .map_err(|e| anyhow::anyhow!("reference publisher: {e:?}"))?;
-    let scenario = eval::Scenario::paper();
+    let scenario = eval::Scenario::load(args.scenario.as_deref()).map_err(anyhow::Error::msg)?;
+    let epoch_ns = args.epoch.epoch_ns();
     let refs = eval::run::references(&scenario, args.seed);
     node::systemd::notify_ready();
     let mut watchdog = node::Watchdog::from_env();
-    let start = Instant::now();
     let mut ticker = node::Ticker::new(PERIOD);
     let mut seq = 0u64;
     tracing::info!(seed = args.seed, "reference ready");
     while node.wait(Duration::ZERO).is_ok() {
-        let t = start.elapsed().as_secs_f64();
+        let now_ns = node::monotonic_ns();
+        let t = node::scenario_time_s(epoch_ns, now_ns).max(0.0);
         let r = refs.each_ref().map(|r| r.at(t));
         seq += 1;
         let sample = msgs::Reference {
             header: msgs::Header {
                 seq,
-                sample_time_ns: node::monotonic_ns(),
+                sample_time_ns: now_ns,
             },
             chi_ref_m: r.map(|x| x.0),
             chi_ref_rate_m_per_s: r.map(|x| x.1),

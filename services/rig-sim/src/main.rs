@@ -6,7 +6,7 @@
 
 mod board_link;
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use clap::Parser;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -24,21 +24,19 @@ struct Args {
     scenario: Option<PathBuf>,
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    #[command(flatten)]
+    epoch: node::EpochArgs,
 }
 
 const PERIOD: Duration = Duration::from_millis(1);
+/// The longest plant step after a stall; a longer gap is lost time.
+const MAX_STEP_S: f64 = 5e-3;
 
 fn main() -> Result<()> {
     node::init_tracing();
     let args = Args::parse();
-    let scenario = match &args.scenario {
-        Some(p) => {
-            let text =
-                std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
-            eval::Scenario::from_toml(&text).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?
-        }
-        None => eval::Scenario::paper(),
-    };
+    let scenario = eval::Scenario::load(args.scenario.as_deref()).map_err(anyhow::Error::msg)?;
+    let epoch_ns = args.epoch.epoch_ns();
     let domain = args.service.domain()?;
     let node = node::open_node(&domain, "rig-sim")?;
     let truth = msgs::open_topic::<msgs::Truth>(&node, msgs::service::TRUTH)
@@ -46,9 +44,11 @@ fn main() -> Result<()> {
         .publisher_builder()
         .create()
         .map_err(|e| anyhow::anyhow!("truth publisher: {e:?}"))?;
+    // The rig's clock starts now; the schedule's starts at the epoch.
+    let schedule_delay_s = node::scenario_time_s(node::monotonic_ns(), epoch_ns);
     let rig = plant::Rig::new(
         eval::run::endoscope_of(&scenario),
-        scenario.schedule(),
+        scenario.schedule().delayed(schedule_delay_s),
         scenario.ads_params(),
         args.seed,
     );
@@ -59,10 +59,15 @@ fn main() -> Result<()> {
     let start = Instant::now();
     let mut ticker = node::Ticker::new(PERIOD);
     let mut seq = 0u64;
+    let mut last = Duration::ZERO;
     // `Node::wait` returns an error on SIGTERM or SIGINT.
     while node.wait(Duration::ZERO).is_ok() {
         let now = start.elapsed();
-        let t = link.cycle(now, PERIOD.as_secs_f64());
+        // The plant advances by the time that really passed, so its clock
+        // (and the schedule) keeps pace with the wall after a late cycle.
+        let dt_s = (now - last).as_secs_f64().clamp(0.2e-3, MAX_STEP_S);
+        last = now;
+        let t = link.cycle(now, dt_s);
         seq += 1;
         let sample = truth_sample(seq, node::monotonic_ns(), &t);
         if let Ok(s) = truth.loan_uninit() {

@@ -20,6 +20,36 @@ pub struct Trace {
     pub phi_l_rad: Vec<f64>,
 }
 
+impl Trace {
+    /// The samples before `duration_s`.
+    pub fn truncated(&self, duration_s: f64) -> Trace {
+        let n = self.time_s.partition_point(|&t| t < duration_s);
+        Trace {
+            time_s: self.time_s[..n].to_vec(),
+            chi_ref_m: self.chi_ref_m[..n].to_vec(),
+            chi_out_m: self.chi_out_m[..n].to_vec(),
+            chi_in_m: self.chi_in_m[..n].to_vec(),
+            phi_l_rad: self.phi_l_rad[..n].to_vec(),
+        }
+    }
+
+    /// Appends one sample.
+    pub fn push(
+        &mut self,
+        time_s: f64,
+        chi_ref_m: [f64; 2],
+        chi_out_m: [f64; 2],
+        chi_in_m: [f64; 2],
+        phi_l_rad: f64,
+    ) {
+        self.time_s.push(time_s);
+        self.chi_ref_m.push(chi_ref_m);
+        self.chi_out_m.push(chi_out_m);
+        self.chi_in_m.push(chi_in_m);
+        self.phi_l_rad.push(phi_l_rad);
+    }
+}
+
 /// Seeds of the run's random sources, derived from one seed so every scheme
 /// sees the same reference and the same sensor noise.
 fn reference_seed(seed: u64, dof: u64) -> u64 {
@@ -102,11 +132,14 @@ pub fn run_with_reference(
         let out = rig.step(to_board(&cmd), dt);
         let reference = reference_at(out.truth.time_s);
         cmd = controller.step(&measurements(&out), &reference, dt);
-        trace.time_s.push(out.truth.time_s);
-        trace.chi_ref_m.push(reference.chi_ref_m);
-        trace.chi_out_m.push(out.truth.chi_out_m);
-        trace.chi_in_m.push(out.truth.chi_in_m);
-        trace.phi_l_rad.push(out.truth.phi_l_rad);
+        let t = &out.truth;
+        trace.push(
+            t.time_s,
+            reference.chi_ref_m,
+            t.chi_out_m,
+            t.chi_in_m,
+            t.phi_l_rad,
+        );
     }
     trace
 }

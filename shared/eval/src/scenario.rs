@@ -145,6 +145,17 @@ impl Scenario {
         s
     }
 
+    /// The scenario in the file at `path`, or the paper's protocol without
+    /// one; errors name the file and the field.
+    pub fn load(path: Option<&std::path::Path>) -> Result<Self, String> {
+        let Some(path) = path else {
+            return Ok(Self::paper());
+        };
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| format!("reading scenario file {}: {e}", path.display()))?;
+        Self::from_toml(&text).map_err(|e| format!("{}: {e}", path.display()))
+    }
+
     /// Parses and validates a scenario file; errors name the field.
     pub fn from_toml(text: &str) -> Result<Self, String> {
         let s: Scenario = toml::from_str(text).map_err(|e| format!("scenario: {e}"))?;

@@ -263,9 +263,29 @@ pub mod service {
     ];
 }
 
-/// Opens (or creates) a publish-subscribe topic with the project's QoS, so
+/// The builder of a publish-subscribe topic with the project's QoS, so
 /// every process asks for the same settings and none is refused for a
 /// mismatch.
+pub fn topic_builder<T: std::fmt::Debug + ZeroCopySend>(
+    node: &iceoryx2::node::Node<iceoryx2::service::ipc::Service>,
+    name: &str,
+) -> Result<
+    iceoryx2::service::builder::publish_subscribe::Builder<T, (), iceoryx2::service::ipc::Service>,
+    String,
+> {
+    let service_name: iceoryx2::service::service_name::ServiceName = name
+        .try_into()
+        .map_err(|e| format!("service name {name:?}: {e:?}"))?;
+    Ok(node
+        .service_builder(&service_name)
+        .publish_subscribe::<T>()
+        .max_publishers(qos::MAX_PUBLISHERS)
+        .max_subscribers(qos::MAX_SUBSCRIBERS)
+        .history_size(qos::HISTORY)
+        .subscriber_max_buffer_size(qos::SUBSCRIBER_BUFFER))
+}
+
+/// Opens (or creates) a publish-subscribe topic with the project's QoS.
 pub fn open_topic<T: std::fmt::Debug + ZeroCopySend>(
     node: &iceoryx2::node::Node<iceoryx2::service::ipc::Service>,
     name: &str,
@@ -277,18 +297,46 @@ pub fn open_topic<T: std::fmt::Debug + ZeroCopySend>(
     >,
     String,
 > {
-    let service_name: iceoryx2::service::service_name::ServiceName = name
-        .try_into()
-        .map_err(|e| format!("service name {name:?}: {e:?}"))?;
-    node.service_builder(&service_name)
-        .publish_subscribe::<T>()
-        .max_publishers(qos::MAX_PUBLISHERS)
-        .max_subscribers(qos::MAX_SUBSCRIBERS)
-        .history_size(qos::HISTORY)
-        .subscriber_max_buffer_size(qos::SUBSCRIBER_BUFFER)
+    topic_builder::<T>(node, name)?
         .open_or_create()
         .map_err(|e| format!("topic {name}: {e:?}"))
 }
+
+/// A message that starts with a [`Header`].
+pub trait Stamped:
+    Copy + std::fmt::Debug + ZeroCopySend + Serialize + JsonSchema + 'static
+{
+    fn header(&self) -> &Header;
+
+    /// The versioned type name (`capstan.X.vN`), as iceoryx2 and the logs
+    /// know it.
+    fn versioned_name() -> &'static str {
+        // SAFETY: only reads the name given in `#[type_name]`; nothing here
+        // relies on the layout guarantee the trait's safety contract is about.
+        unsafe { <Self as ZeroCopySend>::type_name() }
+    }
+}
+
+macro_rules! stamped {
+    ($($t:ty),* $(,)?) => {$(
+        impl Stamped for $t {
+            fn header(&self) -> &Header {
+                &self.header
+            }
+        }
+    )*};
+}
+
+stamped!(
+    MotorState,
+    MotorCommand,
+    Reference,
+    AdsShape,
+    AdsImu,
+    ConfigState,
+    ControllerStatus,
+    Truth
+);
 
 /// Quality of service, all in one place.
 pub mod qos {

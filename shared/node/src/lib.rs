@@ -128,3 +128,26 @@ pub fn open_node(domain: &Domain, name: &str) -> Result<Node<ipc::Service>, Node
             message: format!("{e:?}"),
         })
 }
+
+/// Scenario time 0 shared by the processes of one run, so `rig-sim`'s
+/// configuration schedule, `reference`'s trajectory and the truth stamps
+/// line up although the processes start at different moments.
+#[derive(Debug, Clone, Copy, clap::Args)]
+pub struct EpochArgs {
+    /// CLOCK_MONOTONIC nanoseconds of scenario time 0 (default: this
+    /// process's start). `capstan up` gives every process the same one.
+    #[arg(long)]
+    pub epoch_ns: Option<u64>,
+}
+
+impl EpochArgs {
+    pub fn epoch_ns(&self) -> u64 {
+        self.epoch_ns.unwrap_or_else(monotonic_ns)
+    }
+}
+
+/// Scenario time at `now_ns` for a run that started at `epoch_ns`, in
+/// seconds; negative before the start.
+pub fn scenario_time_s(epoch_ns: u64, now_ns: u64) -> f64 {
+    (i128::from(now_ns) - i128::from(epoch_ns)) as f64 * 1e-9
+}

@@ -27,6 +27,14 @@ impl ConfigSchedule {
         }
     }
 
+    /// The same schedule with every change `by_s` later.
+    pub fn delayed(mut self, by_s: f64) -> Self {
+        for c in &mut self.changes {
+            c.at_s += by_s;
+        }
+        self
+    }
+
     /// Accumulated bend angle of the insertion tube at `t_s`.
     pub fn phi_l_rad(&self, t_s: f64) -> f64 {
         let mut from = self.initial_phi_l_deg;

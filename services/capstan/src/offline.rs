@@ -1,0 +1,102 @@
+//! The offline commands: the experiment and the study on the simulated rig
+//! in this process (faster than real time), and the tuner.
+
+use crate::Outputs;
+use anyhow::{bail, Context, Result};
+use control::{Gains, Scheme};
+use eval::experiment::{calibration_for, run_experiment, table};
+use eval::Scenario;
+use indicatif::{ProgressBar, ProgressStyle};
+use std::path::Path;
+
+pub fn load_gains(path: Option<&Path>) -> Result<Gains> {
+    match path {
+        Some(p) => {
+            let text = std::fs::read_to_string(p)
+                .with_context(|| format!("reading gains file {}", p.display()))?;
+            Gains::from_toml(&text).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))
+        }
+        None => eval::tune::shipped_gains().map_err(|e| anyhow::anyhow!("shipped gains: {e}")),
+    }
+}
+
+pub fn load_scenario(path: Option<&Path>) -> Result<Scenario> {
+    Scenario::load(path).map_err(anyhow::Error::msg)
+}
+
+pub fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<()> {
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    let text = serde_json::to_string_pretty(value)?;
+    std::fs::write(path, text + "\n").with_context(|| format!("writing {}", path.display()))
+}
+
+pub fn experiment(scenario: Option<&Path>, seed: u64, out: &Outputs) -> Result<()> {
+    let scenario = load_scenario(scenario)?;
+    let gains = load_gains(out.gains.as_deref())?;
+    let cal = calibration_for(&scenario)?;
+    let (report, traces) = run_experiment(&scenario, &cal, &gains, seed);
+    print!("{}", table(&report));
+    if let Some(p) = &out.json {
+        write_json(p, &report)?;
+    }
+    if let Some(dir) = &out.plots {
+        let pairs: Vec<_> = Scheme::ALL.iter().copied().zip(traces.iter()).collect();
+        for p in eval::plots::experiment_figures(dir, &pairs)? {
+            eprintln!("wrote {}", p.display());
+        }
+    }
+    Ok(())
+}
+
+pub fn study(subjects: u32, trials: u32, out: &Outputs) -> Result<()> {
+    if subjects < 4 || trials < 1 {
+        bail!("--subjects must be at least 4 (two per endoscope type) and --trials at least 1");
+    }
+    let gains = load_gains(out.gains.as_deref())?;
+    let runs = u64::from(subjects) * 3 * 4 * u64::from(trials);
+    let bar = ProgressBar::new(runs).with_style(
+        ProgressStyle::with_template("{bar:40} {pos}/{len} runs, {elapsed} elapsed, eta {eta}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    let start = std::time::Instant::now();
+    let report =
+        eval::study::run_study(eval::study::StudyPlan { subjects, trials }, &gains, &|| {
+            bar.inc(1)
+        })?;
+    bar.finish_and_clear();
+    print!("{}", eval::study::table(&report));
+    println!(
+        "{runs} runs of {} s in {:.1} s",
+        Scenario::paper().duration_s,
+        start.elapsed().as_secs_f64()
+    );
+    if let Some(p) = &out.json {
+        write_json(p, &report)?;
+    }
+    if let Some(dir) = &out.plots {
+        eprintln!("wrote {}", eval::study::box_plots(dir, &report)?.display());
+    }
+    Ok(())
+}
+
+pub fn tune(out: &Path, evaluation: Option<&Path>) -> Result<()> {
+    let scenario = Scenario::tuning_for(&load_scenario(evaluation)?);
+    let cal = calibration_for(&scenario)?;
+    eprintln!("tuning every scheme on the tuning scenario (this takes minutes)...");
+    let (gains, tuned) = eval::tune::tune_all(&scenario, &cal);
+    for t in &tuned {
+        eprintln!(
+            "{:<12} tuning cost {:.4} mm^2 after {} runs",
+            t.scheme.name(),
+            t.cost,
+            t.evals
+        );
+    }
+    let header = "# Tuned by `capstan tune`: Nelder-Mead on the tuning scenario, the same\n# procedure for every scheme. Do not edit by hand.\n\n";
+    std::fs::write(out, format!("{header}{}", gains.to_toml()))
+        .with_context(|| format!("writing {}", out.display()))?;
+    eprintln!("wrote {}", out.display());
+    Ok(())
+}

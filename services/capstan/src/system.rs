@@ -1,0 +1,191 @@
+//! The live system as child processes of `capstan`: what `capstan up` and
+//! `capstan experiment --live` start in development and tests (systemd
+//! starts the same binaries in deployment). The services are the binaries
+//! beside `capstan`, started in dependency order and stopped in reverse
+//! with SIGTERM, like systemd would.
+
+use anyhow::{bail, Context, Result};
+use control::Scheme;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::time::{Duration, Instant};
+
+/// What to start.
+#[derive(Debug, Clone)]
+pub struct Spec {
+    pub domain: String,
+    pub scheme: Scheme,
+    pub seed: u64,
+    pub scenario: Option<PathBuf>,
+    /// Scenario time 0, CLOCK_MONOTONIC ns.
+    pub epoch_ns: u64,
+    /// Runtime folder: the board's serial link lives here.
+    pub run_dir: PathBuf,
+    /// The MCAP file; `None` runs no logger.
+    pub log: Option<PathBuf>,
+    /// Each service's stderr goes to `<dir>/<service>.log` instead of ours.
+    pub service_logs: Option<PathBuf>,
+}
+
+struct Service {
+    name: &'static str,
+    child: Child,
+}
+
+/// The running services; dropping it kills what is left.
+pub struct System {
+    services: Vec<Service>,
+}
+
+/// How long a service gets to stop after SIGTERM before it is killed.
+const STOP_GRACE: Duration = Duration::from_secs(5);
+
+impl System {
+    pub fn start(spec: &Spec) -> Result<Self> {
+        std::fs::create_dir_all(&spec.run_dir)
+            .with_context(|| format!("creating {}", spec.run_dir.display()))?;
+        let link = spec.run_dir.join("board.tty");
+        let link_s = link.to_string_lossy().into_owned();
+        let epoch = spec.epoch_ns.to_string();
+        let seed = spec.seed.to_string();
+        let domain = ["--domain", spec.domain.as_str()];
+        let mut scenario = vec![];
+        if let Some(p) = &spec.scenario {
+            scenario = vec!["--scenario".to_string(), p.to_string_lossy().into_owned()];
+        }
+        let scenario: Vec<&str> = scenario.iter().map(String::as_str).collect();
+        let mut system = Self { services: vec![] };
+
+        let mut rig = vec!["--link", &link_s, "--seed", &seed, "--epoch-ns", &epoch];
+        rig.extend(&scenario);
+        system.spawn(spec, "rig-sim", &[&domain[..], &rig].concat())?;
+        system.wait_for_path(&link, "rig-sim")?;
+        system.spawn(
+            spec,
+            "motor-io",
+            &[&domain[..], &["--port", &link_s]].concat(),
+        )?;
+        let mut reference = vec!["--seed", &seed, "--epoch-ns", &epoch];
+        reference.extend(&scenario);
+        system.spawn(spec, "reference", &[&domain[..], &reference].concat())?;
+        if let Some(log) = &spec.log {
+            let out = log.to_string_lossy();
+            system.spawn(spec, "logger", &[&domain[..], &["--out", &out]].concat())?;
+        }
+        let scheme = spec.scheme.name();
+        let mut controller = vec!["--scheme", scheme];
+        controller.extend(&scenario);
+        system.spawn(spec, "controller", &[&domain[..], &controller].concat())?;
+        Ok(system)
+    }
+
+    fn spawn(&mut self, spec: &Spec, name: &'static str, args: &[&str]) -> Result<()> {
+        let binary = service_binary(name)?;
+        let mut command = Command::new(&binary);
+        command.args(args).stdin(Stdio::null());
+        if let Some(dir) = &spec.service_logs {
+            std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+            let path = dir.join(format!("{name}.log"));
+            let file = std::fs::File::create(&path)
+                .with_context(|| format!("creating {}", path.display()))?;
+            command.stderr(file).stdout(Stdio::null());
+        }
+        let child = command
+            .spawn()
+            .with_context(|| format!("starting {}", binary.display()))?;
+        self.services.push(Service { name, child });
+        Ok(())
+    }
+
+    fn wait_for_path(&mut self, path: &Path, service: &str) -> Result<()> {
+        let deadline = Instant::now() + Duration::from_secs(10);
+        while path.symlink_metadata().is_err() {
+            if let Some((name, status)) = self.exited() {
+                bail!("{name} exited ({status}) during start-up");
+            }
+            if Instant::now() > deadline {
+                bail!("{service} did not create {} within 10 s", path.display());
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        Ok(())
+    }
+
+    /// The first service that has exited, if any.
+    pub fn exited(&mut self) -> Option<(&'static str, ExitStatus)> {
+        self.services.iter_mut().find_map(|s| {
+            s.child
+                .try_wait()
+                .ok()
+                .flatten()
+                .map(|status| (s.name, status))
+        })
+    }
+
+    /// Process ids by service name.
+    pub fn pids(&self) -> Vec<(&'static str, u32)> {
+        self.services
+            .iter()
+            .map(|s| (s.name, s.child.id()))
+            .collect()
+    }
+
+    /// Stops every service in reverse start order: SIGTERM, then SIGKILL
+    /// after the grace period. Returns how each one ended.
+    pub fn stop(mut self) -> Vec<(&'static str, Option<ExitStatus>)> {
+        let mut ended = vec![];
+        while let Some(mut s) = self.services.pop() {
+            ended.push((s.name, stop_child(&mut s.child)));
+        }
+        ended
+    }
+}
+
+impl Drop for System {
+    fn drop(&mut self) {
+        for s in self.services.iter_mut().rev() {
+            let _ = s.child.kill();
+            let _ = s.child.wait();
+        }
+    }
+}
+
+fn stop_child(child: &mut Child) -> Option<ExitStatus> {
+    if let Ok(Some(status)) = child.try_wait() {
+        return Some(status);
+    }
+    // SAFETY: signalling our own child, whose pid has not been reaped.
+    unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
+    let deadline = Instant::now() + STOP_GRACE;
+    while Instant::now() < deadline {
+        if let Ok(Some(status)) = child.try_wait() {
+            return Some(status);
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let _ = child.kill();
+    child.wait().ok()
+}
+
+/// The service binary `name` beside this executable.
+fn service_binary(name: &str) -> Result<PathBuf> {
+    let exe = std::env::current_exe().context("locating the capstan executable")?;
+    let path = exe.with_file_name(name);
+    if !path.exists() {
+        bail!(
+            "service binary {} not found beside capstan: build every service (cargo build --release --workspace --bins)",
+            path.display()
+        );
+    }
+    Ok(path)
+}
+
+/// A runtime folder for `domain`: `$XDG_RUNTIME_DIR/capstan/<domain>`, or
+/// under the temporary folder.
+pub fn run_dir(domain: &str) -> PathBuf {
+    std::env::var_os("XDG_RUNTIME_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(std::env::temp_dir)
+        .join("capstan")
+        .join(domain)
+}
