@@ -130,8 +130,9 @@ fn small_study_writes_every_cell_and_the_anova() {
 }
 
 #[test]
-fn live_mode_is_refused_clearly() {
+fn experiment_without_a_mode_says_which_modes_exist() {
     let out = capstan(&["experiment"]);
     assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("--offline"));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("--offline") && err.contains("--live"), "{err}");
 }

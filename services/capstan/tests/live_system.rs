@@ -1,0 +1,155 @@
+//! The live system through the CLI, as a user runs it: `capstan up` brings
+//! every service up, `capstan status --json` sees them and their topics,
+//! the logger's MCAP holds every topic without gaps, and `capstan
+//! experiment --live` tracks like the offline run of the same scenario.
+
+use std::collections::HashMap;
+use std::process::Command;
+use std::time::{Duration, Instant};
+use testkit::Proc;
+
+const CAPSTAN: &str = env!("CARGO_BIN_EXE_capstan");
+
+fn status(domain: &str) -> serde_json::Value {
+    let out = Command::new(CAPSTAN)
+        .args(["status", "--json", "--domain", domain])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+fn all_alive(status: &serde_json::Value) -> bool {
+    let nodes = status["nodes"].as_array().unwrap();
+    ["rig-sim", "motor-io", "reference", "controller", "logger"]
+        .iter()
+        .all(|n| {
+            nodes
+                .iter()
+                .any(|x| x["name"] == *n && x["state"] == "alive")
+        })
+}
+
+#[test]
+fn up_brings_every_service_up_and_the_log_holds_every_topic_without_gaps() {
+    testkit::sibling_binary(CAPSTAN, "logger");
+    let domain = format!("up{}", std::process::id());
+    let log = testkit::scratch_dir("up").join("run.mcap");
+    let up = Proc::spawn(
+        std::path::Path::new(CAPSTAN),
+        &["up", "--domain", &domain, "--log", &log.to_string_lossy()],
+    );
+    let deadline = Instant::now() + Duration::from_secs(20);
+    let status = loop {
+        let s = status(&domain);
+        if all_alive(&s) {
+            break s;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "not every service came up: {s:#}"
+        );
+        std::thread::sleep(Duration::from_millis(200));
+    };
+    let topics: HashMap<&str, &serde_json::Value> = status["topics"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| (t["topic"].as_str().unwrap(), t))
+        .collect();
+    let live = [
+        "capstan/motor/state",
+        "capstan/motor/command",
+        "capstan/reference",
+        "capstan/truth/state",
+    ];
+    for topic in live {
+        let rate = topics[topic]["rate_hz"].as_f64().unwrap();
+        assert!(
+            rate > 300.0,
+            "{topic} at {rate} Hz (1 kHz expected): {status:#}"
+        );
+        let age = topics[topic]["last_sample_age_ms"].as_f64().unwrap();
+        assert!(age < 500.0, "{topic}: last sample {age} ms old");
+    }
+    std::thread::sleep(Duration::from_secs(2));
+    assert!(up.terminate().success(), "capstan up did not stop cleanly");
+
+    let bytes = std::fs::read(&log).unwrap();
+    let contents = logger::read(&bytes).unwrap();
+    assert!(contents.complete, "a stopped logger finishes its file");
+    let mut seqs: HashMap<&str, Vec<u64>> = HashMap::new();
+    for m in &contents.messages {
+        let json: serde_json::Value = serde_json::from_slice(&m.json).unwrap();
+        assert!(m.schema_name.starts_with("capstan.") && m.schema_name.ends_with(".v1"));
+        seqs.entry(
+            live.iter()
+                .find(|t| **t == m.topic)
+                .copied()
+                .unwrap_or("other"),
+        )
+        .or_default()
+        .push(json["header"]["seq"].as_u64().unwrap());
+    }
+    for topic in live {
+        let s = &seqs[topic];
+        assert!(s.len() > 1000, "{topic}: only {} messages logged", s.len());
+        let gaps = s.windows(2).filter(|w| w[1] != w[0] + 1).count();
+        assert_eq!(
+            gaps,
+            0,
+            "{topic}: {gaps} sequence gaps in {} messages",
+            s.len()
+        );
+    }
+}
+
+#[test]
+fn live_feedback_tracks_within_30_percent_of_the_offline_run() {
+    testkit::sibling_binary(CAPSTAN, "rig-sim");
+    let dir = testkit::scratch_dir("live-exp");
+    let json = dir.join("live.json");
+    let out = Command::new(CAPSTAN)
+        .current_dir(&dir)
+        .args([
+            "experiment",
+            "--live",
+            "--scheme",
+            "feedback",
+            "--duration",
+            "10",
+        ])
+        .args(["--json", &json.to_string_lossy()])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains("MSE mm^2"), "{stdout}");
+    let report: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    let live = report["schemes"][0]["mse_mm2"].as_f64().unwrap();
+    let offline = report["offline"]["schemes"][0]["mse_mm2"].as_f64().unwrap();
+    assert!(
+        (live - offline).abs() <= 0.3 * offline,
+        "live MSE {live} mm^2 vs offline {offline} mm^2"
+    );
+    assert!(report["truth_samples"].as_u64().unwrap() > 9000);
+    let log = std::path::Path::new(report["log"].as_str().unwrap());
+    let log = if log.is_absolute() {
+        log.to_path_buf()
+    } else {
+        dir.join(log)
+    };
+    assert!(
+        logger::read(&std::fs::read(&log).unwrap())
+            .unwrap()
+            .complete
+    );
+}
