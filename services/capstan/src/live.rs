@@ -59,11 +59,8 @@ fn wait_until_commanding(
     system: &mut System,
     node: &iceoryx2::node::Node<iceoryx2::service::ipc::Service>,
 ) -> Result<()> {
-    let commands = msgs::open_topic::<msgs::MotorCommand>(node, msgs::service::MOTOR_COMMAND)
-        .map_err(anyhow::Error::msg)?
-        .subscriber_builder()
-        .create()
-        .map_err(|e| anyhow::anyhow!("motor/command subscriber: {e:?}"))?;
+    let commands = msgs::subscriber::<msgs::MotorCommand>(node, msgs::service::MOTOR_COMMAND)
+        .map_err(anyhow::Error::msg)?;
     let deadline = Instant::now() + Duration::from_secs(30);
     loop {
         if let Ok(Some(_)) = commands.receive() {
@@ -136,11 +133,8 @@ pub fn experiment(live: &LiveArgs, duration_s: f64, json: Option<&std::path::Pat
     let run_dir = system::run_dir(&domain);
     let spec = spec(&domain, live, Some(run_dir.join("logs")));
     let node = observer(&domain, "capstan-experiment")?;
-    let truth = msgs::open_topic::<msgs::Truth>(&node, msgs::service::TRUTH)
-        .map_err(anyhow::Error::msg)?
-        .subscriber_builder()
-        .create()
-        .map_err(|e| anyhow::anyhow!("truth subscriber: {e:?}"))?;
+    let truth =
+        msgs::subscriber::<msgs::Truth>(&node, msgs::service::TRUTH).map_err(anyhow::Error::msg)?;
     let mut system = System::start(&spec)?;
     wait_until_commanding(&mut system, &node)?;
     if node::monotonic_ns() > spec.epoch_ns {
@@ -246,37 +240,60 @@ fn record(
     }
 }
 
-/// `capstan switch`: the running controller changes scheme at its next
-/// cycle, bumpless.
-pub fn switch(scheme: Scheme, domain: &str) -> Result<()> {
+/// `capstan switch`: the active controller changes scheme at its next
+/// cycle, bumpless; or the named instance takes the lease.
+pub fn switch(scheme: Option<Scheme>, instance: Option<&str>, domain: &str) -> Result<()> {
+    let target = match instance {
+        Some(name) => msgs::InstanceName::parse(name)
+            .map_err(anyhow::Error::msg)?
+            .id(),
+        None if scheme.is_none() => bail!("say what to switch: a SCHEME, or --instance NAME"),
+        None => 0,
+    };
     let node = observer(domain, "capstan-switch")?;
-    let client = node
-        .service_builder(&msgs::service::CONTROLLER_SWITCH.try_into()?)
-        .request_response::<msgs::SwitchRequest, msgs::SwitchReply>()
-        .open_or_create()
-        .map_err(|e| anyhow::anyhow!("controller/switch: {e:?}"))?
-        .client_builder()
-        .create()
-        .map_err(|e| anyhow::anyhow!("controller/switch client: {e:?}"))?;
-    let code = Scheme::ALL.iter().position(|&s| s == scheme).unwrap_or(0) as u8;
+    let client = msgs::open_request_response::<msgs::SwitchRequest, msgs::SwitchReply>(
+        &node,
+        msgs::service::CONTROLLER_SWITCH,
+    )
+    .map_err(anyhow::Error::msg)?
+    .client_builder()
+    .create()
+    .map_err(|e| anyhow::anyhow!("controller/switch client: {e:?}"))?;
+    let request = msgs::SwitchRequest {
+        instance_id: target,
+        scheme: scheme.map_or(msgs::SwitchRequest::KEEP_SCHEME, |s| {
+            Scheme::ALL.iter().position(|&x| x == s).unwrap_or(0) as u8
+        }),
+        take_lease: u8::from(instance.is_some()),
+    };
     let pending = client
-        .send_copy(msgs::SwitchRequest { scheme: code })
+        .send_copy(request)
         .map_err(|e| anyhow::anyhow!("sending the switch request: {e:?}"))?;
+    let who = instance.map_or("the active controller".to_string(), |n| {
+        format!("instance {n}")
+    });
     let deadline = Instant::now() + Duration::from_secs(2);
     while Instant::now() < deadline {
         if let Ok(Some(reply)) = pending.receive() {
             return match (reply.accepted, reply.reason) {
                 (1, _) => {
-                    println!("switched to {scheme}");
+                    let scheme = scheme.map_or(String::new(), |s| format!(" runs {s}"));
+                    let lease = if instance.is_some() {
+                        " takes the lease"
+                    } else {
+                        ""
+                    };
+                    println!("{who}{lease}{scheme} from its next cycle");
                     Ok(())
                 }
-                (_, msgs::SwitchReply::NEEDS_SENSING) => {
-                    bail!("{scheme} needs ads/shape, which this system does not publish yet")
-                }
-                (_, r) => bail!("the controller refused {scheme} (reason {r})"),
+                (_, msgs::SwitchReply::NEEDS_SENSING) => bail!(
+                    "{} needs ads/shape, which this system does not publish yet",
+                    scheme.map_or("the scheme".into(), |s| s.to_string())
+                ),
+                (_, r) => bail!("{who} refused (reason {r})"),
             };
         }
         std::thread::sleep(Duration::from_millis(2));
     }
-    bail!("no controller answered in domain {domain} within 2 s")
+    bail!("{who} did not answer in domain {domain} within 2 s")
 }

@@ -85,9 +85,13 @@ enum Command {
         #[command(flatten)]
         outputs: Outputs,
     },
-    /// Switch the running controller to SCHEME at its next cycle, bumpless.
+    /// Switch the active controller to SCHEME at its next cycle, bumpless;
+    /// with `--instance NAME`, that instance takes the lease (and SCHEME, if given).
     Switch {
-        scheme: Scheme,
+        scheme: Option<Scheme>,
+        /// The controller instance that takes over (started with `--instance NAME`).
+        #[arg(long)]
+        instance: Option<String>,
         #[arg(long, default_value = "capstan")]
         domain: String,
     },
@@ -156,7 +160,11 @@ fn main() -> Result<()> {
             outputs,
         } => offline::study(subjects, trials, &outputs),
         Command::Tune { out, scenario } => offline::tune(&out, scenario.as_deref()),
-        Command::Switch { scheme, domain } => live::switch(scheme, &domain),
+        Command::Switch {
+            scheme,
+            instance,
+            domain,
+        } => live::switch(scheme, instance.as_deref(), &domain),
         Command::Up { domain, live } => live::up(&domain, &live),
         Command::Status { domain, json } => inspect::status(&domain, json),
         Command::Echo {

@@ -85,7 +85,15 @@ fn up_brings_every_service_up_and_the_log_holds_every_topic_without_gaps() {
     let mut seqs: HashMap<&str, Vec<u64>> = HashMap::new();
     for m in &contents.messages {
         let json: serde_json::Value = serde_json::from_slice(&m.json).unwrap();
-        assert!(m.schema_name.starts_with("capstan.") && m.schema_name.ends_with(".v1"));
+        let version = m
+            .schema_name
+            .rsplit_once(".v")
+            .map(|(_, v)| v.parse::<u32>());
+        assert!(
+            m.schema_name.starts_with("capstan.") && matches!(version, Some(Ok(_))),
+            "schema {:?} is not a versioned capstan type",
+            m.schema_name
+        );
         seqs.entry(
             live.iter()
                 .find(|t| **t == m.topic)

@@ -44,21 +44,10 @@ fn feedback_drives_the_proximal_end_along_the_reference() {
     );
 
     let node = node::open_node(&node::Domain::new(&tag).unwrap(), "test-observer").unwrap();
-    let truth = msgs::open_topic::<msgs::Truth>(&node, msgs::service::TRUTH)
-        .unwrap()
-        .subscriber_builder()
-        .create()
-        .unwrap();
-    let refs = msgs::open_topic::<msgs::Reference>(&node, msgs::service::REFERENCE)
-        .unwrap()
-        .subscriber_builder()
-        .create()
-        .unwrap();
-    let commands = msgs::open_topic::<msgs::MotorCommand>(&node, msgs::service::MOTOR_COMMAND)
-        .unwrap()
-        .subscriber_builder()
-        .create()
-        .unwrap();
+    let truth = msgs::subscriber::<msgs::Truth>(&node, msgs::service::TRUTH).unwrap();
+    let refs = msgs::subscriber::<msgs::Reference>(&node, msgs::service::REFERENCE).unwrap();
+    let commands =
+        msgs::subscriber::<msgs::MotorCommand>(&node, msgs::service::MOTOR_COMMAND).unwrap();
 
     // Wait until the controller commands, then record 3 s.
     let deadline = Instant::now() + Duration::from_secs(15);

@@ -109,6 +109,7 @@ pub fn motor_state(
     sample_time_ns: u64,
     s: &BoardState,
     holding: bool,
+    lease: guard::Lease,
 ) -> msgs::MotorState {
     let mut m = msgs::MotorState {
         header: msgs::Header {
@@ -123,6 +124,8 @@ pub fn motor_state(
         } else {
             0
         },
+        lease_instance_id: lease.instance_id,
+        lease_epoch: lease.epoch,
         ..Default::default()
     };
     for (out, a) in m.axes.iter_mut().zip(&s.axes) {

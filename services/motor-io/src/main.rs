@@ -74,24 +74,23 @@ fn main() -> Result<()> {
     let domain = args.service.domain()?;
     let node = node::open_node(&domain, "motor-io")?;
     let iox = |e: &dyn std::fmt::Debug| anyhow::anyhow!("iceoryx2: {e:?}");
-    let state_pub = msgs::open_topic::<msgs::MotorState>(&node, msgs::service::MOTOR_STATE)
+    let state_pub = msgs::publisher::<msgs::MotorState>(&node, msgs::service::MOTOR_STATE)
+        .map_err(anyhow::Error::msg)?;
+    let command_sub = msgs::subscriber::<msgs::MotorCommand>(&node, msgs::service::MOTOR_COMMAND)
+        .map_err(anyhow::Error::msg)?;
+    let state_ready = msgs::open_event(&node, msgs::service::MOTOR_STATE_READY)
         .map_err(anyhow::Error::msg)?
-        .publisher_builder()
+        .notifier_builder()
         .create()
         .map_err(|e| iox(&e))?;
-    let command_sub = msgs::open_topic::<msgs::MotorCommand>(&node, msgs::service::MOTOR_COMMAND)
-        .map_err(anyhow::Error::msg)?
-        .subscriber_builder()
-        .create()
-        .map_err(|e| iox(&e))?;
-    let lease_server = node
-        .service_builder(&msgs::service::MOTOR_LEASE.try_into()?)
-        .request_response::<msgs::LeaseRequest, msgs::LeaseGrant>()
-        .open_or_create()
-        .map_err(|e| iox(&e))?
-        .server_builder()
-        .create()
-        .map_err(|e| iox(&e))?;
+    let lease_server = msgs::open_request_response::<msgs::LeaseRequest, msgs::LeaseGrant>(
+        &node,
+        msgs::service::MOTOR_LEASE,
+    )
+    .map_err(anyhow::Error::msg)?
+    .server_builder()
+    .create()
+    .map_err(|e| iox(&e))?;
 
     let mut link = link::BoardLink::open(&port, config.baud)?;
     let mut guard = CommandGuard::new(config.limits.unwrap_or_default(), [0.0; 2]);
@@ -134,10 +133,12 @@ fn main() -> Result<()> {
         let out = guard.output(now, dt);
         link.send_command(&out)?;
         seq += 1;
-        let message = link::motor_state(seq, node::monotonic_ns(), &state, out.holding);
+        let lease = guard.lease().unwrap_or_default();
+        let message = link::motor_state(seq, node::monotonic_ns(), &state, out.holding, lease);
         if let Ok(s) = state_pub.loan_uninit() {
             let _ = s.write_payload(message).send();
         }
+        let _ = state_ready.notify();
         watchdog.tick();
     }
     tracing::info!(guard = ?guard.stats(), link = ?link.stats(), "motor-io stopping");

@@ -35,23 +35,19 @@ fn only_the_lease_holder_moves_the_tendon_and_silence_holds() {
     );
 
     let node = node::open_node(&node::Domain::new(&tag).unwrap(), "test-controller").unwrap();
-    let states = msgs::open_topic::<msgs::MotorState>(&node, msgs::service::MOTOR_STATE)
-        .unwrap()
-        .subscriber_builder()
-        .create()
-        .unwrap();
+    let states = msgs::subscriber::<msgs::MotorState>(&node, msgs::service::MOTOR_STATE).unwrap();
     let commands =
         msgs::open_topic::<msgs::MotorCommand>(&node, msgs::service::MOTOR_COMMAND).unwrap();
     let ours = commands.publisher_builder().create().unwrap();
     let rogue = commands.publisher_builder().create().unwrap();
-    let lease_client = node
-        .service_builder(&msgs::service::MOTOR_LEASE.try_into().unwrap())
-        .request_response::<msgs::LeaseRequest, msgs::LeaseGrant>()
-        .open_or_create()
-        .unwrap()
-        .client_builder()
-        .create()
-        .unwrap();
+    let lease_client = msgs::open_request_response::<msgs::LeaseRequest, msgs::LeaseGrant>(
+        &node,
+        msgs::service::MOTOR_LEASE,
+    )
+    .unwrap()
+    .client_builder()
+    .create()
+    .unwrap();
 
     // Ask for the lease until motor-io answers.
     let deadline = Instant::now() + Duration::from_secs(10);

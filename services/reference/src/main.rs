@@ -27,11 +27,8 @@ fn main() -> Result<()> {
     let args = Args::parse();
     let domain = args.service.domain()?;
     let node = node::open_node(&domain, "reference")?;
-    let publisher = msgs::open_topic::<msgs::Reference>(&node, msgs::service::REFERENCE)
-        .map_err(anyhow::Error::msg)?
-        .publisher_builder()
-        .create()
-        .map_err(|e| anyhow::anyhow!("reference publisher: {e:?}"))?;
+    let publisher = msgs::publisher::<msgs::Reference>(&node, msgs::service::REFERENCE)
+        .map_err(anyhow::Error::msg)?;
     let scenario = eval::Scenario::load(args.scenario.as_deref()).map_err(anyhow::Error::msg)?;
     let epoch_ns = args.epoch.epoch_ns();
     let refs = eval::run::references(&scenario, args.seed);

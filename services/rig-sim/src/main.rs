@@ -39,11 +39,8 @@ fn main() -> Result<()> {
     let epoch_ns = args.epoch.epoch_ns();
     let domain = args.service.domain()?;
     let node = node::open_node(&domain, "rig-sim")?;
-    let truth = msgs::open_topic::<msgs::Truth>(&node, msgs::service::TRUTH)
-        .map_err(anyhow::Error::msg)?
-        .publisher_builder()
-        .create()
-        .map_err(|e| anyhow::anyhow!("truth publisher: {e:?}"))?;
+    let truth =
+        msgs::publisher::<msgs::Truth>(&node, msgs::service::TRUTH).map_err(anyhow::Error::msg)?;
     // The rig's clock starts now; the schedule's starts at the epoch.
     let schedule_delay_s = node::scenario_time_s(node::monotonic_ns(), epoch_ns);
     let rig = plant::Rig::new(

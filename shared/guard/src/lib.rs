@@ -71,7 +71,7 @@ impl Limits {
 }
 
 /// Who may command: handed over by request-response at a cycle boundary.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct Lease {
     pub instance_id: u64,
     pub epoch: u64,

@@ -43,7 +43,7 @@ pub struct MotorAxisState {
 
 /// `motor/state`: the board's sample, converted to SI, at the board rate.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, JsonSchema)]
-#[type_name("capstan.MotorState.v1")]
+#[type_name("capstan.MotorState.v2")]
 #[repr(C)]
 pub struct MotorState {
     pub header: Header,
@@ -54,6 +54,10 @@ pub struct MotorState {
     pub board_flags: u8,
     /// `motor-io`'s own flags ([`MotorState::HOLDING`], ...).
     pub io_flags: u8,
+    /// Who may command this cycle (instance 0: nobody yet): each controller
+    /// instance reads its role here.
+    pub lease_instance_id: u64,
+    pub lease_epoch: u64,
     pub axes: [MotorAxisState; DOFS],
 }
 
@@ -125,13 +129,23 @@ pub struct LeaseGrant {
     pub lease_epoch: u64,
 }
 
-/// `controller/switch` request: run this scheme from the next cycle on
-/// (0 feedback, 1 feedforward, 2 adaptive, 3 mixed).
+/// `controller/switch` request, heard by every controller instance and
+/// answered by the one it names.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Serialize, JsonSchema)]
-#[type_name("capstan.SwitchRequest.v1")]
+#[type_name("capstan.SwitchRequest.v2")]
 #[repr(C)]
 pub struct SwitchRequest {
+    /// The instance addressed ([`InstanceName::id`]); 0: whichever holds the lease.
+    pub instance_id: u64,
+    /// Run this scheme from the next cycle on (0 feedback, 1 feedforward,
+    /// 2 adaptive, 3 mixed; [`SwitchRequest::KEEP_SCHEME`]: keep the current one).
     pub scheme: u8,
+    /// 1: take the lease (a standby becomes the active instance).
+    pub take_lease: u8,
+}
+
+impl SwitchRequest {
+    pub const KEEP_SCHEME: u8 = u8::MAX;
 }
 
 /// `controller/switch` response.
@@ -147,8 +161,74 @@ pub struct SwitchReply {
 
 impl SwitchReply {
     pub const UNKNOWN_SCHEME: u8 = 1;
+    /// The lease request to `motor-io` went unanswered.
+    pub const NO_LEASE: u8 = 3;
     /// The scheme needs `ads/shape`, which nobody publishes yet.
     pub const NEEDS_SENSING: u8 = 2;
+}
+
+/// A controller instance's name (`--instance`): 1-16 characters of
+/// `a-z 0-9 - _`, fixed-size so it crosses shared memory.
+#[derive(Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[repr(C)]
+pub struct InstanceName([u8; 16]);
+
+impl InstanceName {
+    pub fn parse(name: &str) -> Result<Self, String> {
+        let valid = |c: char| c.is_ascii_lowercase() || c.is_ascii_digit() || c == '-' || c == '_';
+        if name.is_empty() || name.len() > 16 || !name.chars().all(valid) {
+            return Err(format!(
+                "instance name {name:?}: expected 1-16 characters of a-z, 0-9, '-', '_'"
+            ));
+        }
+        let mut bytes = [0u8; 16];
+        bytes[..name.len()].copy_from_slice(name.as_bytes());
+        Ok(Self(bytes))
+    }
+
+    pub fn as_str(&self) -> &str {
+        let len = self.0.iter().position(|&b| b == 0).unwrap_or(16);
+        std::str::from_utf8(&self.0[..len]).unwrap_or("?")
+    }
+
+    /// The id on the wire: FNV-1a of the name, never 0 (0 means "nobody").
+    pub fn id(&self) -> u64 {
+        let hash = self
+            .as_str()
+            .bytes()
+            .fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+                (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3)
+            });
+        hash.max(1)
+    }
+}
+
+impl std::fmt::Debug for InstanceName {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{:?}", self.as_str())
+    }
+}
+
+impl std::fmt::Display for InstanceName {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+impl Serialize for InstanceName {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(self.as_str())
+    }
+}
+
+impl JsonSchema for InstanceName {
+    fn schema_name() -> String {
+        "InstanceName".into()
+    }
+
+    fn json_schema(generator: &mut schemars::gen::SchemaGenerator) -> schemars::schema::Schema {
+        String::json_schema(generator)
+    }
 }
 
 /// `reference`: the desired distal displacement per DOF.
@@ -209,11 +289,12 @@ pub struct ConfigState {
 
 /// `controller/status`: what an instance runs and whether it commands.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, JsonSchema)]
-#[type_name("capstan.ControllerStatus.v1")]
+#[type_name("capstan.ControllerStatus.v2")]
 #[repr(C)]
 pub struct ControllerStatus {
     pub header: Header,
     pub instance_id: u64,
+    pub instance_name: InstanceName,
     pub lease_epoch: u64,
     /// 0 feedback, 1 feedforward, 2 adaptive, 3 mixed.
     pub scheme: u8,
@@ -249,6 +330,9 @@ pub mod service {
     /// Request-response: switch the running scheme.
     pub const CONTROLLER_SWITCH: &str = "capstan/controller/switch";
     pub const TRUTH: &str = "capstan/truth/state";
+    /// Event: `motor-io` published a `motor/state` sample. The controller
+    /// sleeps on it, so each cycle starts when the board's frame arrives.
+    pub const MOTOR_STATE_READY: &str = "capstan/motor/state/ready";
 
     /// Every publish-subscribe topic, for the logger and `capstan status`.
     pub const TOPICS: [&str; 8] = [
@@ -302,6 +386,76 @@ pub fn open_topic<T: std::fmt::Debug + ZeroCopySend>(
         .map_err(|e| format!("topic {name}: {e:?}"))
 }
 
+type Ipc = iceoryx2::service::ipc::Service;
+
+/// A subscriber to topic `name`; errors name the topic.
+pub fn subscriber<T: std::fmt::Debug + ZeroCopySend>(
+    node: &iceoryx2::node::Node<Ipc>,
+    name: &str,
+) -> Result<iceoryx2::port::subscriber::Subscriber<Ipc, T, ()>, String> {
+    open_topic::<T>(node, name)?
+        .subscriber_builder()
+        .create()
+        .map_err(|e| format!("subscriber to {name}: {e:?}"))
+}
+
+/// A publisher on topic `name`; errors name the topic.
+pub fn publisher<T: std::fmt::Debug + ZeroCopySend>(
+    node: &iceoryx2::node::Node<Ipc>,
+    name: &str,
+) -> Result<iceoryx2::port::publisher::Publisher<Ipc, T, ()>, String> {
+    open_topic::<T>(node, name)?
+        .publisher_builder()
+        .create()
+        .map_err(|e| format!("publisher on {name}: {e:?}"))
+}
+
+/// Opens (or creates) a request-response service with the project's QoS.
+pub fn open_request_response<Req, Resp>(
+    node: &iceoryx2::node::Node<iceoryx2::service::ipc::Service>,
+    name: &str,
+) -> Result<
+    iceoryx2::service::port_factory::request_response::PortFactory<
+        iceoryx2::service::ipc::Service,
+        Req,
+        (),
+        Resp,
+        (),
+    >,
+    String,
+>
+where
+    Req: std::fmt::Debug + ZeroCopySend,
+    Resp: std::fmt::Debug + ZeroCopySend,
+{
+    let service_name: iceoryx2::service::service_name::ServiceName = name
+        .try_into()
+        .map_err(|e| format!("service name {name:?}: {e:?}"))?;
+    node.service_builder(&service_name)
+        .request_response::<Req, Resp>()
+        .max_servers(qos::MAX_SERVERS)
+        .max_clients(qos::MAX_CLIENTS)
+        .open_or_create()
+        .map_err(|e| format!("service {name}: {e:?}"))
+}
+
+/// Opens (or creates) an event service (a wake-up without payload).
+pub fn open_event(
+    node: &iceoryx2::node::Node<iceoryx2::service::ipc::Service>,
+    name: &str,
+) -> Result<
+    iceoryx2::service::port_factory::event::PortFactory<iceoryx2::service::ipc::Service>,
+    String,
+> {
+    let service_name: iceoryx2::service::service_name::ServiceName = name
+        .try_into()
+        .map_err(|e| format!("service name {name:?}: {e:?}"))?;
+    node.service_builder(&service_name)
+        .event()
+        .open_or_create()
+        .map_err(|e| format!("event {name}: {e:?}"))
+}
+
 /// A message that starts with a [`Header`].
 pub trait Stamped:
     Copy + std::fmt::Debug + ZeroCopySend + Serialize + JsonSchema + 'static
@@ -350,4 +504,9 @@ pub mod qos {
     pub const MAX_PUBLISHERS: usize = 4;
     /// Subscribers per topic: the consumers, the logger, `capstan` tools.
     pub const MAX_SUBSCRIBERS: usize = 8;
+    /// Servers per request-response service: `controller/switch` has one
+    /// per controller instance.
+    pub const MAX_SERVERS: usize = 4;
+    /// Clients per request-response service: controller instances and the CLI.
+    pub const MAX_CLIENTS: usize = 8;
 }

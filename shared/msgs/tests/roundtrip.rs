@@ -92,3 +92,17 @@ fn axis_modes_round_trip_through_their_wire_value() {
     }
     assert_eq!(AxisMode::from_u8(9), None);
 }
+
+#[test]
+fn instance_names_are_validated_and_hash_to_stable_nonzero_ids() {
+    let a = InstanceName::parse("main").unwrap();
+    assert_eq!(a.as_str(), "main");
+    assert_eq!(a.id(), InstanceName::parse("main").unwrap().id());
+    assert_ne!(a.id(), InstanceName::parse("standby").unwrap().id());
+    assert_ne!(a.id(), 0);
+    for bad in ["", "Main", "a b", "seventeen-chars-x"] {
+        let err = InstanceName::parse(bad).unwrap_err();
+        assert!(err.contains("instance name"), "{bad:?}: {err}");
+    }
+    assert_eq!(serde_json::to_string(&a).unwrap(), "\"main\"");
+}

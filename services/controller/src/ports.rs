@@ -1,0 +1,44 @@
+//! The controller's iceoryx2 ports, opened once at start.
+
+use anyhow::Result;
+use iceoryx2::port::{client::Client, listener::Listener, publisher::Publisher};
+use iceoryx2::port::{server::Server, subscriber::Subscriber};
+use iceoryx2::prelude::*;
+use msgs::service;
+
+type Ipc = ipc::Service;
+
+pub struct Ports {
+    pub states: Subscriber<Ipc, msgs::MotorState, ()>,
+    pub state_ready: Listener<Ipc>,
+    pub references: Subscriber<Ipc, msgs::Reference, ()>,
+    /// What the lease holder commands: a shadow takes over from it.
+    pub observed_commands: Subscriber<Ipc, msgs::MotorCommand, ()>,
+    pub commands: Publisher<Ipc, msgs::MotorCommand, ()>,
+    pub status: Publisher<Ipc, msgs::ControllerStatus, ()>,
+    pub switches: Server<Ipc, msgs::SwitchRequest, (), msgs::SwitchReply, ()>,
+    pub lease: Client<Ipc, msgs::LeaseRequest, (), msgs::LeaseGrant, ()>,
+}
+
+impl Ports {
+    pub fn open(node: &Node<Ipc>) -> Result<Self> {
+        let e = anyhow::Error::msg;
+        let dbg = |e: &dyn std::fmt::Debug| format!("{e:?}");
+        Ok(Self {
+            states: msgs::subscriber(node, service::MOTOR_STATE).map_err(e)?,
+            state_ready: msgs::open_event(node, service::MOTOR_STATE_READY)
+                .and_then(|f| f.listener_builder().create().map_err(|x| dbg(&x)))
+                .map_err(|x| anyhow::anyhow!("motor/state/ready listener: {x}"))?,
+            references: msgs::subscriber(node, service::REFERENCE).map_err(e)?,
+            observed_commands: msgs::subscriber(node, service::MOTOR_COMMAND).map_err(e)?,
+            commands: msgs::publisher(node, service::MOTOR_COMMAND).map_err(e)?,
+            status: msgs::publisher(node, service::CONTROLLER_STATUS).map_err(e)?,
+            switches: msgs::open_request_response(node, service::CONTROLLER_SWITCH)
+                .and_then(|f| f.server_builder().create().map_err(|x| dbg(&x)))
+                .map_err(|x| anyhow::anyhow!("controller/switch server: {x}"))?,
+            lease: msgs::open_request_response(node, service::MOTOR_LEASE)
+                .and_then(|f| f.client_builder().create().map_err(|x| dbg(&x)))
+                .map_err(|x| anyhow::anyhow!("motor/lease client: {x}"))?,
+        })
+    }
+}

@@ -1,0 +1,159 @@
+//! Whether this controller instance commands the motors, decided afresh
+//! from every `motor/state` sample (which names the lease holder), and
+//! when it should ask `motor-io` for the lease: a primary at start, a
+//! standby when asked to or when the active instance has gone silent.
+
+/// What the cycle does with its computed command.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Decision {
+    /// Publish the command: this instance holds the lease.
+    pub command: bool,
+    /// This instance just became the holder: take over bumplessly first.
+    pub took_over: bool,
+    /// This instance just lost the lease to another.
+    pub lost: bool,
+    /// Send a lease request now.
+    pub request_lease: bool,
+}
+
+/// `motor-io` holding for this many consecutive cycles (after its own
+/// 20 ms command timeout) means the active instance is gone.
+pub const FAILOVER_CYCLES: u32 = 20;
+/// An unanswered lease request is repeated after this many cycles.
+const RETRY_CYCLES: u32 = 500;
+
+#[derive(Debug, Clone)]
+pub struct LeaseRole {
+    id: u64,
+    /// The epoch `motor-io` granted us last.
+    granted_epoch: Option<u64>,
+    active: bool,
+    /// Cycles since the last lease request, while one is outstanding.
+    asking_for: Option<u32>,
+    holding_cycles: u32,
+}
+
+impl LeaseRole {
+    /// A primary asks for the lease at once; a standby waits.
+    pub fn new(id: u64, primary: bool) -> Self {
+        Self {
+            id,
+            granted_epoch: None,
+            active: false,
+            asking_for: primary.then_some(RETRY_CYCLES),
+            holding_cycles: 0,
+        }
+    }
+
+    pub fn is_active(&self) -> bool {
+        self.active
+    }
+
+    pub fn epoch(&self) -> u64 {
+        self.granted_epoch.unwrap_or(0)
+    }
+
+    /// Asked (`capstan switch --instance`) to take the lease.
+    pub fn ask(&mut self) {
+        if !self.active {
+            self.asking_for = Some(RETRY_CYCLES);
+        }
+    }
+
+    /// `motor-io` granted `epoch` to this instance.
+    pub fn granted(&mut self, epoch: u64) {
+        self.granted_epoch = Some(epoch);
+        self.asking_for = None;
+    }
+
+    /// One `motor/state` sample: who holds the lease, and whether
+    /// `motor-io` is holding for want of commands.
+    pub fn on_state(&mut self, lease_instance: u64, lease_epoch: u64, holding: bool) -> Decision {
+        let holder = lease_instance == self.id && Some(lease_epoch) == self.granted_epoch;
+        let took_over = holder && !self.active;
+        let lost = !holder && self.active;
+        self.active = holder;
+        self.holding_cycles = if holding { self.holding_cycles + 1 } else { 0 };
+        if !holder && self.asking_for.is_none() && self.holding_cycles >= FAILOVER_CYCLES {
+            self.asking_for = Some(RETRY_CYCLES);
+        }
+        let request_lease = match &mut self.asking_for {
+            Some(n) if !holder => {
+                *n += 1;
+                let due = *n >= RETRY_CYCLES;
+                if due {
+                    *n = 0;
+                }
+                due
+            }
+            _ => false,
+        };
+        Decision {
+            command: holder,
+            took_over,
+            lost,
+            request_lease,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const ME: u64 = 7;
+    const OTHER: u64 = 9;
+
+    #[test]
+    fn a_primary_asks_at_once_and_commands_once_the_state_names_it() {
+        let mut r = LeaseRole::new(ME, true);
+        let d = r.on_state(0, 0, true);
+        assert!(d.request_lease && !d.command);
+        // No second request while the first is outstanding.
+        assert!(!r.on_state(0, 0, true).request_lease);
+        r.granted(1);
+        let d = r.on_state(ME, 1, true);
+        assert!(d.command && d.took_over);
+        let d = r.on_state(ME, 1, false);
+        assert!(d.command && !d.took_over && !d.request_lease);
+    }
+
+    #[test]
+    fn a_standby_shadows_until_the_active_instance_goes_silent() {
+        let mut r = LeaseRole::new(ME, false);
+        for _ in 0..1000 {
+            let d = r.on_state(OTHER, 1, false);
+            assert!(!d.command && !d.request_lease);
+        }
+        // The active instance died: motor-io holds.
+        let asked: Vec<bool> = (0..FAILOVER_CYCLES)
+            .map(|_| r.on_state(OTHER, 1, true).request_lease)
+            .collect();
+        assert_eq!(asked.iter().filter(|&&a| a).count(), 1);
+        assert!(asked[FAILOVER_CYCLES as usize - 1]);
+        r.granted(2);
+        assert!(r.on_state(ME, 2, true).took_over);
+    }
+
+    #[test]
+    fn a_handover_elsewhere_makes_the_holder_a_shadow() {
+        let mut r = LeaseRole::new(ME, true);
+        r.on_state(0, 0, true);
+        r.granted(1);
+        r.on_state(ME, 1, false);
+        let d = r.on_state(OTHER, 2, false);
+        assert!(d.lost && !d.command && !d.request_lease);
+        // A stale epoch of our own id is not the lease either.
+        assert!(!r.on_state(ME, 1, false).command);
+    }
+
+    #[test]
+    fn an_unanswered_request_is_repeated() {
+        let mut r = LeaseRole::new(ME, false);
+        r.ask();
+        let requests = (0..2 * RETRY_CYCLES)
+            .filter(|_| r.on_state(0, 0, true).request_lease)
+            .count();
+        assert_eq!(requests, 2);
+    }
+}
