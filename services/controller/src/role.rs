@@ -30,6 +30,10 @@ pub struct LeaseRole {
     active: bool,
     /// Cycles since the last lease request, while one is outstanding.
     asking_for: Option<u32>,
+    /// The lease holder as last seen, whether it has commanded since it
+    /// got the lease, and for how many cycles `motor-io` has been holding.
+    holder: (u64, u64),
+    holder_commanded: bool,
     holding_cycles: u32,
 }
 
@@ -41,6 +45,8 @@ impl LeaseRole {
             granted_epoch: None,
             active: false,
             asking_for: primary.then_some(RETRY_CYCLES),
+            holder: (0, 0),
+            holder_commanded: false,
             holding_cycles: 0,
         }
     }
@@ -73,8 +79,22 @@ impl LeaseRole {
         let took_over = holder && !self.active;
         let lost = !holder && self.active;
         self.active = holder;
+        if lost {
+            // The lease moved on: that epoch is spent.
+            self.granted_epoch = None;
+        }
+        if self.holder != (lease_instance, lease_epoch) {
+            self.holder = (lease_instance, lease_epoch);
+            self.holder_commanded = false;
+            self.holding_cycles = 0;
+        }
+        self.holder_commanded |= !holding;
         self.holding_cycles = if holding { self.holding_cycles + 1 } else { 0 };
-        if !holder && self.asking_for.is_none() && self.holding_cycles >= FAILOVER_CYCLES {
+        // Fail over only from a holder that commanded and then went silent:
+        // not at start-up, and not while a new holder's first command is
+        // on its way.
+        let orphaned = lease_instance != 0 && !holder && self.holder_commanded;
+        if orphaned && self.asking_for.is_none() && self.holding_cycles >= FAILOVER_CYCLES {
             self.asking_for = Some(RETRY_CYCLES);
         }
         let request_lease = match &mut self.asking_for {
@@ -133,6 +153,18 @@ mod tests {
         assert!(asked[FAILOVER_CYCLES as usize - 1]);
         r.granted(2);
         assert!(r.on_state(ME, 2, true).took_over);
+    }
+
+    #[test]
+    fn a_standby_does_not_grab_the_lease_before_the_holder_commanded() {
+        let mut r = LeaseRole::new(ME, false);
+        for _ in 0..10 * FAILOVER_CYCLES {
+            assert!(!r.on_state(0, 0, true).request_lease);
+        }
+        // The primary just got the lease; its first command is on its way.
+        for _ in 0..10 * FAILOVER_CYCLES {
+            assert!(!r.on_state(OTHER, 1, true).request_lease);
+        }
     }
 
     #[test]

@@ -34,7 +34,9 @@ impl Default for Limits {
             position_max_m: 18e-3,
             tension_ff_max_n: 20.0,
             max_speed_m_per_s: 0.1,
-            command_timeout_s: 0.02,
+            // With a 1 ms board cycle on top, the tendon holds within
+            // 20 ms of the controller's last command.
+            command_timeout_s: 0.015,
         }
     }
 }
@@ -163,10 +165,11 @@ impl CommandGuard {
     }
 
     /// Hands the lease to `lease` (the previous holder's commands are now
-    /// refused); the set-point continues from where it is.
+    /// refused). The previous holder's last command stays the set-point
+    /// until the new holder's first arrives, or the timeout holds: a
+    /// handover is seamless, not a hold.
     pub fn grant(&mut self, lease: Lease) {
         self.lease = Some(lease);
-        self.pending = None;
     }
 
     /// Takes a command received at `now_s`.
@@ -286,6 +289,28 @@ mod tests {
             "the old holder lost the lease"
         );
         assert!(g.accept(0.0, &command(b, 1e-3, 0.0)).is_ok());
+    }
+
+    #[test]
+    fn a_handover_continues_from_the_old_holders_last_command_without_holding() {
+        let mut g = guard();
+        g.accept(0.0, &command(A, 1.02e-3, 2.0)).unwrap();
+        let before = g.output(0.001, DT);
+        g.grant(Lease {
+            instance_id: 2,
+            epoch: 2,
+        });
+        let after = g.output(0.002, DT);
+        assert!(
+            !after.holding,
+            "a handover inside the timeout is not a hold"
+        );
+        assert_eq!(after.axes, before.axes);
+        let timeout = Limits::default().command_timeout_s;
+        assert!(
+            g.output(timeout + 1e-3, DT).holding,
+            "unless the new holder stays silent"
+        );
     }
 
     #[test]

@@ -22,6 +22,12 @@ impl Proc {
         self.0.id()
     }
 
+    /// SIGKILL: a crash, with no chance to clean up.
+    pub fn kill(mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+
     /// SIGTERM, then waits up to 5 s for the exit.
     pub fn terminate(mut self) -> ExitStatus {
         // SAFETY: signalling our own child process.

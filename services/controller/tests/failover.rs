@@ -1,0 +1,210 @@
+//! Two controller instances, the real processes: a primary that commands
+//! and a `--standby` shadow. A planned handover (`capstan switch
+//! --instance`) is seamless; a SIGKILLed primary makes `motor-io` hold
+//! within 20 ms of its last command (from the logged timestamps) and the
+//! standby takes over, continuing from the primary's last command.
+
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+use testkit::Proc;
+
+fn binary(name: &str) -> PathBuf {
+    testkit::sibling_binary(env!("CARGO_BIN_EXE_controller"), name)
+}
+
+fn id(name: &str) -> u64 {
+    msgs::InstanceName::parse(name).unwrap().id()
+}
+
+/// rig-sim, motor-io, reference, logger, and the two instances.
+struct Rig {
+    procs: Vec<(&'static str, Proc)>,
+    log: PathBuf,
+}
+
+impl Rig {
+    fn start(tag: &str) -> Self {
+        let dir = testkit::scratch_dir(tag);
+        let link = dir.join("board.tty");
+        let link_s = link.to_string_lossy().to_string();
+        let log = dir.join("run.mcap");
+        let d = ["--domain", tag];
+        let mut procs = vec![];
+        let rig_args = [&d[..], &["--link", &link_s]].concat();
+        procs.push(("rig-sim", Proc::spawn(&binary("rig-sim"), &rig_args)));
+        testkit::wait_for_path(&link, "rig-sim");
+        let io_args = [&d[..], &["--port", &link_s]].concat();
+        procs.push(("motor-io", Proc::spawn(&binary("motor-io"), &io_args)));
+        procs.push(("reference", Proc::spawn(&binary("reference"), &d)));
+        let log_s = log.to_string_lossy().to_string();
+        let logger_args = [&d[..], &["--out", &log_s]].concat();
+        procs.push(("logger", Proc::spawn(&binary("logger"), &logger_args)));
+        let primary = [&d[..], &["--instance", "primary"]].concat();
+        procs.push(("primary", Proc::spawn(&binary("controller"), &primary)));
+        let standby = [&d[..], &["--instance", "standby", "--standby"]].concat();
+        procs.push(("standby", Proc::spawn(&binary("controller"), &standby)));
+        Self { procs, log }
+    }
+
+    fn take(&mut self, name: &str) -> Proc {
+        let i = self.procs.iter().position(|(n, _)| *n == name).unwrap();
+        self.procs.remove(i).1
+    }
+
+    /// Stops everything (the logger finishes its file) and reads the log.
+    fn stop_and_read(mut self) -> Vec<(String, serde_json::Value)> {
+        while let Some((name, p)) = self.procs.pop() {
+            assert!(p.terminate().success(), "{name} did not stop cleanly");
+        }
+        let bytes = std::fs::read(&self.log).unwrap();
+        logger::read(&bytes)
+            .unwrap()
+            .messages
+            .into_iter()
+            .map(|m| (m.topic, serde_json::from_slice(&m.json).unwrap()))
+            .collect()
+    }
+}
+
+/// Waits until `motor/state` names `instance` as the lease holder.
+fn wait_for_holder(tag: &str, instance: &str, within: Duration) {
+    let node = node::open_node(&node::Domain::new(tag).unwrap(), "test-observer").unwrap();
+    let states = msgs::subscriber::<msgs::MotorState>(&node, msgs::service::MOTOR_STATE).unwrap();
+    let deadline = Instant::now() + within;
+    loop {
+        while let Ok(Some(s)) = states.receive() {
+            if s.lease_instance_id == id(instance) {
+                return;
+            }
+        }
+        assert!(Instant::now() < deadline, "{instance} never held the lease");
+        std::thread::sleep(Duration::from_millis(2));
+    }
+}
+
+fn commands_of<'a>(
+    log: &'a [(String, serde_json::Value)],
+    instance: &str,
+) -> impl Iterator<Item = &'a serde_json::Value> + 'a {
+    let wanted = id(instance);
+    log.iter()
+        .filter(|(t, _)| t == msgs::service::MOTOR_COMMAND)
+        .map(|(_, v)| v)
+        .filter(move |v| v["instance_id"].as_u64() == Some(wanted))
+}
+
+fn stamp(v: &serde_json::Value) -> u64 {
+    v["header"]["sample_time_ns"].as_u64().unwrap()
+}
+
+fn position_mm(v: &serde_json::Value) -> f64 {
+    v["axes"][0]["position_m"].as_f64().unwrap() * 1e3
+}
+
+fn holding(v: &serde_json::Value) -> bool {
+    v["io_flags"].as_u64().unwrap() & u64::from(msgs::MotorState::HOLDING) != 0
+}
+
+#[test]
+fn a_sigkilled_primary_holds_the_tendon_within_20_ms_and_the_standby_takes_over() {
+    let tag = format!("fo{}", std::process::id());
+    let mut rig = Rig::start(&tag);
+    wait_for_holder(&tag, "primary", Duration::from_secs(15));
+    std::thread::sleep(Duration::from_secs(1));
+    rig.take("primary").kill();
+    wait_for_holder(&tag, "standby", Duration::from_secs(5));
+    std::thread::sleep(Duration::from_millis(500));
+    let log = rig.stop_and_read();
+
+    let last = commands_of(&log, "primary")
+        .last()
+        .expect("primary commanded")
+        .clone();
+    let first_hold = log
+        .iter()
+        .filter(|(t, v)| t == msgs::service::MOTOR_STATE && stamp(v) > stamp(&last) && holding(v))
+        .map(|(_, v)| stamp(v))
+        .next()
+        .expect("motor-io held after the primary died");
+    let hold_ms = (first_hold - stamp(&last)) as f64 * 1e-6;
+    eprintln!("motor-io held {hold_ms:.2} ms after the primary's last command");
+    assert!(hold_ms <= 20.0, "held {hold_ms} ms after the last command");
+
+    let first = commands_of(&log, "standby")
+        .find(|v| stamp(v) > stamp(&last))
+        .expect("the standby commanded");
+    let takeover_ms = (stamp(first) - stamp(&last)) as f64 * 1e-6;
+    let jump_mm = (position_mm(first) - position_mm(&last)).abs();
+    eprintln!("standby commanded {takeover_ms:.1} ms later, {jump_mm:.3} mm from the last command");
+    assert!(takeover_ms < 500.0, "took {takeover_ms} ms");
+    assert!(jump_mm < 0.2, "the take-over jumped {jump_mm} mm");
+}
+
+#[test]
+fn a_planned_handover_is_seamless() {
+    let tag = format!("ho{}", std::process::id());
+    let rig = Rig::start(&tag);
+    wait_for_holder(&tag, "primary", Duration::from_secs(15));
+    std::thread::sleep(Duration::from_millis(500));
+    let out = std::process::Command::new(binary("capstan"))
+        .args(["switch", "--instance", "standby", "--domain", &tag])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    wait_for_holder(&tag, "standby", Duration::from_secs(2));
+    std::thread::sleep(Duration::from_millis(500));
+    let log = rig.stop_and_read();
+
+    let first = commands_of(&log, "standby")
+        .next()
+        .expect("the standby commanded")
+        .clone();
+    let before: Vec<_> = commands_of(&log, "primary")
+        .filter(|v| stamp(v) < stamp(&first))
+        .collect();
+    let last = *before.last().unwrap();
+    let jump_mm = (position_mm(&first) - position_mm(last)).abs();
+    assert!(jump_mm < 0.1, "the handover jumped {jump_mm} mm");
+    // motor-io never held: the set-point went straight from one to the other.
+    let held = log
+        .iter()
+        .filter(|(t, v)| {
+            t == msgs::service::MOTOR_STATE
+                && stamp(v) > stamp(last) - 200_000_000
+                && stamp(v) < stamp(&first) + 200_000_000
+                && holding(v)
+        })
+        .count();
+    if held > 0 {
+        let mut last_lease = None;
+        let mut last_inst = None;
+        for (t, v) in &log {
+            let dt = (stamp(v) as f64 - stamp(&first) as f64) * 1e-6;
+            if t == msgs::service::MOTOR_STATE {
+                let l = (v["lease_instance_id"].as_u64(), holding(v));
+                if Some(l) != last_lease {
+                    eprintln!(
+                        "{dt:9.3} ms state lease {:?} holding {}",
+                        l.0.map(|x| x % 1000),
+                        l.1
+                    );
+                    last_lease = Some(l);
+                }
+            } else if t == msgs::service::MOTOR_COMMAND {
+                let i = v["instance_id"].as_u64().map(|x| x % 1000);
+                if i != last_inst {
+                    eprintln!("{dt:9.3} ms command from {i:?} epoch {}", v["lease_epoch"]);
+                    last_inst = i;
+                }
+            }
+        }
+    }
+    assert_eq!(held, 0, "{held} holding cycles around the handover");
+    // The primary is a shadow now: it sends nothing more.
+    let after = commands_of(&log, "primary").filter(|v| stamp(v) > stamp(&first) + 5_000_000);
+    assert_eq!(after.count(), 0, "the old holder kept commanding");
+}
