@@ -26,7 +26,8 @@ pub struct Cycle {
     last_command: Option<Command>,
     /// The lease holder's latest command, as it went to `motor-io`.
     holder_command: Option<Command>,
-    reference: Reference,
+    reference: Option<msgs::Reference>,
+    clock: CycleClock,
     lease_reply: Option<LeaseReply>,
     start_ns: u64,
     cycles: u64,
@@ -53,7 +54,8 @@ impl Cycle {
             pending_switch: None,
             last_command: None,
             holder_command: None,
-            reference: Reference::default(),
+            reference: None,
+            clock: CycleClock::default(),
             lease_reply: None,
             start_ns: node::monotonic_ns(),
             cycles: 0,
@@ -64,10 +66,7 @@ impl Cycle {
     pub fn run(&mut self, ports: &Ports) -> Result<()> {
         self.serve_switches(ports);
         while let Ok(Some(r)) = ports.references.receive() {
-            self.reference = Reference {
-                chi_ref_m: r.chi_ref_m,
-                chi_ref_rate_m_per_s: r.chi_ref_rate_m_per_s,
-            };
+            self.reference = Some(*r);
         }
         let mut latest = None;
         while let Ok(Some(s)) = ports.states.receive() {
@@ -112,7 +111,13 @@ impl Cycle {
             }),
             shape: None,
         };
-        let cmd = self.scheme.step(&m, &self.reference, self.dt_s);
+        let (cycle_time_ns, dt_s) =
+            self.clock
+                .tick(state.header.sample_time_ns, state.board_time_us, self.dt_s);
+        let reference = self
+            .reference
+            .map_or_else(Reference::default, |r| reference_at(&r, cycle_time_ns));
+        let cmd = self.scheme.step(&m, &reference, dt_s);
         self.last_command = Some(cmd);
         if decision.command {
             self.publish(ports, &state, &cmd);
@@ -210,6 +215,7 @@ impl Cycle {
         if let Ok(s) = ports.commands.loan_uninit() {
             let _ = s.write_payload(sample).send();
         }
+        let _ = ports.command_ready.notify();
     }
 
     fn publish_status(&self, ports: &Ports) {
@@ -233,6 +239,74 @@ impl Cycle {
     }
 }
 
+/// Each cycle's time and length, from the board's own clock: the board
+/// samples at its timer's instants, while the CLOCK_MONOTONIC stamps
+/// `motor-io` puts on its frames jitter by a fraction of a period (two
+/// processes in between). Differentiating the reference sampled at jittery
+/// stamps would turn that jitter into kicks through the schemes' rate
+/// terms; the board's increments do not jitter. The cycle time follows the
+/// stamps slowly (clock drift) and jumps only after a long stall.
+#[derive(Debug, Default, Clone, Copy)]
+struct CycleClock {
+    now_ns: Option<f64>,
+    board_time_us: Option<u32>,
+}
+
+impl CycleClock {
+    /// Share of the cycle time's error to the stamps corrected per cycle.
+    const GAIN: f64 = 0.01;
+    /// The most one cycle's correction may be, ns (1 % of a period).
+    const MAX_SLEW_NS: f64 = 10e3;
+    /// Further off than this (the board restarted, or its clock jumped):
+    /// jump to the stamp. A late read by `motor-io` is not: the board's
+    /// clock already says when the frame was sampled.
+    const RESYNC_NS: f64 = 50e6;
+    /// A board period outside this range is a glitch (a lost or late
+    /// frame); it counts as this long.
+    const DT_RANGE_S: (f64, f64) = (0.2e-3, 5e-3);
+
+    /// This cycle's time (ns) and length (s); `nominal_dt_s` for the first.
+    fn tick(&mut self, stamp_ns: u64, board_time_us: u32, nominal_dt_s: f64) -> (u64, f64) {
+        let dt_s = match self.board_time_us.replace(board_time_us) {
+            Some(last) => (f64::from(board_time_us.wrapping_sub(last)) * 1e-6)
+                .clamp(Self::DT_RANGE_S.0, Self::DT_RANGE_S.1),
+            None => nominal_dt_s,
+        };
+        let stamp = stamp_ns as f64;
+        let next = match self.now_ns {
+            Some(t) => {
+                let predicted = t + dt_s * 1e9;
+                let error = stamp - predicted;
+                if error.abs() > Self::RESYNC_NS {
+                    stamp
+                } else {
+                    predicted + (Self::GAIN * error).clamp(-Self::MAX_SLEW_NS, Self::MAX_SLEW_NS)
+                }
+            }
+            None => stamp,
+        };
+        self.now_ns = Some(next);
+        (next as u64, dt_s)
+    }
+}
+
+/// The reference at the cycle's time, carried forward along its
+/// rate: samples arrive from another process with jitter, and a schemes'
+/// rate terms must not see a duplicated or skipped sample as a jump.
+fn reference_at(r: &msgs::Reference, t_ns: u64) -> Reference {
+    /// Extrapolate no further than this: a stale reference is held.
+    const MAX_AHEAD_S: f64 = 0.02;
+    /// A sample newer than the cycle (the two processes tick apart) is
+    /// carried back to it, at most this far.
+    const MAX_BEHIND_S: f64 = 0.005;
+    let ahead_s = ((i128::from(t_ns) - i128::from(r.header.sample_time_ns)) as f64 * 1e-9)
+        .clamp(-MAX_BEHIND_S, MAX_AHEAD_S);
+    Reference {
+        chi_ref_m: [0, 1].map(|d| r.chi_ref_m[d] + r.chi_ref_rate_m_per_s[d] * ahead_s),
+        chi_ref_rate_m_per_s: r.chi_ref_rate_m_per_s,
+    }
+}
+
 fn measured_positions(state: &msgs::MotorState) -> Command {
     Command {
         axes: state.axes.map(|a| AxisSetpoint {
@@ -248,5 +322,44 @@ fn switch_target(code: u8) -> Result<Scheme, u8> {
         None => Err(msgs::SwitchReply::UNKNOWN_SCHEME),
         Some(Scheme::Adaptive | Scheme::Mixed) => Err(msgs::SwitchReply::NEEDS_SENSING),
         Some(&s) => Ok(s),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cycle_times_follow_the_board_clock_not_the_jittery_stamps() {
+        let mut clock = CycleClock::default();
+        let mut times = vec![];
+        for k in 0..2000u64 {
+            // motor-io reads each frame up to 0.4 ms late.
+            let jitter_ns = (k * 7919 % 400) * 1000;
+            let stamp = 1_000_000_000 + k * 1_000_000 + jitter_ns;
+            times.push(clock.tick(stamp, (k * 1000) as u32, 1e-3));
+        }
+        for w in times[1..].windows(2) {
+            assert!(
+                (w[1].1 - 1e-3).abs() < 1e-12,
+                "dt from the board: {}",
+                w[1].1
+            );
+            let step_ns = w[1].0 as f64 - w[0].0 as f64;
+            assert!(
+                (step_ns - 1e6).abs() <= CycleClock::MAX_SLEW_NS + 1.0,
+                "step {step_ns} ns"
+            );
+        }
+    }
+
+    #[test]
+    fn a_lost_frame_is_a_longer_cycle_and_a_wrapped_board_clock_is_not_a_jump() {
+        let mut clock = CycleClock::default();
+        clock.tick(0, u32::MAX - 499, 1e-3);
+        let (_, dt) = clock.tick(1_000_000, 500, 1e-3);
+        assert!((dt - 1e-3).abs() < 1e-12, "across the wrap: {dt}");
+        let (_, dt) = clock.tick(3_000_000, 2500, 1e-3);
+        assert!((dt - 2e-3).abs() < 1e-12, "a frame lost: {dt}");
     }
 }

@@ -1,7 +1,8 @@
 //! The controller's iceoryx2 ports, opened once at start.
 
 use anyhow::Result;
-use iceoryx2::port::{client::Client, listener::Listener, publisher::Publisher};
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::{client::Client, listener::Listener, notifier::Notifier};
 use iceoryx2::port::{server::Server, subscriber::Subscriber};
 use iceoryx2::prelude::*;
 use msgs::service;
@@ -15,6 +16,7 @@ pub struct Ports {
     /// What the lease holder commands: a shadow takes over from it.
     pub observed_commands: Subscriber<Ipc, msgs::MotorCommand, ()>,
     pub commands: Publisher<Ipc, msgs::MotorCommand, ()>,
+    pub command_ready: Notifier<Ipc>,
     pub status: Publisher<Ipc, msgs::ControllerStatus, ()>,
     pub switches: Server<Ipc, msgs::SwitchRequest, (), msgs::SwitchReply, ()>,
     pub lease: Client<Ipc, msgs::LeaseRequest, (), msgs::LeaseGrant, ()>,
@@ -32,6 +34,9 @@ impl Ports {
             references: msgs::subscriber(node, service::REFERENCE).map_err(e)?,
             observed_commands: msgs::subscriber(node, service::MOTOR_COMMAND).map_err(e)?,
             commands: msgs::publisher(node, service::MOTOR_COMMAND).map_err(e)?,
+            command_ready: msgs::open_event(node, service::MOTOR_COMMAND_READY)
+                .and_then(|f| f.notifier_builder().create().map_err(|x| dbg(&x)))
+                .map_err(|x| anyhow::anyhow!("motor/command/ready notifier: {x}"))?,
             status: msgs::publisher(node, service::CONTROLLER_STATUS).map_err(e)?,
             switches: msgs::open_request_response(node, service::CONTROLLER_SWITCH)
                 .and_then(|f| f.server_builder().create().map_err(|x| dbg(&x)))

@@ -101,13 +101,14 @@ fn feedback_drives_the_proximal_end_along_the_reference() {
     let refused = capstan(&["switch", "mixed", "--domain", &tag]);
     assert!(!refused.status.success());
     assert!(String::from_utf8_lossy(&refused.stderr).contains("ads/shape"));
-    let switched = capstan(&["switch", "feedforward", "--domain", &tag]);
-    assert!(
-        switched.status.success(),
-        "{}",
-        String::from_utf8_lossy(&switched.stderr)
-    );
-    let (mut truth_rows, mut ref_rows) = (vec![], vec![]);
+    // Switch while recording every command.
+    while commands.receive().unwrap().is_some() {}
+    let mut switch = Command::new(binary("capstan"))
+        .args(["switch", "feedforward", "--domain", &tag])
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let (mut truth_rows, mut ref_rows, mut command_rows) = (vec![], vec![], vec![]);
     let start = Instant::now();
     while start.elapsed() < Duration::from_secs(3) {
         while let Ok(Some(t)) = truth.receive() {
@@ -116,8 +117,29 @@ fn feedback_drives_the_proximal_end_along_the_reference() {
         while let Ok(Some(r)) = refs.receive() {
             ref_rows.push((r.header.sample_time_ns, r.chi_ref_m[0]));
         }
-        std::thread::sleep(Duration::from_millis(2));
+        while let Ok(Some(c)) = commands.receive() {
+            command_rows.push((c.header.seq, c.axes.map(|a| a.position_m)));
+        }
+        std::thread::sleep(Duration::from_millis(1));
     }
+    assert!(switch.wait().unwrap().success(), "capstan switch failed");
+    // Across the switch, every command step stays within the guard's slew
+    // limit: the controller's own output is bumpless, not just the guard's.
+    let max_step_m = guard::Limits::default().max_speed_m_per_s * 1e-3;
+    let consecutive = command_rows.windows(2).filter(|w| w[1].0 == w[0].0 + 1);
+    let steps: Vec<f64> = consecutive
+        .flat_map(|w| (0..2).map(move |d| (w[1].1[d] - w[0].1[d]).abs()))
+        .collect();
+    assert!(
+        steps.len() > 2000,
+        "{} consecutive command pairs",
+        steps.len()
+    );
+    let worst = steps.iter().copied().fold(0.0, f64::max);
+    assert!(
+        worst <= max_step_m,
+        "a command step of {worst} m exceeds the slew limit {max_step_m} m"
+    );
     let from = truth_rows.last().unwrap().0 - 2_000_000_000;
     let distal: Vec<f64> = truth_rows
         .iter()

@@ -39,6 +39,14 @@ impl BoardLink {
         self.decoder.stats()
     }
 
+    /// Puts the link's error counters into a `motor/state` sample.
+    pub fn stamp_counters(&self, m: &mut msgs::MotorState) {
+        let s = self.decoder.stats();
+        let rejected = s.crc_errors + s.malformed + s.oversize + s.payload_errors;
+        m.link_rejected_frames = u32::try_from(rejected).unwrap_or(u32::MAX);
+        m.link_lost_frames = u32::try_from(s.lost).unwrap_or(u32::MAX);
+    }
+
     /// The next state frame; `None` when the board stayed silent for the
     /// read timeout. Stale frames queued behind the newest are dropped.
     pub fn next_state(&mut self) -> Result<Option<BoardState>> {

@@ -11,7 +11,7 @@ use clap::Parser;
 use guard::{CommandGuard, Lease, Limits};
 use serde::Deserialize;
 use std::path::PathBuf;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 #[derive(Parser)]
 #[command(name = "motor-io", about = "Motor board I/O with the command guard")]
@@ -62,6 +62,63 @@ fn load(args: &Args) -> Result<Config> {
     Ok(config)
 }
 
+/// How long a cycle waits for the command answering its state sample: well
+/// inside the board's 1 ms period.
+const ANSWER_WINDOW: Duration = Duration::from_micros(600);
+
+/// Grants the lease to every requester in turn: the last one holds it.
+fn serve_leases(
+    server: &iceoryx2::port::server::Server<
+        iceoryx2::service::ipc::Service,
+        msgs::LeaseRequest,
+        (),
+        msgs::LeaseGrant,
+        (),
+    >,
+    guard: &mut CommandGuard,
+    epoch: &mut u64,
+) {
+    while let Ok(Some(request)) = server.receive() {
+        *epoch += 1;
+        let lease = Lease {
+            instance_id: request.instance_id,
+            epoch: *epoch,
+        };
+        guard.grant(lease);
+        tracing::info!(
+            instance = lease.instance_id,
+            epoch = *epoch,
+            "lease granted"
+        );
+        let _ = request.send_copy(msgs::LeaseGrant {
+            instance_id: lease.instance_id,
+            lease_epoch: *epoch,
+        });
+    }
+}
+
+/// Hands every received command to the guard; true once the lease
+/// holder's answer to state sample `seq` was accepted.
+fn take_commands(
+    sub: &iceoryx2::port::subscriber::Subscriber<
+        iceoryx2::service::ipc::Service,
+        msgs::MotorCommand,
+        (),
+    >,
+    guard: &mut CommandGuard,
+    now_s: f64,
+    seq: u64,
+) -> bool {
+    let mut answered = false;
+    while let Ok(Some(sample)) = sub.receive() {
+        match guard.accept(now_s, &link::to_guard(&sample)) {
+            Ok(()) => answered |= sample.state_seq == seq,
+            Err(why) => tracing::debug!("command refused: {why}"),
+        }
+    }
+    answered
+}
+
 fn main() -> Result<()> {
     node::init_tracing();
     let args = Args::parse();
@@ -83,6 +140,11 @@ fn main() -> Result<()> {
         .notifier_builder()
         .create()
         .map_err(|e| iox(&e))?;
+    let command_ready = msgs::open_event(&node, msgs::service::MOTOR_COMMAND_READY)
+        .map_err(anyhow::Error::msg)?
+        .listener_builder()
+        .create()
+        .map_err(|e| iox(&e))?;
     let lease_server = msgs::open_request_response::<msgs::LeaseRequest, msgs::LeaseGrant>(
         &node,
         msgs::service::MOTOR_LEASE,
@@ -101,44 +163,43 @@ fn main() -> Result<()> {
     let mut watchdog = node::Watchdog::from_env();
     node::systemd::notify_ready();
     tracing::info!(port = %port.display(), domain = %domain, "motor-io ready");
-    while node.wait(std::time::Duration::ZERO).is_ok() {
+    let mut holding = true;
+    while node.wait(Duration::ZERO).is_ok() {
         let Some(state) = link.next_state()? else {
             continue; // read timeout: the board is silent; keep waiting
         };
-        let now = start.elapsed().as_secs_f64();
         let dt = last_cycle
             .replace(Instant::now())
             .map_or(1e-3, |t| t.elapsed().as_secs_f64());
         if seq == 0 {
             guard = CommandGuard::new(config.limits.unwrap_or_default(), link::positions_m(&state));
         }
-        while let Ok(Some(request)) = lease_server.receive() {
-            epoch += 1;
-            let lease = Lease {
-                instance_id: request.instance_id,
-                epoch,
-            };
-            guard.grant(lease);
-            tracing::info!(instance = lease.instance_id, epoch, "lease granted");
-            let _ = request.send_copy(msgs::LeaseGrant {
-                instance_id: lease.instance_id,
-                lease_epoch: epoch,
-            });
-        }
-        while let Ok(Some(sample)) = command_sub.receive() {
-            if let Err(why) = guard.accept(now, &link::to_guard(&sample)) {
-                tracing::debug!("command refused: {why}");
-            }
-        }
-        let out = guard.output(now, dt);
-        link.send_command(&out)?;
+        serve_leases(&lease_server, &mut guard, &mut epoch);
+        // Publish the sample, then wait briefly for the command that
+        // answers it, so the board gets it in this cycle.
         seq += 1;
         let lease = guard.lease().unwrap_or_default();
-        let message = link::motor_state(seq, node::monotonic_ns(), &state, out.holding, lease);
+        let mut message = link::motor_state(seq, node::monotonic_ns(), &state, holding, lease);
+        link.stamp_counters(&mut message);
         if let Ok(s) = state_pub.loan_uninit() {
             let _ = s.write_payload(message).send();
         }
         let _ = state_ready.notify();
+        let answer_by = Instant::now() + ANSWER_WINDOW;
+        loop {
+            let now = start.elapsed().as_secs_f64();
+            if take_commands(&command_sub, &mut guard, now, seq) {
+                break;
+            }
+            let left = answer_by.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                break; // late or silent: the guard decides from what it has
+            }
+            let _ = command_ready.timed_wait(|_| {}, left);
+        }
+        let out = guard.output(start.elapsed().as_secs_f64(), dt);
+        holding = out.holding;
+        link.send_command(&out)?;
         watchdog.tick();
     }
     tracing::info!(guard = ?guard.stats(), link = ?link.stats(), "motor-io stopping");

@@ -113,3 +113,117 @@ fn only_the_lease_holder_moves_the_tendon_and_silence_holds() {
     assert!(io.terminate().success());
     assert!(rig.terminate().success());
 }
+
+/// The whole motor path with the real controller: rig-sim (with `rig_args`),
+/// motor-io, reference and a feedback controller.
+fn start_loop(tag: &str, rig_args: &[&str]) -> (Vec<Proc>, Proc) {
+    let link = testkit::scratch_dir(tag).join("board.tty");
+    let link_s = link.to_string_lossy().to_string();
+    let bin = |n| testkit::sibling_binary(env!("CARGO_BIN_EXE_motor-io"), n);
+    let d = ["--domain", tag];
+    let rig = Proc::spawn(
+        &bin("rig-sim"),
+        &[&d[..], &["--link", &link_s], rig_args].concat(),
+    );
+    testkit::wait_for_path(&link, "rig-sim");
+    let io = Proc::spawn(
+        std::path::Path::new(env!("CARGO_BIN_EXE_motor-io")),
+        &[&d[..], &["--port", &link_s]].concat(),
+    );
+    let others = vec![
+        rig,
+        Proc::spawn(&bin("reference"), &d),
+        Proc::spawn(&bin("controller"), &d),
+    ];
+    (others, io)
+}
+
+/// Collects truth and state for `span`.
+fn watch(tag: &str, span: Duration) -> (Vec<msgs::Truth>, Vec<msgs::MotorState>) {
+    let node = node::open_node(&node::Domain::new(tag).unwrap(), "test-watch").unwrap();
+    let truth = msgs::subscriber::<msgs::Truth>(&node, msgs::service::TRUTH).unwrap();
+    let states = msgs::subscriber::<msgs::MotorState>(&node, msgs::service::MOTOR_STATE).unwrap();
+    let (mut t, mut s) = (vec![], vec![]);
+    let start = Instant::now();
+    while start.elapsed() < span {
+        while let Ok(Some(x)) = truth.receive() {
+            t.push(*x);
+        }
+        while let Ok(Some(x)) = states.receive() {
+            s.push(*x);
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    (t, s)
+}
+
+fn wait_until_commanding(tag: &str) {
+    let deadline = Instant::now() + Duration::from_secs(15);
+    loop {
+        let (_, states) = watch(tag, Duration::from_millis(100));
+        if states
+            .iter()
+            .any(|s| s.io_flags & msgs::MotorState::HOLDING == 0)
+        {
+            return;
+        }
+        assert!(Instant::now() < deadline, "the controller never commanded");
+    }
+}
+
+#[test]
+fn sigkill_of_motor_io_makes_the_emulated_board_relax_the_tendons() {
+    let tag = format!("k{}", std::process::id());
+    let (others, io) = start_loop(&tag, &[]);
+    wait_until_commanding(&tag);
+    let (truth, _) = watch(&tag, Duration::from_millis(1500));
+    let pulled_m = truth.last().unwrap().chi_in_m[0];
+    assert!(
+        pulled_m > 1e-3,
+        "the reference pulls the tendon: {pulled_m} m"
+    );
+    io.kill();
+    let (truth, _) = watch(&tag, Duration::from_millis(800));
+    let relaxed_m = truth.last().unwrap().chi_in_m[0];
+    assert!(
+        relaxed_m < 0.3 * pulled_m,
+        "relaxed toward rest: {relaxed_m} m after {pulled_m} m"
+    );
+    for p in others {
+        assert!(p.terminate().success());
+    }
+}
+
+#[test]
+fn a_corrupt_byte_stream_is_survived_and_counted() {
+    let tag = format!("c{}", std::process::id());
+    // 5 % of the board's frames with a flipped bit.
+    let (others, io) = start_loop(&tag, &["--line-noise-per-mille", "50"]);
+    wait_until_commanding(&tag);
+    let (truth, states) = watch(&tag, Duration::from_secs(2));
+    let first = states.first().unwrap();
+    let last = states.last().unwrap();
+    let rejected = last.link_rejected_frames - first.link_rejected_frames;
+    assert!(
+        rejected > 20,
+        "about 100 corrupt frames in 2 s, {rejected} counted"
+    );
+    assert!(
+        states.len() > 1500,
+        "motor/state keeps flowing: {}",
+        states.len()
+    );
+    let holding = states
+        .iter()
+        .filter(|s| s.io_flags & msgs::MotorState::HOLDING != 0)
+        .count();
+    assert_eq!(holding, 0, "the loop never starved");
+    // The tendon still follows its commands (the proximal end moves).
+    let span = truth.iter().map(|t| t.chi_in_m[0]).fold(f64::MIN, f64::max)
+        - truth.iter().map(|t| t.chi_in_m[0]).fold(f64::MAX, f64::min);
+    assert!(span > 0.2e-3, "proximal end moved {span} m");
+    assert!(io.terminate().success(), "motor-io survived the noise");
+    for p in others {
+        assert!(p.terminate().success());
+    }
+}

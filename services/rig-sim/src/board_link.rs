@@ -19,6 +19,37 @@ pub struct LinkStats {
     /// State frames dropped because nobody read the port.
     pub frames_dropped: u64,
     pub tension_mode_refused: u64,
+    /// State frames the line-noise fault knob corrupted on purpose.
+    pub frames_corrupted: u64,
+}
+
+/// A fault knob: flips one random bit in this share of the state frames,
+/// as a noisy RS-232 line would.
+#[derive(Debug, Clone)]
+pub struct LineNoise {
+    pub per_mille: u16,
+    rng: rand_chacha::ChaCha8Rng,
+}
+
+impl LineNoise {
+    pub fn new(per_mille: u16, seed: u64) -> Self {
+        use rand::SeedableRng;
+        Self {
+            per_mille,
+            rng: rand_chacha::ChaCha8Rng::seed_from_u64(seed),
+        }
+    }
+
+    /// Maybe corrupts `frame`; true if it did.
+    fn apply(&mut self, frame: &mut [u8]) -> bool {
+        use rand::Rng;
+        if frame.is_empty() || self.rng.gen_range(0..1000) >= u32::from(self.per_mille) {
+            return false;
+        }
+        let byte = self.rng.gen_range(0..frame.len());
+        frame[byte] ^= 1 << self.rng.gen_range(0..8);
+        true
+    }
 }
 
 pub struct BoardLink {
@@ -30,6 +61,7 @@ pub struct BoardLink {
     seq: u16,
     stats: LinkStats,
     encoder: [i64; 2],
+    noise: Option<LineNoise>,
 }
 
 impl BoardLink {
@@ -55,7 +87,13 @@ impl BoardLink {
             seq: 0,
             stats: LinkStats::default(),
             encoder: [0; 2],
+            noise: None,
         })
+    }
+
+    pub fn with_line_noise(mut self, noise: LineNoise) -> Self {
+        self.noise = (noise.per_mille > 0).then_some(noise);
+        self
     }
 
     pub fn stats(&self) -> LinkStats {
@@ -132,6 +170,11 @@ impl BoardLink {
         });
         let mut out = [0u8; MAX_WIRE];
         let n = board::encode(&msg, &mut out);
+        if let Some(noise) = &mut self.noise {
+            if noise.apply(&mut out[..n]) {
+                self.stats.frames_corrupted += 1;
+            }
+        }
         if self.master.write_all(&out[..n]).is_err() {
             self.stats.frames_dropped += 1;
         }

@@ -26,6 +26,9 @@ struct Args {
     seed: u64,
     #[command(flatten)]
     epoch: node::EpochArgs,
+    /// Fault knob: corrupt one bit in this many of every 1000 state frames.
+    #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u16).range(0..=1000))]
+    line_noise_per_mille: u16,
 }
 
 const PERIOD: Duration = Duration::from_millis(1);
@@ -49,7 +52,8 @@ fn main() -> Result<()> {
         scenario.ads_params(),
         args.seed,
     );
-    let mut link = board_link::BoardLink::open(&args.link, rig)?;
+    let noise = board_link::LineNoise::new(args.line_noise_per_mille, args.seed);
+    let mut link = board_link::BoardLink::open(&args.link, rig)?.with_line_noise(noise);
     tracing::info!(link = %args.link.display(), domain = %domain, "rig-sim ready");
     node::systemd::notify_ready();
     let mut watchdog = node::Watchdog::from_env();

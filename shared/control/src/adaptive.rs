@@ -156,6 +156,7 @@ impl Controller for Adaptive {
         for (d, dof) in self.dofs.iter_mut().enumerate() {
             if let Some(s) = &m.shape {
                 dof.observe(s.sample_time_s, s.theta_rad[d]);
+                dof.position.model_updated();
             }
             cmd.axes[d] = AxisSetpoint {
                 position_m: dof.step(m.time_s, m.proximal[d].chi_in_m, r.chi_ref_m[d], dt_s),

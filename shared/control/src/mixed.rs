@@ -238,6 +238,7 @@ impl Controller for Mixed {
         for (d, dof) in self.dofs.iter_mut().enumerate() {
             if let Some(s) = &m.shape {
                 dof.observe(s.sample_time_s, s.theta_rad[d], self.phi_l_rad, adapt);
+                dof.position.model_updated();
             }
             cmd.axes[d] = dof.step(
                 m.time_s,

@@ -9,8 +9,9 @@ use crate::AxisSetpoint;
 
 /// Bound on the integral correction: more than this is a fault, not lag.
 const INTEGRAL_LIMIT_M: f64 = 3e-3;
-/// Bound on the target rate fed to the lead term: a target that jumps (a
-/// re-seeded model, a branch switch) must not kick the servo.
+/// A target moving faster than this jumped (a re-seeded model, a branch
+/// switch): the lead term must not turn the jump into a kick, so the rate
+/// counts as zero for that cycle and the guard's slew limit moves the tendon.
 const MAX_RATE_M_PER_S: f64 = 0.1;
 
 #[derive(Debug, Clone, Copy)]
@@ -19,8 +20,11 @@ pub struct PositionLoop {
     fp: SecondOrderFilter,
     integral_m: f64,
     started: bool,
-    /// Set-point to continue from at the next step (bumpless take-over).
-    take_over_m: Option<f64>,
+    /// Bumpless take-over in progress.
+    take_over: TakeOver,
+    /// The scheme's model changed this cycle: its target moved by a
+    /// re-estimate, not by motion to anticipate.
+    model_updated: bool,
     /// What the replaced loop's command differed by, fading out.
     transfer: Fade,
     /// The replaced scheme's tension feed-forward, fading out.
@@ -34,9 +38,16 @@ impl PositionLoop {
             fp: SecondOrderFilter::new(gains.output_filter_s, dt_s),
             integral_m: 0.0,
             started: false,
-            take_over_m: None,
-            transfer: Fade::default(),
-            inherited_tension: Fade::default(),
+            take_over: TakeOver::Done,
+            model_updated: false,
+            transfer: Fade {
+                value: 0.0,
+                max_rate: FADE_MAX_SPEED_M_PER_S,
+            },
+            inherited_tension: Fade {
+                value: 0.0,
+                max_rate: FADE_MAX_TENSION_RATE_N_PER_S,
+            },
         }
     }
 
@@ -46,7 +57,7 @@ impl PositionLoop {
     /// new scheme is in full control within a few tenths of a second.
     pub fn take_over(&mut self, last: &AxisSetpoint) {
         if last.position_m.is_finite() {
-            self.take_over_m = Some(last.position_m);
+            self.take_over = TakeOver::FirstStep(last.position_m);
         }
         self.inherited_tension.take_over(last.tension_ff_n);
     }
@@ -55,6 +66,13 @@ impl PositionLoop {
     /// that feeds no tension of its own sends after a take-over.
     pub fn inherited_tension_n(&mut self, dt_s: f64) -> f64 {
         self.inherited_tension.step(dt_s)
+    }
+
+    /// Tells the loop that this cycle's target moved because the scheme
+    /// re-estimated its model (a new ADS sample): the lead term must not
+    /// differentiate that step into a kick.
+    pub fn model_updated(&mut self) {
+        self.model_updated = true;
     }
 
     /// Servo set-point that drives the proximal position toward `target_m`.
@@ -73,31 +91,58 @@ impl PositionLoop {
         let error = target_m - filtered;
         self.integral_m = (self.integral_m + self.gains.ki_per_s * error * dt_s)
             .clamp(-INTEGRAL_LIMIT_M, INTEGRAL_LIMIT_M);
-        // The first target rate after a switch is an artefact of the switch.
-        let rate = if self.take_over_m.is_some() {
-            0.0
+        let re_estimated = std::mem::take(&mut self.model_updated);
+        let rate = if !re_estimated && target_rate_m_per_s.abs() <= MAX_RATE_M_PER_S {
+            target_rate_m_per_s
         } else {
-            target_rate_m_per_s.clamp(-MAX_RATE_M_PER_S, MAX_RATE_M_PER_S)
+            0.0
         };
         let own = target_m + self.gains.lead_s * rate + self.gains.kp * error + self.integral_m;
-        if let Some(last) = self.take_over_m.take() {
-            self.transfer.take_over(last - own);
-            return last;
+        match self.take_over {
+            // The first target rate after a switch is an artefact of the
+            // switch (the new scheme has no previous target): hold.
+            TakeOver::FirstStep(last) => {
+                self.take_over = TakeOver::SecondStep(last);
+                last
+            }
+            // The first valid rate: fade from the replaced command to this
+            // loop's own, lead term included, so nothing jumps.
+            TakeOver::SecondStep(last) => {
+                self.take_over = TakeOver::Done;
+                self.transfer.take_over(last - own);
+                last
+            }
+            TakeOver::Done => own + self.transfer.step(dt_s),
         }
-        own + self.transfer.step(dt_s)
     }
+}
+
+/// The two steps of a bumpless take-over.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum TakeOver {
+    FirstStep(f64),
+    SecondStep(f64),
+    Done,
 }
 
 /// What a take-over inherits from the replaced scheme's command, fading
 /// out: the position difference, and the tension feed-forward (for schemes
 /// that feed none themselves).
-#[derive(Debug, Clone, Copy, Default)]
+#[derive(Debug, Clone, Copy)]
 struct Fade {
     value: f64,
+    /// The fastest the fade changes the command, per second.
+    max_rate: f64,
 }
 
 /// Time constant of the fade: a few servo periods.
 const FADE_TAU_S: f64 = 0.1;
+/// The position fade moves the set-point at most this fast: a fifth of the
+/// guard's slew limit, so that even a stiff new loop (kp about 2) reacting
+/// to the motion the fade causes stays inside the slew limit.
+const FADE_MAX_SPEED_M_PER_S: f64 = 0.02;
+/// The tension fade changes the feed-forward at most this fast.
+const FADE_MAX_TENSION_RATE_N_PER_S: f64 = 200.0;
 
 impl Fade {
     fn take_over(&mut self, inherited: f64) {
@@ -109,7 +154,9 @@ impl Fade {
     }
 
     fn step(&mut self, dt_s: f64) -> f64 {
-        self.value *= (-dt_s / FADE_TAU_S).exp();
+        let decayed = self.value * (-dt_s / FADE_TAU_S).exp();
+        let max_change = self.max_rate * dt_s;
+        self.value = decayed.clamp(self.value - max_change, self.value + max_change);
         self.value
     }
 }
@@ -160,11 +207,46 @@ mod tests {
 
     #[test]
     fn inherited_tension_fades_out() {
-        let mut f = Fade::default();
+        let mut f = Fade {
+            value: 0.0,
+            max_rate: FADE_MAX_TENSION_RATE_N_PER_S,
+        };
         f.take_over(3.0);
         let first = f.step(1e-3);
         assert!((first - 3.0).abs() < 0.05);
         let later = (0..1000).map(|_| f.step(1e-3)).last().unwrap();
         assert!(later.abs() < 1e-3);
+    }
+
+    #[test]
+    fn a_take_over_fades_no_faster_than_its_speed_bound() {
+        let dt = 1e-3;
+        let gains = LoopGains {
+            kp: 0.0,
+            ki_per_s: 0.0,
+            lead_s: 0.0,
+            output_filter_s: 0.0,
+        };
+        let mut l = PositionLoop::new(gains, dt);
+        // The replaced scheme commanded 5 mm more than this loop wants.
+        l.take_over(&AxisSetpoint {
+            position_m: 6e-3,
+            tension_ff_n: 0.0,
+        });
+        let out: Vec<f64> = (0..2000).map(|_| l.step(1e-3, 0.0, 1e-3, dt)).collect();
+        assert_eq!(out[0], 6e-3, "the first set-point is the old command");
+        let fastest = out
+            .windows(2)
+            .map(|w| (w[1] - w[0]).abs())
+            .fold(0.0, f64::max);
+        assert!(
+            fastest <= FADE_MAX_SPEED_M_PER_S * dt + 1e-12,
+            "{fastest} m per step"
+        );
+        assert!(
+            (out[1999] - 1e-3).abs() < 1e-5,
+            "faded out to the loop's own: {}",
+            out[1999]
+        );
     }
 }

@@ -84,6 +84,47 @@ pub fn measurements(out: &RigOutput) -> Measurements {
     }
 }
 
+/// `motor-io`'s command guard (limits, slew rate, finite checks) between
+/// the controller and the board offline too, so offline runs see what the
+/// live motor path does to a command.
+pub struct OfflineGuard(guard::CommandGuard);
+
+impl OfflineGuard {
+    const LEASE: guard::Lease = guard::Lease {
+        instance_id: 1,
+        epoch: 1,
+    };
+
+    pub fn new() -> Self {
+        let mut g = guard::CommandGuard::new(guard::Limits::default(), [0.0; 2]);
+        g.grant(Self::LEASE);
+        Self(g)
+    }
+
+    /// What the board is told at `time_s` when the controller sent `cmd`.
+    pub fn apply(&mut self, time_s: f64, cmd: &Command, dt_s: f64) -> [AxisCommand; 2] {
+        let command = guard::Command {
+            from: Self::LEASE,
+            axes: cmd.axes.map(|a| guard::AxisSetpoint {
+                position_m: a.position_m,
+                tension_ff_n: a.tension_ff_n,
+            }),
+        };
+        // A refused (non-finite) command leaves the guard holding, as live.
+        let _ = self.0.accept(time_s, &command);
+        self.0.output(time_s, dt_s).axes.map(|a| AxisCommand {
+            position_m: a.position_m,
+            tension_ff_n: a.tension_ff_n,
+        })
+    }
+}
+
+impl Default for OfflineGuard {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
 pub fn to_board(cmd: &Command) -> [AxisCommand; 2] {
     cmd.axes.map(|a| AxisCommand {
         position_m: a.position_m,
@@ -127,9 +168,10 @@ pub fn run_with_reference(
         chi_in_m: Vec::with_capacity(steps),
         phi_l_rad: Vec::with_capacity(steps),
     };
+    let mut guard = OfflineGuard::new();
     let mut cmd = Command::default();
     for _ in 0..steps {
-        let out = rig.step(to_board(&cmd), dt);
+        let out = rig.step(guard.apply(rig.time_s(), &cmd, dt), dt);
         let reference = reference_at(out.truth.time_s);
         cmd = controller.step(&measurements(&out), &reference, dt);
         let t = &out.truth;

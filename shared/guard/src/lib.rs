@@ -34,9 +34,10 @@ impl Default for Limits {
             position_max_m: 18e-3,
             tension_ff_max_n: 20.0,
             max_speed_m_per_s: 0.1,
-            // With a 1 ms board cycle on top, the tendon holds within
-            // 20 ms of the controller's last command.
-            command_timeout_s: 0.015,
+            // The hold shows in `motor/state` a cycle or two later, and the
+            // board's frames may come late on a loaded machine: the tendon
+            // holds well within 20 ms of the controller's last command.
+            command_timeout_s: 0.010,
         }
     }
 }

@@ -58,6 +58,10 @@ pub struct MotorState {
     /// instance reads its role here.
     pub lease_instance_id: u64,
     pub lease_epoch: u64,
+    /// Since `motor-io` started: board frames rejected (CRC, framing,
+    /// payload) and board frames missing from the sequence.
+    pub link_rejected_frames: u32,
+    pub link_lost_frames: u32,
     pub axes: [MotorAxisState; DOFS],
 }
 
@@ -333,6 +337,9 @@ pub mod service {
     /// Event: `motor-io` published a `motor/state` sample. The controller
     /// sleeps on it, so each cycle starts when the board's frame arrives.
     pub const MOTOR_STATE_READY: &str = "capstan/motor/state/ready";
+    /// Event: a controller published a `motor/command` sample. `motor-io`
+    /// waits on it to send the answer to a state in the same board cycle.
+    pub const MOTOR_COMMAND_READY: &str = "capstan/motor/command/ready";
 
     /// Every publish-subscribe topic, for the logger and `capstan status`.
     pub const TOPICS: [&str; 8] = [
