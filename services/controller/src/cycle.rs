@@ -63,7 +63,8 @@ impl Cycle {
         }
     }
 
-    pub fn run(&mut self, ports: &Ports) -> Result<()> {
+    /// One cycle; returns how many samples it published.
+    pub fn run(&mut self, ports: &Ports) -> Result<u64> {
         self.serve_switches(ports);
         while let Ok(Some(r)) = ports.references.receive() {
             self.reference = Some(*r);
@@ -73,8 +74,9 @@ impl Cycle {
             latest = Some(*s);
         }
         let Some(state) = latest else {
-            return Ok(());
+            return Ok(0);
         };
+        let mut published = 0;
         self.observe_holder(ports, &state);
         self.poll_lease_reply();
         let decision = self.role.on_state(
@@ -120,13 +122,13 @@ impl Cycle {
         let cmd = self.scheme.step(&m, &reference, dt_s);
         self.last_command = Some(cmd);
         if decision.command {
-            self.publish(ports, &state, &cmd);
+            published += self.publish(ports, &state, &cmd);
         }
         self.cycles += 1;
         if self.cycles % STATUS_EVERY == 1 {
-            self.publish_status(ports);
+            published += self.publish_status(ports);
         }
-        Ok(())
+        Ok(published)
     }
 
     fn observe_holder(&mut self, ports: &Ports, state: &msgs::MotorState) {
@@ -196,7 +198,7 @@ impl Cycle {
         }
     }
 
-    fn publish(&mut self, ports: &Ports, state: &msgs::MotorState, cmd: &Command) {
+    fn publish(&mut self, ports: &Ports, state: &msgs::MotorState, cmd: &Command) -> u64 {
         self.seq += 1;
         let sample = msgs::MotorCommand {
             header: msgs::Header {
@@ -212,13 +214,12 @@ impl Cycle {
                 mode: msgs::AxisMode::Position as u8,
             }),
         };
-        if let Ok(s) = ports.commands.loan_uninit() {
-            let _ = s.write_payload(sample).send();
-        }
-        let _ = ports.command_ready.notify();
+        let sent = node::alloc::in_ipc(|| ports.commands.send_copy(sample).is_ok());
+        let _ = node::alloc::in_ipc(|| ports.command_ready.notify());
+        u64::from(sent)
     }
 
-    fn publish_status(&self, ports: &Ports) {
+    fn publish_status(&self, ports: &Ports) -> u64 {
         let status = msgs::ControllerStatus {
             header: msgs::Header {
                 seq: self.cycles / STATUS_EVERY + 1,
@@ -233,9 +234,9 @@ impl Cycle {
                 .unwrap_or(0) as u8,
             active: u8::from(self.role.is_active()),
         };
-        if let Ok(s) = ports.status.loan_uninit() {
-            let _ = s.write_payload(status).send();
-        }
+        u64::from(node::alloc::in_ipc(|| {
+            ports.status.send_copy(status).is_ok()
+        }))
     }
 }
 

@@ -1,6 +1,7 @@
 //! `controller`: runs one scheme of `control` on the live system. It sleeps
-//! on `motor-io`'s state-ready event (a WaitSet with a deadline: no busy
-//! spin) and answers every `motor/state` sample with a `motor/command`
+//! on `motor-io`'s state-ready event (the listener's timed wait: no busy
+//! spin; iceoryx2 0.10's WaitSet allocates on every wait, the listener does
+//! not) and answers every `motor/state` sample with a `motor/command`
 //! computed from it and the latest `reference` — published only while
 //! `motor-io` names this instance as the lease holder. Otherwise it runs as
 //! a shadow: same measurements, same scheme, commands not sent, ready to
@@ -18,7 +19,8 @@ mod role;
 use anyhow::{bail, Context, Result};
 use clap::Parser;
 use control::Scheme;
-use iceoryx2::prelude::*;
+
+use iceoryx2::port::listener::ListenerWaitError;
 use std::time::Duration;
 
 #[derive(Parser)]
@@ -40,6 +42,12 @@ struct Args {
     #[arg(long)]
     scenario: Option<std::path::PathBuf>,
 }
+
+#[global_allocator]
+static ALLOCATOR: node::alloc::CountingAllocator = node::alloc::CountingAllocator;
+
+/// Cycles before the allocation audit starts counting (start-up allocates).
+const AUDIT_WARMUP_CYCLES: u64 = 2000;
 
 /// No `motor/state` for this long: say so (the loop and the watchdog go on).
 const STATE_DEADLINE: Duration = Duration::from_millis(100);
@@ -70,37 +78,31 @@ fn main() -> Result<()> {
         scenario.control_period_s,
     );
 
-    let waitset = WaitSetBuilder::new()
-        .create::<ipc::Service>()
-        .map_err(|e| anyhow::anyhow!("waitset: {e:?}"))?;
-    let guard = waitset
-        .attach_deadline(&ports.state_ready, STATE_DEADLINE)
-        .map_err(|e| anyhow::anyhow!("attaching motor/state/ready: {e:?}"))?;
     node::systemd::notify_ready();
     let mut watchdog = node::Watchdog::from_env();
     tracing::info!(instance = %name, scheme = %args.scheme, standby = args.standby, domain = %domain, "controller ready");
     let mut silent = false;
-    let mut failure = None;
-    let on_event = |id: WaitSetAttachmentId<ipc::Service>| {
-        if id.has_event_from(&guard) {
-            let _ = ports.state_ready.try_wait(|_| {});
-            if let Err(e) = cycle.run(&ports) {
-                failure = Some(e);
-                return CallbackProgression::Stop;
-            }
+    let mut audit = node::alloc::AllocationAudit::new(AUDIT_WARMUP_CYCLES);
+    // `Node::wait` returns an error on SIGTERM or SIGINT.
+    while node.wait(Duration::ZERO).is_ok() {
+        let woken = match ports.state_ready.timed_wait(|_| {}, STATE_DEADLINE) {
+            Ok(n) => n,
+            // SIGTERM or SIGINT: `Node::wait` ends the loop.
+            Err(ListenerWaitError::InterruptSignal) => continue,
+            Err(e) => bail!("waiting for motor/state/ready: {e:?}"),
+        };
+        if woken > 0 {
+            audit.begin();
+            let published = cycle.run(&ports)?;
+            audit.end(published);
             silent = false;
-        } else if id.has_missed_deadline(&guard) && !silent {
+        } else if !silent {
             tracing::warn!("no motor/state for {STATE_DEADLINE:?}: is motor-io running?");
             silent = true;
         }
         watchdog.tick();
-        CallbackProgression::Continue
-    };
-    let result = waitset.wait_and_process(on_event);
-    if let Some(e) = failure {
-        return Err(e);
     }
-    let result = result.map_err(|e| anyhow::anyhow!("waitset: {e:?}"))?;
-    tracing::info!(?result, "controller stopping");
+    audit.log();
+    tracing::info!("controller stopping");
     Ok(())
 }

@@ -4,7 +4,6 @@
 use anyhow::{Context, Result};
 use board::{AxisMode, AxisSetpoint, BoardState, FrameDecoder, Message, MAX_WIRE};
 use plant::sensors::{metres_per_count, REEL_RADIUS_M, TORQUE_RESOLUTION_NM};
-use std::collections::VecDeque;
 use std::io::ErrorKind;
 use std::path::Path;
 use std::time::Duration;
@@ -15,7 +14,8 @@ const READ_TIMEOUT: Duration = Duration::from_millis(5);
 pub struct BoardLink {
     port: Box<dyn serialport::SerialPort>,
     decoder: FrameDecoder,
-    states: VecDeque<BoardState>,
+    /// The newest state frame decoded and not yet handed out.
+    newest: Option<BoardState>,
     seq: u16,
 }
 
@@ -30,7 +30,7 @@ impl BoardLink {
         Ok(Self {
             port,
             decoder: FrameDecoder::new(),
-            states: VecDeque::with_capacity(8),
+            newest: None,
             seq: 0,
         })
     }
@@ -51,7 +51,7 @@ impl BoardLink {
     /// read timeout. Stale frames queued behind the newest are dropped.
     pub fn next_state(&mut self) -> Result<Option<BoardState>> {
         let mut buf = [0u8; 512];
-        while self.states.is_empty() {
+        while self.newest.is_none() {
             let n = match self.port.read(&mut buf) {
                 Ok(n) => n,
                 // A signal (SIGTERM) interrupts the read: let the caller look.
@@ -60,16 +60,14 @@ impl BoardLink {
                 }
                 Err(e) => return Err(e).context("reading the board"),
             };
-            let states = &mut self.states;
+            let newest = &mut self.newest;
             self.decoder.push_all(&buf[..n], |r| {
                 if let Ok(Message::State(s)) = r {
-                    states.push_back(s);
+                    *newest = Some(s);
                 }
             });
         }
-        let newest = self.states.pop_back();
-        self.states.clear();
-        Ok(newest)
+        Ok(self.newest.take())
     }
 
     pub fn send_command(&mut self, out: &guard::Output) -> Result<()> {

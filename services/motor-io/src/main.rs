@@ -62,6 +62,12 @@ fn load(args: &Args) -> Result<Config> {
     Ok(config)
 }
 
+#[global_allocator]
+static ALLOCATOR: node::alloc::CountingAllocator = node::alloc::CountingAllocator;
+
+/// Cycles before the allocation audit starts counting (start-up allocates).
+const AUDIT_WARMUP_CYCLES: u64 = 2000;
+
 /// How long a cycle waits for the command answering its state sample: well
 /// inside the board's 1 ms period.
 const ANSWER_WINDOW: Duration = Duration::from_micros(600);
@@ -164,7 +170,9 @@ fn main() -> Result<()> {
     node::systemd::notify_ready();
     tracing::info!(port = %port.display(), domain = %domain, "motor-io ready");
     let mut holding = true;
+    let mut audit = node::alloc::AllocationAudit::new(AUDIT_WARMUP_CYCLES);
     while node.wait(Duration::ZERO).is_ok() {
+        audit.begin();
         let Some(state) = link.next_state()? else {
             continue; // read timeout: the board is silent; keep waiting
         };
@@ -181,10 +189,8 @@ fn main() -> Result<()> {
         let lease = guard.lease().unwrap_or_default();
         let mut message = link::motor_state(seq, node::monotonic_ns(), &state, holding, lease);
         link.stamp_counters(&mut message);
-        if let Ok(s) = state_pub.loan_uninit() {
-            let _ = s.write_payload(message).send();
-        }
-        let _ = state_ready.notify();
+        let published = node::alloc::in_ipc(|| state_pub.send_copy(message).is_ok());
+        let _ = node::alloc::in_ipc(|| state_ready.notify());
         let answer_by = Instant::now() + ANSWER_WINDOW;
         loop {
             let now = start.elapsed().as_secs_f64();
@@ -201,7 +207,9 @@ fn main() -> Result<()> {
         holding = out.holding;
         link.send_command(&out)?;
         watchdog.tick();
+        audit.end(u64::from(published));
     }
+    audit.log();
     tracing::info!(guard = ?guard.stats(), link = ?link.stats(), "motor-io stopping");
     Ok(())
 }

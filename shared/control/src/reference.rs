@@ -95,3 +95,144 @@ mod tests {
         }
     }
 }
+
+/// A reference recorded or written by hand: CSV rows of
+/// `time_s,chi_ref_dof1_mm,chi_ref_dof2_mm` (a header row first, `#`
+/// comments allowed), interpolated linearly and held after the last row.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CsvTrajectory {
+    times_s: Vec<f64>,
+    values_m: Vec<[f64; 2]>,
+}
+
+/// The widest displacement a CSV reference may ask for, mm.
+const CSV_MAX_MM: f64 = 20.0;
+
+impl CsvTrajectory {
+    /// Parses the CSV text; errors name the line and what was expected.
+    pub fn parse(text: &str) -> Result<Self, String> {
+        let mut rows = text
+            .lines()
+            .enumerate()
+            .map(|(i, l)| (i + 1, l.trim()))
+            .filter(|(_, l)| !l.is_empty() && !l.starts_with('#'));
+        match rows.next() {
+            Some((_, header))
+                if header.replace(' ', "") == "time_s,chi_ref_dof1_mm,chi_ref_dof2_mm" => {}
+            Some((n, other)) => {
+                return Err(format!(
+                    "line {n}: header {other:?}: expected time_s,chi_ref_dof1_mm,chi_ref_dof2_mm"
+                ))
+            }
+            None => return Err("empty: expected a header and at least one row".into()),
+        }
+        let mut t = Self {
+            times_s: vec![],
+            values_m: vec![],
+        };
+        for (n, line) in rows {
+            let fields: Vec<&str> = line.split(',').map(str::trim).collect();
+            let [time, a, b] = fields[..] else {
+                return Err(format!("line {n}: {} fields: expected 3", fields.len()));
+            };
+            let number = |s: &str, what: &str| {
+                s.parse::<f64>()
+                    .ok()
+                    .filter(|v| v.is_finite())
+                    .ok_or_else(|| format!("line {n}: {what} {s:?}: expected a finite number"))
+            };
+            let time_s = number(time, "time_s")?;
+            if t.times_s.last().is_some_and(|&last| time_s <= last) {
+                return Err(format!(
+                    "line {n}: time_s {time_s}: expected later than the row before"
+                ));
+            }
+            let mut value = [0.0; 2];
+            for (v, (s, name)) in value
+                .iter_mut()
+                .zip([(a, "chi_ref_dof1_mm"), (b, "chi_ref_dof2_mm")])
+            {
+                let mm = number(s, name)?;
+                if !(-CSV_MAX_MM..=CSV_MAX_MM).contains(&mm) {
+                    return Err(format!(
+                        "line {n}: {name} {mm}: expected -{CSV_MAX_MM} to {CSV_MAX_MM} mm"
+                    ));
+                }
+                *v = mm * 1e-3;
+            }
+            t.times_s.push(time_s);
+            t.values_m.push(value);
+        }
+        if t.times_s.is_empty() {
+            return Err("no rows: expected at least one after the header".into());
+        }
+        Ok(t)
+    }
+
+    /// Position and rate of each DOF at `t_s`.
+    pub fn at(&self, t_s: f64) -> [(f64, f64); 2] {
+        let i = self.times_s.partition_point(|&x| x <= t_s);
+        if i == 0 || i == self.times_s.len() {
+            let v = self.values_m[i.saturating_sub(1)];
+            return v.map(|x| (x, 0.0));
+        }
+        let (t0, t1) = (self.times_s[i - 1], self.times_s[i]);
+        let (v0, v1) = (self.values_m[i - 1], self.values_m[i]);
+        let phase = (t_s - t0) / (t1 - t0);
+        [0, 1].map(|d| {
+            let rate = (v1[d] - v0[d]) / (t1 - t0);
+            (v0[d] + (v1[d] - v0[d]) * phase, rate)
+        })
+    }
+}
+
+#[cfg(test)]
+mod csv_tests {
+    use super::*;
+
+    #[test]
+    fn rows_are_interpolated_with_their_rate_and_held_at_the_ends() {
+        let t = CsvTrajectory::parse(
+            "# a ramp\ntime_s,chi_ref_dof1_mm,chi_ref_dof2_mm\n0,2,3\n1,4,3\n",
+        )
+        .unwrap();
+        let [(a, ra), (b, rb)] = t.at(0.5);
+        assert!((a - 3e-3).abs() < 1e-12 && (ra - 2e-3).abs() < 1e-12);
+        assert!((b - 3e-3).abs() < 1e-12 && rb == 0.0);
+        assert_eq!(t.at(-1.0), [(2e-3, 0.0), (3e-3, 0.0)]);
+        assert_eq!(t.at(9.0), [(4e-3, 0.0), (3e-3, 0.0)]);
+    }
+
+    #[test]
+    fn bad_files_name_the_line_and_what_was_expected() {
+        let cases = [
+            ("", "empty"),
+            ("t,a,b\n0,1,1", "line 1: header"),
+            (
+                "time_s,chi_ref_dof1_mm,chi_ref_dof2_mm\n0,1",
+                "line 2: 2 fields",
+            ),
+            (
+                "time_s,chi_ref_dof1_mm,chi_ref_dof2_mm\n0,x,1",
+                "line 2: chi_ref_dof1_mm \"x\"",
+            ),
+            (
+                "time_s,chi_ref_dof1_mm,chi_ref_dof2_mm\n0,1,1\n0,1,1",
+                "line 3: time_s 0: expected later",
+            ),
+            (
+                "time_s,chi_ref_dof1_mm,chi_ref_dof2_mm\n0,1,99",
+                "line 2: chi_ref_dof2_mm 99",
+            ),
+            (
+                "time_s,chi_ref_dof1_mm,chi_ref_dof2_mm\n0,NaN,1",
+                "expected a finite number",
+            ),
+            ("time_s,chi_ref_dof1_mm,chi_ref_dof2_mm\n", "no rows"),
+        ];
+        for (text, expected) in cases {
+            let err = CsvTrajectory::parse(text).unwrap_err();
+            assert!(err.contains(expected), "{text:?}: {err}");
+        }
+    }
+}

@@ -7,6 +7,7 @@
 //! SIGTERM and SIGINT end a service through iceoryx2 itself: `Node::wait`
 //! and `WaitSet` return when a termination request arrives.
 
+pub mod alloc;
 pub mod config;
 pub mod domain;
 pub mod realtime;
@@ -105,8 +106,10 @@ pub fn init_tracing() {
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
     // A second call (tests) keeps the first subscriber.
+    use std::io::IsTerminal;
     let _ = tracing_subscriber::fmt()
         .with_env_filter(filter)
+        .with_ansi(std::io::stderr().is_terminal())
         .with_writer(std::io::stderr)
         .try_init();
 }

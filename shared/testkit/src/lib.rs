@@ -18,6 +18,18 @@ impl Proc {
         Self(child)
     }
 
+    /// Like [`Proc::spawn`], with the child's stderr (its log) in `log`.
+    pub fn spawn_logged(binary: &Path, args: &[&str], log: &Path) -> Self {
+        let file = std::fs::File::create(log)
+            .unwrap_or_else(|e| panic!("creating {}: {e}", log.display()));
+        let child = Command::new(binary)
+            .args(args)
+            .stderr(file)
+            .spawn()
+            .unwrap_or_else(|e| panic!("starting {}: {e}", binary.display()));
+        Self(child)
+    }
+
     pub fn id(&self) -> u32 {
         self.0.id()
     }

@@ -1,0 +1,78 @@
+//! Allocation discipline: once started, the `motor-io` and `controller`
+//! loops allocate nothing of their own per cycle. Both binaries count
+//! allocations (a counting global allocator) and log, when they stop, the
+//! count over their steady cycles: their own, and iceoryx2's apart (0.10
+//! allocates a small shared state per published sample inside
+//! `send_copy`/`loan`, pinned down by `shared/msgs/tests/no_allocation.rs`).
+//! This test runs the loop and reads those lines.
+
+use std::path::Path;
+use std::time::Duration;
+use testkit::Proc;
+
+fn binary(name: &str) -> std::path::PathBuf {
+    testkit::sibling_binary(env!("CARGO_BIN_EXE_controller"), name)
+}
+
+/// `(steady_cycles, own, ipc, published)` from a service's log.
+fn audit(log: &Path) -> (u64, u64, u64, u64) {
+    let text = std::fs::read_to_string(log).unwrap();
+    let line = text
+        .lines()
+        .find(|l| l.contains("allocation audit"))
+        .unwrap_or_else(|| panic!("no allocation audit in {}:\n{text}", log.display()));
+    let field = |name: &str| -> u64 {
+        let at = line.find(&format!(" {name}=")).unwrap() + name.len() + 2;
+        line[at..]
+            .split(|c: char| !c.is_ascii_digit())
+            .next()
+            .unwrap()
+            .parse()
+            .unwrap()
+    };
+    (
+        field("steady_cycles"),
+        field("own"),
+        field("ipc"),
+        field("published"),
+    )
+}
+
+#[test]
+fn motor_io_and_controller_loops_allocate_nothing_after_start_up() {
+    let tag = format!("al{}", std::process::id());
+    let dir = testkit::scratch_dir(&tag);
+    let link = dir.join("board.tty");
+    let link_s = link.to_string_lossy().to_string();
+    let d = ["--domain", tag.as_str()];
+    let rig = Proc::spawn(&binary("rig-sim"), &[&d[..], &["--link", &link_s]].concat());
+    testkit::wait_for_path(&link, "rig-sim");
+    let io_log = dir.join("motor-io.log");
+    let io = Proc::spawn_logged(
+        &binary("motor-io"),
+        &[&d[..], &["--port", &link_s]].concat(),
+        &io_log,
+    );
+    let reference = Proc::spawn(&binary("reference"), &d);
+    let controller_log = dir.join("controller.log");
+    let controller = Proc::spawn_logged(&binary("controller"), &d, &controller_log);
+    std::thread::sleep(Duration::from_secs(6));
+    for p in [controller, io, reference, rig] {
+        assert!(p.terminate().success());
+    }
+    for (name, log) in [("motor-io", &io_log), ("controller", &controller_log)] {
+        let (cycles, own, ipc, published) = audit(log);
+        eprintln!(
+            "{name}: {own} own allocations, {ipc} in iceoryx2 for {published} published samples, in {cycles} steady cycles"
+        );
+        assert!(cycles > 1000, "{name}: only {cycles} steady cycles");
+        assert!(
+            published >= cycles,
+            "{name}: published {published} in {cycles} cycles"
+        );
+        assert_eq!(
+            own, 0,
+            "{name}: {own} allocations of its own in {cycles} cycles"
+        );
+    }
+}
