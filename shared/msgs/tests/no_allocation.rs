@@ -1,9 +1,8 @@
 //! What iceoryx2 0.10 allocates per sample once the ports exist: nothing
-//! to receive, to notify or to wake, and exactly one small object per
-//! published sample (`send_copy`, like `loan`, creates a reference-counted
-//! shared state for the chunk). The loops' allocation audit allows exactly
-//! that; this test notices when an iceoryx2 upgrade changes it.
-
+//! to receive or to notify, and exactly one small object per published
+//! sample (`send_copy`, like `loan`, creates a reference-counted shared
+//! state for the chunk). The loops' allocation audit books that apart from
+//! their own; this test notices when an iceoryx2 upgrade changes it.
 
 #[global_allocator]
 static ALLOCATOR: node::alloc::CountingAllocator = node::alloc::CountingAllocator;
