@@ -85,7 +85,9 @@ pub fn tune(out: &Path, evaluation: Option<&Path>) -> Result<()> {
     let scenario = Scenario::tuning_for(&load_scenario(evaluation)?);
     let cal = calibration_for(&scenario)?;
     eprintln!("tuning every scheme on the tuning scenario (this takes minutes)...");
-    let (gains, tuned) = eval::tune::tune_all(&scenario, &cal);
+    // The gains the schemes ran with before: the file being replaced, if any.
+    let previous = load_gains(out.exists().then_some(out))?;
+    let (gains, tuned) = eval::tune::tune_all(&scenario, &cal, &previous);
     for t in &tuned {
         eprintln!(
             "{:<12} tuning cost {:.4} mm^2 after {} runs",

@@ -10,8 +10,9 @@ use crate::AxisSetpoint;
 /// Bound on the integral correction: more than this is a fault, not lag.
 const INTEGRAL_LIMIT_M: f64 = 3e-3;
 /// A target moving faster than this jumped (a re-seeded model, a branch
-/// switch): the lead term must not turn the jump into a kick, so the rate
-/// counts as zero for that cycle and the guard's slew limit moves the tendon.
+/// switch): the lead term must not turn the jump into a kick, so the last
+/// valid rate stands for that cycle and the guard's slew limit moves the
+/// tendon.
 const MAX_RATE_M_PER_S: f64 = 0.1;
 
 #[derive(Debug, Clone, Copy)]
@@ -25,6 +26,8 @@ pub struct PositionLoop {
     /// The scheme's model changed this cycle: its target moved by a
     /// re-estimate, not by motion to anticipate.
     model_updated: bool,
+    /// The target's last valid rate, for the lead term.
+    rate_m_per_s: f64,
     /// What the replaced loop's command differed by, fading out.
     transfer: Fade,
     /// The replaced scheme's tension feed-forward, fading out.
@@ -40,6 +43,7 @@ impl PositionLoop {
             started: false,
             take_over: TakeOver::Done,
             model_updated: false,
+            rate_m_per_s: 0.0,
             transfer: Fade {
                 value: 0.0,
                 max_rate: FADE_MAX_SPEED_M_PER_S,
@@ -91,12 +95,14 @@ impl PositionLoop {
         let error = target_m - filtered;
         self.integral_m = (self.integral_m + self.gains.ki_per_s * error * dt_s)
             .clamp(-INTEGRAL_LIMIT_M, INTEGRAL_LIMIT_M);
+        // A target that moved by a re-estimate or jumped says nothing about
+        // how fast the tendon should move: keep the last valid rate (zero
+        // would drop the lead term for a cycle, a kick of its own).
         let re_estimated = std::mem::take(&mut self.model_updated);
-        let rate = if !re_estimated && target_rate_m_per_s.abs() <= MAX_RATE_M_PER_S {
-            target_rate_m_per_s
-        } else {
-            0.0
-        };
+        if !re_estimated && target_rate_m_per_s.abs() <= MAX_RATE_M_PER_S {
+            self.rate_m_per_s = target_rate_m_per_s;
+        }
+        let rate = self.rate_m_per_s;
         let own = target_m + self.gains.lead_s * rate + self.gains.kp * error + self.integral_m;
         match self.take_over {
             // The first target rate after a switch is an artefact of the

@@ -1,7 +1,10 @@
 //! The one automatic gain-tuning procedure every scheme goes through:
 //! Nelder-Mead (with restarts) minimising the tracking MSE over a few seeds
 //! of the *tuning* scenario, which differs from the evaluation scenario in
-//! schedule, seed and endoscope batch. No scheme is tuned by hand.
+//! schedule, seed and endoscope batch. No scheme is tuned by hand. Each
+//! scheme starts from the common untuned point, restarts from where that
+//! ended, and starts once more from the gains it ran with before, so a
+//! re-tune after a code change never ends worse than those.
 //!
 //! The cost is `MSE * sqrt(effort ratio)`: where the MSE is flat in the
 //! gains (feedback, whose error is the sheath's, not the loop's), the
@@ -62,18 +65,25 @@ fn cost(
         / TUNING_SEEDS.len() as f64
 }
 
-/// Tunes one scheme from the common starting point.
-pub fn tune_scheme(scenario: &Scenario, cal: &Calibration, scheme: Scheme) -> Tuned {
+/// Tunes one scheme from the common starting point, and from `previous`.
+pub fn tune_scheme(
+    scenario: &Scenario,
+    cal: &Calibration,
+    scheme: Scheme,
+    previous: &Gains,
+) -> Tuned {
     let base = Gains::untuned();
     let bounds = Gains::bounds(scheme);
     let steps: Vec<f64> = bounds.iter().map(|b| 0.2 * (b.max - b.min)).collect();
     let mut x = base.vector(scheme);
     let mut best = f64::INFINITY;
     let mut evals = 0;
-    for _ in 0..STARTS {
+    let warm = previous.vector(scheme);
+    for start in 0..=STARTS {
+        let from = if start == STARTS { warm.clone() } else { x.clone() };
         let m = nelder_mead(
             |v| cost(scenario, cal, &base, scheme, &bounds, v),
-            &x,
+            &from,
             &steps,
             NelderMeadOptions {
                 max_evals: EVALS_PER_START,
@@ -94,11 +104,12 @@ pub fn tune_scheme(scenario: &Scenario, cal: &Calibration, scheme: Scheme) -> Tu
     }
 }
 
-/// Tunes every scheme (in parallel) and returns the gains file's content.
-pub fn tune_all(scenario: &Scenario, cal: &Calibration) -> (Gains, Vec<Tuned>) {
+/// Tunes every scheme (in parallel), starting also from `previous`, and
+/// returns the gains file's content.
+pub fn tune_all(scenario: &Scenario, cal: &Calibration, previous: &Gains) -> (Gains, Vec<Tuned>) {
     let tuned: Vec<Tuned> = Scheme::ALL
         .par_iter()
-        .map(|&s| tune_scheme(scenario, cal, s))
+        .map(|&s| tune_scheme(scenario, cal, s, previous))
         .collect();
     let gains = tuned
         .iter()

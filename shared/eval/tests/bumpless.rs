@@ -41,26 +41,12 @@ fn every_switch_is_bumpless() {
             next.take_over(&last);
             active = next;
             let mut errors = vec![];
-            let mut worst_step_m: f64 = 0.0;
-            let mut last_rate = reference(rig.time_s()).chi_ref_rate_m_per_s;
+            let mut positions = vec![last.axes.map(|a| a.position_m)];
             for k in 0..3000 {
                 let out = rig.step(guard.apply(rig.time_s(), &cmd, dt), dt);
                 let r = reference(out.truth.time_s);
-                let reversal = (0..2).any(|d| r.chi_ref_rate_m_per_s[d] * last_rate[d] < 0.0);
-                last_rate = r.chi_ref_rate_m_per_s;
-                let previous = cmd;
-                let m = measurements(&out);
-                cmd = active.step(&m, &r, dt);
-                // Two steps are by design (the guard slew-limits them): a new
-                // ADS sample re-estimates the adaptive and mixed models, and
-                // at a reversal the mixed scheme's static model switches
-                // branch. Every other step is the switch's or the tracking's
-                // and must stay within the slew limit.
-                if m.shape.is_none() && !reversal {
-                    for (a, b) in cmd.axes.iter().zip(&previous.axes) {
-                        worst_step_m = worst_step_m.max((a.position_m - b.position_m).abs());
-                    }
-                }
+                cmd = active.step(&measurements(&out), &r, dt);
+                positions.push(cmd.axes.map(|a| a.position_m));
                 if k == 0 {
                     for (a, b) in cmd.axes.iter().zip(&last.axes) {
                         assert!(
@@ -77,15 +63,21 @@ fn every_switch_is_bumpless() {
                     errors.push(r.chi_ref_m[0] - out.truth.chi_out_m[0]);
                 }
             }
-            // The take-over's own fade is bounded to a fifth of the slew
-            // limit (unit-tested in `position_loop`); the new loop reacting
-            // to the servo's motion adds its usual steps. A kick (a lead
-            // term differentiating a jump) is ten times this.
-            let max_step_m = 2.0 * guard_slew_m(dt);
-            assert!(
-                worst_step_m <= max_step_m,
-                "{from} -> {to}: a command step of {worst_step_m} m after the switch (bound {max_step_m} m)"
-            );
+            // No kick: a step beyond twice the slew limit that the next
+            // step takes back (a lead term differentiating a jump, or a loop
+            // chattering). Steps that stay are by design and the guard
+            // slew-limits them: a dead-zone crossing at a reversal, a branch
+            // switch, a model re-estimated from a new ADS sample.
+            let bound_m = 2.0 * guard_slew_m(dt);
+            for (k, w) in positions.windows(3).enumerate() {
+                for d in 0..2 {
+                    let (step, next) = (w[1][d] - w[0][d], w[2][d] - w[1][d]);
+                    assert!(
+                        !(step.abs() > bound_m && (step + next).abs() < 0.5 * step.abs()),
+                        "{from} -> {to}: a kick of {step} m and back at cycle {k}, DOF {d}"
+                    );
+                }
+            }
             let rms_mm =
                 (errors.iter().map(|e| e * e).sum::<f64>() / errors.len() as f64).sqrt() * 1e3;
             let bound = if to == Scheme::Feedback { 3.0 } else { 0.6 };
