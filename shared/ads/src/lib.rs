@@ -8,6 +8,7 @@
 //! module 2, unwrapped through full turns, or the sum of the angles between
 //! consecutive tangents when more modules lie along the tube (S-shapes).
 
+pub mod fusion;
 pub mod shape;
 
 pub use shape::{accumulated_angle_rad, bending_angles_rad, tip_orientation, PhiUnwrapper};
