@@ -113,6 +113,11 @@ impl ModuleFusion {
         }
     }
 
+    /// The current estimate: body to world.
+    pub fn orientation(&self) -> UnitQuaternion<f64> {
+        self.quat()
+    }
+
     fn quat(&self) -> UnitQuaternion<f64> {
         match &self.kind {
             Kind::Madgwick(m) => m.quat,

@@ -9,6 +9,7 @@
 //! consecutive tangents when more modules lie along the tube (S-shapes).
 
 pub mod fusion;
+pub mod pipeline;
 pub mod shape;
 
 pub use shape::{accumulated_angle_rad, bending_angles_rad, tip_orientation, PhiUnwrapper};

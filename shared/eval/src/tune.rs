@@ -80,7 +80,11 @@ pub fn tune_scheme(
     let mut evals = 0;
     let warm = previous.vector(scheme);
     for start in 0..=STARTS {
-        let from = if start == STARTS { warm.clone() } else { x.clone() };
+        let from = if start == STARTS {
+            warm.clone()
+        } else {
+            x.clone()
+        };
         let m = nelder_mead(
             |v| cost(scenario, cal, &base, scheme, &bounds, v),
             &from,

@@ -6,6 +6,7 @@
 //! configured. Fault knobs: NACKs, frozen data, a wrong WHO_AM_I, a module
 //! unplugged.
 
+pub mod emulator;
 mod registers_model;
 
 pub use registers_model::{Ak8963Model, Mpu9250Model};
