@@ -2,9 +2,11 @@
 //! on a real pseudo-terminal. The board's serial port appears at `--link`
 //! (a symlink to the PTY's slave), so `motor-io` opens it exactly as it
 //! would open `/dev/ttyUSB0`. Ground truth goes out on `truth/*`, for
-//! evaluation only.
+//! evaluation only. The ADS modules' MPU-9250 register maps answer the
+//! `sim/i2c` transactions the `ads` service sends.
 
 mod board_link;
+mod i2c_server;
 
 use anyhow::Result;
 use clap::Parser;
@@ -54,6 +56,9 @@ fn main() -> Result<()> {
     );
     let noise = board_link::LineNoise::new(args.line_noise_per_mille, args.seed);
     let mut link = board_link::BoardLink::open(&args.link, rig)?.with_line_noise(noise);
+    let mut sensors = i2c_server::SimulatedAds::new(args.seed);
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let i2c = sensors.serve(domain.clone(), std::sync::Arc::clone(&stop));
     tracing::info!(link = %args.link.display(), domain = %domain, "rig-sim ready");
     node::systemd::notify_ready();
     let mut watchdog = node::Watchdog::from_env();
@@ -69,6 +74,7 @@ fn main() -> Result<()> {
         let dt_s = (now - last).as_secs_f64().clamp(0.2e-3, MAX_STEP_S);
         last = now;
         let t = link.cycle(now, dt_s);
+        sensors.update(now.as_secs_f64(), &t);
         seq += 1;
         let sample = truth_sample(seq, node::monotonic_ns(), &t);
         if let Ok(s) = truth.loan_uninit() {
@@ -78,6 +84,12 @@ fn main() -> Result<()> {
         ticker.wait();
     }
     tracing::info!(stats = ?link.stats(), "rig-sim stopping");
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    match i2c.join() {
+        Ok(Err(e)) => tracing::error!("the simulated I2C bus failed: {e:#}"),
+        Err(_) => tracing::error!("the simulated I2C bus thread panicked"),
+        Ok(Ok(())) => {}
+    }
     link.close();
     Ok(())
 }

@@ -70,8 +70,8 @@ fn every_switch_is_bumpless() {
             // switch, a model re-estimated from a new ADS sample.
             let bound_m = 2.0 * guard_slew_m(dt);
             for (k, w) in positions.windows(3).enumerate() {
-                for d in 0..2 {
-                    let (step, next) = (w[1][d] - w[0][d], w[2][d] - w[1][d]);
+                for (d, ((a, b), c)) in w[0].iter().zip(&w[1]).zip(&w[2]).enumerate() {
+                    let (step, next) = (b - a, c - b);
                     assert!(
                         !(step.abs() > bound_m && (step + next).abs() < 0.5 * step.abs()),
                         "{from} -> {to}: a kick of {step} m and back at cycle {k}, DOF {d}"

@@ -235,6 +235,59 @@ impl JsonSchema for InstanceName {
     }
 }
 
+/// Bytes one simulated I2C transaction may write or read.
+pub const I2C_MAX_BYTES: usize = 32;
+
+/// `sim/i2c` request: one I2C transaction on the simulated bus (a write,
+/// a read, or a write then a read with a repeated start).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend, Serialize, JsonSchema)]
+#[type_name("capstan.I2cRequest.v1")]
+#[repr(C)]
+pub struct I2cRequest {
+    pub address: u8,
+    pub write_len: u8,
+    pub read_len: u8,
+    pub write: [u8; I2C_MAX_BYTES],
+}
+
+impl Default for I2cRequest {
+    fn default() -> Self {
+        Self {
+            address: 0,
+            write_len: 0,
+            read_len: 0,
+            write: [0; I2C_MAX_BYTES],
+        }
+    }
+}
+
+/// `sim/i2c` response.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend, Serialize, JsonSchema)]
+#[type_name("capstan.I2cResponse.v1")]
+#[repr(C)]
+pub struct I2cResponse {
+    /// See [`I2cResponse::ACK`] and friends.
+    pub status: u8,
+    pub read: [u8; I2C_MAX_BYTES],
+}
+
+impl I2cResponse {
+    pub const ACK: u8 = 0;
+    /// Nobody acknowledged the address.
+    pub const NACK_ADDRESS: u8 = 1;
+    /// The transaction does not fit one request.
+    pub const TOO_LONG: u8 = 2;
+}
+
+impl Default for I2cResponse {
+    fn default() -> Self {
+        Self {
+            status: Self::ACK,
+            read: [0; I2C_MAX_BYTES],
+        }
+    }
+}
+
 /// `reference`: the desired distal displacement per DOF.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, JsonSchema)]
 #[type_name("capstan.Reference.v1")]
@@ -337,6 +390,10 @@ pub mod service {
     /// Event: `motor-io` published a `motor/state` sample. The controller
     /// sleeps on it, so each cycle starts when the board's frame arrives.
     pub const MOTOR_STATE_READY: &str = "capstan/motor/state/ready";
+    /// Request-response: the simulated rig's I2C bus (the ADS modules).
+    pub const SIM_I2C: &str = "capstan/sim/i2c";
+    /// Event: an `sim/i2c` request is waiting.
+    pub const SIM_I2C_REQUEST: &str = "capstan/sim/i2c/request";
     /// Event: a controller published a `motor/command` sample. `motor-io`
     /// waits on it to send the answer to a state in the same board cycle.
     pub const MOTOR_COMMAND_READY: &str = "capstan/motor/command/ready";

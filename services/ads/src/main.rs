@@ -1,0 +1,133 @@
+//! `ads`: the angle-detecting system. Reads the MPU-9250 modules over I2C
+//! (a Linux bus `--i2c /dev/i2c-N`, or the simulated rig's bus over
+//! iceoryx2 by default), fuses each module, and publishes `ads/shape` (the
+//! bending angles and `Phi_L`) at the configured rate. A failed module is
+//! flagged in the sample and logged; it is reset and rejoins when it
+//! answers again.
+
+use ads::pipeline::{Pipeline, PipelineConfig};
+use anyhow::{Context, Result};
+use clap::Parser;
+use embedded_hal::delay::DelayNs;
+use embedded_hal::i2c::I2c;
+use imu::registers::ADDRESS_AD0_LOW;
+use imu::{Config, GyroRange, Mpu9250, MuxChannel};
+use std::path::PathBuf;
+use std::time::Duration;
+
+#[derive(Parser)]
+#[command(name = "ads", about = "The angle-detecting system")]
+struct Args {
+    #[command(flatten)]
+    service: node::ServiceArgs,
+    /// A Linux I2C bus (e.g. /dev/i2c-1) with the modules behind a
+    /// TCA9548A; without it, the simulated rig's bus.
+    #[arg(long)]
+    i2c: Option<PathBuf>,
+    /// Samples per second. The gyro is integrated at this rate: 200 Hz
+    /// follows the tip's servo-driven motion (at 100 Hz the bending angles'
+    /// RMS error grows from 0.2 to 3-6 deg on the simulated rig).
+    #[arg(long, default_value_t = 200.0)]
+    rate_hz: f64,
+    /// `Phi_L` at start, deg (from calibration): fixes the whole turns.
+    #[arg(long, default_value_t = 160.0)]
+    initial_phi_l_deg: f64,
+}
+
+struct StdDelay;
+
+impl DelayNs for StdDelay {
+    fn delay_ns(&mut self, ns: u32) {
+        std::thread::sleep(Duration::from_nanos(u64::from(ns)));
+    }
+}
+
+/// A hand reconfigures the tube at up to about 1000 deg/s: the widest gyro
+/// range keeps it unsaturated.
+fn module_config() -> Config {
+    Config {
+        gyro_range: GyroRange::Dps2000,
+        ..Config::default()
+    }
+}
+
+fn drivers<D: I2c>(mut bus: impl FnMut() -> Result<D>) -> Result<[Mpu9250<D>; 3]> {
+    let mut make = |channel: u8| -> Result<Mpu9250<D>> {
+        Ok(Mpu9250::new(
+            bus()?,
+            ADDRESS_AD0_LOW,
+            MuxChannel::new(channel),
+            module_config(),
+        ))
+    };
+    Ok([make(0)?, make(1)?, make(2)?])
+}
+
+fn main() -> Result<()> {
+    node::init_tracing();
+    let args = Args::parse();
+    if !(10.0..=500.0).contains(&args.rate_hz) {
+        anyhow::bail!("--rate-hz {}: expected 10 to 500", args.rate_hz);
+    }
+    let domain = args.service.domain()?;
+    let node = node::open_node(&domain, "ads")?;
+    let config = PipelineConfig {
+        rate_hz: args.rate_hz,
+        initial_phi_l_rad: args.initial_phi_l_deg.to_radians(),
+        ..PipelineConfig::default()
+    };
+    match &args.i2c {
+        Some(path) => {
+            let drivers = drivers(|| {
+                linux_embedded_hal::I2cdev::new(path)
+                    .with_context(|| format!("opening the I2C bus {}", path.display()))
+            })?;
+            run(&node, Pipeline::new(drivers, config), args.rate_hz)
+        }
+        None => {
+            let drivers = drivers(|| {
+                ipc_i2c::IpcI2c::open(&node, Duration::from_millis(20)).map_err(anyhow::Error::msg)
+            })?;
+            run(&node, Pipeline::new(drivers, config), args.rate_hz)
+        }
+    }
+}
+
+fn run<D: I2c>(
+    node: &iceoryx2::node::Node<iceoryx2::service::ipc::Service>,
+    mut pipeline: Pipeline<D>,
+    rate_hz: f64,
+) -> Result<()> {
+    let shapes = msgs::publisher::<msgs::AdsShape>(node, msgs::service::ADS_SHAPE)
+        .map_err(anyhow::Error::msg)?;
+    let mut ticker = node::Ticker::new(Duration::from_secs_f64(1.0 / rate_hz));
+    let mut watchdog = node::Watchdog::from_env();
+    node::systemd::notify_ready();
+    tracing::info!(rate_hz, "ads ready");
+    let (mut seq, mut last_failed) = (0u64, 0u8);
+    while node.wait(Duration::ZERO).is_ok() {
+        let sample_time_ns = node::monotonic_ns();
+        let s = pipeline.sample(&mut StdDelay);
+        if s.failed_modules != last_failed {
+            tracing::warn!(
+                failed_modules = format!("{:03b}", s.failed_modules),
+                "ADS modules changed health"
+            );
+            last_failed = s.failed_modules;
+        }
+        seq += 1;
+        let _ = shapes.send_copy(msgs::AdsShape {
+            header: msgs::Header {
+                seq,
+                sample_time_ns,
+            },
+            theta_rad: s.theta_rad,
+            phi_l_rad: s.phi_l_rad,
+            failed_modules: s.failed_modules,
+        });
+        watchdog.tick();
+        ticker.wait();
+    }
+    tracing::info!(samples = seq, "ads stopping");
+    Ok(())
+}
