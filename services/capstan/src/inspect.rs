@@ -8,7 +8,14 @@ use std::time::{Duration, Instant};
 use tap::Open;
 
 /// The services of a complete system.
-const SERVICES: [&str; 5] = ["rig-sim", "motor-io", "reference", "controller", "logger"];
+const SERVICES: [&str; 6] = [
+    "rig-sim",
+    "motor-io",
+    "ads",
+    "reference",
+    "controller",
+    "logger",
+];
 
 #[derive(Debug, Serialize)]
 struct NodeReport {

@@ -123,12 +123,6 @@ pub fn experiment(live: &LiveArgs, duration_s: f64, json: Option<&std::path::Pat
             scenario.duration_s
         );
     }
-    if matches!(live.scheme, Scheme::Adaptive | Scheme::Mixed) {
-        bail!(
-            "--scheme {}: the live system has no ads/shape yet (the sensing-path issue adds it); use feedback or feedforward",
-            live.scheme
-        );
-    }
     let domain = format!("exp{}", std::process::id());
     let run_dir = system::run_dir(&domain);
     let spec = spec(&domain, live, Some(run_dir.join("logs")));

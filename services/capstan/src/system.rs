@@ -65,6 +65,17 @@ impl System {
             "motor-io",
             &[&domain[..], &["--port", &link_s]].concat(),
         )?;
+        // The ADS needs to know where the tube starts (whole turns of Phi_L).
+        let initial_phi_deg = eval::Scenario::load(spec.scenario.as_deref())
+            .map_err(anyhow::Error::msg)?
+            .configuration
+            .initial_phi_l_deg
+            .to_string();
+        system.spawn(
+            spec,
+            "ads",
+            &[&domain[..], &["--initial-phi-l-deg", &initial_phi_deg]].concat(),
+        )?;
         let mut reference = vec!["--seed", &seed, "--epoch-ns", &epoch];
         reference.extend(&scenario);
         system.spawn(spec, "reference", &[&domain[..], &reference].concat())?;

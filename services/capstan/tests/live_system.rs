@@ -25,13 +25,20 @@ fn status(domain: &str) -> serde_json::Value {
 
 fn all_alive(status: &serde_json::Value) -> bool {
     let nodes = status["nodes"].as_array().unwrap();
-    ["rig-sim", "motor-io", "reference", "controller", "logger"]
-        .iter()
-        .all(|n| {
-            nodes
-                .iter()
-                .any(|x| x["name"] == *n && x["state"] == "alive")
-        })
+    [
+        "rig-sim",
+        "motor-io",
+        "ads",
+        "reference",
+        "controller",
+        "logger",
+    ]
+    .iter()
+    .all(|n| {
+        nodes
+            .iter()
+            .any(|x| x["name"] == *n && x["state"] == "alive")
+    })
 }
 
 #[test]

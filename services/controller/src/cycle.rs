@@ -28,6 +28,14 @@ pub struct Cycle {
     holder_command: Option<Command>,
     reference: Option<msgs::Reference>,
     clock: CycleClock,
+    /// CLOCK_MONOTONIC of the last healthy `ads/shape` sample.
+    last_shape_ns: Option<u64>,
+    /// The shortest interval between samples handed to the schemes: their
+    /// adaptation gains were tuned for the scenario's ADS rate, and a
+    /// faster ADS would multiply them (the adaptive scheme diverged at
+    /// 200 Hz with gains tuned at 12 Hz).
+    shape_interval_ns: u64,
+    last_forwarded_ns: Option<u64>,
     lease_reply: Option<LeaseReply>,
     start_ns: u64,
     cycles: u64,
@@ -56,11 +64,20 @@ impl Cycle {
             holder_command: None,
             reference: None,
             clock: CycleClock::default(),
+            last_shape_ns: None,
+            shape_interval_ns: 0,
+            last_forwarded_ns: None,
             lease_reply: None,
             start_ns: node::monotonic_ns(),
             cycles: 0,
             seq: 0,
         }
+    }
+
+    /// Hands the schemes at most `rate_hz` ADS samples per second.
+    pub fn with_shape_rate(mut self, rate_hz: f64) -> Self {
+        self.shape_interval_ns = (1e9 / rate_hz.max(1.0)) as u64;
+        self
     }
 
     /// One cycle; returns how many samples it published.
@@ -111,7 +128,7 @@ impl Cycle {
                 chi_in_m: a.chi_in_m,
                 t_in_n: a.t_in_n,
             }),
-            shape: None,
+            shape: self.take_shape(ports),
         };
         let (cycle_time_ns, dt_s) =
             self.clock
@@ -129,6 +146,39 @@ impl Cycle {
             published += self.publish_status(ports);
         }
         Ok(published)
+    }
+
+    /// The newest healthy `ads/shape` sample since the last cycle. A sample
+    /// with a failed module is skipped: its shape rests on a stale
+    /// orientation, and the schemes hold their estimates meanwhile.
+    fn take_shape(&mut self, ports: &Ports) -> Option<control::Shape> {
+        let mut newest = None;
+        while let Ok(Some(s)) = ports.shapes.receive() {
+            if s.failed_modules == 0 {
+                newest = Some(*s);
+            }
+        }
+        let s = newest?;
+        self.last_shape_ns = Some(s.header.sample_time_ns);
+        let t = s.header.sample_time_ns;
+        if self
+            .last_forwarded_ns
+            .is_some_and(|last| t.saturating_sub(last) < self.shape_interval_ns)
+        {
+            return None;
+        }
+        self.last_forwarded_ns = Some(t);
+        Some(control::Shape {
+            sample_time_s: s.header.sample_time_ns.saturating_sub(self.start_ns) as f64 * 1e-9,
+            theta_rad: s.theta_rad,
+            phi_l_rad: s.phi_l_rad,
+        })
+    }
+
+    /// `ads/shape` is flowing: a healthy sample within the last 100 ms.
+    fn sensing(&self) -> bool {
+        self.last_shape_ns
+            .is_some_and(|t| node::monotonic_ns().saturating_sub(t) < 100_000_000)
     }
 
     fn observe_holder(&mut self, ports: &Ports, state: &msgs::MotorState) {
@@ -184,7 +234,7 @@ impl Cycle {
             reason,
         };
         if request.scheme != msgs::SwitchRequest::KEEP_SCHEME {
-            match switch_target(request.scheme) {
+            match switch_target(request.scheme, self.sensing()) {
                 Ok(target) => self.pending_switch = Some(target),
                 Err(reason) => return refuse(reason),
             }
@@ -317,11 +367,11 @@ fn measured_positions(state: &msgs::MotorState) -> Command {
     }
 }
 
-/// The scheme a switch request names, or why it cannot run here.
-fn switch_target(code: u8) -> Result<Scheme, u8> {
+/// The scheme a switch request names, or why it cannot run now.
+fn switch_target(code: u8, sensing: bool) -> Result<Scheme, u8> {
     match Scheme::ALL.get(usize::from(code)) {
         None => Err(msgs::SwitchReply::UNKNOWN_SCHEME),
-        Some(Scheme::Adaptive | Scheme::Mixed) => Err(msgs::SwitchReply::NEEDS_SENSING),
+        Some(s) if s.needs_shape() && !sensing => Err(msgs::SwitchReply::NEEDS_SENSING),
         Some(&s) => Ok(s),
     }
 }

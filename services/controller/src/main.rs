@@ -41,6 +41,29 @@ struct Args {
     /// Scenario whose endoscope and calibration protocol to use; default: the paper's.
     #[arg(long)]
     scenario: Option<std::path::PathBuf>,
+    /// How long adaptive and mixed wait at start for `ads/shape`.
+    #[arg(long, default_value_t = 10.0)]
+    sensing_timeout_s: f64,
+}
+
+/// Waits for the first healthy `ads/shape` sample.
+fn wait_for_sensing(
+    node: &iceoryx2::node::Node<iceoryx2::service::ipc::Service>,
+    ports: &ports::Ports,
+    timeout: Duration,
+) -> Result<()> {
+    let deadline = std::time::Instant::now() + timeout;
+    while std::time::Instant::now() < deadline {
+        if let Ok(Some(s)) = ports.shapes.receive() {
+            if s.failed_modules == 0 {
+                return Ok(());
+            }
+        }
+        if node.wait(Duration::from_millis(5)).is_err() {
+            bail!("terminated while waiting for ads/shape");
+        }
+    }
+    bail!("needs ads/shape, and no healthy sample arrived within {timeout:?}: is the ads service running?")
 }
 
 #[global_allocator]
@@ -56,15 +79,17 @@ fn main() -> Result<()> {
     node::init_tracing();
     let args = Args::parse();
     let name = msgs::InstanceName::parse(&args.instance).map_err(anyhow::Error::msg)?;
-    if matches!(args.scheme, Scheme::Adaptive | Scheme::Mixed) {
-        bail!(
-            "scheme {}: needs ads/shape and config/state, which the live system does not publish yet (the sensing-path issue adds them)",
-            args.scheme
-        );
-    }
     let domain = args.service.domain()?;
     let node = node::open_node(&domain, "controller")?;
     let ports = ports::Ports::open(&node)?;
+    if args.scheme.needs_shape() {
+        wait_for_sensing(
+            &node,
+            &ports,
+            Duration::from_secs_f64(args.sensing_timeout_s),
+        )
+        .with_context(|| format!("scheme {}", args.scheme))?;
+    }
 
     let scenario = eval::Scenario::load(args.scenario.as_deref()).map_err(anyhow::Error::msg)?;
     let cal = eval::experiment::calibration_for(&scenario).context("calibration")?;
@@ -76,7 +101,8 @@ fn main() -> Result<()> {
         cal,
         gains,
         scenario.control_period_s,
-    );
+    )
+    .with_shape_rate(scenario.ads.rate_hz);
 
     node::systemd::notify_ready();
     let mut watchdog = node::Watchdog::from_env();

@@ -13,6 +13,8 @@ pub struct Ports {
     pub states: Subscriber<Ipc, msgs::MotorState, ()>,
     pub state_ready: Listener<Ipc>,
     pub references: Subscriber<Ipc, msgs::Reference, ()>,
+    /// The angle-detecting system's samples (adaptive and mixed need them).
+    pub shapes: Subscriber<Ipc, msgs::AdsShape, ()>,
     /// What the lease holder commands: a shadow takes over from it.
     pub observed_commands: Subscriber<Ipc, msgs::MotorCommand, ()>,
     pub commands: Publisher<Ipc, msgs::MotorCommand, ()>,
@@ -32,6 +34,7 @@ impl Ports {
                 .and_then(|f| f.listener_builder().create().map_err(|x| dbg(&x)))
                 .map_err(|x| anyhow::anyhow!("motor/state/ready listener: {x}"))?,
             references: msgs::subscriber(node, service::REFERENCE).map_err(e)?,
+            shapes: msgs::subscriber(node, service::ADS_SHAPE).map_err(e)?,
             observed_commands: msgs::subscriber(node, service::MOTOR_COMMAND).map_err(e)?,
             commands: msgs::publisher(node, service::MOTOR_COMMAND).map_err(e)?,
             command_ready: msgs::open_event(node, service::MOTOR_COMMAND_READY)

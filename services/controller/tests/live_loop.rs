@@ -12,7 +12,7 @@ fn binary(name: &str) -> PathBuf {
 }
 
 #[test]
-fn adaptive_and_mixed_refuse_without_the_sensing_path() {
+fn adaptive_and_mixed_refuse_to_start_without_ads_shape() {
     for scheme in ["adaptive", "mixed"] {
         let out = Command::new(env!("CARGO_BIN_EXE_controller"))
             .args([
@@ -20,6 +20,8 @@ fn adaptive_and_mixed_refuse_without_the_sensing_path() {
                 &format!("r{}", std::process::id()),
                 "--scheme",
                 scheme,
+                "--sensing-timeout-s",
+                "0.5",
             ])
             .output()
             .unwrap();

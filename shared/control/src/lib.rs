@@ -99,6 +99,11 @@ impl Scheme {
         Scheme::Mixed,
     ];
 
+    /// Adaptive and mixed learn from the angle-detecting system's samples.
+    pub fn needs_shape(self) -> bool {
+        matches!(self, Self::Adaptive | Self::Mixed)
+    }
+
     pub fn name(self) -> &'static str {
         match self {
             Scheme::Feedback => "feedback",
