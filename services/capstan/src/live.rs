@@ -284,6 +284,10 @@ pub fn switch(scheme: Option<Scheme>, instance: Option<&str>, domain: &str) -> R
                     "{} needs ads/shape, which this system does not publish yet",
                     scheme.map_or("the scheme".into(), |s| s.to_string())
                 ),
+                (_, msgs::SwitchReply::UNSAFE) => bail!(
+                    "{who} refused: {} is known to be unsafe on the live system (README, \"The live system\")",
+                    scheme.map_or("the scheme".into(), |s| s.to_string())
+                ),
                 (_, r) => bail!("{who} refused (reason {r})"),
             };
         }

@@ -372,6 +372,8 @@ fn switch_target(code: u8, sensing: bool) -> Result<Scheme, u8> {
     match Scheme::ALL.get(usize::from(code)) {
         None => Err(msgs::SwitchReply::UNKNOWN_SCHEME),
         Some(s) if s.needs_shape() && !sensing => Err(msgs::SwitchReply::NEEDS_SENSING),
+        // Diverges on the live ADS after a configuration change (README).
+        Some(Scheme::Adaptive) => Err(msgs::SwitchReply::UNSAFE),
         Some(&s) => Ok(s),
     }
 }

@@ -11,24 +11,29 @@ fn binary(name: &str) -> PathBuf {
     testkit::sibling_binary(env!("CARGO_BIN_EXE_controller"), name)
 }
 
+fn controller_error(args: &[&str]) -> String {
+    let domain = format!("r{}", std::process::id());
+    let out = Command::new(env!("CARGO_BIN_EXE_controller"))
+        .args(["--domain", &domain, "--sensing-timeout-s", "0.5"])
+        .args(args)
+        .output()
+        .unwrap();
+    assert!(!out.status.success(), "{args:?} started");
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
 #[test]
-fn adaptive_and_mixed_refuse_to_start_without_ads_shape() {
-    for scheme in ["adaptive", "mixed"] {
-        let out = Command::new(env!("CARGO_BIN_EXE_controller"))
-            .args([
-                "--domain",
-                &format!("r{}", std::process::id()),
-                "--scheme",
-                scheme,
-                "--sensing-timeout-s",
-                "0.5",
-            ])
-            .output()
-            .unwrap();
-        assert!(!out.status.success());
-        let err = String::from_utf8_lossy(&out.stderr);
-        assert!(err.contains("ads/shape"), "{scheme}: {err}");
-    }
+fn ads_schemes_refuse_to_start_without_ads_shape() {
+    let err = controller_error(&["--scheme", "mixed"]);
+    assert!(err.contains("ads/shape"), "{err}");
+    let err = controller_error(&["--scheme", "adaptive", "--allow-diverging-adaptive"]);
+    assert!(err.contains("ads/shape"), "{err}");
+}
+
+#[test]
+fn the_adaptive_scheme_is_refused_live_while_it_diverges() {
+    let err = controller_error(&["--scheme", "adaptive"]);
+    assert!(err.contains("diverges"), "{err}");
 }
 
 #[test]

@@ -167,6 +167,8 @@ impl SwitchReply {
     pub const UNKNOWN_SCHEME: u8 = 1;
     /// The lease request to `motor-io` went unanswered.
     pub const NO_LEASE: u8 = 3;
+    /// The scheme is known to be unsafe on the live system.
+    pub const UNSAFE: u8 = 4;
     /// The scheme needs `ads/shape`, which nobody publishes yet.
     pub const NEEDS_SENSING: u8 = 2;
 }
