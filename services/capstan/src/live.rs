@@ -67,7 +67,10 @@ fn wait_until_commanding(
             return Ok(());
         }
         if let Some((name, status)) = system.exited() {
-            bail!("{name} exited during start-up ({status})");
+            bail!(
+                "{name} exited during start-up ({status}){}",
+                system.last_words(name)
+            );
         }
         if Instant::now() > deadline || node.wait(Duration::from_millis(5)).is_err() {
             bail!("no command on motor/command within 30 s of start-up");
@@ -223,7 +226,10 @@ fn record(
             }
         }
         if let Some((name, status)) = system.exited() {
-            bail!("{name} exited during the run ({status})");
+            bail!(
+                "{name} exited during the run ({status}){}",
+                system.last_words(name)
+            );
         }
         if Instant::now() > deadline {
             bail!("truth/state stopped before the run's end");

@@ -35,6 +35,7 @@ struct Service {
 /// The running services; dropping it kills what is left.
 pub struct System {
     services: Vec<Service>,
+    service_logs: Option<PathBuf>,
 }
 
 /// How long a service gets to stop after SIGTERM before it is killed.
@@ -54,7 +55,10 @@ impl System {
             scenario = vec!["--scenario".to_string(), p.to_string_lossy().into_owned()];
         }
         let scenario: Vec<&str> = scenario.iter().map(String::as_str).collect();
-        let mut system = Self { services: vec![] };
+        let mut system = Self {
+            services: vec![],
+            service_logs: spec.service_logs.clone(),
+        };
 
         let mut rig = vec!["--link", &link_s, "--seed", &seed, "--epoch-ns", &epoch];
         rig.extend(&scenario);
@@ -131,6 +135,24 @@ impl System {
                 .flatten()
                 .map(|status| (s.name, status))
         })
+    }
+
+    /// Why service `name` ended, as far as its log says: its last lines
+    /// (when its log went to a file), for the error a user reads.
+    pub fn last_words(&self, name: &str) -> String {
+        let Some(dir) = &self.service_logs else {
+            return String::new();
+        };
+        let path = dir.join(format!("{name}.log"));
+        let text = std::fs::read_to_string(&path).unwrap_or_default();
+        // Its last log lines, without a backtrace.
+        let lines: Vec<&str> = text
+            .lines()
+            .take_while(|l| !l.starts_with("Stack backtrace"))
+            .filter(|l| !l.trim().is_empty())
+            .collect();
+        let tail = lines[lines.len().saturating_sub(3)..].join("\n");
+        format!("\n{tail}\n(its log: {})", path.display())
     }
 
     /// Process ids by service name.
