@@ -174,7 +174,9 @@ fn main() -> Result<()> {
     while node.wait(Duration::ZERO).is_ok() {
         audit.begin();
         let Some(state) = link.next_state()? else {
-            continue; // read timeout: the board is silent; keep waiting
+            // Read timeout: the board is silent. The loop itself is alive.
+            watchdog.tick();
+            continue;
         };
         let dt = last_cycle
             .replace(Instant::now())
