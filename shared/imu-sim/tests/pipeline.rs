@@ -21,20 +21,12 @@ impl DelayNs for NoDelay {
 
 const RATE_HZ: f64 = 100.0;
 
+/// The paper's schedule, then 180 -> 450 deg, each change over 0.4 s.
 fn phi_deg(t: f64) -> f64 {
     let changes = [(10.0, 90.0), (20.0, 45.0), (30.0, 180.0), (40.0, 450.0)];
-    let mut from = 160.0;
-    for (at, to) in changes {
-        if t < at {
-            break;
-        }
-        let x = ((t - at) / 0.4).min(1.0);
-        if x < 1.0 {
-            return from + (to - from) * (0.5 - 0.5 * (std::f64::consts::PI * x).cos());
-        }
-        from = to;
-    }
-    from
+    plant::ConfigSchedule::stepping(160.0, &changes, 0.4)
+        .phi_l_rad(t)
+        .to_degrees()
 }
 
 fn theta_rad(t: f64) -> [f64; 2] {

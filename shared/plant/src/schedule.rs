@@ -27,6 +27,19 @@ impl ConfigSchedule {
         }
     }
 
+    /// From `initial_phi_l_deg`, changes `(at_s, to_phi_l_deg)` each taking
+    /// `transition_s`.
+    pub fn stepping(initial_phi_l_deg: f64, changes: &[(f64, f64)], transition_s: f64) -> Self {
+        Self {
+            initial_phi_l_deg,
+            changes: changes
+                .iter()
+                .map(|&(at_s, to_phi_l_deg)| ConfigChange { at_s, to_phi_l_deg })
+                .collect(),
+            transition_s,
+        }
+    }
+
     /// The same schedule with every change `by_s` later.
     pub fn delayed(mut self, by_s: f64) -> Self {
         for c in &mut self.changes {
