@@ -11,15 +11,8 @@ use testkit::Proc;
 const CAPSTAN: &str = env!("CARGO_BIN_EXE_capstan");
 
 fn status(domain: &str) -> serde_json::Value {
-    let out = Command::new(CAPSTAN)
-        .args(["status", "--json", "--domain", domain])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let out =
+        testkit::succeed(Command::new(CAPSTAN).args(["status", "--json", "--domain", domain]));
     serde_json::from_slice(&out.stdout).unwrap()
 }
 
@@ -128,23 +121,18 @@ fn live_feedback_tracks_within_30_percent_of_the_offline_run() {
     testkit::sibling_binary(CAPSTAN, "rig-sim");
     let dir = testkit::scratch_dir("live-exp");
     let json = dir.join("live.json");
-    let out = Command::new(CAPSTAN)
-        .current_dir(&dir)
-        .args([
-            "experiment",
-            "--live",
-            "--scheme",
-            "feedback",
-            "--duration",
-            "10",
-        ])
-        .args(["--json", &json.to_string_lossy()])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    let out = testkit::succeed(
+        Command::new(CAPSTAN)
+            .current_dir(&dir)
+            .args([
+                "experiment",
+                "--live",
+                "--scheme",
+                "feedback",
+                "--duration",
+                "10",
+            ])
+            .args(["--json", &json.to_string_lossy()]),
     );
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(stdout.contains("MSE mm^2"), "{stdout}");

@@ -146,15 +146,13 @@ fn a_planned_handover_is_seamless() {
     let rig = Rig::start(&tag);
     wait_for_holder(&tag, "primary", Duration::from_secs(15));
     std::thread::sleep(Duration::from_millis(500));
-    let out = std::process::Command::new(binary("capstan"))
-        .args(["switch", "--instance", "standby", "--domain", &tag])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    testkit::succeed(std::process::Command::new(binary("capstan")).args([
+        "switch",
+        "--instance",
+        "standby",
+        "--domain",
+        &tag,
+    ]));
     wait_for_holder(&tag, "standby", Duration::from_secs(2));
     std::thread::sleep(Duration::from_millis(500));
     let log = rig.stop_and_read();

@@ -66,6 +66,21 @@ impl Drop for Proc {
     }
 }
 
+/// Runs `command` to its end and insists it succeeded, showing its stderr
+/// if not.
+pub fn succeed(command: &mut Command) -> std::process::Output {
+    let out = command
+        .output()
+        .unwrap_or_else(|e| panic!("running {command:?}: {e}"));
+    assert!(
+        out.status.success(),
+        "{command:?} failed ({}):\n{}",
+        out.status,
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
 /// The service binary `name` beside `own_binary` (a `CARGO_BIN_EXE_*`).
 pub fn sibling_binary(own_binary: &str, name: &str) -> PathBuf {
     let path = Path::new(own_binary).with_file_name(name);
