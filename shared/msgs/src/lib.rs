@@ -72,23 +72,9 @@ impl MotorState {
     pub const LINK_DOWN: u8 = 1 << 1;
 }
 
-/// What an axis is told to do.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-#[repr(u8)]
-pub enum AxisMode {
-    Off = 0,
-    Hold = 1,
-    Position = 2,
-    Tension = 3,
-}
-
-impl AxisMode {
-    pub fn from_u8(v: u8) -> Option<Self> {
-        [Self::Off, Self::Hold, Self::Position, Self::Tension]
-            .into_iter()
-            .find(|m| *m as u8 == v)
-    }
-}
+/// What an axis is told to do: the motor-board protocol's own modes, so
+/// the two never disagree on a value.
+pub use board::AxisMode;
 
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, JsonSchema)]
 #[repr(C)]
