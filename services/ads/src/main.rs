@@ -100,14 +100,23 @@ fn run<D: I2c>(
 ) -> Result<()> {
     let shapes = msgs::publisher::<msgs::AdsShape>(node, msgs::service::ADS_SHAPE)
         .map_err(anyhow::Error::msg)?;
+    let raw = msgs::publisher::<msgs::AdsImu>(node, msgs::service::ADS_IMU)
+        .map_err(anyhow::Error::msg)?;
     let mut ticker = node::Ticker::new(Duration::from_secs_f64(1.0 / rate_hz));
     let mut watchdog = node::Watchdog::from_env();
     node::systemd::notify_ready();
     tracing::info!(rate_hz, "ads ready");
     let (mut seq, mut last_failed) = (0u64, 0u8);
+    let mut last_ns = None;
     while node.wait(Duration::ZERO).is_ok() {
         let sample_time_ns = node::monotonic_ns();
-        let s = pipeline.sample(&mut StdDelay);
+        // The gyro is integrated over the time that really passed: a late
+        // cycle must not shrink the motion it saw.
+        let elapsed_s = last_ns.map_or(1.0 / rate_hz, |l: u64| {
+            sample_time_ns.saturating_sub(l) as f64 * 1e-9
+        });
+        last_ns = Some(sample_time_ns);
+        let s = pipeline.sample(&mut StdDelay, elapsed_s);
         if s.failed_modules != last_failed {
             tracing::warn!(
                 failed_modules = format!("{:03b}", s.failed_modules),
@@ -116,11 +125,13 @@ fn run<D: I2c>(
             last_failed = s.failed_modules;
         }
         seq += 1;
+        let header = msgs::Header {
+            seq,
+            sample_time_ns,
+        };
+        let _ = raw.send_copy(imu_message(header, &s));
         let _ = shapes.send_copy(msgs::AdsShape {
-            header: msgs::Header {
-                seq,
-                sample_time_ns,
-            },
+            header,
             theta_rad: s.theta_rad,
             phi_l_rad: s.phi_l_rad,
             failed_modules: s.failed_modules,
@@ -130,4 +141,29 @@ fn run<D: I2c>(
     }
     tracing::info!(samples = seq, "ads stopping");
     Ok(())
+}
+
+/// The raw readings, for logs: a failed module's slot stays zero.
+fn imu_message(header: msgs::Header, s: &ads::pipeline::ShapeSample) -> msgs::AdsImu {
+    let mut m = msgs::AdsImu {
+        header,
+        ..Default::default()
+    };
+    for (slot, reading) in m.modules.iter_mut().zip(&s.readings) {
+        let Some(r) = reading else { continue };
+        let f = |v: &nalgebra::Vector3<f64>| [v.x as f32, v.y as f32, v.z as f32];
+        *slot = msgs::ImuSample {
+            accel_m_per_s2: f(&r.accel_m_per_s2),
+            gyro_rad_per_s: f(&r.gyro_rad_per_s),
+            mag_ut: r.field_ut.as_ref().map_or([0.0; 3], f),
+            temp_c: r.temperature_c as f32,
+            valid: msgs::ImuSample::INERTIAL
+                | if r.field_ut.is_some() {
+                    msgs::ImuSample::FIELD
+                } else {
+                    0
+                },
+        };
+    }
+    m
 }

@@ -5,52 +5,28 @@
 //! the rate, and the RMS error of `theta` and `Phi_L`.
 
 use std::time::{Duration, Instant};
-use testkit::Proc;
+use testkit::LiveRig;
 
-fn binary(name: &str) -> std::path::PathBuf {
-    testkit::sibling_binary(env!("CARGO_BIN_EXE_ads"), name)
-}
-
-// Measured 0.20-0.77 deg RMS for theta over five runs here: inside the
-// limit, but close enough to it that the cause of the spread (the timing of
-// rig-sim's register updates against the tip's servo-driven motion is the
-// suspect) must be found before CI can rely on it. Run it with
-// `cargo test --release -p ads-service -- --ignored`.
 #[test]
-#[ignore = "accuracy spread under investigation; run with --ignored"]
 fn ads_runs_at_200_hz_within_1_deg_of_theta_and_3_deg_of_phi_l() {
-    let tag = format!("ads{}", std::process::id());
-    let dir = testkit::scratch_dir(&tag);
     let mut scenario = eval::Scenario::paper();
     scenario.configuration.changes = [(3.0, 90.0), (6.0, 45.0), (9.0, 180.0), (12.0, 450.0)]
         .map(|(at_s, to_phi_l_deg)| eval::scenario::Change { at_s, to_phi_l_deg })
         .to_vec();
-    let scenario_path = dir.join("scenario.toml");
-    std::fs::write(&scenario_path, scenario.to_commented_toml()).unwrap();
-    let scenario_s = scenario_path.to_string_lossy().to_string();
-    let link = dir.join("board.tty");
-    let link_s = link.to_string_lossy().to_string();
-    let d = ["--domain", tag.as_str()];
-    let rig = Proc::spawn(
-        &binary("rig-sim"),
-        &[&d[..], &["--link", &link_s, "--scenario", &scenario_s]].concat(),
+    let mut rig = LiveRig::start(
+        env!("CARGO_BIN_EXE_ads"),
+        "ads",
+        &scenario.to_commented_toml(),
+        &[],
     );
-    testkit::wait_for_path(&link, "rig-sim");
-    let io = Proc::spawn(
-        &binary("motor-io"),
-        &[&d[..], &["--port", &link_s]].concat(),
-    );
-    let reference = Proc::spawn(&binary("reference"), &d);
-    let controller = Proc::spawn(&binary("controller"), &d);
-    let ads = Proc::spawn(
-        std::path::Path::new(env!("CARGO_BIN_EXE_ads")),
-        &[&d[..], &["--initial-phi-l-deg", "160"]].concat(),
-    );
-
+    rig.add("controller", &[]);
+    rig.add("ads", &["--initial-phi-l-deg", "160"]);
+    let tag = rig.domain.clone();
     let node = node::open_node(&node::Domain::new(&tag).unwrap(), "test-observer").unwrap();
     let truth = msgs::subscriber::<msgs::Truth>(&node, msgs::service::TRUTH).unwrap();
     let shapes = msgs::subscriber::<msgs::AdsShape>(&node, msgs::service::ADS_SHAPE).unwrap();
-    let (mut truths, mut samples) = (vec![], vec![]);
+    let raw = msgs::subscriber::<msgs::AdsImu>(&node, msgs::service::ADS_IMU).unwrap();
+    let (mut truths, mut samples, mut imu) = (vec![], vec![], vec![]);
     let start = Instant::now();
     while start.elapsed() < Duration::from_secs(15) {
         while let Ok(Some(t)) = truth.receive() {
@@ -59,11 +35,12 @@ fn ads_runs_at_200_hz_within_1_deg_of_theta_and_3_deg_of_phi_l() {
         while let Ok(Some(s)) = shapes.receive() {
             samples.push(*s);
         }
+        while let Ok(Some(s)) = raw.receive() {
+            imu.push(*s);
+        }
         std::thread::sleep(Duration::from_millis(2));
     }
-    for p in [ads, controller, reference, io, rig] {
-        assert!(p.terminate().success());
-    }
+    rig.stop();
 
     let first = samples
         .first()
@@ -103,4 +80,38 @@ fn ads_runs_at_200_hz_within_1_deg_of_theta_and_3_deg_of_phi_l() {
     assert!(rate_hz >= 190.0, "{rate_hz} Hz (200 Hz configured)");
     assert!(theta_rms < 1.0, "theta RMS {theta_rms} deg");
     assert!(phi_rms < 3.0, "Phi_L RMS {phi_rms} deg");
+
+    // ads/imu carries every module's raw reading with the shape's stamp:
+    // gravity on the accelerometers, a fresh field every other sample
+    // (the AK8963 measures at 100 Hz).
+    let late: Vec<_> = imu
+        .iter()
+        .filter(|m| m.header.sample_time_ns > first + 2_000_000_000)
+        .collect();
+    assert!(
+        late.len() + 20 >= steady.len(),
+        "{} raw samples",
+        late.len()
+    );
+    for m in &late {
+        for module in &m.modules[..3] {
+            assert_ne!(module.valid & msgs::ImuSample::INERTIAL, 0);
+            let g = module
+                .accel_m_per_s2
+                .iter()
+                .map(|a| a * a)
+                .sum::<f32>()
+                .sqrt();
+            assert!((g - 9.81).abs() < 0.5, "|accel| {g} m/s^2");
+        }
+    }
+    let fresh = late
+        .iter()
+        .filter(|m| m.modules[0].valid & msgs::ImuSample::FIELD != 0)
+        .count() as f64
+        / late.len() as f64;
+    assert!(
+        (0.3..0.7).contains(&fresh),
+        "fresh field in {fresh} of the samples"
+    );
 }

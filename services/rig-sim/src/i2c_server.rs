@@ -38,7 +38,7 @@ impl SimulatedAds {
         let felt = self.emulator.feel(time_s, truth.theta_rad, truth.phi_l_rad);
         let mut bus = self.bus.lock().unwrap_or_else(PoisonError::into_inner);
         for (m, f) in bus.modules.iter_mut().zip(&felt) {
-            m.set_truth(f.accel_m_per_s2, f.gyro_rad_per_s, 30.0, f.field_ut);
+            m.set_truth(time_s, f.accel_m_per_s2, f.gyro_rad_per_s, 30.0, f.field_ut);
         }
     }
 

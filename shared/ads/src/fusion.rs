@@ -29,14 +29,21 @@ pub struct BiasKalmanParams {
     pub observation_noise: f64,
     /// Initial uncertainty of the bias, rad/s.
     pub initial_sigma: f64,
+    /// The bias is learnt only while the module turns slower than this:
+    /// in fast motion the filter's corrections mostly answer what the
+    /// gyro-only step got wrong (a stale field, the rate's sampling, in a
+    /// real tube linear acceleration), not the bias. On the simulated rig,
+    /// learning through the tip's motion biased it by degrees.
+    pub learn_below_rad_per_s: f64,
 }
 
 impl Default for BiasKalmanParams {
     fn default() -> Self {
         Self {
             bias_walk: 1e-4,
-            observation_noise: 0.05,
+            observation_noise: 0.5,
             initial_sigma: 0.05,
+            learn_below_rad_per_s: 0.3,
         }
     }
 }
@@ -80,7 +87,6 @@ enum Kind {
 pub struct ModuleFusion {
     kind: Kind,
     bias: BiasKalman,
-    dt_s: f64,
 }
 
 /// What one update used and produced.
@@ -92,64 +98,103 @@ pub struct Fused {
 }
 
 impl ModuleFusion {
+    /// `nominal_dt_s` only seeds the filter; each update says how much
+    /// time it covers.
     pub fn new(
         filter: Filter,
         bias: BiasKalmanParams,
-        dt_s: f64,
+        nominal_dt_s: f64,
         initial: UnitQuaternion<f64>,
     ) -> Self {
         let kind = match filter {
             Filter::Madgwick { beta } => {
-                Kind::Madgwick(ahrs::Madgwick::new_with_quat(dt_s, beta, initial))
+                Kind::Madgwick(ahrs::Madgwick::new_with_quat(nominal_dt_s, beta, initial))
             }
             Filter::Mahony { kp, ki } => {
-                Kind::Mahony(ahrs::Mahony::new_with_quat(dt_s, kp, ki, initial))
+                Kind::Mahony(ahrs::Mahony::new_with_quat(nominal_dt_s, kp, ki, initial))
             }
         };
         Self {
             kind,
             bias: BiasKalman::new(bias),
-            dt_s,
         }
     }
 
     /// The current estimate: body to world.
     pub fn orientation(&self) -> UnitQuaternion<f64> {
-        self.quat()
-    }
-
-    fn quat(&self) -> UnitQuaternion<f64> {
         match &self.kind {
             Kind::Madgwick(m) => m.quat,
             Kind::Mahony(m) => m.quat,
         }
     }
 
-    /// One sample: rates (rad/s), specific force (any unit) and field (any
-    /// unit, `None` when the magnetometer had nothing new). Samples with a
-    /// zero accelerometer or field norm only propagate the gyro.
+    fn set(&mut self, q: UnitQuaternion<f64>, dt_s: f64) {
+        match &mut self.kind {
+            Kind::Madgwick(m) => {
+                m.quat = q;
+                *m.sample_period_mut() = dt_s;
+            }
+            Kind::Mahony(m) => {
+                m.quat = q;
+                *m.sample_period_mut() = dt_s;
+            }
+        }
+    }
+
+    /// One sample covering `dt_s` (the time since the last one, as the
+    /// clock measured it): rates (rad/s), specific force (any unit) and
+    /// field (any unit, `None` when the magnetometer had nothing new).
+    ///
+    /// The gyro propagates first, then the filter corrects the predicted
+    /// orientation against gravity and the field. (Handing the filter the
+    /// rate and the new vectors in one step corrects the *old* orientation
+    /// toward the new vectors on top of the gyro's step, so during fast
+    /// motion the estimate runs ahead of the module.) Samples with a zero
+    /// accelerometer or field norm only propagate.
     pub fn update(
         &mut self,
         gyro: &Vector3<f64>,
         accel: &Vector3<f64>,
         mag: Option<&Vector3<f64>>,
+        dt_s: f64,
     ) -> Fused {
-        let before = self.quat();
-        let corrected = gyro - self.bias.bias;
-        let gyro_only = before * UnitQuaternion::from_scaled_axis(corrected * self.dt_s);
-        let ok = match (&mut self.kind, mag) {
-            (Kind::Madgwick(m), Some(b)) => m.update(&corrected, accel, b).is_ok(),
-            (Kind::Madgwick(m), None) => m.update_imu(&corrected, accel).is_ok(),
-            (Kind::Mahony(m), Some(b)) => m.update(&corrected, accel, b).is_ok(),
-            (Kind::Mahony(m), None) => m.update_imu(&corrected, accel).is_ok(),
-        };
-        if ok {
-            // The rate the filter added to the gyro-only step, body axes.
-            let correction = (gyro_only.inverse() * self.quat()).scaled_axis() / self.dt_s;
-            self.bias.update(&(-correction), self.dt_s);
+        if !(dt_s.is_finite() && dt_s > 0.0) {
+            return self.fused();
         }
+        let corrected = gyro - self.bias.bias;
+        let predicted = self.orientation() * UnitQuaternion::from_scaled_axis(corrected * dt_s);
+        self.set(predicted, dt_s);
+        let still = Vector3::zeros();
+        let ok = match (&mut self.kind, mag) {
+            (Kind::Madgwick(m), Some(b)) => m.update(&still, accel, b).is_ok(),
+            (Kind::Madgwick(m), None) => m.update_imu(&still, accel).is_ok(),
+            (Kind::Mahony(m), Some(b)) => m.update(&still, accel, b).is_ok(),
+            (Kind::Mahony(m), None) => m.update_imu(&still, accel).is_ok(),
+        };
+        if ok && corrected.norm() < self.bias.p.learn_below_rad_per_s {
+            // The rate the filter added to the gyro's step, body axes.
+            let correction = (predicted.inverse() * self.orientation()).scaled_axis() / dt_s;
+            self.bias.update(&(-correction), dt_s);
+        } else if !ok {
+            self.set(predicted, dt_s);
+        }
+        self.fused()
+    }
+
+    /// Starts again from an orientation fixed by gravity and the field
+    /// (after a stall the gyro's integral cannot be trusted); the bias
+    /// estimate is kept.
+    pub fn reseed(&mut self, q: UnitQuaternion<f64>) {
+        let dt_s = match &self.kind {
+            Kind::Madgwick(m) => m.sample_period(),
+            Kind::Mahony(m) => m.sample_period(),
+        };
+        self.set(q, dt_s);
+    }
+
+    fn fused(&self) -> Fused {
         Fused {
-            orientation: self.quat(),
+            orientation: self.orientation(),
             gyro_bias_rad_per_s: self.bias.bias,
         }
     }

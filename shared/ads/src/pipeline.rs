@@ -21,12 +21,24 @@ pub const PROXIMAL: usize = 2;
 pub struct PipelineConfig {
     pub filter: Filter,
     pub bias: BiasKalmanParams,
+    /// The nominal sample rate (each sample says how much time it covers).
     pub rate_hz: f64,
     /// Consecutive failed reads before a module is reset.
     pub failures_before_reset: u32,
     /// The configuration known at start (calibration), which fixes the
     /// whole turns of `Phi_L`.
     pub initial_phi_l_rad: f64,
+    /// Readings (with a fresh field) averaged for a module's first
+    /// orientation: one noisy reading would start it a degree off.
+    pub warm_up_readings: u32,
+    /// After its first orientation a module still counts as failed for
+    /// this long, while the filter and the bias estimate settle.
+    pub settle_s: f64,
+    /// Gravity and the field disagreeing with the fused orientation by
+    /// more than this, `reseed_after` samples in a row, restart the
+    /// module from them (the gyro's integral is lost after a stall).
+    pub reseed_above_rad: f64,
+    pub reseed_after: u32,
 }
 
 impl Default for PipelineConfig {
@@ -37,6 +49,10 @@ impl Default for PipelineConfig {
             rate_hz: 100.0,
             failures_before_reset: 5,
             initial_phi_l_rad: 160f64.to_radians(),
+            warm_up_readings: 20,
+            settle_s: 0.5,
+            reseed_above_rad: 10f64.to_radians(),
+            reseed_after: 3,
         }
     }
 }
@@ -46,14 +62,50 @@ impl Default for PipelineConfig {
 pub struct ShapeSample {
     pub theta_rad: [f64; 2],
     pub phi_l_rad: f64,
-    /// Bit `i`: module `i` failed this sample.
+    /// Bit `i`: module `i` failed (or is still warming up) this sample.
     pub failed_modules: u8,
     pub orientations: [UnitQuaternion<f64>; 3],
+    /// What each module read this sample (`None` if it failed).
+    pub readings: [Option<Reading>; 3],
+}
+
+/// One module's raw reading in SI units.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Reading {
+    pub gyro_rad_per_s: Vector3<f64>,
+    pub accel_m_per_s2: Vector3<f64>,
+    /// `None` when the magnetometer had no new sample (or overflowed).
+    pub field_ut: Option<Vector3<f64>>,
+    pub temperature_c: f64,
+}
+
+/// A module's fusion, from its first readings on.
+enum Fusion {
+    WarmingUp {
+        accel_sum: Vector3<f64>,
+        field_sum: Vector3<f64>,
+        readings: u32,
+    },
+    Running {
+        fusion: ModuleFusion,
+        age_s: f64,
+        disagreeing: u32,
+    },
+}
+
+impl Fusion {
+    fn new() -> Self {
+        Self::WarmingUp {
+            accel_sum: Vector3::zeros(),
+            field_sum: Vector3::zeros(),
+            readings: 0,
+        }
+    }
 }
 
 struct Slot<D> {
     driver: Mpu9250<D>,
-    fusion: Option<ModuleFusion>,
+    fusion: Fusion,
     supervisor: Supervisor,
     ready: bool,
 }
@@ -62,6 +114,8 @@ pub struct Pipeline<D> {
     slots: [Slot<D>; 3],
     unwrapper: PhiUnwrapper,
     config: PipelineConfig,
+    last: [UnitQuaternion<f64>; 3],
+    phi_l_rad: f64,
 }
 
 impl<D: I2c> Pipeline<D> {
@@ -69,12 +123,14 @@ impl<D: I2c> Pipeline<D> {
         Self {
             slots: drivers.map(|driver| Slot {
                 driver,
-                fusion: None,
+                fusion: Fusion::new(),
                 supervisor: Supervisor::new(config.failures_before_reset),
                 ready: false,
             }),
             unwrapper: PhiUnwrapper::starting_at(config.initial_phi_l_rad),
             config,
+            last: [UnitQuaternion::identity(); 3],
+            phi_l_rad: config.initial_phi_l_rad,
         }
     }
 
@@ -83,73 +139,150 @@ impl<D: I2c> Pipeline<D> {
         self.slots.get_mut(module).map(|s| &mut s.driver)
     }
 
-    /// Reads, fuses and measures once.
-    pub fn sample(&mut self, delay: &mut impl DelayNs) -> ShapeSample {
-        let dt_s = 1.0 / self.config.rate_hz;
+    /// Reads, fuses and measures once; `elapsed_s` is the time since the
+    /// previous sample, as the caller's clock measured it.
+    pub fn sample(&mut self, delay: &mut impl DelayNs, elapsed_s: f64) -> ShapeSample {
+        let dt_s = if elapsed_s.is_finite() && elapsed_s > 0.0 {
+            elapsed_s
+        } else {
+            1.0 / self.config.rate_hz
+        };
         let mut failed = 0u8;
+        let mut readings = [None; 3];
         for (i, slot) in self.slots.iter_mut().enumerate() {
-            if !slot.step(delay, &self.config, dt_s) {
+            readings[i] = slot.step(delay, &self.config, dt_s);
+            let healthy = readings[i].is_some() && slot.settled(&self.config);
+            if let (true, Some(q)) = (healthy, slot.orientation()) {
+                self.last[i] = q;
+            } else {
                 failed |= 1 << i;
             }
         }
-        let q = self.slots.each_ref().map(|s| {
-            s.fusion
-                .as_ref()
-                .map_or(UnitQuaternion::identity(), |f| f.orientation())
-        });
+        // The turn counter sees fused orientations only: a stand-in would
+        // count a whole turn that never happened.
+        let ends = (1 << PROXIMAL) | (1 << BASE);
+        if failed & ends == 0 {
+            self.phi_l_rad = self
+                .unwrapper
+                .update(&self.last[PROXIMAL], &self.last[BASE]);
+        }
         ShapeSample {
-            theta_rad: bending_angles_rad(&q[BASE], &q[TIP]),
-            phi_l_rad: self.unwrapper.update(&q[PROXIMAL], &q[BASE]),
+            theta_rad: bending_angles_rad(&self.last[BASE], &self.last[TIP]),
+            phi_l_rad: self.phi_l_rad,
             failed_modules: failed,
-            orientations: q,
+            orientations: self.last,
+            readings,
         }
     }
 }
 
 impl<D: I2c> Slot<D> {
-    /// One module's read and fusion; false if it failed.
-    fn step(&mut self, delay: &mut impl DelayNs, config: &PipelineConfig, dt_s: f64) -> bool {
+    fn orientation(&self) -> Option<UnitQuaternion<f64>> {
+        match &self.fusion {
+            Fusion::Running { fusion, .. } => Some(fusion.orientation()),
+            Fusion::WarmingUp { .. } => None,
+        }
+    }
+
+    fn settled(&self, config: &PipelineConfig) -> bool {
+        matches!(self.fusion, Fusion::Running { age_s, .. } if age_s >= config.settle_s)
+    }
+
+    /// One module's read and fusion; `None` if it failed.
+    fn step(
+        &mut self,
+        delay: &mut impl DelayNs,
+        config: &PipelineConfig,
+        dt_s: f64,
+    ) -> Option<Reading> {
         if !self.ready {
-            match self.driver.init(delay) {
-                Ok(_) => self.ready = true,
-                Err(_) => {
-                    self.supervisor.failure();
-                    return false;
-                }
+            if self.driver.init(delay).is_err() {
+                self.supervisor.failure();
+                return None;
             }
+            self.ready = true;
         }
         let read = self
             .driver
             .read_inertial()
             .and_then(|i| self.driver.read_magnetic().map(|m| (i, m)));
-        let (inertial, magnetic) = match read {
-            Ok(r) => r,
-            Err(_) => {
-                if self.supervisor.failure() {
-                    self.ready = false;
-                }
-                return false;
+        let Ok((inertial, magnetic)) = read else {
+            if self.supervisor.failure() {
+                // A reset module starts over: its filter has missed motion.
+                self.ready = false;
+                self.fusion = Fusion::new();
             }
+            return None;
         };
         self.supervisor.success();
         let v = |a: [f32; 3]| Vector3::from(a.map(f64::from));
-        let (gyro, accel) = (v(inertial.gyro_rad_per_s), v(inertial.accel_m_per_s2));
-        let mag = match magnetic {
-            Magnetic::Field(m) => Some(v(m)),
-            Magnetic::NotReady | Magnetic::Overflow => None,
+        let reading = Reading {
+            gyro_rad_per_s: v(inertial.gyro_rad_per_s),
+            accel_m_per_s2: v(inertial.accel_m_per_s2),
+            field_ut: match magnetic {
+                Magnetic::Field(m) => Some(v(m)),
+                Magnetic::NotReady | Magnetic::Overflow => None,
+            },
+            temperature_c: f64::from(inertial.temp_c),
         };
-        match (&mut self.fusion, mag) {
-            (Some(f), m) => {
-                f.update(&gyro, &accel, m.as_ref());
-            }
-            (None, Some(m)) => {
-                if let Some(q) = initial_orientation(&accel, &m) {
-                    self.fusion = Some(ModuleFusion::new(config.filter, config.bias, dt_s, q));
+        self.fuse(&reading, config, dt_s);
+        Some(reading)
+    }
+
+    fn fuse(&mut self, r: &Reading, config: &PipelineConfig, dt_s: f64) {
+        match &mut self.fusion {
+            Fusion::WarmingUp {
+                accel_sum,
+                field_sum,
+                readings,
+            } => {
+                let Some(field) = r.field_ut else { return };
+                *accel_sum += r.accel_m_per_s2;
+                *field_sum += field;
+                *readings += 1;
+                if *readings < config.warm_up_readings.max(1) {
+                    return;
+                }
+                if let Some(q) = initial_orientation(accel_sum, field_sum) {
+                    let fusion = ModuleFusion::new(config.filter, config.bias, dt_s, q);
+                    self.fusion = Fusion::Running {
+                        fusion,
+                        age_s: 0.0,
+                        disagreeing: 0,
+                    };
+                } else {
+                    self.fusion = Fusion::new();
                 }
             }
-            (None, None) => {}
+            Fusion::Running {
+                fusion,
+                age_s,
+                disagreeing,
+            } => {
+                let q = fusion
+                    .update(
+                        &r.gyro_rad_per_s,
+                        &r.accel_m_per_s2,
+                        r.field_ut.as_ref(),
+                        dt_s,
+                    )
+                    .orientation;
+                *age_s += dt_s;
+                let Some(field) = r.field_ut else { return };
+                let Some(absolute) = initial_orientation(&r.accel_m_per_s2, &field) else {
+                    return;
+                };
+                if absolute.angle_to(&q) > config.reseed_above_rad {
+                    *disagreeing += 1;
+                } else {
+                    *disagreeing = 0;
+                }
+                if *disagreeing >= config.reseed_after {
+                    fusion.reseed(absolute);
+                    *disagreeing = 0;
+                }
+            }
         }
-        true
     }
 }
 

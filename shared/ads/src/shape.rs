@@ -10,13 +10,18 @@ pub fn tip_orientation(base: &UnitQuaternion<f64>, theta_rad: [f64; 2]) -> UnitQ
 }
 
 /// The bending angles from the base (module 2) and tip (module 1)
-/// orientations: the inverse of [`tip_orientation`] for `|theta[1]| < 90 deg`.
+/// orientations: the exact inverse of [`tip_orientation`] for both angles
+/// anywhere in (-180, 180] deg. The whole relative rotation is used, not
+/// only the tip's axis, whose direction alone cannot tell `theta[1]` past
+/// 90 deg from its mirror (the reference bends each DOF to 114 deg).
 pub fn bending_angles_rad(base: &UnitQuaternion<f64>, tip: &UnitQuaternion<f64>) -> [f64; 2] {
-    // The tip's axis in the base's frame: Ry(a) Rz(b) x = (cos a cos b, sin b, -sin a cos b).
-    let t = (base.inverse() * tip) * Vector3::x();
-    let b = t.y.clamp(-1.0, 1.0).asin();
-    let a = (-t.z).atan2(t.x);
-    [a, b]
+    let r = (base.inverse() * tip).to_rotation_matrix();
+    // Ry(a) Rz(b) keeps z in the x-z plane: its image is (sin a, 0, cos a).
+    let z = r * Vector3::z();
+    let a = z.x.atan2(z.z);
+    // What is left after undoing Ry(a) is Rz(b): its image of x is (cos b, sin b, 0).
+    let x = UnitQuaternion::from_axis_angle(&Vector3::y_axis(), -a) * (r * Vector3::x());
+    [a, x.y.atan2(x.x)]
 }
 
 /// The signed turning about the world's vertical from `proximal` to
@@ -101,8 +106,8 @@ mod tests {
     fn bending_angles_invert_the_forward_model() {
         for base_heading in [0.0, 1.0, -2.5] {
             let base = heading(base_heading);
-            for a_deg in [-150.0, -60.0, 0.0, 45.0, 150.0] {
-                for b_deg in [-60.0, -10.0, 0.0, 30.0, 80.0] {
+            for a_deg in [-170.0, -60.0, 0.0, 45.0, 114.0, 170.0] {
+                for b_deg in [-150.0, -95.0, -10.0, 0.0, 30.0, 80.0, 114.0, 170.0] {
                     let theta = [f64::to_radians(a_deg), f64::to_radians(b_deg)];
                     let back = bending_angles_rad(&base, &tip_orientation(&base, theta));
                     for d in 0..2 {

@@ -38,7 +38,7 @@ fn run(filter: Filter, bias_params: BiasKalmanParams) -> (f64, Vector3<f64>) {
         let rate = noisy((q0.inverse() * q1).scaled_axis() / DT + bias, &gyro_noise);
         let accel = noisy(q1.inverse() * gravity, &accel_noise);
         let mag = noisy(q1.inverse() * field, &mag_noise);
-        let f = fusion.update(&rate, &accel, Some(&mag));
+        let f = fusion.update(&rate, &accel, Some(&mag), DT);
         estimate = f.gyro_bias_rad_per_s;
         if k > 6000 {
             worst_late_deg = worst_late_deg.max(f.orientation.angle_to(&q1).to_degrees());

@@ -8,6 +8,7 @@
 use nalgebra::{UnitQuaternion, Vector3};
 use rand::SeedableRng;
 use rand_distr::{Distribution, Normal};
+use std::collections::VecDeque;
 
 /// Modules: 1 at the tip, 2 at the base of the bending section, 3 at the
 /// proximal end of the insertion section.
@@ -28,6 +29,11 @@ pub struct EmulatorParams {
     pub motor_disturbance_ut: f64,
     /// Heading of the proximal module, rad from north.
     pub base_heading_rad: f64,
+    /// The span the gyro's output averages over: the part low-passes
+    /// (DLPF 41 Hz) and decimates to its output rate (200 Hz), so what the
+    /// registers hold is the rate over the last few milliseconds, not over
+    /// the last plant step.
+    pub gyro_average_s: f64,
 }
 
 impl Default for EmulatorParams {
@@ -42,6 +48,7 @@ impl Default for EmulatorParams {
             earth_field_ut: [20.0, 0.0, -45.0],
             motor_disturbance_ut: 1.0,
             base_heading_rad: 0.2,
+            gyro_average_s: 0.005,
         }
     }
 }
@@ -60,8 +67,13 @@ pub struct ImuEmulator {
     p: EmulatorParams,
     rng: rand_chacha::ChaCha8Rng,
     bias: [Vector3<f64>; MODULES],
-    last: Option<(f64, [UnitQuaternion<f64>; MODULES])>,
+    last_time_s: Option<f64>,
+    /// Recent orientations, oldest first, spanning `gyro_average_s`.
+    history: VecDeque<(f64, [UnitQuaternion<f64>; MODULES])>,
 }
+
+/// Orientations kept for the gyro's average: enough for 5 ms at 1 kHz.
+const HISTORY: usize = 16;
 
 impl ImuEmulator {
     pub fn new(p: EmulatorParams, seed: u64) -> Self {
@@ -72,7 +84,8 @@ impl ImuEmulator {
             p,
             rng,
             bias,
-            last: None,
+            last_time_s: None,
+            history: VecDeque::with_capacity(HISTORY),
         }
     }
 
@@ -90,10 +103,11 @@ impl ImuEmulator {
     /// What the modules feel at `time_s` in this shape.
     pub fn feel(&mut self, time_s: f64, theta_rad: [f64; 2], phi_l_rad: f64) -> [Felt; MODULES] {
         let now = self.orientations(theta_rad, phi_l_rad);
-        let (dt, before) = match self.last.replace((time_s, now)) {
-            Some((t, q)) if time_s > t => (time_s - t, q),
-            _ => (0.0, now),
+        let dt = match self.last_time_s.replace(time_s) {
+            Some(t) if time_s > t => time_s - t,
+            _ => 0.0,
         };
+        let (span, before) = self.averaging_window(time_s, now);
         let walk = normal(self.p.gyro_bias_walk * dt.sqrt());
         let gyro_noise = normal(self.p.gyro_noise_rad_per_s);
         let accel_noise = normal(self.p.accel_noise_m_per_s2);
@@ -109,8 +123,8 @@ impl ImuEmulator {
         }; MODULES];
         for (m, felt) in out.iter_mut().enumerate() {
             let q = now[m];
-            let rate = if dt > 0.0 {
-                (before[m].inverse() * q).scaled_axis() / dt
+            let rate = if span > 0.0 {
+                (before[m].inverse() * q).scaled_axis() / span
             } else {
                 Vector3::zeros()
             };
@@ -131,6 +145,29 @@ impl ImuEmulator {
             };
         }
         out
+    }
+}
+
+impl ImuEmulator {
+    /// The orientations the gyro's average starts from, and its span: the
+    /// newest kept sample at least `gyro_average_s` old (or the oldest).
+    fn averaging_window(
+        &mut self,
+        time_s: f64,
+        now: [UnitQuaternion<f64>; MODULES],
+    ) -> (f64, [UnitQuaternion<f64>; MODULES]) {
+        if self.history.back().is_some_and(|&(t, _)| t >= time_s) {
+            self.history.clear(); // time went back: start again
+        }
+        while self.history.len() >= 2 && self.history[1].0 <= time_s - self.p.gyro_average_s {
+            self.history.pop_front();
+        }
+        let start = self.history.front().copied();
+        if self.history.len() == HISTORY {
+            self.history.pop_front();
+        }
+        self.history.push_back((time_s, now));
+        start.map_or((0.0, now), |(t, q)| (time_s - t, q))
     }
 }
 

@@ -57,13 +57,20 @@ impl Module {
     }
 
     /// The module's true specific force (m/s^2), rate (rad/s), temperature
-    /// and field (uT), all in the accelerometer's axes.
-    pub fn set_truth(&mut self, accel: [f64; 3], gyro: [f64; 3], temp_c: f64, field_ut: [f64; 3]) {
+    /// and field (uT) at `time_s`, all in the accelerometer's axes.
+    pub fn set_truth(
+        &mut self,
+        time_s: f64,
+        accel: [f64; 3],
+        gyro: [f64; 3],
+        temp_c: f64,
+        field_ut: [f64; 3],
+    ) {
         if self.faults.stuck {
             return;
         }
         self.mpu.set_sample(accel, gyro, temp_c);
-        self.ak.set_field(field_ut);
+        self.ak.set_field(time_s, field_ut);
     }
 }
 

@@ -96,7 +96,8 @@ fn saturate(x: f64) -> i16 {
 }
 
 /// The AK8963: identification, fuse ROM, single/continuous modes, data
-/// ready and overflow flags; reading ST2 releases the next sample.
+/// ready and overflow flags; reading ST2 releases the next sample. In
+/// continuous mode 2 it measures every 10 ms, whatever the host polls.
 #[derive(Debug, Clone)]
 pub struct Ak8963Model {
     mode: u8,
@@ -104,7 +105,11 @@ pub struct Ak8963Model {
     raw: [i16; 3],
     ready: bool,
     overflow: bool,
+    next_measurement_s: Option<f64>,
 }
+
+/// Continuous mode 2's measurement period.
+const AK_PERIOD_S: f64 = 0.01;
 
 /// The 16-bit output's full scale, LSB (datasheet: +/-32760, 4912 uT).
 const AK_FULL_SCALE: f64 = 32760.0;
@@ -118,12 +123,16 @@ impl Ak8963Model {
             raw: [0; 3],
             ready: false,
             overflow: false,
+            next_measurement_s: None,
         }
     }
 
     pub fn write(&mut self, register: u8, value: u8) {
         match register {
-            AK8963_CNTL1 => self.mode = value,
+            AK8963_CNTL1 => {
+                self.mode = value;
+                self.next_measurement_s = None;
+            }
             AK8963_CNTL2 if value & AK8963_CNTL2_SRST != 0 => {
                 self.mode = AK8963_CNTL1_POWER_DOWN;
                 self.ready = false;
@@ -161,11 +170,20 @@ impl Ak8963Model {
         }
     }
 
-    /// The field in the accelerometer's axes, uT.
-    pub fn set_field(&mut self, field_ut: [f64; 3]) {
+    /// The field in the accelerometer's axes, uT, at `time_s`: latched
+    /// into the data registers when a measurement is due.
+    pub fn set_field(&mut self, time_s: f64, field_ut: [f64; 3]) {
         if self.mode != AK8963_CNTL1_CONT_100HZ_16BIT {
             return;
         }
+        let due = self.next_measurement_s.unwrap_or(time_s);
+        // (A nanosecond's slack: a host polling at exactly 100 Hz in floating
+        // point time must not miss every other measurement.)
+        if time_s + 1e-9 < due {
+            return;
+        }
+        // A host that stalls for several periods finds one measurement.
+        self.next_measurement_s = Some((due + AK_PERIOD_S).max(time_s));
         // The AK8963's axes are the accelerometer's y, x and -z.
         let ak = [field_ut[1], field_ut[0], -field_ut[2]];
         self.overflow = false;

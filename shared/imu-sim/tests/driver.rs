@@ -36,7 +36,7 @@ fn started(bus: SimBus, channel: u8, config: Config) -> Mpu9250<SimBus> {
 #[test]
 fn reads_back_the_truth_in_si_units() {
     let mut imu = started(bus(), 2, Config::default());
-    imu.bus_mut().modules[0].set_truth(ACCEL, GYRO, 31.5, FIELD_UT);
+    imu.bus_mut().modules[0].set_truth(0.0, ACCEL, GYRO, 31.5, FIELD_UT);
     let s = imu.read_inertial().unwrap();
     for a in 0..3 {
         // One LSB: 2.4 mm/s^2 at 4 g, 0.27 mrad/s at 500 dps.
@@ -55,7 +55,7 @@ fn reads_back_the_truth_in_si_units() {
 #[test]
 fn each_module_answers_only_on_its_own_channel() {
     let mut imu = started(bus(), 5, Config::default());
-    imu.bus_mut().modules[0].set_truth(ACCEL, GYRO, 25.0, FIELD_UT);
+    imu.bus_mut().modules[0].set_truth(0.0, ACCEL, GYRO, 25.0, FIELD_UT);
     let s = imu.read_inertial().unwrap();
     assert_eq!(
         s.accel_m_per_s2, [0.0; 3],
@@ -67,7 +67,7 @@ fn each_module_answers_only_on_its_own_channel() {
 fn the_magnetometer_is_adjusted_remapped_and_released_by_st2() {
     let mut imu = started(bus(), 2, Config::default());
     assert_eq!(imu.read_magnetic().unwrap(), Magnetic::NotReady);
-    imu.bus_mut().modules[0].set_truth(ACCEL, GYRO, 25.0, FIELD_UT);
+    imu.bus_mut().modules[0].set_truth(0.0, ACCEL, GYRO, 25.0, FIELD_UT);
     let Magnetic::Field(m) = imu.read_magnetic().unwrap() else {
         panic!("a sample was ready");
     };
@@ -80,7 +80,10 @@ fn the_magnetometer_is_adjusted_remapped_and_released_by_st2() {
         Magnetic::NotReady,
         "reading ST2 released the sample"
     );
-    imu.bus_mut().modules[0].set_truth(ACCEL, GYRO, 25.0, [6000.0, 0.0, 0.0]);
+    // Continuous mode 2 measures every 10 ms, however often it is fed.
+    imu.bus_mut().modules[0].set_truth(0.005, ACCEL, GYRO, 25.0, FIELD_UT);
+    assert_eq!(imu.read_magnetic().unwrap(), Magnetic::NotReady);
+    imu.bus_mut().modules[0].set_truth(0.01, ACCEL, GYRO, 25.0, [6000.0, 0.0, 0.0]);
     assert_eq!(imu.read_magnetic().unwrap(), Magnetic::Overflow);
 }
 
@@ -133,7 +136,7 @@ fn an_absent_module_is_a_bus_error_not_a_panic() {
 fn a_wider_gyro_range_reads_fast_rates_unsaturated() {
     let fast = [20.0, -25.0, 30.0]; // rad/s: beyond 500 dps, inside 2000
     let mut narrow = started(bus(), 2, Config::default());
-    narrow.bus_mut().modules[0].set_truth(ACCEL, fast, 25.0, FIELD_UT);
+    narrow.bus_mut().modules[0].set_truth(0.0, ACCEL, fast, 25.0, FIELD_UT);
     let clipped = narrow.read_inertial().unwrap().gyro_rad_per_s;
     assert!(
         f64::from(clipped[2]) < 9.0,
@@ -144,7 +147,7 @@ fn a_wider_gyro_range_reads_fast_rates_unsaturated() {
         ..Config::default()
     };
     let mut wide = started(bus(), 2, config);
-    wide.bus_mut().modules[0].set_truth(ACCEL, fast, 25.0, FIELD_UT);
+    wide.bus_mut().modules[0].set_truth(0.0, ACCEL, fast, 25.0, FIELD_UT);
     let g = wide.read_inertial().unwrap().gyro_rad_per_s;
     for a in 0..3 {
         assert!((f64::from(g[a]) - fast[a]).abs() < 2e-3, "{g:?}");
@@ -184,9 +187,9 @@ fn nacks_degrade_then_reset_and_the_module_recovers() {
 #[test]
 fn frozen_data_stays_frozen() {
     let mut imu = started(bus(), 2, Config::default());
-    imu.bus_mut().modules[0].set_truth(ACCEL, GYRO, 25.0, FIELD_UT);
+    imu.bus_mut().modules[0].set_truth(0.0, ACCEL, GYRO, 25.0, FIELD_UT);
     let before = imu.read_inertial().unwrap();
     imu.bus_mut().modules[0].faults.stuck = true;
-    imu.bus_mut().modules[0].set_truth([0.0; 3], [0.0; 3], 40.0, [0.0; 3]);
+    imu.bus_mut().modules[0].set_truth(1.0, [0.0; 3], [0.0; 3], 40.0, [0.0; 3]);
     assert_eq!(imu.read_inertial().unwrap(), before);
 }

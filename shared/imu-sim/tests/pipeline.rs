@@ -66,13 +66,13 @@ fn shape_is_measured_within_1_deg_and_phi_l_within_3_deg_through_450_deg() {
         let (theta, phi) = (theta_rad(t), phi_deg(t).to_radians());
         let felt = emulator.feel(t, theta, phi);
         for (m, f) in bus.borrow_mut().modules.iter_mut().zip(&felt) {
-            m.set_truth(f.accel_m_per_s2, f.gyro_rad_per_s, 30.0, f.field_ut);
+            m.set_truth(t, f.accel_m_per_s2, f.gyro_rad_per_s, 30.0, f.field_ut);
         }
-        let s = pipeline.sample(&mut NoDelay);
-        assert_eq!(s.failed_modules, 0, "at {t} s");
+        let s = pipeline.sample(&mut NoDelay, 1.0 / RATE_HZ);
         if t < 2.0 {
-            continue; // the filters converge from their first reading
+            continue; // the modules warm up and settle
         }
+        assert_eq!(s.failed_modules, 0, "at {t} s");
         for (got, want) in s.theta_rad.iter().zip(theta) {
             theta_sq += (got - want).to_degrees().powi(2);
         }
@@ -115,20 +115,21 @@ fn a_lost_module_is_flagged_and_rejoins_when_it_returns() {
         {
             let mut b = bus.borrow_mut();
             for (m, f) in b.modules.iter_mut().zip(&felt) {
-                m.set_truth(f.accel_m_per_s2, f.gyro_rad_per_s, 30.0, f.field_ut);
+                m.set_truth(t, f.accel_m_per_s2, f.gyro_rad_per_s, 30.0, f.field_ut);
             }
             // The proximal module is unplugged from 2 s to 4 s.
             b.modules[2].faults.absent = (2.0..4.0).contains(&t);
         }
-        flags.push(pipeline.sample(&mut NoDelay).failed_modules);
+        flags.push(pipeline.sample(&mut NoDelay, 1.0 / RATE_HZ).failed_modules);
     }
     assert!(flags[100..200].iter().all(|&f| f == 0));
     assert!(
         flags[210..390].iter().all(|&f| f == 1 << 2),
         "module 3 flagged while gone"
     );
+    // Reset, it warms up again (0.2 s of readings, 0.5 s to settle).
     assert!(
-        flags[450..].iter().all(|&f| f == 0),
+        flags[480..].iter().all(|&f| f == 0),
         "and back after it returns"
     );
 }

@@ -305,8 +305,15 @@ pub struct ImuSample {
     pub gyro_rad_per_s: [f32; 3],
     pub mag_ut: [f32; 3],
     pub temp_c: f32,
-    /// 0: no fresh data from this module in this cycle.
+    /// Bit 0 ([`ImuSample::INERTIAL`]): accelerometer, gyro and
+    /// temperature were read this cycle; bit 1 ([`ImuSample::FIELD`]): the
+    /// magnetometer had a new measurement. 0: the module failed.
     pub valid: u8,
+}
+
+impl ImuSample {
+    pub const INERTIAL: u8 = 1 << 0;
+    pub const FIELD: u8 = 1 << 1;
 }
 
 /// `ads/imu`: the raw samples, for logs.
@@ -489,6 +496,14 @@ where
         .max_clients(qos::MAX_CLIENTS)
         .open_or_create()
         .map_err(|e| format!("service {name}: {e:?}"))
+}
+
+/// The `config/change` event's ids.
+pub mod config_change {
+    /// A change of the configuration began (its onset is in `config/state`).
+    pub const ONSET: usize = 1;
+    /// The tube settled again.
+    pub const SETTLED: usize = 2;
 }
 
 /// Opens (or creates) an event service (a wake-up without payload).

@@ -111,3 +111,72 @@ pub fn scratch_dir(tag: &str) -> PathBuf {
     std::fs::create_dir_all(&dir).expect("creating the scratch folder");
     dir
 }
+
+/// A live simulated system in its own iceoryx2 domain: `rig-sim` with the
+/// board on a pseudo-terminal, then `motor-io`, `reference` and whatever
+/// else a test starts, each with `--domain`. [`LiveRig::stop`] stops them
+/// in reverse order and insists each exited cleanly.
+pub struct LiveRig {
+    own_binary: String,
+    pub domain: String,
+    pub dir: PathBuf,
+    procs: Vec<(String, Proc)>,
+}
+
+impl LiveRig {
+    /// Starts the rig on `scenario_toml` (a scenario file's text) with
+    /// `rig_args` added, and `motor-io` and `reference` behind it.
+    pub fn start(own_binary: &str, tag: &str, scenario_toml: &str, rig_args: &[&str]) -> Self {
+        let domain = format!("{tag}{}", std::process::id());
+        let dir = scratch_dir(&domain);
+        let scenario = dir.join("scenario.toml");
+        std::fs::write(&scenario, scenario_toml).expect("writing the scenario");
+        let link = dir.join("board.tty");
+        let mut rig = Self {
+            own_binary: own_binary.to_string(),
+            domain,
+            dir,
+            procs: vec![],
+        };
+        let (link_s, scenario_s) = (link.to_string_lossy(), scenario.to_string_lossy());
+        rig.add(
+            "rig-sim",
+            &[&["--link", &link_s, "--scenario", &scenario_s], rig_args].concat(),
+        );
+        wait_for_path(&link, "rig-sim");
+        rig.add("motor-io", &["--port", &link_s]);
+        rig.add("reference", &["--scenario", &scenario_s]);
+        rig
+    }
+
+    /// Starts the service binary `name` (beside the test's) in the domain.
+    pub fn add(&mut self, name: &str, args: &[&str]) {
+        let binary = sibling_binary(&self.own_binary, name);
+        let log = self.dir.join(format!("{name}-{}.log", self.procs.len()));
+        let all = [&["--domain", self.domain.as_str()], args].concat();
+        self.procs
+            .push((name.to_string(), Proc::spawn_logged(&binary, &all, &log)));
+    }
+
+    /// SIGKILLs the newest process started as `name`.
+    pub fn kill(&mut self, name: &str) {
+        let i = self
+            .procs
+            .iter()
+            .rposition(|(n, _)| n == name)
+            .unwrap_or_else(|| panic!("{name} is not running"));
+        self.procs.remove(i).1.kill();
+    }
+
+    /// Stops every process, newest first, and checks each exited cleanly.
+    pub fn stop(mut self) {
+        while let Some((name, p)) = self.procs.pop() {
+            let status = p.terminate();
+            assert!(
+                status.success(),
+                "{name} exited with {status}; logs in {}",
+                self.dir.display()
+            );
+        }
+    }
+}
