@@ -23,6 +23,12 @@ pub struct DetectorParams {
     pub settle_band_sigma: f64,
     /// Time constant with which the settled value follows slow drift.
     pub drift_tau_s: f64,
+    /// For this long after settling, the settled value follows with the
+    /// shorter `young_tau_s`: after a fast move the ADS's fused heading
+    /// still converges by a degree or two over a second or so, which a
+    /// slow follower would mistake for a new change (seen live).
+    pub young_s: f64,
+    pub young_tau_s: f64,
 }
 
 impl Default for DetectorParams {
@@ -35,6 +41,8 @@ impl Default for DetectorParams {
             settle_s: 0.3,
             settle_band_sigma: 4.0,
             drift_tau_s: 2.0,
+            young_s: 2.0,
+            young_tau_s: 0.3,
         }
     }
 }
@@ -75,10 +83,8 @@ pub struct ChangeDetector {
     /// The latest samples: the new settled value is their mean.
     recent: [f64; RECENT],
     recent_len: usize,
-    /// Samples since the tube settled: the settled value is their running
-    /// mean at first (the last of a change's tail fades out of it), then
-    /// follows drift.
-    since_settled: u64,
+    /// How long the tube has been settled.
+    settled_for_s: f64,
 }
 
 /// Samples averaged into a settled value.
@@ -101,7 +107,7 @@ impl ChangeDetector {
             band: None,
             recent: [0.0; RECENT],
             recent_len: 0,
-            since_settled: 0,
+            settled_for_s: 0.0,
         }
     }
 
@@ -164,11 +170,15 @@ impl ChangeDetector {
                 from_rad: reference,
             });
         }
-        // Average in while young, then follow slow drift; a real move
+        // Follow quickly while young, then slow drift; a real move
         // outruns either by far.
-        self.since_settled += 1;
-        let running_mean = 1.0 / (self.since_settled as f64 + RECENT as f64);
-        let a = (dt / self.p.drift_tau_s).max(running_mean).min(1.0);
+        self.settled_for_s += dt;
+        let tau = if self.settled_for_s < self.p.young_s {
+            self.p.young_tau_s
+        } else {
+            self.p.drift_tau_s
+        };
+        let a = (dt / tau).min(1.0);
         self.reference_rad = Some(reference + a * (x - reference));
         None
     }
@@ -183,7 +193,7 @@ impl ChangeDetector {
                 let settled = self.recent.iter().sum::<f64>() / RECENT as f64;
                 self.phase = Phase::Settled;
                 self.band = None;
-                self.since_settled = 0;
+                self.settled_for_s = 0.0;
                 let before = self.reference_rad.replace(settled);
                 before.map(|b| Event::Settled {
                     at_s: time_s,
