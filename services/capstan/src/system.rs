@@ -80,6 +80,7 @@ impl System {
             "ads",
             &[&domain[..], &["--initial-phi-l-deg", &initial_phi_deg]].concat(),
         )?;
+        system.spawn(spec, "change-detector", &domain)?;
         let mut reference = vec!["--seed", &seed, "--epoch-ns", &epoch];
         reference.extend(&scenario);
         system.spawn(spec, "reference", &[&domain[..], &reference].concat())?;

@@ -129,6 +129,7 @@ impl Cycle {
                 t_in_n: a.t_in_n,
             }),
             shape: self.take_shape(ports),
+            configuration: self.take_configuration(ports),
         };
         let (cycle_time_ns, dt_s) =
             self.clock
@@ -173,6 +174,20 @@ impl Cycle {
             theta_rad: s.theta_rad,
             phi_l_rad: s.phi_l_rad,
         })
+    }
+
+    /// The newest `config/state` since the last cycle.
+    fn take_configuration(&mut self, ports: &Ports) -> Option<control::Configuration> {
+        let mut newest = None;
+        while let Ok(Some(c)) = ports.configuration.receive() {
+            newest = Some(*c);
+        }
+        newest
+            .filter(|c| c.phi_l_rad.is_finite())
+            .map(|c| control::Configuration {
+                phi_l_rad: c.phi_l_rad,
+                changing: c.settled == 0,
+            })
     }
 
     /// `ads/shape` is flowing: a healthy sample within the last 100 ms.
@@ -372,8 +387,6 @@ fn switch_target(code: u8, sensing: bool) -> Result<Scheme, u8> {
     match Scheme::ALL.get(usize::from(code)) {
         None => Err(msgs::SwitchReply::UNKNOWN_SCHEME),
         Some(s) if s.needs_shape() && !sensing => Err(msgs::SwitchReply::NEEDS_SENSING),
-        // Diverges on the live ADS after a configuration change (README).
-        Some(Scheme::Adaptive) => Err(msgs::SwitchReply::UNSAFE),
         Some(&s) => Ok(s),
     }
 }

@@ -41,10 +41,6 @@ struct Args {
     /// Scenario whose endoscope and calibration protocol to use; default: the paper's.
     #[arg(long)]
     scenario: Option<std::path::PathBuf>,
-    /// Run the adaptive scheme live although it diverges on the live ADS
-    /// after a configuration change (for investigating that only).
-    #[arg(long)]
-    allow_diverging_adaptive: bool,
     /// How long adaptive and mixed wait at start for `ads/shape`.
     #[arg(long, default_value_t = 10.0)]
     sensing_timeout_s: f64,
@@ -83,11 +79,6 @@ fn main() -> Result<()> {
     node::init_tracing();
     let args = Args::parse();
     let name = msgs::InstanceName::parse(&args.instance).map_err(anyhow::Error::msg)?;
-    if args.scheme == Scheme::Adaptive && !args.allow_diverging_adaptive {
-        bail!(
-            "scheme adaptive: refused on the live system, where it diverges after a configuration change (README, \"The live system\"); --allow-diverging-adaptive runs it for investigation"
-        );
-    }
     let domain = args.service.domain()?;
     let node = node::open_node(&domain, "controller")?;
     let ports = ports::Ports::open(&node)?;

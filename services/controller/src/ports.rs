@@ -15,6 +15,9 @@ pub struct Ports {
     pub references: Subscriber<Ipc, msgs::Reference, ()>,
     /// The angle-detecting system's samples (adaptive and mixed need them).
     pub shapes: Subscriber<Ipc, msgs::AdsShape, ()>,
+    /// The change detector's view: the mixed scheme follows a change at
+    /// the ADS's full rate while it is under way.
+    pub configuration: Subscriber<Ipc, msgs::ConfigState, ()>,
     /// What the lease holder commands: a shadow takes over from it.
     pub observed_commands: Subscriber<Ipc, msgs::MotorCommand, ()>,
     pub commands: Publisher<Ipc, msgs::MotorCommand, ()>,
@@ -35,6 +38,7 @@ impl Ports {
                 .map_err(|x| anyhow::anyhow!("motor/state/ready listener: {x}"))?,
             references: msgs::subscriber(node, service::REFERENCE).map_err(e)?,
             shapes: msgs::subscriber(node, service::ADS_SHAPE).map_err(e)?,
+            configuration: msgs::subscriber(node, service::CONFIG_STATE).map_err(e)?,
             observed_commands: msgs::subscriber(node, service::MOTOR_COMMAND).map_err(e)?,
             commands: msgs::publisher(node, service::MOTOR_COMMAND).map_err(e)?,
             command_ready: msgs::open_event(node, service::MOTOR_COMMAND_READY)

@@ -26,14 +26,8 @@ fn controller_error(args: &[&str]) -> String {
 fn ads_schemes_refuse_to_start_without_ads_shape() {
     let err = controller_error(&["--scheme", "mixed"]);
     assert!(err.contains("ads/shape"), "{err}");
-    let err = controller_error(&["--scheme", "adaptive", "--allow-diverging-adaptive"]);
-    assert!(err.contains("ads/shape"), "{err}");
-}
-
-#[test]
-fn the_adaptive_scheme_is_refused_live_while_it_diverges() {
     let err = controller_error(&["--scheme", "adaptive"]);
-    assert!(err.contains("diverges"), "{err}");
+    assert!(err.contains("ads/shape"), "{err}");
 }
 
 #[test]

@@ -18,11 +18,18 @@ use crate::position_loop::PositionLoop;
 use crate::{inputs_finite, AxisSetpoint, Command, Controller, Measurements, Reference, Scheme};
 use models::{HysteresisInverse, HysteresisParams};
 
+/// Reference speed below which a sample carries no information on the
+/// loop's slope and gap: at rest the gradient law only sees noise and the
+/// distal integral's own correction, and it wound the tendon to the
+/// stroke limit on the live rig.
+const MIN_EXCITATION_M_PER_S: f64 = 0.5e-3;
+
 /// What the adaptive law needs of one cycle.
 #[derive(Debug, Clone, Copy, Default)]
 struct Regressor {
     chi_in_m: f64,
     zn: f64,
+    excited: bool,
 }
 
 /// The adaptive law and inverse for one DOF.
@@ -75,7 +82,8 @@ impl AdaptiveDof {
     }
 
     /// One control cycle: the servo set-point for this DOF.
-    fn step(&mut self, time_s: f64, chi_in_m: f64, chi_ref_m: f64, dt_s: f64) -> f64 {
+    fn step(&mut self, time_s: f64, chi_in_m: f64, r: (f64, f64), dt_s: f64) -> f64 {
+        let (chi_ref_m, rate_m_per_s) = r;
         if !self.started {
             self.inverse = HysteresisInverse::new(self.params, chi_in_m);
             self.last_chi_in_m = chi_in_m;
@@ -91,6 +99,7 @@ impl AdaptiveDof {
             Regressor {
                 chi_in_m,
                 zn: self.zn,
+                excited: rate_m_per_s.abs() > MIN_EXCITATION_M_PER_S,
             },
         );
         let before = self.inverse.model().chi_in_m();
@@ -104,6 +113,9 @@ impl AdaptiveDof {
         let Some(obs) = self.distal.observe(sample_time_s, theta_rad) else {
             return;
         };
+        if !obs.regressor.excited {
+            return; // the distal integral has learnt; the parameters wait
+        }
         // Millimetres keep the regressors of order one.
         let (y, u, zn) = (
             obs.chi_out_m * 1e3,
@@ -159,7 +171,12 @@ impl Controller for Adaptive {
                 dof.position.model_updated();
             }
             cmd.axes[d] = AxisSetpoint {
-                position_m: dof.step(m.time_s, m.proximal[d].chi_in_m, r.chi_ref_m[d], dt_s),
+                position_m: dof.step(
+                    m.time_s,
+                    m.proximal[d].chi_in_m,
+                    (r.chi_ref_m[d], r.chi_ref_rate_m_per_s[d]),
+                    dt_s,
+                ),
                 tension_ff_n: dof.position.inherited_tension_n(dt_s),
             };
         }

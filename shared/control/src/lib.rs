@@ -44,6 +44,15 @@ pub struct Shape {
     pub phi_l_rad: f64,
 }
 
+/// The change detector's view of the tube (`config/state`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Configuration {
+    pub phi_l_rad: f64,
+    /// A change is under way: `phi_l_rad` is the newest measurement, at
+    /// the ADS's full rate.
+    pub changing: bool,
+}
+
 /// Everything a controller may know at one cycle.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Measurements {
@@ -51,6 +60,8 @@ pub struct Measurements {
     pub proximal: [Proximal; DOFS],
     /// A shape sample that arrived since the last cycle.
     pub shape: Option<Shape>,
+    /// A change-detector sample that arrived since the last cycle.
+    pub configuration: Option<Configuration>,
 }
 
 /// The desired distal displacement per DOF and its rate.

@@ -16,6 +16,9 @@
 //! - Adaptive refinement: an integral on the distal error (from the ADS) and
 //!   a normalised gradient law on the static model's own compliance scale and
 //!   offset, learnt only in full sliding and paused while the tube moves.
+//! - While the change detector reports a change under way
+//!   ([`crate::Configuration`]), `Phi_L` is its newest sample, at the ADS's
+//!   full rate, rather than the mean of the last shape samples.
 
 use crate::calibration::{Calibration, DofCalibration};
 use crate::change::PhiMonitor;
@@ -232,6 +235,16 @@ impl Controller for Mixed {
         }
         if let Some(s) = &m.shape {
             self.track_configuration(m.time_s, s.phi_l_rad);
+        }
+        if let Some(c) = m
+            .configuration
+            .filter(|c| c.changing && c.phi_l_rad.is_finite())
+        {
+            // The change detector saw a change begin: follow each of its
+            // samples as it comes, and learn nothing until it settles.
+            self.phi_l_rad = c.phi_l_rad;
+            self.window = [c.phi_l_rad; 4];
+            self.last_move_s = m.time_s;
         }
         let adapt = m.time_s - self.last_move_s > ADAPT_HOLDOFF_S;
         let mut cmd = Command::default();

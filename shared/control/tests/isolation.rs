@@ -26,6 +26,7 @@ fn measurements_hold_only_sensor_readings() {
         time_s: _,
         proximal,
         shape,
+        configuration,
     } = control::Measurements::default();
     let [control::Proximal {
         chi_in_m: _,
@@ -36,5 +37,11 @@ fn measurements_hold_only_sensor_readings() {
         theta_rad: _,
         phi_l_rad: _,
     }) = shape
+    {}
+    // The change detector's view, itself derived from the ADS.
+    if let Some(control::Configuration {
+        phi_l_rad: _,
+        changing: _,
+    }) = configuration
     {}
 }

@@ -32,6 +32,7 @@ fn controller_steps(c: &mut Criterion) {
                         theta_rad: [x / 3.5e-3; 2],
                         phi_l_rad: 2.8,
                     }),
+                    configuration: None,
                 };
                 let r = Reference {
                     chi_ref_m: [x; 2],

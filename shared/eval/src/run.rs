@@ -81,6 +81,7 @@ pub fn measurements(out: &RigOutput) -> Measurements {
             theta_rad: a.theta_rad,
             phi_l_rad: a.phi_l_rad,
         }),
+        configuration: None,
     }
 }
 

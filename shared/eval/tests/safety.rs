@@ -18,6 +18,7 @@ fn good(t: f64) -> Measurements {
             theta_rad: [0.7; 2],
             phi_l_rad: 2.8,
         }),
+        configuration: None,
     }
 }
 
