@@ -2,10 +2,11 @@
 //! requests, the lease role, the scheme's step, the command.
 
 use crate::ports::Ports;
+use crate::reference_history::ReferenceHistory;
 use crate::role::LeaseRole;
 use anyhow::Result;
+use control::Scheme;
 use control::{AxisSetpoint, Calibration, Command, Controller, Gains, Measurements, Proximal};
-use control::{Reference, Scheme};
 use iceoryx2::pending_response::PendingResponse;
 use iceoryx2::prelude::*;
 
@@ -26,7 +27,8 @@ pub struct Cycle {
     last_command: Option<Command>,
     /// The lease holder's latest command, as it went to `motor-io`.
     holder_command: Option<Command>,
-    reference: Option<msgs::Reference>,
+    /// The last reference samples, taken at each cycle's own time.
+    references: ReferenceHistory,
     clock: CycleClock,
     /// CLOCK_MONOTONIC of the last healthy `ads/shape` sample.
     last_shape_ns: Option<u64>,
@@ -62,7 +64,7 @@ impl Cycle {
             pending_switch: None,
             last_command: None,
             holder_command: None,
-            reference: None,
+            references: ReferenceHistory::default(),
             clock: CycleClock::default(),
             last_shape_ns: None,
             shape_interval_ns: 0,
@@ -84,7 +86,7 @@ impl Cycle {
     pub fn run(&mut self, ports: &Ports) -> Result<u64> {
         self.serve_switches(ports);
         while let Ok(Some(r)) = ports.references.receive() {
-            self.reference = Some(*r);
+            self.references.push(*r);
         }
         let mut latest = None;
         while let Ok(Some(s)) = ports.states.receive() {
@@ -134,9 +136,7 @@ impl Cycle {
         let (cycle_time_ns, dt_s) =
             self.clock
                 .tick(state.header.sample_time_ns, state.board_time_us, self.dt_s);
-        let reference = self
-            .reference
-            .map_or_else(Reference::default, |r| reference_at(&r, cycle_time_ns));
+        let reference = self.references.at(cycle_time_ns).unwrap_or_default();
         let cmd = self.scheme.step(&m, &reference, dt_s);
         self.last_command = Some(cmd);
         if decision.command {
@@ -327,9 +327,14 @@ impl CycleClock {
     /// jump to the stamp. A late read by `motor-io` is not: the board's
     /// clock already says when the frame was sampled.
     const RESYNC_NS: f64 = 50e6;
-    /// A board period outside this range is a glitch (a lost or late
-    /// frame); it counts as this long.
-    const DT_RANGE_S: (f64, f64) = (0.2e-3, 5e-3);
+    /// A board period outside this range is a glitch; it counts as this
+    /// long. The upper end is the resync threshold: up to it, the cycle
+    /// time advances by what the board's clock says, so the reference
+    /// sampled at the cycle's time moves by what it really moved in the
+    /// cycle's `dt`. (Capping a 23 ms stall at 5 ms made the reference
+    /// seem to move 4-5 times faster, and the lead terms kicked the
+    /// command by up to 2.5 mm: seen live after the machine stalled.)
+    const DT_RANGE_S: (f64, f64) = (0.2e-3, Self::RESYNC_NS * 1e-9);
 
     /// This cycle's time (ns) and length (s); `nominal_dt_s` for the first.
     fn tick(&mut self, stamp_ns: u64, board_time_us: u32, nominal_dt_s: f64) -> (u64, f64) {
@@ -353,23 +358,6 @@ impl CycleClock {
         };
         self.now_ns = Some(next);
         (next as u64, dt_s)
-    }
-}
-
-/// The reference at the cycle's time, carried forward along its
-/// rate: samples arrive from another process with jitter, and a schemes'
-/// rate terms must not see a duplicated or skipped sample as a jump.
-fn reference_at(r: &msgs::Reference, t_ns: u64) -> Reference {
-    /// Extrapolate no further than this: a stale reference is held.
-    const MAX_AHEAD_S: f64 = 0.02;
-    /// A sample newer than the cycle (the two processes tick apart) is
-    /// carried back to it, at most this far.
-    const MAX_BEHIND_S: f64 = 0.005;
-    let ahead_s = ((i128::from(t_ns) - i128::from(r.header.sample_time_ns)) as f64 * 1e-9)
-        .clamp(-MAX_BEHIND_S, MAX_AHEAD_S);
-    Reference {
-        chi_ref_m: [0, 1].map(|d| r.chi_ref_m[d] + r.chi_ref_rate_m_per_s[d] * ahead_s),
-        chi_ref_rate_m_per_s: r.chi_ref_rate_m_per_s,
     }
 }
 
@@ -427,5 +415,21 @@ mod tests {
         assert!((dt - 1e-3).abs() < 1e-12, "across the wrap: {dt}");
         let (_, dt) = clock.tick(3_000_000, 2500, 1e-3);
         assert!((dt - 2e-3).abs() < 1e-12, "a frame lost: {dt}");
+    }
+
+    #[test]
+    fn after_a_stall_the_cycle_lasts_what_the_board_says_and_keeps_pace() {
+        let mut clock = CycleClock::default();
+        clock.tick(1_000_000_000, 0, 1e-3);
+        clock.tick(1_001_000_000, 1_000, 1e-3);
+        // 23 ms without a frame: the whole machine stalled.
+        let (t, dt) = clock.tick(1_024_000_000, 24_000, 1e-3);
+        assert!((dt - 23e-3).abs() < 1e-12, "dt {dt}");
+        assert!((t as f64 - 1.024e9).abs() < 1e3, "cycle time {t}");
+        // Beyond the resync threshold the time jumps to the stamp and the
+        // cycle counts as the longest one.
+        let (t, dt) = clock.tick(1_224_000_000, 224_000, 1e-3);
+        assert!((dt - CycleClock::RESYNC_NS * 1e-9).abs() < 1e-12, "dt {dt}");
+        assert_eq!(t, 1_224_000_000);
     }
 }

@@ -14,6 +14,7 @@
 
 mod cycle;
 mod ports;
+mod reference_history;
 mod role;
 
 use anyhow::{bail, Context, Result};
