@@ -77,6 +77,11 @@ impl BoardLink {
             *a = AxisSetpoint {
                 mode: AxisMode::Position,
                 value: (o.position_m / metres_per_count()).round() as i32,
+                // The guard has clamped it; saturate rather than wrap.
+                load_ff_mn: (o.tension_ff_n * 1e3)
+                    .round()
+                    .clamp(f64::from(i16::MIN), f64::from(i16::MAX))
+                    as i16,
             };
         }
         let mut bytes = [0u8; MAX_WIRE];

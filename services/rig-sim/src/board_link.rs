@@ -144,9 +144,13 @@ impl BoardLink {
                 self.encoder[dof] as f64 * metres_per_count()
             }
         };
+        let tension_ff_n = match drive {
+            Drive::Position(_) => f64::from(self.logic.load_ff_mn()[dof]) * 1e-3,
+            _ => 0.0,
+        };
         AxisCommand {
             position_m,
-            tension_ff_n: 0.0,
+            tension_ff_n,
         }
     }
 

@@ -39,6 +39,7 @@ fn exchange(
                 axes: [AxisSetpoint {
                     mode: AxisMode::Position,
                     value: counts,
+                    load_ff_mn: 0,
                 }; AXES],
             };
             let n = board::encode(&msg, &mut out);

@@ -81,6 +81,16 @@ impl BoardLogic {
         out
     }
 
+    /// The load feed-forward per axis, millinewtons: only for an axis in
+    /// position mode under a live heartbeat (a relaxed or holding axis
+    /// feeds nothing forward).
+    pub fn load_ff_mn(&self) -> [i16; AXES] {
+        self.setpoints.map(|s| match (self.timed_out, s.mode) {
+            (false, AxisMode::Position) => s.load_ff_mn,
+            _ => 0,
+        })
+    }
+
     pub fn ack_seq(&self) -> u16 {
         self.ack_seq
     }
@@ -104,6 +114,7 @@ mod tests {
             axes: [AxisSetpoint {
                 mode: AxisMode::Position,
                 value: counts,
+                load_ff_mn: 0,
             }; AXES],
         }
     }
@@ -137,6 +148,22 @@ mod tests {
     }
 
     #[test]
+    fn the_load_feed_forward_reaches_the_servo_only_in_position_mode_and_alive() {
+        let mut b = BoardLogic::new();
+        let mut cmd = position(1, 500);
+        if let Message::Command { axes, .. } = &mut cmd {
+            axes[0].load_ff_mn = 2_500;
+            axes[1].mode = AxisMode::Hold;
+            axes[1].load_ff_mn = 2_500;
+        }
+        b.receive(0, &cmd);
+        b.drive(1_000, [0; AXES]);
+        assert_eq!(b.load_ff_mn(), [2_500, 0, 0]);
+        b.drive(HEARTBEAT_TIMEOUT_US + 1, [0; AXES]);
+        assert_eq!(b.load_ff_mn(), [0; AXES], "relaxed: nothing fed forward");
+    }
+
+    #[test]
     fn hold_keeps_the_given_position_and_time_wraps() {
         let mut b = BoardLogic::new();
         let hold = Message::Command {
@@ -144,6 +171,7 @@ mod tests {
             axes: [AxisSetpoint {
                 mode: AxisMode::Hold,
                 value: 0,
+                load_ff_mn: 0,
             }; AXES],
         };
         b.receive(u32::MAX - 10, &hold);

@@ -9,7 +9,8 @@ pub(crate) const KIND_COMMAND: u8 = 0x01;
 pub(crate) const KIND_HEARTBEAT: u8 = 0x02;
 pub(crate) const KIND_STATE: u8 = 0x81;
 
-pub(crate) const COMMAND_PAYLOAD: usize = AXES * 5;
+/// Per axis: mode, value (i32) and load feed-forward (i16).
+pub(crate) const COMMAND_PAYLOAD: usize = AXES * 7;
 pub(crate) const STATE_PAYLOAD: usize = 4 + 2 + 1 + AXES * 7;
 
 /// What an axis is told to do.
@@ -44,6 +45,9 @@ pub struct AxisSetpoint {
     pub mode: AxisMode,
     /// Encoder counts (position mode) or millinewtons (tension mode).
     pub value: i32,
+    /// Position mode: the tendon load above pre-tension the servo feeds
+    /// forward, millinewtons (+/-32.7 N; the mixed scheme's tension signal).
+    pub load_ff_mn: i16,
 }
 
 /// Board-level status bits.
@@ -123,9 +127,10 @@ impl Message {
     pub(crate) fn write_payload(&self, out: &mut [u8]) -> usize {
         match self {
             Message::Command { axes, .. } => {
-                for (chunk, a) in out.chunks_exact_mut(5).zip(axes) {
+                for (chunk, a) in out.chunks_exact_mut(7).zip(axes) {
                     chunk[0] = a.mode as u8;
                     chunk[1..5].copy_from_slice(&a.value.to_le_bytes());
+                    chunk[5..7].copy_from_slice(&a.load_ff_mn.to_le_bytes());
                 }
                 COMMAND_PAYLOAD
             }
@@ -203,12 +208,13 @@ pub(crate) fn parse(kind: u8, seq: u16, payload: &[u8]) -> Result<Message, Paylo
         KIND_COMMAND => {
             expect(COMMAND_PAYLOAD)?;
             let mut axes = [AxisSetpoint::default(); AXES];
-            for (axis, (a, chunk)) in axes.iter_mut().zip(payload.chunks_exact(5)).enumerate() {
+            for (axis, (a, chunk)) in axes.iter_mut().zip(payload.chunks_exact(7)).enumerate() {
                 a.mode = AxisMode::from_u8(chunk[0]).ok_or(PayloadError::BadMode {
                     axis,
                     value: chunk[0],
                 })?;
                 a.value = le_i32(&chunk[1..5]);
+                a.load_ff_mn = i16::from_le_bytes([chunk[5], chunk[6]]);
             }
             Ok(Message::Command { seq, axes })
         }

@@ -11,14 +11,17 @@ fn command(seq: u16) -> Message {
             AxisSetpoint {
                 mode: AxisMode::Position,
                 value: -123_456,
+                load_ff_mn: -1_234,
             },
             AxisSetpoint {
                 mode: AxisMode::Tension,
                 value: 9_500,
+                load_ff_mn: 32_767,
             },
             AxisSetpoint {
                 mode: AxisMode::Off,
                 value: 0,
+                load_ff_mn: 0,
             },
         ],
     }
@@ -140,7 +143,10 @@ fn lost_and_reordered_frames_are_counted() {
 fn bad_payloads_name_what_was_expected() {
     // A valid frame around a command with mode 9 on axis 1.
     let mut raw = vec![0x01, 5, 0];
-    raw.extend([2, 0, 0, 0, 0, 9, 0, 0, 0, 0, 0, 0, 0, 0, 0]);
+    // Per axis: mode, value (4 bytes), load feed-forward (2 bytes).
+    raw.extend([
+        2, 0, 0, 0, 0, 0, 0, 9, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0,
+    ]);
     let crc = board::crc::crc16(&raw);
     raw.extend(crc.to_le_bytes());
     let mut enc = [0u8; 64];
