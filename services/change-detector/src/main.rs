@@ -14,10 +14,9 @@ use std::time::Duration;
 struct Args {
     #[command(flatten)]
     service: node::ServiceArgs,
-    /// Noise of one `Phi_L` sample, deg: the CUSUM's scale. 2 deg covers
-    /// the motors' field on the proximal module (at 1 deg it raised false
-    /// alarms on the simulated rig).
-    #[arg(long, default_value_t = 2.0)]
+    /// Noise of one `Phi_L` sample, deg: the CUSUM's scale (default:
+    /// `DetectorParams::for_fused_ads`, which says why).
+    #[arg(long, default_value_t = DetectorParams::for_fused_ads().noise_rad.to_degrees())]
     noise_deg: f64,
     /// Alarm threshold, in noise deviations.
     #[arg(long, default_value_t = DetectorParams::default().threshold_sigma)]
@@ -45,7 +44,7 @@ fn params(args: &Args) -> Result<DetectorParams> {
     Ok(DetectorParams {
         noise_rad: args.noise_deg.to_radians(),
         threshold_sigma: args.threshold_sigma,
-        ..DetectorParams::default()
+        ..DetectorParams::for_fused_ads()
     })
 }
 
@@ -136,12 +135,7 @@ impl Published {
             None => {}
         }
         self.settled = detector.phase() == Phase::Settled;
-        // Settled: the detector's averaged value; changing: the newest
-        // measurement, so a consumer follows the move as it happens.
-        self.phi_l_rad = match (self.settled, detector.reference_rad()) {
-            (true, Some(r)) => r,
-            _ => shape.phi_l_rad,
-        };
+        self.phi_l_rad = detector.current_rad(shape.phi_l_rad);
         if !self.settled && self.onset_time_ns != 0 {
             self.magnitude_rad = self.phi_l_rad - self.from_rad;
         }

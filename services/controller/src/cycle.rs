@@ -5,6 +5,7 @@ use crate::ports::Ports;
 use crate::reference_history::ReferenceHistory;
 use crate::role::LeaseRole;
 use anyhow::Result;
+use control::shape_rate::ShapeRate;
 use control::Scheme;
 use control::{AxisSetpoint, Calibration, Command, Controller, Gains, Measurements, Proximal};
 use iceoryx2::pending_response::PendingResponse;
@@ -32,12 +33,8 @@ pub struct Cycle {
     clock: CycleClock,
     /// CLOCK_MONOTONIC of the last healthy `ads/shape` sample.
     last_shape_ns: Option<u64>,
-    /// The shortest interval between samples handed to the schemes: their
-    /// adaptation gains were tuned for the scenario's ADS rate, and a
-    /// faster ADS would multiply them (the adaptive scheme diverged at
-    /// 200 Hz with gains tuned at 12 Hz).
-    shape_interval_ns: u64,
-    last_forwarded_ns: Option<u64>,
+    /// The samples handed to the schemes, at the scenario's ADS rate.
+    shape_rate: ShapeRate,
     lease_reply: Option<LeaseReply>,
     start_ns: u64,
     cycles: u64,
@@ -67,8 +64,7 @@ impl Cycle {
             references: ReferenceHistory::default(),
             clock: CycleClock::default(),
             last_shape_ns: None,
-            shape_interval_ns: 0,
-            last_forwarded_ns: None,
+            shape_rate: ShapeRate::new(1000.0),
             lease_reply: None,
             start_ns: node::monotonic_ns(),
             cycles: 0,
@@ -78,7 +74,7 @@ impl Cycle {
 
     /// Hands the schemes at most `rate_hz` ADS samples per second.
     pub fn with_shape_rate(mut self, rate_hz: f64) -> Self {
-        self.shape_interval_ns = (1e9 / rate_hz.max(1.0)) as u64;
+        self.shape_rate = ShapeRate::new(rate_hz);
         self
     }
 
@@ -161,14 +157,9 @@ impl Cycle {
         }
         let s = newest?;
         self.last_shape_ns = Some(s.header.sample_time_ns);
-        let t = s.header.sample_time_ns;
-        if self
-            .last_forwarded_ns
-            .is_some_and(|last| t.saturating_sub(last) < self.shape_interval_ns)
-        {
+        if !self.shape_rate.admit(s.header.sample_time_ns as f64 * 1e-9) {
             return None;
         }
-        self.last_forwarded_ns = Some(t);
         Some(control::Shape {
             sample_time_s: s.header.sample_time_ns.saturating_sub(self.start_ns) as f64 * 1e-9,
             theta_rad: s.theta_rad,

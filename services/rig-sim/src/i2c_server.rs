@@ -6,9 +6,8 @@
 
 use anyhow::Result;
 use embedded_hal::i2c::{I2c, Operation};
-use imu::registers::ADDRESS_AD0_LOW;
-use imu_sim::emulator::{EmulatorParams, ImuEmulator, MODULES};
-use imu_sim::{Module, SimBus};
+use imu_sim::emulator::{EmulatorParams, ImuEmulator};
+use imu_sim::SimBus;
 use msgs::{I2cRequest, I2cResponse};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, PoisonError};
@@ -24,11 +23,8 @@ pub struct SimulatedAds {
 /// Module `i` sits on multiplexer channel `i`, at 0x68.
 impl SimulatedAds {
     pub fn new(seed: u64) -> Self {
-        let modules = (0..MODULES as u8)
-            .map(|c| Module::new(c, ADDRESS_AD0_LOW))
-            .collect();
         Self {
-            bus: Arc::new(Mutex::new(SimBus::new(modules, seed))),
+            bus: Arc::new(Mutex::new(SimBus::ads_modules(seed))),
             emulator: ImuEmulator::new(EmulatorParams::default(), seed),
         }
     }
@@ -36,10 +32,10 @@ impl SimulatedAds {
     /// Moves the modules to the plant's true shape at `time_s`.
     pub fn update(&mut self, time_s: f64, truth: &plant::Truth) {
         let felt = self.emulator.feel(time_s, truth.theta_rad, truth.phi_l_rad);
-        let mut bus = self.bus.lock().unwrap_or_else(PoisonError::into_inner);
-        for (m, f) in bus.modules.iter_mut().zip(&felt) {
-            m.set_truth(time_s, f.accel_m_per_s2, f.gyro_rad_per_s, 30.0, f.field_ut);
-        }
+        self.bus
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .set_felt(time_s, &felt);
     }
 
     /// Starts the thread that answers `sim/i2c` in `domain` until `stop`.

@@ -18,6 +18,7 @@ pub mod lookup;
 pub mod mixed;
 pub mod position_loop;
 pub mod reference;
+pub mod shape_rate;
 
 use serde::{Deserialize, Serialize};
 use std::fmt;

@@ -47,6 +47,19 @@ impl Default for DetectorParams {
     }
 }
 
+impl DetectorParams {
+    /// For the fused ADS at 200 Hz (the `ads` service, and offline runs
+    /// that sense like it): the motors' field on the proximal module moves
+    /// the fused heading by about a degree, and at 1 deg of assumed noise
+    /// the detector raised false alarms on the live rig.
+    pub fn for_fused_ads() -> Self {
+        Self {
+            noise_rad: 2.0_f64.to_radians(),
+            ..Self::default()
+        }
+    }
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Phase {
     Settled,
@@ -118,6 +131,16 @@ impl ChangeDetector {
     /// The settled value (the last one while changing).
     pub fn reference_rad(&self) -> Option<f64> {
         self.reference_rad
+    }
+
+    /// `Phi_L` as a consumer should take it now: the settled value, or
+    /// while a change is under way the newest measurement, so the consumer
+    /// follows the move as it happens.
+    pub fn current_rad(&self, measured_rad: f64) -> f64 {
+        match (self.phase, self.reference_rad) {
+            (Phase::Settled, Some(r)) => r,
+            _ => measured_rad,
+        }
     }
 
     /// The onset of the current or last change.

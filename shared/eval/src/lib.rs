@@ -5,6 +5,7 @@ pub mod calibrate;
 pub mod metrics;
 pub mod run;
 pub mod scenario;
+pub mod sensing;
 
 pub use metrics::Metrics;
 pub use scenario::Scenario;

@@ -8,7 +8,7 @@ use control::reference::RandomSmoothReference;
 use control::{
     Calibration, Command, Controller, Gains, Measurements, Proximal, Reference, Scheme, Shape,
 };
-use plant::{AxisCommand, Endoscope, Rig, RigOutput};
+use plant::{AxisCommand, Endoscope, RigOutput};
 
 /// What a run leaves for metrics and plots, one row per control cycle.
 #[derive(Debug, Clone, Default)]
@@ -161,7 +161,7 @@ pub fn run_with_reference(
 ) -> Trace {
     let dt = scenario.control_period_s;
     let steps = (scenario.duration_s / dt).round() as usize;
-    let mut rig = Rig::new(endoscope, scenario.schedule(), scenario.ads_params(), seed);
+    let mut rig = crate::sensing::SensedRig::new(scenario, endoscope, seed);
     let mut trace = Trace {
         time_s: Vec::with_capacity(steps),
         chi_ref_m: Vec::with_capacity(steps),
@@ -174,7 +174,11 @@ pub fn run_with_reference(
     for _ in 0..steps {
         let out = rig.step(guard.apply(rig.time_s(), &cmd, dt), dt);
         let reference = reference_at(out.truth.time_s);
-        cmd = controller.step(&measurements(&out), &reference, dt);
+        let m = Measurements {
+            configuration: rig.take_configuration(),
+            ..measurements(&out)
+        };
+        cmd = controller.step(&m, &reference, dt);
         let t = &out.truth;
         trace.push(
             t.time_s,

@@ -50,10 +50,28 @@ pub struct ReferenceSpec {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct AdsSpec {
+    /// How offline runs sense the shape (the live system always reads the
+    /// modules). Files without it mean the measurement model.
+    #[serde(default)]
+    pub sensing: Sensing,
     pub rate_hz: f64,
     pub delay_s: f64,
     pub theta_noise_deg: f64,
     pub phi_l_noise_deg: f64,
+}
+
+/// The angle-detecting system offline.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Sensing {
+    /// The emulated MPU-9250 modules read through the driver and fused by
+    /// the `ads` pipeline at 200 Hz, as live; handed to the schemes at
+    /// `rate_hz`. `delay_s` and the noise fields do not apply.
+    Imu,
+    /// The measurement model: truth at `rate_hz`, after `delay_s`, with
+    /// the noise below.
+    #[default]
+    Model,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -100,6 +118,7 @@ impl Scenario {
             },
             // The paper's ADS: three MPU-9250 modules read at 10-12 Hz.
             ads: AdsSpec {
+                sensing: Sensing::Imu,
                 rate_hz: 12.0,
                 delay_s: 0.06,
                 theta_noise_deg: 0.5,
@@ -342,19 +361,28 @@ impl Scenario {
                 "The angle-detecting system.",
                 "ads",
                 vec![
-                    ("output rate, Hz", "rate_hz", format!("{:?}", a.rate_hz)),
                     (
-                        "delay from sampling to delivery, s",
+                        "offline sensing: \"imu\" (the emulated modules, fused as live) or \"model\"",
+                        "sensing",
+                        format!("{:?}", format!("{:?}", a.sensing).to_lowercase()),
+                    ),
+                    (
+                        "rate the schemes are handed samples at, Hz",
+                        "rate_hz",
+                        format!("{:?}", a.rate_hz),
+                    ),
+                    (
+                        "model: delay from sampling to delivery, s",
                         "delay_s",
                         format!("{:?}", a.delay_s),
                     ),
                     (
-                        "bending-angle noise, one standard deviation, deg",
+                        "model: bending-angle noise, one standard deviation, deg",
                         "theta_noise_deg",
                         format!("{:?}", a.theta_noise_deg),
                     ),
                     (
-                        "Phi_L noise, one standard deviation, deg",
+                        "model: Phi_L noise, one standard deviation, deg",
                         "phi_l_noise_deg",
                         format!("{:?}", a.phi_l_noise_deg),
                     ),

@@ -12,7 +12,9 @@ mod registers_model;
 pub use registers_model::{Ak8963Model, Mpu9250Model};
 
 use embedded_hal::i2c::{ErrorKind, ErrorType, I2c, NoAcknowledgeSource, Operation};
-use imu::registers::{AK8963_ADDRESS, TCA9548A_ADDRESS};
+use imu::registers::{ADDRESS_AD0_LOW, AK8963_ADDRESS, TCA9548A_ADDRESS};
+use std::cell::RefCell;
+use std::rc::Rc;
 
 /// What the simulated bus fails with.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -91,6 +93,22 @@ impl SimBus {
             selected: 0,
             rng: seed | 1,
             nacks: 0,
+        }
+    }
+
+    /// The angle-detecting system as the rig wires it: one module per
+    /// multiplexer channel 0, 1, 2 (tip, base, proximal), each at 0x68.
+    pub fn ads_modules(seed: u64) -> Self {
+        let modules = (0..emulator::MODULES as u8)
+            .map(|c| Module::new(c, ADDRESS_AD0_LOW))
+            .collect();
+        Self::new(modules, seed)
+    }
+
+    /// Every module feels `felt` (one per module, in order) at `time_s`.
+    pub fn set_felt(&mut self, time_s: f64, felt: &[emulator::Felt]) {
+        for (m, f) in self.modules.iter_mut().zip(felt) {
+            m.set_truth(time_s, f.accel_m_per_s2, f.gyro_rad_per_s, 30.0, f.field_ut);
         }
     }
 
@@ -177,5 +195,30 @@ impl I2c for SimBus {
             }
         }
         Ok(())
+    }
+}
+
+/// One simulated bus shared by several drivers in one thread (each module's
+/// driver owns a handle), as the modules share one I2C bus.
+#[derive(Debug, Clone)]
+pub struct SharedSimBus(pub Rc<RefCell<SimBus>>);
+
+impl SharedSimBus {
+    pub fn new(bus: SimBus) -> Self {
+        Self(Rc::new(RefCell::new(bus)))
+    }
+}
+
+impl ErrorType for SharedSimBus {
+    type Error = SimError;
+}
+
+impl I2c for SharedSimBus {
+    fn transaction(
+        &mut self,
+        address: u8,
+        operations: &mut [Operation<'_>],
+    ) -> Result<(), SimError> {
+        self.0.borrow_mut().transaction(address, operations)
     }
 }
