@@ -22,7 +22,9 @@ pub struct LiveArgs {
     pub seed: u64,
     #[arg(long)]
     pub scenario: Option<PathBuf>,
-    /// The MCAP log (default: `logs/<domain>.mcap`).
+    /// The MCAP log (default: `capstan.mcap` in the run folder,
+    /// `$XDG_RUNTIME_DIR/capstan/<domain>` or the temporary folder's: a
+    /// 40 s run logs about 150 MB).
     #[arg(long)]
     pub log: Option<PathBuf>,
 }
@@ -41,7 +43,7 @@ fn spec(domain: &str, live: &LiveArgs, service_logs: Option<PathBuf>) -> Spec {
         log: Some(
             live.log
                 .clone()
-                .unwrap_or_else(|| PathBuf::from(format!("logs/{domain}.mcap"))),
+                .unwrap_or_else(|| system::run_dir(domain).join("capstan.mcap")),
         ),
         service_logs,
     }
@@ -115,18 +117,119 @@ pub fn up(domain: &str, live: &LiveArgs) -> Result<()> {
     outcome
 }
 
-/// `capstan experiment --live`: the scenario on a fresh live system in its
-/// own domain, scored on `truth/state` exactly like the offline run, which
-/// it also runs for comparison.
-pub fn experiment(live: &LiveArgs, duration_s: f64, json: Option<&std::path::Path>) -> Result<()> {
+/// `capstan experiment --live`: each scheme in turn on a fresh live system
+/// in its own domain, on the same scenario and seed, scored on
+/// `truth/state` exactly like the offline run, which it also runs for
+/// comparison. `duration_s` defaults to the scenario's length.
+pub fn experiment(
+    live: &LiveArgs,
+    schemes: &[Scheme],
+    duration_s: Option<f64>,
+    outputs: &crate::Outputs,
+) -> Result<()> {
     let scenario = load_scenario(live.scenario.as_deref())?;
+    let duration_s = duration_s.unwrap_or(scenario.duration_s);
     if !(1.0..=scenario.duration_s).contains(&duration_s) {
         bail!(
             "--duration {duration_s}: expected 1 to {} s (the scenario's length)",
             scenario.duration_s
         );
     }
-    let domain = format!("exp{}", std::process::id());
+    let mut traces = vec![];
+    let mut logs = serde_json::Map::new();
+    for &scheme in schemes {
+        let args = LiveArgs {
+            scheme,
+            log: live
+                .log
+                .as_ref()
+                .map(|l| per_scheme_log(l, scheme, schemes.len())),
+            ..live.clone()
+        };
+        let (trace, log) = run_live(&args, &scenario, duration_s)?;
+        logs.insert(scheme.name().into(), serde_json::json!(log));
+        traces.push(trace);
+    }
+    let onsets: Vec<f64> = scenario
+        .change_onsets_s()
+        .into_iter()
+        .filter(|&t| t < duration_s)
+        .collect();
+    let report = |traces: &[Trace]| ExperimentReport {
+        scenario: scenario.clone(),
+        seed: live.seed,
+        schemes: schemes
+            .iter()
+            .zip(traces)
+            .map(|(&name, t)| SchemeResult {
+                name,
+                metrics: metrics(t, &onsets),
+            })
+            .collect(),
+    };
+    let live_report = report(&traces);
+    let gains = load_gains(outputs.gains.as_deref())?;
+    let cal = calibration_for(&scenario)?;
+    let endoscope = eval::run::endoscope_of(&scenario);
+    let offline: Vec<Trace> = schemes
+        .iter()
+        .map(|&s| {
+            eval::run::run_scheme(&scenario, endoscope, &cal, &gains, s, live.seed)
+                .truncated(duration_s)
+        })
+        .collect();
+    let offline_report = report(&offline);
+    println!("live, {duration_s} s per scheme:");
+    print!("{}", table(&live_report));
+    println!("offline, same scenario, seed and duration:");
+    print!("{}", table(&offline_report));
+    for (l, o) in live_report.schemes.iter().zip(&offline_report.schemes) {
+        let (l, o, name) = (l.metrics.mse_mm2, o.metrics.mse_mm2, l.name);
+        println!(
+            "{name}: live MSE {:+.0} % against offline",
+            100.0 * (l - o) / o
+        );
+    }
+    if let Some(p) = &outputs.json {
+        let value = serde_json::json!({
+            "mode": "live",
+            "duration_s": duration_s,
+            "scenario": live_report.scenario,
+            "seed": live_report.seed,
+            "schemes": live_report.schemes,
+            "offline": { "schemes": offline_report.schemes },
+            "truth_samples": traces.iter().map(|t| t.time_s.len()).collect::<Vec<_>>(),
+            "logs": logs,
+        });
+        write_json(p, &value)?;
+    }
+    if let Some(dir) = &outputs.plots {
+        let pairs: Vec<_> = schemes.iter().copied().zip(traces.iter()).collect();
+        for p in eval::plots::experiment_figures(dir, &pairs)? {
+            eprintln!("wrote {}", p.display());
+        }
+    }
+    Ok(())
+}
+
+/// `--log F` names one file; with several schemes each gets `F-<scheme>`.
+fn per_scheme_log(log: &std::path::Path, scheme: Scheme, schemes: usize) -> PathBuf {
+    if schemes == 1 {
+        return log.to_path_buf();
+    }
+    let stem = log
+        .file_stem()
+        .map_or("capstan".into(), |s| s.to_string_lossy());
+    log.with_file_name(format!("{stem}-{}.mcap", scheme.name()))
+}
+
+/// One scheme on a fresh live system: the trace and where its log went.
+fn run_live(
+    live: &LiveArgs,
+    scenario: &eval::Scenario,
+    duration_s: f64,
+) -> Result<(Trace, Option<PathBuf>)> {
+    let domain = format!("exp{}{}", std::process::id(), live.scheme.name());
     let run_dir = system::run_dir(&domain);
     let spec = spec(&domain, live, Some(run_dir.join("logs")));
     let node = observer(&domain, "capstan-experiment")?;
@@ -138,14 +241,17 @@ pub fn experiment(live: &LiveArgs, duration_s: f64, json: Option<&std::path::Pat
         bail!("the system took longer than {START_MARGIN:?} to start; scenario time 0 has passed");
     }
     eprintln!(
-        "live {} run of {duration_s} s in domain {domain}...",
-        live.scheme
+        "live {} run of {duration_s} s in domain {domain} (log {})...",
+        live.scheme,
+        spec.log
+            .as_ref()
+            .map_or("none".into(), |l| l.display().to_string())
     );
     let trace = record(
         &mut system,
         &node,
         &truth,
-        &scenario,
+        scenario,
         live.seed,
         spec.epoch_ns,
         duration_s,
@@ -155,43 +261,7 @@ pub fn experiment(live: &LiveArgs, duration_s: f64, json: Option<&std::path::Pat
             eprintln!("{name} did not stop cleanly: {status:?}");
         }
     }
-    let onsets: Vec<f64> = scenario
-        .change_onsets_s()
-        .into_iter()
-        .filter(|&t| t < duration_s)
-        .collect();
-    let report = |trace: &Trace| ExperimentReport {
-        scenario: scenario.clone(),
-        seed: live.seed,
-        schemes: vec![SchemeResult {
-            name: live.scheme,
-            metrics: metrics(trace, &onsets),
-        }],
-    };
-    let live_report = report(&trace);
-    let gains = load_gains(None)?;
-    let cal = calibration_for(&scenario)?;
-    let endoscope = eval::run::endoscope_of(&scenario);
-    let offline = eval::run::run_scheme(&scenario, endoscope, &cal, &gains, live.scheme, live.seed);
-    let offline_report = report(&offline.truncated(duration_s));
-    println!("live ({} samples of truth/state):", trace.time_s.len());
-    print!("{}", table(&live_report));
-    println!("offline, same scenario, seed and duration:");
-    print!("{}", table(&offline_report));
-    if let Some(p) = json {
-        let value = serde_json::json!({
-            "mode": "live",
-            "duration_s": duration_s,
-            "scenario": live_report.scenario,
-            "seed": live_report.seed,
-            "schemes": live_report.schemes,
-            "offline": { "schemes": offline_report.schemes },
-            "truth_samples": trace.time_s.len(),
-            "log": spec.log,
-        });
-        write_json(p, &value)?;
-    }
-    Ok(())
+    Ok((trace, spec.log))
 }
 
 /// Collects `truth/state` from scenario time 0 to `duration_s`.

@@ -31,7 +31,8 @@ enum Command {
     },
     /// Run the paper's experiment and print the metrics: `--offline` runs
     /// the four schemes on the simulated rig in this process; `--live` runs
-    /// one scheme on a live system of processes started for it.
+    /// them in turn (or one, `--scheme`), each on a live system of
+    /// processes started for it.
     Experiment {
         #[arg(long, conflicts_with = "live")]
         offline: bool,
@@ -41,13 +42,15 @@ enum Command {
         scenario: Option<PathBuf>,
         #[arg(long, default_value_t = 1)]
         seed: u64,
-        /// Live: the scheme to run.
-        #[arg(long, default_value = "feedback")]
-        scheme: Scheme,
-        /// Live: seconds of scenario time to run and score.
-        #[arg(long, default_value_t = 20.0)]
-        duration: f64,
-        /// Live: the MCAP log (default: `logs/<domain>.mcap`).
+        /// Live: only this scheme (default: all four in turn).
+        #[arg(long)]
+        scheme: Option<Scheme>,
+        /// Live: seconds of scenario time to run and score per scheme
+        /// (default: the scenario's length).
+        #[arg(long)]
+        duration: Option<f64>,
+        /// Live: the MCAP log (default: in each run's folder, which the
+        /// command prints; with several schemes, `F-<scheme>.mcap`).
         #[arg(long)]
         log: Option<PathBuf>,
         #[command(flatten)]
@@ -144,13 +147,14 @@ fn main() -> Result<()> {
         } => match (offline, live) {
             (true, _) => offline::experiment(scenario.as_deref(), seed, &outputs),
             (_, true) => {
+                let schemes = scheme.map_or(Scheme::ALL.to_vec(), |s| vec![s]);
                 let args = live::LiveArgs {
-                    scheme,
+                    scheme: schemes[0],
                     seed,
                     scenario,
                     log,
                 };
-                live::experiment(&args, duration, outputs.json.as_deref())
+                live::experiment(&args, &schemes, duration, &outputs)
             }
             _ => bail!("say where to run: --offline (simulated, in this process) or --live (a live system of processes)"),
         },

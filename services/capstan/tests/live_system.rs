@@ -1,7 +1,8 @@
 //! The live system through the CLI, as a user runs it: `capstan up` brings
 //! every service up, `capstan status --json` sees them and their topics,
 //! the logger's MCAP holds every topic without gaps, and `capstan
-//! experiment --live` tracks like the offline run of the same scenario.
+//! experiment --live` runs the four schemes, orders them and tracks like
+//! the offline run of the same scenario.
 
 use std::collections::HashMap;
 use std::process::Command;
@@ -116,43 +117,54 @@ fn up_brings_every_service_up_and_the_log_holds_every_topic_without_gaps() {
     }
 }
 
+/// The README's main command, shortened to 12 s per scheme (the first
+/// configuration change at 10 s included): the four schemes in turn, each
+/// on a fresh live system, against the offline run of the same scenario.
 #[test]
-fn live_feedback_tracks_within_30_percent_of_the_offline_run() {
+fn live_experiment_orders_the_schemes_as_offline_and_tracks_within_30_percent_of_it() {
     testkit::sibling_binary(CAPSTAN, "rig-sim");
     let dir = testkit::scratch_dir("live-exp");
     let json = dir.join("live.json");
     let out = testkit::succeed(
         Command::new(CAPSTAN)
             .current_dir(&dir)
-            .args([
-                "experiment",
-                "--live",
-                "--scheme",
-                "feedback",
-                "--duration",
-                "10",
-            ])
-            .args(["--json", &json.to_string_lossy()]),
+            .args(["experiment", "--live", "--duration", "12"])
+            .args(["--json", &json.to_string_lossy()])
+            .args(["--log", &dir.join("run.mcap").to_string_lossy()]),
     );
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(stdout.contains("MSE mm^2"), "{stdout}");
     let report: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
-    let live = report["schemes"][0]["mse_mm2"].as_f64().unwrap();
-    let offline = report["offline"]["schemes"][0]["mse_mm2"].as_f64().unwrap();
-    assert!(
-        (live - offline).abs() <= 0.3 * offline,
-        "live MSE {live} mm^2 vs offline {offline} mm^2"
-    );
-    assert!(report["truth_samples"].as_u64().unwrap() > 9000);
-    let log = std::path::Path::new(report["log"].as_str().unwrap());
-    let log = if log.is_absolute() {
-        log.to_path_buf()
-    } else {
-        dir.join(log)
-    };
-    assert!(
-        logger::read(&std::fs::read(&log).unwrap())
-            .unwrap()
-            .complete
-    );
+    let mse = |section: &serde_json::Value, k: usize| section[k]["mse_mm2"].as_f64().unwrap();
+    let (live, offline) = (&report["schemes"], &report["offline"]["schemes"]);
+    let names: Vec<&str> = (0..4).map(|k| live[k]["name"].as_str().unwrap()).collect();
+    assert_eq!(names, ["feedback", "feedforward", "adaptive", "mixed"]);
+    for (k, name) in names.iter().enumerate() {
+        let (l, o) = (mse(live, k), mse(offline, k));
+        assert!(
+            (l - o).abs() <= 0.3 * o,
+            "{name}: live MSE {l} vs offline {o} mm^2"
+        );
+        assert!(report["truth_samples"][k].as_u64().unwrap() > 11_000);
+    }
+    let mixed = mse(live, 3);
+    for k in 0..3 {
+        assert!(
+            mixed <= 0.5 * mse(live, k),
+            "mixed {mixed} vs {} {} mm^2",
+            names[k],
+            mse(live, k)
+        );
+    }
+    let max_mm = live[3]["max_abs_error_mm"].as_f64().unwrap();
+    assert!(max_mm < 1.0, "mixed max error {max_mm} mm");
+    for name in names {
+        let log = std::path::PathBuf::from(report["logs"][name].as_str().unwrap());
+        assert!(
+            logger::read(&std::fs::read(&log).unwrap())
+                .unwrap()
+                .complete,
+            "{name}'s log"
+        );
+    }
 }
