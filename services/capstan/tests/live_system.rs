@@ -148,13 +148,9 @@ fn live_experiment_orders_the_schemes_as_offline_and_tracks_within_30_percent_of
         assert!(report["truth_samples"][k].as_u64().unwrap() > 11_000);
     }
     let mixed = mse(live, 3);
-    for k in 0..3 {
-        assert!(
-            mixed <= 0.5 * mse(live, k),
-            "mixed {mixed} vs {} {} mm^2",
-            names[k],
-            mse(live, k)
-        );
+    for (k, baseline) in names[..3].iter().enumerate() {
+        let b = mse(live, k);
+        assert!(mixed <= 0.5 * b, "mixed {mixed} vs {baseline} {b} mm^2");
     }
     let max_mm = live[3]["max_abs_error_mm"].as_f64().unwrap();
     assert!(max_mm < 1.0, "mixed max error {max_mm} mm");
