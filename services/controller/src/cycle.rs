@@ -33,6 +33,8 @@ pub struct Cycle {
     clock: CycleClock,
     /// CLOCK_MONOTONIC of the last healthy `ads/shape` sample.
     last_shape_ns: Option<u64>,
+    /// What the last status said of it.
+    was_sensing: Option<bool>,
     /// The samples handed to the schemes, at the scenario's ADS rate.
     shape_rate: ShapeRate,
     lease_reply: Option<LeaseReply>,
@@ -64,6 +66,7 @@ impl Cycle {
             references: ReferenceHistory::default(),
             clock: CycleClock::default(),
             last_shape_ns: None,
+            was_sensing: None,
             shape_rate: ShapeRate::new(1000.0),
             lease_reply: None,
             start_ns: node::monotonic_ns(),
@@ -187,6 +190,21 @@ impl Cycle {
             .is_some_and(|t| node::monotonic_ns().saturating_sub(t) < 100_000_000)
     }
 
+    /// Logs when the healthy `ads/shape` samples stop and come back (at
+    /// status time: no clock read in every cycle).
+    fn watch_sensing(&mut self) -> bool {
+        let sensing = self.sensing();
+        if self.was_sensing.is_some_and(|w| w != sensing) && self.kind.needs_shape() {
+            if sensing {
+                tracing::info!(instance = %self.name, scheme = %self.kind, "ads/shape is back; the scheme learns again");
+            } else {
+                tracing::warn!(instance = %self.name, scheme = %self.kind, "ads/shape lost: the scheme runs on its last estimates");
+            }
+        }
+        self.was_sensing = Some(sensing);
+        sensing
+    }
+
     fn observe_holder(&mut self, ports: &Ports, state: &msgs::MotorState) {
         while let Ok(Some(c)) = ports.observed_commands.receive() {
             if c.instance_id == state.lease_instance_id && c.lease_epoch == state.lease_epoch {
@@ -275,7 +293,8 @@ impl Cycle {
         u64::from(sent)
     }
 
-    fn publish_status(&self, ports: &Ports) -> u64 {
+    fn publish_status(&mut self, ports: &Ports) -> u64 {
+        let sensing = self.watch_sensing();
         let status = msgs::ControllerStatus {
             header: msgs::Header {
                 seq: self.cycles / STATUS_EVERY + 1,
@@ -289,6 +308,7 @@ impl Cycle {
                 .position(|&s| s == self.kind)
                 .unwrap_or(0) as u8,
             active: u8::from(self.role.is_active()),
+            sensing: u8::from(sensing),
         };
         u64::from(node::alloc::in_ipc(|| {
             ports.status.send_copy(status).is_ok()

@@ -341,7 +341,7 @@ pub struct ConfigState {
 
 /// `controller/status`: what an instance runs and whether it commands.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, JsonSchema)]
-#[type_name("capstan.ControllerStatus.v2")]
+#[type_name("capstan.ControllerStatus.v3")]
 #[repr(C)]
 pub struct ControllerStatus {
     pub header: Header,
@@ -352,6 +352,10 @@ pub struct ControllerStatus {
     pub scheme: u8,
     /// 1 holds the lease, 0 standby.
     pub active: u8,
+    /// 1: healthy `ads/shape` samples arrive (one within the last 100 ms);
+    /// 0: none do, and the ADS-based schemes run on their last estimates
+    /// (the last `Phi_L`, distal correction and model).
+    pub sensing: u8,
 }
 
 /// `truth/*`: the simulator's ground truth, for evaluation only.
