@@ -102,8 +102,8 @@ impl Watch {
                 .refs
                 .partition_point(|r| r.0 <= t.header.sample_time_ns);
             if let Some((_, r)) = i.checked_sub(1).map(|i| self.refs[i]) {
-                for d in 0..2 {
-                    self.worst_mm = self.worst_mm.max((r[d] - t.chi_out_m[d]).abs() * 1e3);
+                for (want, got) in r.iter().zip(t.chi_out_m) {
+                    self.worst_mm = self.worst_mm.max((want - got).abs() * 1e3);
                 }
             }
         }
