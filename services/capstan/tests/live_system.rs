@@ -117,8 +117,9 @@ fn up_brings_every_service_up_and_the_log_holds_every_topic_without_gaps() {
     }
 }
 
-/// The README's main command, shortened to 12 s per scheme (the first
-/// configuration change at 10 s included): the four schemes in turn, each
+/// The README's main command, shortened to 20 s per scheme (the first
+/// configuration change at 10 s included; over shorter runs the mixed
+/// scheme's small MSE varies by a quarter from run to run): the four schemes in turn, each
 /// on a fresh live system, against the offline run of the same scenario.
 #[test]
 fn live_experiment_orders_the_schemes_as_offline_and_tracks_within_30_percent_of_it() {
@@ -128,7 +129,7 @@ fn live_experiment_orders_the_schemes_as_offline_and_tracks_within_30_percent_of
     let out = testkit::succeed(
         Command::new(CAPSTAN)
             .current_dir(&dir)
-            .args(["experiment", "--live", "--duration", "12"])
+            .args(["experiment", "--live", "--duration", "20"])
             .args(["--json", &json.to_string_lossy()])
             .args(["--log", &dir.join("run.mcap").to_string_lossy()]),
     );
@@ -145,7 +146,9 @@ fn live_experiment_orders_the_schemes_as_offline_and_tracks_within_30_percent_of
             (l - o).abs() <= 0.3 * o,
             "{name}: live MSE {l} vs offline {o} mm^2"
         );
-        assert!(report["truth_samples"][k].as_u64().unwrap() > 11_000);
+        // At least 90 % of the 1 kHz truth samples reached the recorder.
+        let samples = report["truth_samples"][k].as_u64().unwrap();
+        assert!(samples > 18_000, "{name}: {samples} truth samples in 20 s");
     }
     let mixed = mse(live, 3);
     for (k, baseline) in names[..3].iter().enumerate() {

@@ -11,6 +11,9 @@ use std::io::{ErrorKind, Read, Write};
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
+/// The longest single plant step: the board's servo period.
+const SUB_STEP_S: f64 = 1e-3;
+
 /// What went wrong on the link, for the log at exit.
 #[derive(Debug, Default, Clone, Copy)]
 pub struct LinkStats {
@@ -100,14 +103,22 @@ impl BoardLink {
         self.stats
     }
 
-    /// One board period: read commands, drive the plant, send a state frame.
+    /// One board period of `dt_s`: read commands, drive the plant, send a
+    /// state frame. A period longer than [`SUB_STEP_S`] (the process was
+    /// late) is stepped in sub-steps, so the plant's time keeps pace with
+    /// the wall: the emulated IMUs feel the motion at the rate it really
+    /// had, and the schedule stays on the scenario's epoch.
     pub fn cycle(&mut self, now: Duration, dt_s: f64) -> Truth {
         let now_us = now.as_micros() as u32;
         self.read_commands(now_us);
         let hold = self.encoder.map(|c| c as i32);
         let drives = self.logic.drive(now_us, [hold[0], hold[1], 0]);
         let commands = [0, 1].map(|d| self.axis_command(drives[d], d));
-        let out = self.rig.step(commands, dt_s);
+        let steps = (dt_s / SUB_STEP_S).ceil().max(1.0);
+        for _ in 1..steps as usize {
+            self.rig.step(commands, dt_s / steps);
+        }
+        let out = self.rig.step(commands, dt_s / steps);
         self.encoder = out.board.axes.map(|a| a.encoder_count);
         self.send_state(now_us, &out.board);
         out.truth

@@ -34,8 +34,9 @@ struct Args {
 }
 
 const PERIOD: Duration = Duration::from_millis(1);
-/// The longest plant step after a stall; a longer gap is lost time.
-const MAX_STEP_S: f64 = 5e-3;
+/// The longest gap the plant catches up on after a stall (in sub-steps);
+/// a longer one is lost time.
+const MAX_STEP_S: f64 = 50e-3;
 
 fn main() -> Result<()> {
     node::init_tracing();

@@ -202,11 +202,7 @@ impl<D: I2c> Slot<D> {
             }
             self.ready = true;
         }
-        let read = self
-            .driver
-            .read_inertial()
-            .and_then(|i| self.driver.read_magnetic().map(|m| (i, m)));
-        let Ok((inertial, magnetic)) = read else {
+        let Ok((inertial, magnetic)) = self.driver.read_sample() else {
             if self.supervisor.failure() {
                 // A reset module starts over: its filter has missed motion.
                 self.ready = false;

@@ -232,11 +232,14 @@ impl<I2C: I2c> Mpu9250<I2C> {
 
     /// One burst of accelerometer, temperature and gyro.
     pub fn read_inertial(&mut self) -> Result<Inertial, I2C::Error> {
-        if self.mag_adjust.is_none() {
-            return Err(Error::NotInitialised);
-        }
+        self.mag_adjust.ok_or(Error::NotInitialised)?;
+        self.select()?;
+        self.inertial_on_channel()
+    }
+
+    fn inertial_on_channel(&mut self) -> Result<Inertial, I2C::Error> {
         let mut raw = [0u8; 14];
-        self.read_burst(self.address, ACCEL_XOUT_H, &mut raw)?;
+        self.burst_on_channel(self.address, ACCEL_XOUT_H, &mut raw)?;
         let word = |i: usize| f32::from(i16::from_be_bytes([raw[2 * i], raw[2 * i + 1]]));
         let accel_scale = G_M_PER_S2 / self.config.accel_range.lsb_per_g();
         let gyro_scale = (1.0 / self.config.gyro_range.lsb_per_dps()).to_radians();
@@ -250,12 +253,30 @@ impl<I2C: I2c> Mpu9250<I2C> {
     /// The magnetometer's latest sample, in uT and the accelerometer's axes.
     /// Reads through ST2, which releases the next sample.
     pub fn read_magnetic(&mut self) -> Result<Magnetic, I2C::Error> {
+        self.mag_adjust.ok_or(Error::NotInitialised)?;
+        self.select()?;
+        self.magnetic_on_channel()
+    }
+
+    /// One inertial burst and the magnetometer's news, with the
+    /// multiplexer selected once for both (the modules' reads take half as
+    /// many bus transactions as two separate calls).
+    pub fn read_sample(&mut self) -> Result<(Inertial, Magnetic), I2C::Error> {
+        self.mag_adjust.ok_or(Error::NotInitialised)?;
+        self.select()?;
+        let inertial = self.inertial_on_channel()?;
+        Ok((inertial, self.magnetic_on_channel()?))
+    }
+
+    fn magnetic_on_channel(&mut self) -> Result<Magnetic, I2C::Error> {
         let adjust = self.mag_adjust.ok_or(Error::NotInitialised)?;
-        if self.read(AK8963_ADDRESS, AK8963_ST1)? & AK8963_ST1_DRDY == 0 {
+        let mut st1 = [0u8; 1];
+        self.burst_on_channel(AK8963_ADDRESS, AK8963_ST1, &mut st1)?;
+        if st1[0] & AK8963_ST1_DRDY == 0 {
             return Ok(Magnetic::NotReady);
         }
         let mut raw = [0u8; 7];
-        self.read_burst(AK8963_ADDRESS, AK8963_HXL, &mut raw)?;
+        self.burst_on_channel(AK8963_ADDRESS, AK8963_HXL, &mut raw)?;
         if raw[6] & AK8963_ST2_HOFL != 0 {
             return Ok(Magnetic::Overflow);
         }
@@ -292,6 +313,16 @@ impl<I2C: I2c> Mpu9250<I2C> {
 
     fn read_burst(&mut self, device: u8, register: u8, out: &mut [u8]) -> Result<(), I2C::Error> {
         self.select()?;
+        self.burst_on_channel(device, register, out)
+    }
+
+    /// A burst on the channel already selected.
+    fn burst_on_channel(
+        &mut self,
+        device: u8,
+        register: u8,
+        out: &mut [u8],
+    ) -> Result<(), I2C::Error> {
         self.bus
             .write_read(device, &[register], out)
             .map_err(Error::Bus)

@@ -1,6 +1,7 @@
 //! The driver against exact transaction scripts (`embedded-hal-mock`):
 //! what goes on the wire, byte for byte, the multiplexer selected before
-//! every access, and each fault the bus or a wrong part can produce.
+//! every register access or read (once for a read's several transfers),
+//! and each fault the bus or a wrong part can produce.
 
 use embedded_hal::delay::DelayNs;
 use embedded_hal::i2c::{ErrorKind, NoAcknowledgeSource};
@@ -113,11 +114,12 @@ fn the_magnetometer_is_polled_through_st1_and_released_through_st2() {
         data.extend(v.to_le_bytes());
     }
     data.push(0);
-    script.extend(read(AK8963_ADDRESS, AK8963_HXL, data));
+    // ST1 said ready: the data follow on the channel already selected.
+    script.push(T::write_read(AK8963_ADDRESS, vec![AK8963_HXL], data));
     // An overflow: the sample is discarded.
     script.extend(read(AK8963_ADDRESS, AK8963_ST1, vec![AK8963_ST1_DRDY]));
     let overflow = vec![0, 0, 0, 0, 0, 0, AK8963_ST2_HOFL];
-    script.extend(read(AK8963_ADDRESS, AK8963_HXL, overflow));
+    script.push(T::write_read(AK8963_ADDRESS, vec![AK8963_HXL], overflow));
     let mut imu = driver(&script);
     imu.init(&mut NoDelay).unwrap();
     assert_eq!(imu.read_magnetic().unwrap(), Magnetic::NotReady);
@@ -159,5 +161,22 @@ fn a_nack_is_a_bus_error_and_reads_before_init_are_refused() {
     assert_eq!(imu.init(&mut NoDelay).unwrap_err(), Error::Bus(nack));
     assert_eq!(imu.read_inertial().unwrap_err(), Error::NotInitialised);
     assert_eq!(imu.read_magnetic().unwrap_err(), Error::NotInitialised);
+    finish(imu);
+}
+
+#[test]
+fn a_sample_selects_the_channel_once_for_the_burst_and_the_magnetometer() {
+    let mut script = init_script(Config::default());
+    script.push(T::write(TCA9548A_ADDRESS, vec![1 << CHANNEL]));
+    script.push(T::write_read(
+        ADDRESS_AD0_LOW,
+        vec![ACCEL_XOUT_H],
+        vec![0; 14],
+    ));
+    script.push(T::write_read(AK8963_ADDRESS, vec![AK8963_ST1], vec![0]));
+    let mut imu = driver(&script);
+    imu.init(&mut NoDelay).unwrap();
+    let (_, magnetic) = imu.read_sample().unwrap();
+    assert_eq!(magnetic, Magnetic::NotReady);
     finish(imu);
 }
