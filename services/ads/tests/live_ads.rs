@@ -62,20 +62,32 @@ fn ads_runs_at_200_hz_within_1_deg_of_theta_and_3_deg_of_phi_l() {
         .filter(|s| s.header.sample_time_ns > first + 2_000_000_000)
     {
         assert_eq!(s.failed_modules, 0);
+        // The truth of the same millisecond: when this observer was starved,
+        // its subscriber dropped truth samples, and the one before such a
+        // gap is not what the modules felt.
         let i = truths.partition_point(|t| t.0 <= s.header.sample_time_ns);
-        let Some(t) = truths.get(i.saturating_sub(1)) else {
+        let Some(t) = i.checked_sub(1).map(|i| &truths[i]) else {
             continue;
         };
+        if s.header.sample_time_ns - t.0 > 2_000_000 {
+            continue;
+        }
         for (got, want) in s.theta_rad.iter().zip(t.1) {
             theta_sq += (got - want).to_degrees().powi(2);
         }
         phi_sq += (s.phi_l_rad - t.2).to_degrees().powi(2);
         n += 1.0;
     }
+    assert!(
+        n > 0.8 * steady.len() as f64,
+        "only {n} of {} samples had a truth sample within 2 ms",
+        steady.len()
+    );
     let theta_rms = (theta_sq / (2.0 * n)).sqrt();
     let phi_rms = (phi_sq / n).sqrt();
     eprintln!(
-        "ads/shape at {rate_hz:.1} Hz: theta RMS {theta_rms:.3} deg, Phi_L RMS {phi_rms:.3} deg"
+        "ads/shape at {rate_hz:.1} Hz: theta RMS {theta_rms:.3} deg, Phi_L RMS {phi_rms:.3} deg ({n} of {} samples matched)",
+        steady.len()
     );
     // 200 Hz configured; the sensing path must deliver at least 100 Hz.
     // (A shared 2-core machine running the whole live system held
