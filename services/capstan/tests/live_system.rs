@@ -117,9 +117,9 @@ fn up_brings_every_service_up_and_the_log_holds_every_topic_without_gaps() {
     }
 }
 
-/// The README's main command, shortened to 20 s per scheme (the first
-/// configuration change at 10 s included; over shorter runs the mixed
-/// scheme's small MSE varies by a quarter from run to run): the four schemes in turn, each
+/// The README's main command as it is, 40 s per scheme through all three
+/// configuration changes (over 20 s the mixed scheme's MSE, 0.0006 mm^2,
+/// came out 17 % below and 45 % above the offline run's in two CI runs): the four schemes in turn, each
 /// on a fresh live system, against the offline run of the same scenario.
 #[test]
 fn live_experiment_orders_the_schemes_as_offline_and_tracks_within_30_percent_of_it() {
@@ -129,7 +129,7 @@ fn live_experiment_orders_the_schemes_as_offline_and_tracks_within_30_percent_of
     let out = testkit::succeed(
         Command::new(CAPSTAN)
             .current_dir(&dir)
-            .args(["experiment", "--live", "--duration", "20"])
+            .args(["experiment", "--live"])
             .args(["--json", &json.to_string_lossy()])
             .args(["--log", &dir.join("run.mcap").to_string_lossy()]),
     );
@@ -148,7 +148,7 @@ fn live_experiment_orders_the_schemes_as_offline_and_tracks_within_30_percent_of
         );
         // At least 90 % of the 1 kHz truth samples reached the recorder.
         let samples = report["truth_samples"][k].as_u64().unwrap();
-        assert!(samples > 18_000, "{name}: {samples} truth samples in 20 s");
+        assert!(samples > 36_000, "{name}: {samples} truth samples in 40 s");
     }
     let mixed = mse(live, 3);
     for (k, baseline) in names[..3].iter().enumerate() {
