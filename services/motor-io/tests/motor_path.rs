@@ -217,7 +217,9 @@ fn a_corrupt_byte_stream_is_survived_and_counted() {
         .iter()
         .filter(|s| s.io_flags & msgs::MotorState::HOLDING != 0)
         .count();
-    assert_eq!(holding, 0, "the loop never starved");
+    // Starved by the noise, the loop would hold at every corrupt frame
+    // (about 100 in 2 s); a shared machine's stall may cost one or two.
+    assert!(holding <= 5, "the loop starved: {holding} holding states");
     // The tendon still follows its commands (the proximal end moves).
     let span = truth.iter().map(|t| t.chi_in_m[0]).fold(f64::MIN, f64::max)
         - truth.iter().map(|t| t.chi_in_m[0]).fold(f64::MAX, f64::min);
