@@ -136,6 +136,7 @@ pub fn experiment(
         );
     }
     let mut traces = vec![];
+    let mut tallies = vec![];
     let mut logs = serde_json::Map::new();
     for &scheme in schemes {
         let args = LiveArgs {
@@ -146,9 +147,10 @@ pub fn experiment(
                 .map(|l| per_scheme_log(l, scheme, schemes.len())),
             ..live.clone()
         };
-        let (trace, log) = run_live(&args, &scenario, duration_s)?;
+        let (trace, tally, log) = run_live(&args, &scenario, duration_s)?;
         logs.insert(scheme.name().into(), serde_json::json!(log));
         traces.push(trace);
+        tallies.push(tally);
     }
     let onsets: Vec<f64> = scenario
         .change_onsets_s()
@@ -198,7 +200,7 @@ pub fn experiment(
             "seed": live_report.seed,
             "schemes": live_report.schemes,
             "offline": { "schemes": offline_report.schemes },
-            "truth_samples": traces.iter().map(|t| t.time_s.len()).collect::<Vec<_>>(),
+            "truth": tallies,
             "logs": logs,
         });
         write_json(p, &value)?;
@@ -223,12 +225,13 @@ fn per_scheme_log(log: &std::path::Path, scheme: Scheme, schemes: usize) -> Path
     log.with_file_name(format!("{stem}-{}.mcap", scheme.name()))
 }
 
-/// One scheme on a fresh live system: the trace and where its log went.
+/// One scheme on a fresh live system: the trace, how much of the truth
+/// reached it, and where its log went.
 fn run_live(
     live: &LiveArgs,
     scenario: &eval::Scenario,
     duration_s: f64,
-) -> Result<(Trace, Option<PathBuf>)> {
+) -> Result<(Trace, TruthTally, Option<PathBuf>)> {
     let domain = format!("exp{}{}", std::process::id(), live.scheme.name());
     let run_dir = system::run_dir(&domain);
     let spec = spec(&domain, live, Some(run_dir.join("logs")));
@@ -247,7 +250,7 @@ fn run_live(
             .as_ref()
             .map_or("none".into(), |l| l.display().to_string())
     );
-    let trace = record(
+    let (trace, tally) = record(
         &mut system,
         &node,
         &truth,
@@ -261,7 +264,25 @@ fn run_live(
             eprintln!("{name} did not stop cleanly: {status:?}");
         }
     }
-    Ok((trace, spec.log))
+    Ok((trace, tally, spec.log))
+}
+
+/// How much of `truth/state` the recorder saw: `published` counts the
+/// rig's samples in the run (by sequence number), `received` those that
+/// reached the trace. A loaded machine lowers `published` (the rig runs
+/// late cycles long); a stalled recorder opens a gap between the two.
+#[derive(Debug, Default, Clone, Copy, serde::Serialize)]
+pub struct TruthTally {
+    pub published: u64,
+    pub received: u64,
+}
+
+impl TruthTally {
+    fn count(&mut self, first_seq: &mut Option<u64>, seq: u64) {
+        let first = *first_seq.get_or_insert(seq);
+        self.published = seq.saturating_sub(first) + 1;
+        self.received += 1;
+    }
 }
 
 /// Collects `truth/state` from scenario time 0 to `duration_s`.
@@ -277,9 +298,10 @@ fn record(
     seed: u64,
     epoch_ns: u64,
     duration_s: f64,
-) -> Result<Trace> {
+) -> Result<(Trace, TruthTally)> {
     let refs = eval::run::references(scenario, seed);
     let mut trace = Trace::default();
+    let (mut tally, mut first_seq) = (TruthTally::default(), None);
     let deadline = Instant::now() + START_MARGIN + Duration::from_secs_f64(duration_s + 10.0);
     loop {
         while let Some(t) = truth
@@ -288,9 +310,10 @@ fn record(
         {
             let time_s = node::scenario_time_s(epoch_ns, t.header.sample_time_ns);
             if time_s >= duration_s {
-                return Ok(trace);
+                return Ok((trace, tally));
             }
             if time_s >= 0.0 {
+                tally.count(&mut first_seq, t.header.seq);
                 let chi_ref = [0, 1].map(|d| refs[d].at(time_s).0);
                 trace.push(time_s, chi_ref, t.chi_out_m, t.chi_in_m, t.phi_l_rad);
             }

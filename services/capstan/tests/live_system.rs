@@ -146,9 +146,18 @@ fn live_experiment_orders_the_schemes_as_offline_and_tracks_within_30_percent_of
             (l - o).abs() <= 0.3 * o,
             "{name}: live MSE {l} vs offline {o} mm^2"
         );
-        // At least 90 % of the 1 kHz truth samples reached the recorder.
-        let samples = report["truth_samples"][k].as_u64().unwrap();
-        assert!(samples > 36_000, "{name}: {samples} truth samples in 40 s");
+        // The recorder saw 95 % of what the rig published, and the rig
+        // published at 500 Hz or more (1 kHz on a quiet machine; CI once
+        // saw 740 Hz under outside load).
+        let tally = &report["truth"][k];
+        let (published, received) = (
+            tally["published"].as_u64().unwrap(),
+            tally["received"].as_u64().unwrap(),
+        );
+        assert!(
+            received * 100 >= published * 95 && published > 20_000,
+            "{name}: {received} of {published} truth samples recorded in 40 s"
+        );
     }
     let mixed = mse(live, 3);
     for (k, baseline) in names[..3].iter().enumerate() {
