@@ -30,8 +30,12 @@ struct Args {
     #[arg(long, default_value_t = 200.0)]
     rate_hz: f64,
     /// `Phi_L` at start, deg (from calibration): fixes the whole turns.
-    #[arg(long, default_value_t = 160.0)]
+    #[arg(long, default_value_t = 160.0, value_parser = initial_phi)]
     initial_phi_l_deg: f64,
+}
+
+fn initial_phi(s: &str) -> Result<f64, String> {
+    node::parse_in_range(s, -1080.0, 1080.0, "a configuration in deg")
 }
 
 struct StdDelay;

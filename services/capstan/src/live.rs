@@ -5,7 +5,8 @@ use crate::offline::{load_gains, load_scenario, write_json};
 use crate::system::{self, Spec, System};
 use anyhow::{bail, Result};
 use control::Scheme;
-use eval::experiment::{calibration_for, table, ExperimentReport, SchemeResult};
+use eval::calibration_file::CalibrationFile;
+use eval::experiment::{table, ExperimentReport, SchemeResult};
 use eval::metrics::metrics;
 use eval::run::Trace;
 use std::path::PathBuf;
@@ -27,6 +28,10 @@ pub struct LiveArgs {
     /// 40 s run logs about 150 MB).
     #[arg(long)]
     pub log: Option<PathBuf>,
+    /// The calibration file the controller loads (default: the simulated
+    /// rig's, `data/calibration-sim.toml`; `capstan calibrate --live` makes one).
+    #[arg(long)]
+    pub calibration: Option<PathBuf>,
 }
 
 /// Time the services get to come up before scenario time 0.
@@ -46,6 +51,8 @@ fn spec(domain: &str, live: &LiveArgs, service_logs: Option<PathBuf>) -> Spec {
                 .unwrap_or_else(|| system::run_dir(domain).join("capstan.mcap")),
         ),
         service_logs,
+        calibration: live.calibration.clone(),
+        bench: None,
     }
 }
 
@@ -171,7 +178,11 @@ pub fn experiment(
     };
     let live_report = report(&traces);
     let gains = load_gains(outputs.gains.as_deref())?;
-    let cal = calibration_for(&scenario)?;
+    // The calibration the live controller ran on, so the two runs differ
+    // only in how they ran.
+    let cal = CalibrationFile::load_checked(live.calibration.as_deref(), &scenario)
+        .map_err(anyhow::Error::msg)?
+        .calibration;
     let endoscope = eval::run::endoscope_of(&scenario);
     let offline: Vec<Trace> = schemes
         .iter()
@@ -183,7 +194,7 @@ pub fn experiment(
     let offline_report = report(&offline);
     println!("live, {duration_s} s per scheme:");
     print!("{}", table(&live_report));
-    println!("offline, same scenario, seed and duration:");
+    println!("offline, same scenario, seed, calibration and duration:");
     print!("{}", table(&offline_report));
     for (l, o) in live_report.schemes.iter().zip(&offline_report.schemes) {
         let (l, o, name) = (l.metrics.mse_mm2, o.metrics.mse_mm2, l.name);

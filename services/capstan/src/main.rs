@@ -1,5 +1,6 @@
 //! `capstan`: the command line of the Capstan endoscope control system.
 
+mod calibrate;
 mod inspect;
 mod live;
 mod offline;
@@ -53,6 +54,11 @@ enum Command {
         /// command prints; with several schemes, `F-<scheme>.mcap`).
         #[arg(long)]
         log: Option<PathBuf>,
+        /// The calibration file (default live: the simulated rig's,
+        /// `data/calibration-sim.toml`, which the offline comparison also
+        /// uses; default offline: the offline protocol's, run at start).
+        #[arg(long)]
+        calibration: Option<PathBuf>,
         #[command(flatten)]
         outputs: Outputs,
     },
@@ -97,6 +103,23 @@ enum Command {
         instance: Option<String>,
         #[arg(long, default_value = "capstan")]
         domain: String,
+    },
+    /// Run the calibration protocol for the scenario's endoscope and tool
+    /// and write the calibration file the controller loads: `--live` on
+    /// the rig through its processes (`rig-sim` laid out as the bench,
+    /// `motor-io`, `ads`; about 3 minutes), `--offline` on the in-process
+    /// plant with the ADS measurement model.
+    Calibrate {
+        #[arg(long, conflicts_with = "live")]
+        offline: bool,
+        #[arg(long)]
+        live: bool,
+        #[arg(long)]
+        scenario: Option<PathBuf>,
+        #[arg(long, default_value_t = eval::experiment::CALIBRATION_SEED)]
+        seed: u64,
+        #[arg(long)]
+        out: PathBuf,
     },
     /// Tune every scheme's gains by the same automatic procedure on the
     /// tuning scenario and write the gains file.
@@ -143,9 +166,12 @@ fn main() -> Result<()> {
             scheme,
             duration,
             log,
+            calibration,
             outputs,
         } => match (offline, live) {
-            (true, _) => offline::experiment(scenario.as_deref(), seed, &outputs),
+            (true, _) => {
+                offline::experiment(scenario.as_deref(), seed, calibration.as_deref(), &outputs)
+            }
             (_, true) => {
                 let schemes = scheme.map_or(Scheme::ALL.to_vec(), |s| vec![s]);
                 let args = live::LiveArgs {
@@ -153,6 +179,7 @@ fn main() -> Result<()> {
                     seed,
                     scenario,
                     log,
+                    calibration,
                 };
                 live::experiment(&args, &schemes, duration, &outputs)
             }
@@ -163,6 +190,20 @@ fn main() -> Result<()> {
             trials,
             outputs,
         } => offline::study(subjects, trials, &outputs),
+        Command::Calibrate {
+            offline,
+            live,
+            scenario,
+            seed,
+            out,
+        } => {
+            let bench = match (offline, live) {
+                (true, _) => eval::calibration_file::BenchKind::Offline,
+                (_, true) => eval::calibration_file::BenchKind::Live,
+                _ => bail!("say where to calibrate: --live (the rig through its processes) or --offline (the in-process plant)"),
+            };
+            calibrate::calibrate(bench, scenario.as_deref(), seed, &out)
+        }
         Command::Tune { out, scenario } => offline::tune(&out, scenario.as_deref()),
         Command::Switch {
             scheme,

@@ -32,10 +32,22 @@ pub fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<()> {
     std::fs::write(path, text + "\n").with_context(|| format!("writing {}", path.display()))
 }
 
-pub fn experiment(scenario: Option<&Path>, seed: u64, out: &Outputs) -> Result<()> {
+pub fn experiment(
+    scenario: Option<&Path>,
+    seed: u64,
+    calibration: Option<&Path>,
+    out: &Outputs,
+) -> Result<()> {
     let scenario = load_scenario(scenario)?;
     let gains = load_gains(out.gains.as_deref())?;
-    let cal = calibration_for(&scenario)?;
+    let cal = match calibration {
+        Some(p) => {
+            eval::calibration_file::CalibrationFile::load_checked(Some(p), &scenario)
+                .map_err(anyhow::Error::msg)?
+                .calibration
+        }
+        None => calibration_for(&scenario)?,
+    };
     let (report, traces) = run_experiment(&scenario, &cal, &gains, seed);
     print!("{}", table(&report));
     if let Some(p) = &out.json {

@@ -25,6 +25,12 @@ pub struct Spec {
     pub log: Option<PathBuf>,
     /// Each service's stderr goes to `<dir>/<service>.log` instead of ours.
     pub service_logs: Option<PathBuf>,
+    /// The calibration file the controller loads (`None`: its default).
+    pub calibration: Option<PathBuf>,
+    /// Lay the rig out as the calibration bench (sheath length m, fixed
+    /// `Phi_L` deg) and start only the rig's side: `rig-sim`, `motor-io`
+    /// and `ads`, for `capstan calibrate --live` to command.
+    pub bench: Option<(f64, f64)>,
 }
 
 struct Service {
@@ -62,6 +68,10 @@ impl System {
 
         let mut rig = vec!["--link", &link_s, "--seed", &seed, "--epoch-ns", &epoch];
         rig.extend(&scenario);
+        let bench = spec.bench.map(|(l, phi)| (l.to_string(), phi.to_string()));
+        if let Some((length_m, phi_l_deg)) = &bench {
+            rig.extend(["--bench-length-m", length_m, "--bench-phi-l-deg", phi_l_deg]);
+        }
         system.spawn(spec, "rig-sim", &[&domain[..], &rig].concat())?;
         system.wait_for_path(&link, "rig-sim")?;
         system.spawn(
@@ -70,16 +80,22 @@ impl System {
             &[&domain[..], &["--port", &link_s]].concat(),
         )?;
         // The ADS needs to know where the tube starts (whole turns of Phi_L).
-        let initial_phi_deg = eval::Scenario::load(spec.scenario.as_deref())
-            .map_err(anyhow::Error::msg)?
-            .configuration
-            .initial_phi_l_deg
-            .to_string();
+        let initial_phi_deg = match &bench {
+            Some((_, phi_l_deg)) => phi_l_deg.clone(),
+            None => eval::Scenario::load(spec.scenario.as_deref())
+                .map_err(anyhow::Error::msg)?
+                .configuration
+                .initial_phi_l_deg
+                .to_string(),
+        };
         system.spawn(
             spec,
             "ads",
             &[&domain[..], &["--initial-phi-l-deg", &initial_phi_deg]].concat(),
         )?;
+        if bench.is_some() {
+            return Ok(system);
+        }
         system.spawn(spec, "change-detector", &domain)?;
         let mut reference = vec!["--seed", &seed, "--epoch-ns", &epoch];
         reference.extend(&scenario);
@@ -91,6 +107,10 @@ impl System {
         let scheme = spec.scheme.name();
         let mut controller = vec!["--scheme", scheme];
         controller.extend(&scenario);
+        let calibration = spec.calibration.as_ref().map(|p| p.to_string_lossy());
+        if let Some(p) = &calibration {
+            controller.extend(["--calibration", p]);
+        }
         system.spawn(spec, "controller", &[&domain[..], &controller].concat())?;
         Ok(system)
     }

@@ -136,3 +136,51 @@ fn experiment_without_a_mode_says_which_modes_exist() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("--offline") && err.contains("--live"), "{err}");
 }
+
+#[test]
+fn offline_calibration_file_runs_the_experiment_and_a_corrupt_one_is_named() {
+    let file = temp("calibration.toml");
+    let out = capstan(&["calibrate", "--offline", "--out", file.to_str().unwrap()]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = std::fs::read_to_string(&file).unwrap();
+    assert!(text.contains("bench = \"offline\""), "{text}");
+    let run = |path: &std::path::Path| {
+        capstan(&[
+            "experiment",
+            "--offline",
+            "--calibration",
+            path.to_str().unwrap(),
+        ])
+    };
+    let out = run(&file);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(String::from_utf8_lossy(&out.stdout).contains("mixed"));
+
+    let bad = temp("bad-calibration.toml");
+    std::fs::write(
+        &bad,
+        text.replacen("k_distal_n_per_m = ", "k_distal_n_per_m = -", 1),
+    )
+    .unwrap();
+    let err = String::from_utf8_lossy(&run(&bad).stderr).into_owned();
+    assert!(err.contains("dofs[0].capstan.k_distal_n_per_m"), "{err}");
+    let other = temp("snare-calibration.toml");
+    std::fs::write(
+        &other,
+        text.replace("tool = \"biopsy_forceps\"", "tool = \"snare\""),
+    )
+    .unwrap();
+    let err = String::from_utf8_lossy(&run(&other).stderr).into_owned();
+    assert!(err.contains("Snare"), "{err}");
+    let out = capstan(&["calibrate", "--out", file.to_str().unwrap()]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--live"));
+}

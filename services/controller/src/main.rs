@@ -39,9 +39,14 @@ struct Args {
     /// instance falls silent.
     #[arg(long)]
     standby: bool,
-    /// Scenario whose endoscope and calibration protocol to use; default: the paper's.
+    /// Scenario (control period, ADS rate, the endoscope the calibration
+    /// must fit); default: the paper's.
     #[arg(long)]
     scenario: Option<std::path::PathBuf>,
+    /// Calibration file (`capstan calibrate` writes one); default: the
+    /// simulated rig's, shipped in `data/calibration-sim.toml`.
+    #[arg(long)]
+    calibration: Option<std::path::PathBuf>,
     /// How long adaptive and mixed wait at start for `ads/shape`.
     #[arg(long, default_value_t = 10.0)]
     sensing_timeout_s: f64,
@@ -65,6 +70,24 @@ fn wait_for_sensing(
         }
     }
     bail!("needs ads/shape, and no healthy sample arrived within {timeout:?}: is the ads service running?")
+}
+
+/// The calibration file, checked against the scenario's endoscope and tool.
+fn load_calibration(
+    path: Option<&std::path::Path>,
+    scenario: &eval::Scenario,
+) -> Result<control::Calibration> {
+    use eval::calibration_file::CalibrationFile;
+    let file = CalibrationFile::load_checked(path, scenario).map_err(anyhow::Error::msg)?;
+    let m = &file.made_for;
+    tracing::info!(
+        file = %path.map_or("data/calibration-sim.toml (shipped)".into(), |p| p.display().to_string()),
+        bench = ?m.bench,
+        endoscope = ?m.endoscope,
+        tool = ?m.tool,
+        "calibration loaded"
+    );
+    Ok(file.calibration)
 }
 
 #[global_allocator]
@@ -93,7 +116,7 @@ fn main() -> Result<()> {
     }
 
     let scenario = eval::Scenario::load(args.scenario.as_deref()).map_err(anyhow::Error::msg)?;
-    let cal = eval::experiment::calibration_for(&scenario).context("calibration")?;
+    let cal = load_calibration(args.calibration.as_deref(), &scenario)?;
     let gains = eval::tune::shipped_gains().map_err(anyhow::Error::msg)?;
     let mut cycle = cycle::Cycle::new(
         name,

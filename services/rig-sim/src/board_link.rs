@@ -99,6 +99,11 @@ impl BoardLink {
         self
     }
 
+    /// The bench instruments' reading of the plant as it is now.
+    pub fn bench_reading(&mut self) -> plant::BenchReading {
+        self.rig.bench_reading()
+    }
+
     pub fn stats(&self) -> LinkStats {
         self.stats
     }

@@ -28,9 +28,25 @@ struct Args {
     seed: u64,
     #[command(flatten)]
     epoch: node::EpochArgs,
+    /// Lay the rig out as the calibration bench: the endoscope's sheath
+    /// cut to this length (m), held at `--bench-phi-l-deg`, with the bench
+    /// instruments publishing `bench/reading`.
+    #[arg(long, requires = "bench_phi_l_deg", value_parser = bench_length)]
+    bench_length_m: Option<f64>,
+    /// The bench's fixed configuration, deg.
+    #[arg(long, requires = "bench_length_m", value_parser = bench_angle)]
+    bench_phi_l_deg: Option<f64>,
     /// Fault knob: corrupt one bit in this many of every 1000 state frames.
     #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u16).range(0..=1000))]
     line_noise_per_mille: u16,
+}
+
+fn bench_length(s: &str) -> Result<f64, String> {
+    node::parse_in_range(s, 0.01, 5.0, "a sheath length in m")
+}
+
+fn bench_angle(s: &str) -> Result<f64, String> {
+    node::parse_in_range(s, 0.0, 1080.0, "a configuration in deg")
 }
 
 const PERIOD: Duration = Duration::from_millis(1);
@@ -47,14 +63,15 @@ fn main() -> Result<()> {
     let node = node::open_node(&domain, "rig-sim")?;
     let truth =
         msgs::publisher::<msgs::Truth>(&node, msgs::service::TRUTH).map_err(anyhow::Error::msg)?;
-    // The rig's clock starts now; the schedule's starts at the epoch.
-    let schedule_delay_s = node::scenario_time_s(node::monotonic_ns(), epoch_ns);
-    let rig = plant::Rig::new(
-        eval::run::endoscope_of(&scenario),
-        scenario.schedule().delayed(schedule_delay_s),
-        scenario.ads_params(),
-        args.seed,
-    );
+    let bench = args.bench_length_m.zip(args.bench_phi_l_deg);
+    let bench_out = match bench {
+        Some(_) => Some(
+            msgs::publisher::<msgs::BenchReading>(&node, msgs::service::BENCH_READING)
+                .map_err(anyhow::Error::msg)?,
+        ),
+        None => None,
+    };
+    let rig = rig(&scenario, bench, epoch_ns, args.seed);
     let noise = board_link::LineNoise::new(args.line_noise_per_mille, args.seed);
     let mut link = board_link::BoardLink::open(&args.link, rig)?.with_line_noise(noise);
     let mut sensors = i2c_server::SimulatedAds::new(args.seed);
@@ -81,6 +98,14 @@ fn main() -> Result<()> {
         if let Ok(s) = truth.loan_uninit() {
             let _ = s.write_payload(sample).send();
         }
+        if let Some(out) = &bench_out {
+            let b = link.bench_reading();
+            let _ = out.send_copy(msgs::BenchReading {
+                header: sample.header,
+                chi_out_m: b.chi_out_m,
+                t_out_n: b.t_out_n,
+            });
+        }
         watchdog.tick();
         ticker.wait();
     }
@@ -93,6 +118,28 @@ fn main() -> Result<()> {
     }
     link.close();
     Ok(())
+}
+
+/// The scenario's endoscope on its schedule (which starts at the epoch;
+/// the rig's clock starts now), or laid out as the calibration bench.
+fn rig(
+    scenario: &eval::Scenario,
+    bench: Option<(f64, f64)>,
+    epoch_ns: u64,
+    seed: u64,
+) -> plant::Rig {
+    let endoscope = eval::run::endoscope_of(scenario);
+    let (endoscope, schedule) = match bench {
+        Some((length_m, phi_l_deg)) => (
+            endoscope.with_length(length_m),
+            plant::ConfigSchedule::constant(phi_l_deg),
+        ),
+        None => {
+            let delay_s = node::scenario_time_s(node::monotonic_ns(), epoch_ns);
+            (endoscope, scenario.schedule().delayed(delay_s))
+        }
+    };
+    plant::Rig::new(endoscope, schedule, scenario.ads_params(), seed)
 }
 
 fn truth_sample(seq: u64, sample_time_ns: u64, t: &plant::Truth) -> msgs::Truth {

@@ -7,6 +7,7 @@ use models::{CapstanModel, HysteresisParams};
 use serde::{Deserialize, Serialize};
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct DofCalibration {
     pub lookup: LookupTable,
     /// (2)-(3) identified at [`Calibration::feedforward_phi_l_rad`].
@@ -20,8 +21,133 @@ pub struct DofCalibration {
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Calibration {
     pub dofs: [DofCalibration; 2],
     pub feedforward_phi_l_rad: f64,
     pub adaptive_phi_l_rad: f64,
+}
+
+impl Calibration {
+    /// Reads a calibration file (what `capstan calibrate` writes). The
+    /// error names the file's field that is wrong.
+    pub fn from_toml(text: &str) -> Result<Self, String> {
+        let c: Calibration = toml::from_str(text).map_err(|e| format!("calibration: {e}"))?;
+        c.validate()?;
+        Ok(c)
+    }
+
+    pub fn to_toml(&self) -> String {
+        toml::to_string_pretty(self).expect("a calibration always serialises")
+    }
+
+    /// Every number finite and physical, every table well formed.
+    pub fn validate(&self) -> Result<(), String> {
+        let angle = |name: &str, v: f64| check(name, v, 0.0, 20.0);
+        angle("feedforward_phi_l_rad", self.feedforward_phi_l_rad)?;
+        angle("adaptive_phi_l_rad", self.adaptive_phi_l_rad)?;
+        for (d, dof) in self.dofs.iter().enumerate() {
+            dof.validate()
+                .map_err(|e| format!("calibration: dofs[{d}].{e}"))?;
+        }
+        Ok(())
+    }
+}
+
+impl DofCalibration {
+    fn validate(&self) -> Result<(), String> {
+        let l = &self.lookup;
+        LookupTable::new(l.theta_rad.clone(), l.chi_out_m.clone(), l.t_out_n.clone())
+            .map_err(|e| format!("lookup: {e}"))?;
+        if let Some(v) = l
+            .chi_out_m
+            .iter()
+            .chain(&l.t_out_n)
+            .find(|v| !v.is_finite())
+        {
+            return Err(format!("lookup: {v} is not a finite value"));
+        }
+        let m = &self.capstan;
+        check("capstan.mu", m.mu, 0.0, 2.0)?;
+        check("capstan.length_m", m.length_m, 0.01, 5.0)?;
+        check("capstan.ea_n", m.ea_n, 0.0, 1e7)?;
+        check("capstan.t0_n", m.t0_n, -100.0, 100.0)?;
+        check("capstan.k_distal_n_per_m", m.k_distal_n_per_m, 0.0, 1e6)?;
+        check("capstan.penalty.p1_rad", m.penalty.p1_rad, -20.0, 20.0)?;
+        check("capstan.penalty.p0_rad", m.penalty.p0_rad, -20.0, 20.0)?;
+        for (name, h) in [
+            ("feedforward", &self.feedforward),
+            ("adaptive_start", &self.adaptive_start),
+        ] {
+            check(&format!("{name}.c"), h.c, 0.0, 10.0)?;
+            check(&format!("{name}.alpha_per_m"), h.alpha_per_m, 0.0, 1e9)?;
+            check(&format!("{name}.beta"), h.beta, -10.0, 10.0)?;
+            check(&format!("{name}.offset_m"), h.offset_m, -0.1, 0.1)?;
+        }
+        Ok(())
+    }
+}
+
+/// `v` finite and within `[min, max]`, or an error naming `name`.
+fn check(name: &str, v: f64, min: f64, max: f64) -> Result<(), String> {
+    if v.is_finite() && (min..=max).contains(&v) {
+        Ok(())
+    } else {
+        Err(format!("{name}: {v} is outside [{min}, {max}]"))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use models::LengthPenalty;
+
+    fn calibration() -> Calibration {
+        let h = HysteresisParams::from_shape(0.9, 0.5e-3, 0.8, 0.0);
+        let dof = DofCalibration {
+            lookup: LookupTable::new(vec![0.0, 1.0], vec![0.0, 4e-3], vec![0.5, 2.0]).unwrap(),
+            feedforward: h,
+            adaptive_start: h,
+            capstan: CapstanModel {
+                mu: 0.2,
+                penalty: LengthPenalty {
+                    p1_rad: 0.3,
+                    p0_rad: 0.4,
+                },
+                length_m: 1.0,
+                ea_n: 3000.0,
+                t0_n: 1.0,
+                k_distal_n_per_m: 400.0,
+            },
+        };
+        Calibration {
+            dofs: [dof.clone(), dof],
+            feedforward_phi_l_rad: 2.8,
+            adaptive_phi_l_rad: 3.1,
+        }
+    }
+
+    #[test]
+    fn round_trips_through_its_file() {
+        let c = calibration();
+        assert_eq!(Calibration::from_toml(&c.to_toml()).unwrap(), c);
+    }
+
+    #[test]
+    fn a_wrong_file_names_the_field() {
+        let mut c = calibration();
+        c.dofs[1].capstan.mu = f64::NAN;
+        let err = Calibration::from_toml(&c.to_toml()).unwrap_err();
+        assert!(err.contains("dofs[1].capstan.mu"), "{err}");
+        let mut c = calibration();
+        c.dofs[0].lookup.theta_rad = vec![1.0, 0.5];
+        let err = Calibration::from_toml(&c.to_toml()).unwrap_err();
+        assert!(
+            err.contains("dofs[0].lookup") && err.contains("increase"),
+            "{err}"
+        );
+        let err =
+            Calibration::from_toml(&format!("bogus = 1\n{}", calibration().to_toml())).unwrap_err();
+        assert!(err.contains("bogus"), "{err}");
+    }
 }

@@ -17,6 +17,8 @@ pub enum CalibrationError {
     Identify(#[from] IdentifyError),
     #[error("calibration: {0}")]
     Lookup(#[from] LookupError),
+    #[error("calibration: {0}")]
+    Bench(String),
 }
 
 const DT_S: f64 = 1e-3;
@@ -25,75 +27,118 @@ const LENGTHS_M: [f64; 5] = [0.04, 0.25, 0.5, 0.75, 1.0];
 /// Configurations of the tension sweeps.
 const SWEEP_ANGLES_DEG: [f64; 4] = [48.0, 90.0, 180.0, 450.0];
 
-/// Samples of one sweep: per step the encoder positions, and per ADS sample
-/// its step index and angles.
-struct Sweep {
-    chi_in_m: Vec<[f64; 2]>,
-    t_in_n: Vec<[f64; 2]>,
-    bench: Vec<plant::BenchReading>,
-    ads: Vec<(usize, [f64; 2])>,
+/// One sweep's set-up: which endoscope, cut to which sheath length, laid
+/// out at which fixed configuration.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SweepSetup {
+    pub kind: EndoscopeKind,
+    pub tool: Tool,
+    pub length_m: f64,
+    pub phi_l_deg: f64,
+    pub seed: u64,
 }
 
-fn sweep(
-    endoscope: Endoscope,
-    phi_l_deg: f64,
-    ads: AdsParams,
-    seed: u64,
-    setpoint: impl Fn(f64) -> f64,
-    duration_s: f64,
-) -> Sweep {
-    let mut rig = Rig::new(endoscope, ConfigSchedule::constant(phi_l_deg), ads, seed);
-    let steps = (duration_s / DT_S) as usize;
-    let mut s = Sweep {
-        chi_in_m: Vec::with_capacity(steps),
-        t_in_n: Vec::with_capacity(steps),
-        bench: Vec::with_capacity(steps),
-        ads: Vec::new(),
-    };
-    for k in 0..steps {
-        let x = setpoint(k as f64 * DT_S);
-        let out = rig.step(
-            [AxisCommand {
-                position_m: x,
+/// One board cycle of a sweep: the motors' side and the bench's.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SweepStep {
+    /// Since the sweep's start.
+    pub time_s: f64,
+    pub chi_in_m: [f64; 2],
+    pub t_in_n: [f64; 2],
+    pub bench: plant::BenchReading,
+}
+
+/// What a sweep recorded: every board cycle, and every ADS sample with the
+/// cycle it was taken in.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Sweep {
+    pub steps: Vec<SweepStep>,
+    pub ads: Vec<(usize, [f64; 2])>,
+}
+
+/// Where the protocol's sweeps run: the in-process plant ([`OfflineBench`])
+/// or the live rig through its processes (`capstan calibrate --live`).
+pub trait Bench {
+    /// Drives both axes' proximal positions along `setpoint_m(t)` for
+    /// `duration_s` on the endoscope of `setup`, recording the sweep.
+    fn sweep(
+        &mut self,
+        setup: &SweepSetup,
+        setpoint_m: &dyn Fn(f64) -> f64,
+        duration_s: f64,
+    ) -> Result<Sweep, CalibrationError>;
+}
+
+/// The protocol on the in-process plant, its ADS the measurement model.
+#[derive(Debug, Clone, Copy)]
+pub struct OfflineBench {
+    pub ads: AdsParams,
+}
+
+impl Bench for OfflineBench {
+    fn sweep(
+        &mut self,
+        setup: &SweepSetup,
+        setpoint_m: &dyn Fn(f64) -> f64,
+        duration_s: f64,
+    ) -> Result<Sweep, CalibrationError> {
+        let endoscope = Endoscope::nominal(setup.kind, setup.tool).with_length(setup.length_m);
+        let schedule = ConfigSchedule::constant(setup.phi_l_deg);
+        let mut rig = Rig::new(endoscope, schedule, self.ads, setup.seed);
+        let n = (duration_s / DT_S) as usize;
+        let mut s = Sweep {
+            steps: Vec::with_capacity(n),
+            ads: Vec::new(),
+        };
+        for k in 0..n {
+            let time_s = k as f64 * DT_S;
+            let command = AxisCommand {
+                position_m: setpoint_m(time_s),
                 tension_ff_n: 0.0,
-            }; 2],
-            DT_S,
-        );
-        s.chi_in_m.push(out.board.axes.map(|a| a.chi_in_m()));
-        s.t_in_n.push(out.board.axes.map(|a| a.t_in_n()));
-        s.bench.push(rig.bench_reading());
-        if let Some(a) = out.ads {
-            let index = ((a.sample_time_s / DT_S).round() as usize)
-                .saturating_sub(1)
-                .min(k);
-            s.ads.push((index, a.theta_rad));
+            };
+            let out = rig.step([command; 2], DT_S);
+            s.steps.push(SweepStep {
+                time_s,
+                chi_in_m: out.board.axes.map(|a| a.chi_in_m()),
+                t_in_n: out.board.axes.map(|a| a.t_in_n()),
+                bench: rig.bench_reading(),
+            });
+            if let Some(a) = out.ads {
+                let index = ((a.sample_time_s / DT_S).round() as usize)
+                    .saturating_sub(1)
+                    .min(k);
+                s.ads.push((index, a.theta_rad));
+            }
         }
+        Ok(s)
     }
-    s
 }
 
 /// Slow up-and-down sweep of a detached bending section: theta against the
 /// bench's displacement and tension, binned into a table.
 fn record_lookup(
+    bench: &mut dyn Bench,
     kind: EndoscopeKind,
     tool: Tool,
-    ads: AdsParams,
     seed: u64,
 ) -> Result<[LookupTable; 2], CalibrationError> {
-    let bench = Endoscope::nominal(kind, tool).with_length(0.04);
+    let setup = SweepSetup {
+        kind,
+        tool,
+        length_m: 0.04,
+        phi_l_deg: 0.0,
+        seed,
+    };
     let triangle = |t: f64| 12e-3 * (1.0 - (t / 5.0 - 1.0).abs());
-    let s = sweep(bench, 0.0, ads, seed, triangle, 10.0);
+    let s = bench.sweep(&setup, &triangle, 10.0)?;
     let table = |dof: usize| {
         const BINS: usize = 48;
         let rows: Vec<(f64, f64, f64)> = s
             .ads
             .iter()
             .map(|&(k, theta)| {
-                (
-                    theta[dof],
-                    s.bench[k].chi_out_m[dof],
-                    s.bench[k].t_out_n[dof],
-                )
+                let b = s.steps[k].bench;
+                (theta[dof], b.chi_out_m[dof], b.t_out_n[dof])
             })
             .collect();
         let (lo, hi) = rows
@@ -117,15 +162,16 @@ fn record_lookup(
     Ok([table(0)?, table(1)?])
 }
 
-/// Means over consecutive windows of `width` ADS samples within `keep`.
+/// Consecutive windows of `width` ADS samples, all taken at sweep times
+/// within `keep`.
 fn windows<'a>(
     s: &'a Sweep,
     width: usize,
-    keep: impl Fn(usize) -> bool + 'a,
+    keep: impl Fn(f64) -> bool + 'a,
 ) -> impl Iterator<Item = &'a [(usize, [f64; 2])]> + 'a {
     s.ads
         .chunks(width)
-        .filter(move |w| w.len() == width && w.iter().all(|(k, _)| keep(*k)))
+        .filter(move |w| w.len() == width && w.iter().all(|(k, _)| keep(s.steps[*k].time_s)))
 }
 
 fn mean(values: impl Iterator<Item = f64>) -> f64 {
@@ -135,46 +181,57 @@ fn mean(values: impl Iterator<Item = f64>) -> f64 {
 
 /// Pull-phase tension ratios over lengths and angles.
 fn tension_samples(
+    bench: &mut dyn Bench,
     kind: EndoscopeKind,
     tool: Tool,
     lookup: &[LookupTable; 2],
-    ads: AdsParams,
     seed: u64,
-) -> Vec<TensionSample> {
+) -> Result<Vec<TensionSample>, CalibrationError> {
     let mut samples = vec![];
     for (i, &length_m) in LENGTHS_M.iter().enumerate() {
         for (j, &deg) in SWEEP_ANGLES_DEG.iter().enumerate() {
-            let e = Endoscope::nominal(kind, tool).with_length(length_m);
+            let setup = SweepSetup {
+                kind,
+                tool,
+                length_m,
+                phi_l_deg: deg,
+                seed: seed + (i * 10 + j) as u64,
+            };
             let ramp = |t: f64| 12e-3 * (t / 3.0).min(1.0);
-            let s = sweep(e, deg, ads, seed + (i * 10 + j) as u64, ramp, 3.0);
+            let s = bench.sweep(&setup, &ramp, 3.0)?;
             // Full sliding in the second half of the ramp.
-            for w in windows(&s, 10, |k| k > 1500 && k < 3000) {
+            for w in windows(&s, 10, |t| t > 1.5 && t < 3.0) {
                 for dof in 0..2 {
                     samples.push(TensionSample {
                         length_m,
                         phi_l_rad: deg.to_radians(),
-                        t_in_n: mean(w.iter().map(|(k, _)| s.t_in_n[*k][dof])),
+                        t_in_n: mean(w.iter().map(|(k, _)| s.steps[*k].t_in_n[dof])),
                         t_out_n: mean(w.iter().map(|(_, th)| lookup[dof].t_out_n(th[dof]))),
                     });
                 }
             }
         }
     }
-    samples
+    Ok(samples)
 }
 
 /// Elongation in full sliding, pulling and releasing, at the type's length.
 fn elongation_samples(
-    kind: EndoscopeKind,
-    tool: Tool,
+    bench: &mut dyn Bench,
+    (kind, tool): (EndoscopeKind, Tool),
     lookup: &[LookupTable; 2],
     capstan: &CapstanModel,
-    ads: AdsParams,
     seed: u64,
-) -> [Vec<ElongationSample>; 2] {
+) -> Result<[Vec<ElongationSample>; 2], CalibrationError> {
     let mut out = [vec![], vec![]];
     for (j, deg) in [90.0_f64, 180.0].into_iter().enumerate() {
-        let e = Endoscope::nominal(kind, tool);
+        let setup = SweepSetup {
+            kind,
+            tool,
+            length_m: kind.length_m(),
+            phi_l_deg: deg,
+            seed: seed + 100 + j as u64,
+        };
         // 0 -> 11 mm in 3 s, back to 1 mm in 3 s.
         let triangle = |t: f64| {
             if t < 3.0 {
@@ -183,26 +240,24 @@ fn elongation_samples(
                 11e-3 - 10e-3 * (t - 3.0) / 3.0
             }
         };
-        let s = sweep(e, deg, ads, seed + 100 + j as u64, triangle, 6.0);
+        let s = bench.sweep(&setup, &triangle, 6.0)?;
         let x = capstan.mu * capstan.effective_angle_rad(deg.to_radians());
-        for (direction, range) in [
-            (Direction::Pull, 1500..3000),
-            (Direction::Release, 4500..6000),
-        ] {
-            for w in windows(&s, 10, |k| range.contains(&k)) {
+        for (direction, range) in [(Direction::Pull, 1.5..3.0), (Direction::Release, 4.5..6.0)] {
+            for w in windows(&s, 10, |t| range.contains(&t)) {
                 for dof in 0..2 {
                     let chi_out = mean(w.iter().map(|(_, th)| lookup[dof].chi_out_m(th[dof])));
                     out[dof].push(ElongationSample {
                         direction,
                         friction_exponent: x,
                         t_out_n: mean(w.iter().map(|(_, th)| lookup[dof].t_out_n(th[dof]))),
-                        elongation_m: mean(w.iter().map(|(k, _)| s.chi_in_m[*k][dof])) - chi_out,
+                        elongation_m: mean(w.iter().map(|(k, _)| s.steps[*k].chi_in_m[dof]))
+                            - chi_out,
                     });
                 }
             }
         }
     }
-    out
+    Ok(out)
 }
 
 /// The excitation of the hysteresis sweeps: a random smooth input over the
@@ -227,24 +282,27 @@ const EXCITATION_SEED: u64 = 0x5eeb;
 
 /// Identifies (2)-(3) at one configuration, per DOF.
 fn identify_hysteresis(
-    kind: EndoscopeKind,
-    tool: Tool,
+    bench: &mut dyn Bench,
+    (kind, tool): (EndoscopeKind, Tool),
     phi_l_deg: f64,
     lookup: &[LookupTable; 2],
-    ads: AdsParams,
     seed: u64,
 ) -> Result<[models::HysteresisParams; 2], CalibrationError> {
     let input = excitation(EXCITATION_SEED);
-    let s = sweep(
-        Endoscope::nominal(kind, tool),
+    let setup = SweepSetup {
+        kind,
+        tool,
+        length_m: kind.length_m(),
         phi_l_deg,
-        ads,
         seed,
-        |t| input.at(t).0,
-        HYSTERESIS_SWEEP_S,
-    );
+    };
+    let s = bench.sweep(&setup, &|t| input.at(t).0, HYSTERESIS_SWEEP_S)?;
     let fit = |dof: usize| {
-        let chi_in: Vec<f64> = s.ads.iter().map(|(k, _)| s.chi_in_m[*k][dof]).collect();
+        let chi_in: Vec<f64> = s
+            .ads
+            .iter()
+            .map(|(k, _)| s.steps[*k].chi_in_m[dof])
+            .collect();
         let chi_out: Vec<f64> = s
             .ads
             .iter()
@@ -255,8 +313,7 @@ fn identify_hysteresis(
     Ok([fit(0)?, fit(1)?])
 }
 
-/// Runs the whole protocol for one endoscope type and tool, on the batch-mean
-/// endoscope (the paper's "modified gastroscope / colonoscope").
+/// The protocol on the in-process plant (see [`calibrate_on`]).
 pub fn calibrate(
     kind: EndoscopeKind,
     tool: Tool,
@@ -265,8 +322,36 @@ pub fn calibrate(
     ads: AdsParams,
     seed: u64,
 ) -> Result<Calibration, CalibrationError> {
-    let lookup = record_lookup(kind, tool, ads, seed)?;
-    let fit = identify::fit_capstan(&tension_samples(kind, tool, &lookup, ads, seed + 1))?;
+    let protocol = Protocol {
+        kind,
+        tool,
+        feedforward_phi_l_deg,
+        adaptive_phi_l_deg,
+        seed,
+    };
+    calibrate_on(&mut OfflineBench { ads }, &protocol)
+}
+
+/// What the protocol calibrates: one endoscope type and tool, the
+/// batch-mean endoscope (the paper's "modified gastroscope / colonoscope"),
+/// with hysteresis identified at the two configurations the schemes need.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Protocol {
+    pub kind: EndoscopeKind,
+    pub tool: Tool,
+    pub feedforward_phi_l_deg: f64,
+    pub adaptive_phi_l_deg: f64,
+    pub seed: u64,
+}
+
+/// The sweeps [`calibrate_on`] runs, in order, for a progress report.
+pub const SWEEPS: usize = 1 + LENGTHS_M.len() * SWEEP_ANGLES_DEG.len() + 2 + 2;
+
+/// Runs the whole protocol on `bench`.
+pub fn calibrate_on(bench: &mut dyn Bench, p: &Protocol) -> Result<Calibration, CalibrationError> {
+    let (kind, tool, seed) = (p.kind, p.tool, p.seed);
+    let lookup = record_lookup(bench, kind, tool, seed)?;
+    let fit = identify::fit_capstan(&tension_samples(bench, kind, tool, &lookup, seed + 1)?)?;
     let length_m = kind.length_m();
     let first_guess = CapstanModel {
         mu: fit.mu,
@@ -276,9 +361,15 @@ pub fn calibrate(
         t0_n: 1.0,
         k_distal_n_per_m: 1.0,
     };
-    let elongation = elongation_samples(kind, tool, &lookup, &first_guess, ads, seed + 2);
-    let ff = identify_hysteresis(kind, tool, feedforward_phi_l_deg, &lookup, ads, seed + 3)?;
-    let ad = identify_hysteresis(kind, tool, adaptive_phi_l_deg, &lookup, ads, seed + 4)?;
+    let elongation = elongation_samples(bench, (kind, tool), &lookup, &first_guess, seed + 2)?;
+    let ff = identify_hysteresis(
+        bench,
+        (kind, tool),
+        p.feedforward_phi_l_deg,
+        &lookup,
+        seed + 3,
+    )?;
+    let ad = identify_hysteresis(bench, (kind, tool), p.adaptive_phi_l_deg, &lookup, seed + 4)?;
     let dof = |d: usize| -> Result<DofCalibration, CalibrationError> {
         let (ea_n, t0_n) = identify::fit_compliance(length_m, &elongation[d])?;
         let capstan = CapstanModel {
@@ -296,8 +387,8 @@ pub fn calibrate(
     };
     Ok(Calibration {
         dofs: [dof(0)?, dof(1)?],
-        feedforward_phi_l_rad: feedforward_phi_l_deg.to_radians(),
-        adaptive_phi_l_rad: adaptive_phi_l_deg.to_radians(),
+        feedforward_phi_l_rad: p.feedforward_phi_l_deg.to_radians(),
+        adaptive_phi_l_rad: p.adaptive_phi_l_deg.to_radians(),
     })
 }
 

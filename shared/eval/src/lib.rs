@@ -2,6 +2,7 @@
 //! protocol, runs, metrics, gain tuning, the study with its ANOVA, and plots.
 
 pub mod calibrate;
+pub mod calibration_file;
 pub mod metrics;
 pub mod run;
 pub mod scenario;

@@ -27,6 +27,7 @@ impl Direction {
 
 /// Length penalty as an equivalent extra wrap angle, `P(L) = p1*ln(L) + p0`.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct LengthPenalty {
     pub p1_rad: f64,
     pub p0_rad: f64,
@@ -40,6 +41,7 @@ impl LengthPenalty {
 
 /// Static model of one TSS with uniform curvature along its length.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct CapstanModel {
     /// Friction coefficient between tendon and sheath.
     pub mu: f64,

@@ -15,6 +15,7 @@ use serde::{Deserialize, Serialize};
 
 /// Parameters of (2)-(3).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct HysteresisParams {
     /// Mean slope `dchi_out/dchi_in` of the branches.
     pub c: f64,

@@ -371,6 +371,18 @@ pub struct Truth {
     pub theta_rad: [f64; DOFS],
 }
 
+/// `bench/reading`: the calibration bench's instruments on the detached
+/// bending section (a displacement sensor and a load cell where the tendon
+/// enters it). Only a rig laid out as a bench publishes it.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, JsonSchema)]
+#[type_name("capstan.BenchReading.v1")]
+#[repr(C)]
+pub struct BenchReading {
+    pub header: Header,
+    pub chi_out_m: [f64; DOFS],
+    pub t_out_n: [f64; DOFS],
+}
+
 /// Service names, all in one place.
 pub mod service {
     pub const MOTOR_STATE: &str = "capstan/motor/state";
@@ -386,6 +398,7 @@ pub mod service {
     /// Request-response: switch the running scheme.
     pub const CONTROLLER_SWITCH: &str = "capstan/controller/switch";
     pub const TRUTH: &str = "capstan/truth/state";
+    pub const BENCH_READING: &str = "capstan/bench/reading";
     /// Event: `motor-io` published a `motor/state` sample. The controller
     /// sleeps on it, so each cycle starts when the board's frame arrives.
     pub const MOTOR_STATE_READY: &str = "capstan/motor/state/ready";
@@ -398,7 +411,7 @@ pub mod service {
     pub const MOTOR_COMMAND_READY: &str = "capstan/motor/command/ready";
 
     /// Every publish-subscribe topic, for the logger and `capstan status`.
-    pub const TOPICS: [&str; 8] = [
+    pub const TOPICS: [&str; 9] = [
         MOTOR_STATE,
         MOTOR_COMMAND,
         REFERENCE,
@@ -407,6 +420,7 @@ pub mod service {
         CONFIG_STATE,
         CONTROLLER_STATUS,
         TRUTH,
+        BENCH_READING,
     ];
 }
 
@@ -560,7 +574,8 @@ stamped!(
     AdsImu,
     ConfigState,
     ControllerStatus,
-    Truth
+    Truth,
+    BenchReading
 );
 
 /// Quality of service, all in one place.

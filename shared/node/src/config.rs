@@ -42,3 +42,12 @@ pub fn load_toml<T: DeserializeOwned>(
     })?;
     Ok(value)
 }
+
+/// A command-line number within `[min, max]` (a `clap` value parser);
+/// the error says what was expected.
+pub fn parse_in_range(text: &str, min: f64, max: f64, what: &str) -> Result<f64, String> {
+    match text.parse::<f64>() {
+        Ok(v) if v.is_finite() && (min..=max).contains(&v) => Ok(v),
+        _ => Err(format!("{text:?}: expected {what}, {min} to {max}")),
+    }
+}

@@ -13,7 +13,7 @@ pub mod domain;
 pub mod realtime;
 pub mod systemd;
 
-pub use config::{load_toml, ConfigError};
+pub use config::{load_toml, parse_in_range, ConfigError};
 pub use domain::{Domain, DomainError};
 pub use realtime::{Realtime, RealtimeError};
 pub use systemd::Watchdog;

@@ -1,0 +1,434 @@
+//! `capstan calibrate`: the calibration protocol, offline on the
+//! in-process plant or (`--live`) on the rig through its processes. Each sweep lays the rig out as the bench (`rig-sim
+//! --bench-*`; on hardware, the custom endoscope on the board), starts
+//! `motor-io` and `ads`, takes the motor lease and commands the sweep's
+//! positions at every `motor/state`, recording the board's side
+//! (`motor/state`), the bench instruments (`bench/reading`) and the ADS
+//! (`ads/shape`). The recordings are aligned on their sample times into the
+//! same [`Sweep`] the offline bench produces, so one protocol serves both.
+
+use crate::system::{self, Spec, System};
+use anyhow::{anyhow, bail, Context, Result};
+use eval::calibrate::{
+    Bench, CalibrationError, OfflineBench, Protocol, Sweep, SweepSetup, SweepStep,
+};
+use eval::calibration_file::{BenchKind, CalibrationFile, MadeFor};
+use iceoryx2::prelude::*;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+type Ipc = ipc::Service;
+
+/// The lease holder's name on `motor/state`.
+const INSTANCE: &str = "calibrate";
+/// How long the rig gets to come up and the ADS to settle.
+const START_TIMEOUT: Duration = Duration::from_secs(30);
+/// A sweep with fewer healthy ADS samples than this share of its length
+/// at the ADS's nominal 100 Hz is refused.
+const MIN_ADS_HZ: f64 = 50.0;
+
+/// `capstan calibrate`: runs the protocol for the scenario's endoscope and
+/// tool on `bench` and writes the calibration file to `out`.
+pub fn calibrate(
+    bench: BenchKind,
+    scenario_path: Option<&std::path::Path>,
+    seed: u64,
+    out: &std::path::Path,
+) -> Result<()> {
+    let scenario = crate::offline::load_scenario(scenario_path)?;
+    let protocol = Protocol {
+        kind: scenario.endoscope,
+        tool: scenario.tool,
+        feedforward_phi_l_deg: scenario.calibration.feedforward_phi_l_deg,
+        adaptive_phi_l_deg: scenario.calibration.adaptive_phi_l_deg,
+        seed,
+    };
+    let started = Instant::now();
+    let calibration = match bench {
+        BenchKind::Offline => eval::calibrate::calibrate_on(
+            &mut OfflineBench {
+                ads: scenario.ads_params(),
+            },
+            &protocol,
+        ),
+        BenchKind::Live => eval::calibrate::calibrate_on(
+            &mut LiveBench::new(scenario_path.map(Into::into)),
+            &protocol,
+        ),
+    }?;
+    let file = CalibrationFile {
+        made_for: MadeFor {
+            endoscope: scenario.endoscope,
+            tool: scenario.tool,
+            bench,
+            seed,
+        },
+        calibration,
+    };
+    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    std::fs::write(out, file.to_toml()).with_context(|| format!("writing {}", out.display()))?;
+    print!("{}", summary(&file.calibration));
+    println!(
+        "wrote {} ({bench:?} bench, {:.0} s)",
+        out.display(),
+        started.elapsed().as_secs_f64()
+    );
+    Ok(())
+}
+
+/// The identified numbers a user checks, per DOF.
+fn summary(c: &control::Calibration) -> String {
+    let mut text =
+        String::from("dof   mu      P(L) rad  EA N     k N/m    gap@ff mm  gap@adaptive mm\n");
+    for (d, dof) in c.dofs.iter().enumerate() {
+        let m = &dof.capstan;
+        text += &format!(
+            "{d}     {:.4}  {:+.3}    {:<8.0} {:<8.1} {:.3}      {:.3}\n",
+            m.mu,
+            m.penalty.at(m.length_m),
+            m.ea_n,
+            m.k_distal_n_per_m,
+            2e3 * dof.feedforward.half_gap_m(),
+            2e3 * dof.adaptive_start.half_gap_m(),
+        );
+    }
+    text
+}
+
+struct LiveBench {
+    scenario: Option<PathBuf>,
+    sweeps: usize,
+}
+
+impl LiveBench {
+    fn new(scenario: Option<PathBuf>) -> Self {
+        Self {
+            scenario,
+            sweeps: 0,
+        }
+    }
+}
+
+impl Bench for LiveBench {
+    fn sweep(
+        &mut self,
+        setup: &SweepSetup,
+        setpoint_m: &dyn Fn(f64) -> f64,
+        duration_s: f64,
+    ) -> Result<Sweep, CalibrationError> {
+        self.sweeps += 1;
+        eprintln!(
+            "sweep {}/{}: sheath {} m at {} deg, {duration_s} s",
+            self.sweeps,
+            eval::calibrate::SWEEPS,
+            setup.length_m,
+            setup.phi_l_deg
+        );
+        self.run(setup, setpoint_m, duration_s)
+            .map_err(|e| CalibrationError::Bench(format!("live sweep {}: {e:#}", self.sweeps)))
+    }
+}
+
+/// What one sweep recorded, each stream in arrival order.
+#[derive(Default)]
+struct Recording {
+    /// (time s, chi_in m, t_in N) per board cycle.
+    states: Vec<(f64, [f64; 2], [f64; 2])>,
+    bench: Vec<(f64, plant::BenchReading)>,
+    /// Healthy ADS samples only.
+    ads: Vec<(f64, [f64; 2])>,
+}
+
+struct Ports {
+    states: iceoryx2::port::subscriber::Subscriber<Ipc, msgs::MotorState, ()>,
+    state_ready: iceoryx2::port::listener::Listener<Ipc>,
+    bench: iceoryx2::port::subscriber::Subscriber<Ipc, msgs::BenchReading, ()>,
+    shapes: iceoryx2::port::subscriber::Subscriber<Ipc, msgs::AdsShape, ()>,
+    commands: iceoryx2::port::publisher::Publisher<Ipc, msgs::MotorCommand, ()>,
+    command_ready: iceoryx2::port::notifier::Notifier<Ipc>,
+    lease: iceoryx2::port::client::Client<Ipc, msgs::LeaseRequest, (), msgs::LeaseGrant, ()>,
+}
+
+impl Ports {
+    fn open(node: &Node<Ipc>) -> Result<Self> {
+        let e = anyhow::Error::msg;
+        let dbg = |x: &dyn std::fmt::Debug| format!("{x:?}");
+        Ok(Self {
+            states: msgs::subscriber(node, msgs::service::MOTOR_STATE).map_err(e)?,
+            state_ready: msgs::open_event(node, msgs::service::MOTOR_STATE_READY)
+                .and_then(|f| f.listener_builder().create().map_err(|x| dbg(&x)))
+                .map_err(|x| anyhow!("motor/state/ready listener: {x}"))?,
+            bench: msgs::subscriber(node, msgs::service::BENCH_READING).map_err(e)?,
+            shapes: msgs::subscriber(node, msgs::service::ADS_SHAPE).map_err(e)?,
+            commands: msgs::publisher(node, msgs::service::MOTOR_COMMAND).map_err(e)?,
+            command_ready: msgs::open_event(node, msgs::service::MOTOR_COMMAND_READY)
+                .and_then(|f| f.notifier_builder().create().map_err(|x| dbg(&x)))
+                .map_err(|x| anyhow!("motor/command/ready notifier: {x}"))?,
+            lease: msgs::open_request_response(node, msgs::service::MOTOR_LEASE)
+                .and_then(|f| f.client_builder().create().map_err(|x| dbg(&x)))
+                .map_err(|x| anyhow!("motor/lease client: {x}"))?,
+        })
+    }
+}
+
+impl LiveBench {
+    fn run(
+        &self,
+        setup: &SweepSetup,
+        setpoint_m: &dyn Fn(f64) -> f64,
+        duration_s: f64,
+    ) -> Result<Sweep> {
+        let domain = format!("cal{}-{}", std::process::id(), self.sweeps);
+        let run_dir = system::run_dir(&domain);
+        let spec = Spec {
+            domain: domain.clone(),
+            scheme: control::Scheme::Feedback,
+            seed: setup.seed,
+            scenario: self.scenario.clone(),
+            epoch_ns: node::monotonic_ns(),
+            run_dir: run_dir.clone(),
+            log: None,
+            service_logs: Some(run_dir.join("logs")),
+            calibration: None,
+            bench: Some((setup.length_m, setup.phi_l_deg)),
+        };
+        let node = node::open_node(&node::Domain::new(&domain)?, "capstan-calibrate")?;
+        let ports = Ports::open(&node)?;
+        let mut system = System::start(&spec)?;
+        let outcome = self.drive(&mut system, &node, &ports, setpoint_m, duration_s);
+        for (name, status) in system.stop() {
+            if !status.is_some_and(|s| s.success()) {
+                eprintln!("{name} did not stop cleanly: {status:?}");
+            }
+        }
+        let recording = outcome?;
+        align(&recording, duration_s)
+    }
+
+    /// Waits for a settled ADS and the lease, then commands the sweep.
+    fn drive(
+        &self,
+        system: &mut System,
+        node: &Node<Ipc>,
+        ports: &Ports,
+        setpoint_m: &dyn Fn(f64) -> f64,
+        duration_s: f64,
+    ) -> Result<Recording> {
+        let instance = msgs::InstanceName::parse(INSTANCE)
+            .map_err(anyhow::Error::msg)?
+            .id();
+        let deadline = Instant::now() + START_TIMEOUT;
+        let epoch = self.take_lease(system, node, ports, instance, deadline)?;
+        let mut rec = Recording::default();
+        let mut start_ns = None;
+        let mut seq = 0u64;
+        loop {
+            guard(system, node)?;
+            let _ = ports
+                .state_ready
+                .timed_wait(|_| {}, Duration::from_millis(10));
+            while let Some(state) = ports.states.receive().map_err(|e| anyhow!("{e:?}"))? {
+                let start = *start_ns.get_or_insert(state.header.sample_time_ns);
+                let t = node::scenario_time_s(start, state.header.sample_time_ns);
+                if t >= duration_s {
+                    drain(ports, &mut rec, start)?;
+                    return Ok(rec);
+                }
+                seq += 1;
+                command(ports, &state, instance, epoch, seq, setpoint_m(t));
+                rec.states.push((
+                    t,
+                    state.axes.map(|a| a.chi_in_m),
+                    state.axes.map(|a| a.t_in_n),
+                ));
+            }
+            if let Some(start) = start_ns {
+                drain(ports, &mut rec, start)?;
+            }
+        }
+    }
+
+    /// Waits for healthy `ads/shape` samples, then asks `motor-io` for the
+    /// lease; returns its epoch.
+    fn take_lease(
+        &self,
+        system: &mut System,
+        node: &Node<Ipc>,
+        ports: &Ports,
+        instance: u64,
+        deadline: Instant,
+    ) -> Result<u64> {
+        let mut healthy = 0;
+        while healthy < 20 {
+            guard(system, node)?;
+            if Instant::now() > deadline {
+                bail!("no settled ads/shape within {START_TIMEOUT:?}");
+            }
+            while let Some(s) = ports.shapes.receive().map_err(|e| anyhow!("{e:?}"))? {
+                healthy = if s.failed_modules == 0 {
+                    healthy + 1
+                } else {
+                    0
+                };
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        let pending = ports
+            .lease
+            .send_copy(msgs::LeaseRequest {
+                instance_id: instance,
+            })
+            .map_err(|e| anyhow!("motor/lease request: {e:?}"))?;
+        loop {
+            guard(system, node)?;
+            if let Some(grant) = pending.receive().map_err(|e| anyhow!("{e:?}"))? {
+                if grant.instance_id == instance {
+                    return Ok(grant.lease_epoch);
+                }
+                bail!(
+                    "motor-io granted the lease to instance {}",
+                    grant.instance_id
+                );
+            }
+            if Instant::now() > deadline {
+                bail!("motor-io did not grant the lease within {START_TIMEOUT:?}");
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+    }
+}
+
+/// Fails when a service died or we were told to stop.
+fn guard(system: &mut System, node: &Node<Ipc>) -> Result<()> {
+    if let Some((name, status)) = system.exited() {
+        bail!("{name} exited ({status}){}", system.last_words(name));
+    }
+    node.wait(Duration::ZERO)
+        .map_err(|_| anyhow!("interrupted"))
+        .context("calibration sweep")
+}
+
+fn command(
+    ports: &Ports,
+    state: &msgs::MotorState,
+    instance: u64,
+    epoch: u64,
+    seq: u64,
+    position_m: f64,
+) {
+    let axis = msgs::MotorAxisCommand {
+        position_m,
+        tension_ff_n: 0.0,
+        mode: msgs::AxisMode::Position as u8,
+    };
+    let sample = msgs::MotorCommand {
+        header: msgs::Header {
+            seq,
+            sample_time_ns: node::monotonic_ns(),
+        },
+        instance_id: instance,
+        lease_epoch: epoch,
+        state_seq: state.header.seq,
+        axes: [axis; msgs::DOFS],
+    };
+    let _ = ports.commands.send_copy(sample);
+    let _ = ports.command_ready.notify();
+}
+
+/// Moves what arrived on `bench/reading` and `ads/shape` into the
+/// recording, in sweep time.
+fn drain(ports: &Ports, rec: &mut Recording, start_ns: u64) -> Result<()> {
+    while let Some(b) = ports.bench.receive().map_err(|e| anyhow!("{e:?}"))? {
+        let reading = plant::BenchReading {
+            chi_out_m: b.chi_out_m,
+            t_out_n: b.t_out_n,
+        };
+        rec.bench.push((
+            node::scenario_time_s(start_ns, b.header.sample_time_ns),
+            reading,
+        ));
+    }
+    while let Some(s) = ports.shapes.receive().map_err(|e| anyhow!("{e:?}"))? {
+        if s.failed_modules == 0 {
+            rec.ads.push((
+                node::scenario_time_s(start_ns, s.header.sample_time_ns),
+                s.theta_rad,
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// The recording as a [`Sweep`]: each board cycle with the bench reading
+/// nearest in time, each ADS sample with the cycle nearest in time.
+fn align(rec: &Recording, duration_s: f64) -> Result<Sweep> {
+    if rec.bench.is_empty() {
+        bail!("no bench/reading arrived: is rig-sim laid out as the bench?");
+    }
+    let nearest = |times: &[f64], t: f64| -> usize {
+        let i = times.partition_point(|&x| x < t);
+        match (i.checked_sub(1), times.get(i)) {
+            (Some(j), Some(&after)) if t - times[j] <= after - t => j,
+            (Some(j), None) => j,
+            _ => i,
+        }
+    };
+    let bench_times: Vec<f64> = rec.bench.iter().map(|b| b.0).collect();
+    let steps: Vec<SweepStep> = rec
+        .states
+        .iter()
+        .map(|&(time_s, chi_in_m, t_in_n)| SweepStep {
+            time_s,
+            chi_in_m,
+            t_in_n,
+            bench: rec.bench[nearest(&bench_times, time_s)].1,
+        })
+        .collect();
+    let step_times: Vec<f64> = steps.iter().map(|s| s.time_s).collect();
+    let ads: Vec<(usize, [f64; 2])> = rec
+        .ads
+        .iter()
+        .filter(|(t, _)| (0.0..duration_s).contains(t))
+        .map(|&(t, theta)| (nearest(&step_times, t), theta))
+        .collect();
+    if (ads.len() as f64) < MIN_ADS_HZ * duration_s {
+        bail!(
+            "{} healthy ADS samples in {duration_s} s (at least {MIN_ADS_HZ} Hz expected)",
+            ads.len()
+        );
+    }
+    Ok(Sweep { steps, ads })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn align_pairs_each_stream_with_the_nearest_cycle() {
+        let bench = |chi: f64| plant::BenchReading {
+            chi_out_m: [chi; 2],
+            t_out_n: [0.0; 2],
+        };
+        let rec = Recording {
+            states: (0..100)
+                .map(|k| (k as f64 * 1e-3, [k as f64; 2], [0.0; 2]))
+                .collect(),
+            bench: (0..100)
+                .map(|k| (k as f64 * 1e-3 + 0.4e-3, bench(k as f64)))
+                .collect(),
+            ads: (0..20)
+                .map(|k| (k as f64 * 5e-3 + 0.2e-3, [k as f64; 2]))
+                .collect(),
+        };
+        let s = align(&rec, 0.1).unwrap();
+        assert_eq!(s.steps.len(), 100);
+        assert_eq!(s.steps[10].bench.chi_out_m[0], 10.0);
+        assert_eq!(s.ads.len(), 20);
+        assert_eq!(s.ads[3].0, 15);
+        let refused = align(&Recording { ads: vec![], ..rec }, 0.1);
+        assert!(refused.is_err());
+    }
+}

@@ -1,0 +1,73 @@
+//! `capstan calibrate --live`: the whole protocol on the rig through its
+//! processes (25 sweeps, each on a fresh `rig-sim` laid out as the bench,
+//! `motor-io` and `ads`), against the plant's physics and the offline
+//! protocol, and the file it writes is one the controller accepts.
+
+use eval::calibration_file::{BenchKind, CalibrationFile};
+use plant::{Endoscope, EndoscopeKind, Tool};
+use std::process::Command;
+
+const CAPSTAN: &str = env!("CARGO_BIN_EXE_capstan");
+
+fn within(name: &str, value: f64, truth: f64, tolerance: f64) {
+    assert!(
+        (value / truth - 1.0).abs() <= tolerance,
+        "{name}: {value} against {truth} (tolerance {:.0} %)",
+        100.0 * tolerance
+    );
+}
+
+#[test]
+fn live_calibration_recovers_the_physics_and_agrees_with_the_offline_protocol() {
+    testkit::sibling_binary(CAPSTAN, "rig-sim");
+    let dir = testkit::scratch_dir("live-cal");
+    let out = dir.join("calibration.toml");
+    let run = testkit::succeed(Command::new(CAPSTAN).args([
+        "calibrate",
+        "--live",
+        "--out",
+        &out.to_string_lossy(),
+    ]));
+    assert!(
+        String::from_utf8_lossy(&run.stdout).contains("Live bench"),
+        "{}",
+        String::from_utf8_lossy(&run.stdout)
+    );
+    let live = CalibrationFile::load(&out).unwrap();
+    assert_eq!(live.made_for.bench, BenchKind::Live);
+    live.check_fits(&eval::Scenario::paper()).unwrap();
+
+    let offline = eval::experiment::calibration_for(&eval::Scenario::paper()).unwrap();
+    let truth = Endoscope::nominal(EndoscopeKind::Gastroscope, Tool::BiopsyForceps);
+    for d in 0..2 {
+        let (l, o) = (&live.calibration.dofs[d], &offline.dofs[d]);
+        let chain = truth.dofs[d].chain;
+        // Against the plant, as tight as the offline protocol's own test.
+        within("mu", l.capstan.mu, chain.mu, 0.1);
+        within(
+            "k_distal",
+            l.capstan.k_distal_n_per_m,
+            chain.k_distal_n_per_m,
+            0.05,
+        );
+        within("EA", l.capstan.ea_n, chain.ea_n, 0.25);
+        // Against the offline protocol: the same sweeps, sensed by the
+        // IMUs and fusion instead of the measurement model.
+        within("mu vs offline", l.capstan.mu, o.capstan.mu, 0.03);
+        let (l_ff, o_ff) = (l.feedforward.half_gap_m(), o.feedforward.half_gap_m());
+        let (l_ad, o_ad) = (l.adaptive_start.half_gap_m(), o.adaptive_start.half_gap_m());
+        within("gap at 160 deg", l_ff, o_ff, 0.15);
+        within("gap at 180 deg", l_ad, o_ad, 0.15);
+        assert!(
+            l_ad > l_ff,
+            "dof {d}: the gap at 180 deg is not wider than at 160 deg"
+        );
+        for theta in [0.2, 0.6, 1.0] {
+            let (lc, oc) = (l.lookup.chi_out_m(theta), o.lookup.chi_out_m(theta));
+            assert!(
+                (lc - oc).abs() < 0.1e-3,
+                "dof {d}: lookup at {theta} rad: {lc} vs offline {oc} m"
+            );
+        }
+    }
+}
