@@ -32,6 +32,29 @@ struct Args {
     /// `Phi_L` at start, deg (from calibration): fixes the whole turns.
     #[arg(long, default_value_t = 160.0, value_parser = initial_phi)]
     initial_phi_l_deg: f64,
+    /// Calibration file whose `[ads]` table holds the modules' hard-iron
+    /// offsets and the `Phi_L` offset (`capstan calibrate` writes it);
+    /// default: the simulated rig's, shipped in `data/calibration-sim.toml`.
+    #[arg(long)]
+    calibration: Option<PathBuf>,
+}
+
+fn module_calibration(path: Option<&std::path::Path>) -> Result<ads::ModuleCalibration> {
+    let (text, name) = match path {
+        Some(p) => (
+            std::fs::read_to_string(p)
+                .with_context(|| format!("reading calibration file {}", p.display()))?,
+            p.display().to_string(),
+        ),
+        None => (
+            ads::calibration::SHIPPED_SIM_TOML.to_string(),
+            "data/calibration-sim.toml (shipped)".to_string(),
+        ),
+    };
+    let modules = ads::ModuleCalibration::from_calibration_toml(&text)
+        .map_err(|e| anyhow::anyhow!("{name}: {e}"))?;
+    tracing::info!(file = %name, ?modules, "module calibration loaded");
+    Ok(modules)
 }
 
 fn initial_phi(s: &str) -> Result<f64, String> {
@@ -78,6 +101,7 @@ fn main() -> Result<()> {
     let config = PipelineConfig {
         rate_hz: args.rate_hz,
         initial_phi_l_rad: args.initial_phi_l_deg.to_radians(),
+        modules: module_calibration(args.calibration.as_deref())?,
         ..PipelineConfig::default()
     };
     match &args.i2c {

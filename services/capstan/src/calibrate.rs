@@ -1,6 +1,13 @@
 //! `capstan calibrate`: the calibration protocol, offline on the
-//! in-process plant or (`--live`) on the rig through its processes. Each sweep lays the rig out as the bench (`rig-sim
-//! --bench-*`; on hardware, the custom endoscope on the board), starts
+//! in-process plant or (`--live`) on the rig through its processes.
+//!
+//! Live, the modules come first: at six headings the tip bends back and
+//! forth while `ads/imu` records the raw fields, whose spheres give each
+//! turning module's hard-iron offset. The protocol's sweeps then run with
+//! those corrected, and the ADS's `Phi_L` against each sweep's known
+//! configuration gives the `Phi_L` offset. Each sweep lays the rig out as
+//! the bench (`rig-sim --bench-*`; on hardware, the custom endoscope on
+//! the board), starts
 //! `motor-io` and `ads`, takes the motor lease and commands the sweep's
 //! positions at every `motor/state`, recording the board's side
 //! (`motor/state`), the bench instruments (`bench/reading`) and the ADS
@@ -44,18 +51,26 @@ pub fn calibrate(
         seed,
     };
     let started = Instant::now();
-    let calibration = match bench {
-        BenchKind::Offline => eval::calibrate::calibrate_on(
-            &mut OfflineBench {
-                ads: scenario.ads_params(),
-            },
-            &protocol,
+    let (calibration, modules) = match bench {
+        // The in-process plant senses through the measurement model: it
+        // has no modules of its own, and carries the simulated ones'.
+        BenchKind::Offline => (
+            eval::calibrate::calibrate_on(
+                &mut OfflineBench {
+                    ads: scenario.ads_params(),
+                },
+                &protocol,
+            )?,
+            CalibrationFile::shipped_modules(),
         ),
-        BenchKind::Live => eval::calibrate::calibrate_on(
-            &mut LiveBench::new(scenario_path.map(Into::into)),
-            &protocol,
-        ),
-    }?;
+        BenchKind::Live => {
+            let mut live = LiveBench::new(scenario_path.map(Into::into))?;
+            live.calibrate_modules(&protocol)?;
+            let calibration = eval::calibrate::calibrate_on(&mut live, &protocol)?;
+            let modules = live.calibrator.finish()?;
+            (calibration, modules)
+        }
+    };
     let file = CalibrationFile {
         made_for: MadeFor {
             endoscope: scenario.endoscope,
@@ -63,6 +78,7 @@ pub fn calibrate(
             bench,
             seed,
         },
+        ads: modules,
         calibration,
     };
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
@@ -70,6 +86,19 @@ pub fn calibrate(
     }
     std::fs::write(out, file.to_toml()).with_context(|| format!("writing {}", out.display()))?;
     print!("{}", summary(&file.calibration));
+    for (m, b) in file.ads.hard_iron_ut.iter().enumerate() {
+        println!(
+            "module {}: hard iron [{:.2}, {:.2}, {:.2}] uT",
+            m + 1,
+            b[0],
+            b[1],
+            b[2]
+        );
+    }
+    println!(
+        "Phi_L offset {:.2} deg",
+        file.ads.phi_l_offset_rad.to_degrees()
+    );
     println!(
         "wrote {} ({bench:?} bench, {:.0} s)",
         out.display(),
@@ -100,14 +129,78 @@ fn summary(c: &control::Calibration) -> String {
 struct LiveBench {
     scenario: Option<PathBuf>,
     sweeps: usize,
+    /// Where the modules' calibration so far is written for `ads`.
+    modules_file: PathBuf,
+    calibrator: ads::calibration::ModuleCalibrator,
+    /// Which calibration phase the sweeps serve.
+    phase: Phase,
 }
 
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Phase {
+    /// Raw fields for the hard iron, the ADS uncorrected.
+    HardIron,
+    /// The protocol, the hard iron corrected; `Phi_L` errors recorded.
+    Protocol,
+}
+
+/// Headings of the hard-iron sweeps: the base module turns with `Phi_L`.
+const HARD_IRON_HEADINGS_DEG: [f64; 6] = [0.0, 60.0, 120.0, 180.0, 240.0, 300.0];
+const HARD_IRON_SWEEP_S: f64 = 4.0;
+
 impl LiveBench {
-    fn new(scenario: Option<PathBuf>) -> Self {
-        Self {
+    fn new(scenario: Option<PathBuf>) -> Result<Self> {
+        let dir = system::run_dir(&format!("cal{}", std::process::id()));
+        std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+        let bench = Self {
             scenario,
             sweeps: 0,
+            modules_file: dir.join("modules.toml"),
+            calibrator: Default::default(),
+            phase: Phase::HardIron,
+        };
+        bench.write_modules(&ads::ModuleCalibration::default())?;
+        Ok(bench)
+    }
+
+    fn write_modules(&self, modules: &ads::ModuleCalibration) -> Result<()> {
+        #[derive(serde::Serialize)]
+        struct AdsTable<'a> {
+            ads: &'a ads::ModuleCalibration,
         }
+        let text = toml::to_string(&AdsTable { ads: modules })?;
+        std::fs::write(&self.modules_file, text)
+            .with_context(|| format!("writing {}", self.modules_file.display()))
+    }
+
+    /// The hard-iron sweeps; afterwards the protocol's sweeps run with
+    /// the offsets corrected.
+    fn calibrate_modules(&mut self, protocol: &Protocol) -> Result<()> {
+        // The two DOFs bend differently, so the tip turns about two axes.
+        let bending = |t: f64| {
+            let up_down = 1.0 - (2.0 * t / HARD_IRON_SWEEP_S - 1.0).abs();
+            [11e-3 * up_down, 11e-3 * up_down * up_down]
+        };
+        for (i, &heading_deg) in HARD_IRON_HEADINGS_DEG.iter().enumerate() {
+            let setup = SweepSetup {
+                kind: protocol.kind,
+                tool: protocol.tool,
+                length_m: protocol.kind.length_m(),
+                phi_l_deg: heading_deg,
+                seed: protocol.seed + 200 + i as u64,
+            };
+            eprintln!(
+                "modules {}/{}: the tip bending at {heading_deg} deg, {HARD_IRON_SWEEP_S} s",
+                i + 1,
+                HARD_IRON_HEADINGS_DEG.len()
+            );
+            self.run(&setup, &bending, HARD_IRON_SWEEP_S)
+                .with_context(|| format!("hard-iron sweep at {heading_deg} deg"))?;
+        }
+        let modules = self.calibrator.hard_iron()?;
+        self.write_modules(&modules)?;
+        self.phase = Phase::Protocol;
+        Ok(())
     }
 }
 
@@ -126,7 +219,7 @@ impl Bench for LiveBench {
             setup.length_m,
             setup.phi_l_deg
         );
-        self.run(setup, setpoint_m, duration_s)
+        self.run(setup, &|t| [setpoint_m(t); 2], duration_s)
             .map_err(|e| CalibrationError::Bench(format!("live sweep {}: {e:#}", self.sweeps)))
     }
 }
@@ -137,8 +230,11 @@ struct Recording {
     /// (time s, chi_in m, t_in N) per board cycle.
     states: Vec<(f64, [f64; 2], [f64; 2])>,
     bench: Vec<(f64, plant::BenchReading)>,
-    /// Healthy ADS samples only.
+    /// Healthy ADS samples only: `theta`, and `Phi_L` apart.
     ads: Vec<(f64, [f64; 2])>,
+    phi_l: Vec<(f64, f64)>,
+    /// Raw magnetometer readings, by module.
+    fields: Vec<(usize, nalgebra::Vector3<f64>)>,
 }
 
 struct Ports {
@@ -146,6 +242,7 @@ struct Ports {
     state_ready: iceoryx2::port::listener::Listener<Ipc>,
     bench: iceoryx2::port::subscriber::Subscriber<Ipc, msgs::BenchReading, ()>,
     shapes: iceoryx2::port::subscriber::Subscriber<Ipc, msgs::AdsShape, ()>,
+    imu: iceoryx2::port::subscriber::Subscriber<Ipc, msgs::AdsImu, ()>,
     commands: iceoryx2::port::publisher::Publisher<Ipc, msgs::MotorCommand, ()>,
     command_ready: iceoryx2::port::notifier::Notifier<Ipc>,
     lease: iceoryx2::port::client::Client<Ipc, msgs::LeaseRequest, (), msgs::LeaseGrant, ()>,
@@ -162,6 +259,7 @@ impl Ports {
                 .map_err(|x| anyhow!("motor/state/ready listener: {x}"))?,
             bench: msgs::subscriber(node, msgs::service::BENCH_READING).map_err(e)?,
             shapes: msgs::subscriber(node, msgs::service::ADS_SHAPE).map_err(e)?,
+            imu: msgs::subscriber(node, msgs::service::ADS_IMU).map_err(e)?,
             commands: msgs::publisher(node, msgs::service::MOTOR_COMMAND).map_err(e)?,
             command_ready: msgs::open_event(node, msgs::service::MOTOR_COMMAND_READY)
                 .and_then(|f| f.notifier_builder().create().map_err(|x| dbg(&x)))
@@ -175,9 +273,9 @@ impl Ports {
 
 impl LiveBench {
     fn run(
-        &self,
+        &mut self,
         setup: &SweepSetup,
-        setpoint_m: &dyn Fn(f64) -> f64,
+        setpoints_m: &dyn Fn(f64) -> [f64; 2],
         duration_s: f64,
     ) -> Result<Sweep> {
         let domain = format!("cal{}-{}", std::process::id(), self.sweeps);
@@ -191,19 +289,32 @@ impl LiveBench {
             run_dir: run_dir.clone(),
             log: None,
             service_logs: Some(run_dir.join("logs")),
-            calibration: None,
+            calibration: Some(self.modules_file.clone()),
             bench: Some((setup.length_m, setup.phi_l_deg)),
         };
         let node = node::open_node(&node::Domain::new(&domain)?, "capstan-calibrate")?;
         let ports = Ports::open(&node)?;
         let mut system = System::start(&spec)?;
-        let outcome = self.drive(&mut system, &node, &ports, setpoint_m, duration_s);
+        let outcome = self.drive(&mut system, &node, &ports, setpoints_m, duration_s);
         for (name, status) in system.stop() {
             if !status.is_some_and(|s| s.success()) {
                 eprintln!("{name} did not stop cleanly: {status:?}");
             }
         }
         let recording = outcome?;
+        match self.phase {
+            Phase::HardIron => {
+                for (m, field) in &recording.fields {
+                    self.calibrator.add_field(*m, *field);
+                }
+            }
+            Phase::Protocol => {
+                let known_rad = setup.phi_l_deg.to_radians();
+                for &(_, phi_rad) in &recording.phi_l {
+                    self.calibrator.add_phi_l(phi_rad, known_rad);
+                }
+            }
+        }
         align(&recording, duration_s)
     }
 
@@ -213,7 +324,7 @@ impl LiveBench {
         system: &mut System,
         node: &Node<Ipc>,
         ports: &Ports,
-        setpoint_m: &dyn Fn(f64) -> f64,
+        setpoints_m: &dyn Fn(f64) -> [f64; 2],
         duration_s: f64,
     ) -> Result<Recording> {
         let instance = msgs::InstanceName::parse(INSTANCE)
@@ -237,7 +348,7 @@ impl LiveBench {
                     return Ok(rec);
                 }
                 seq += 1;
-                command(ports, &state, instance, epoch, seq, setpoint_m(t));
+                command(ports, &state, instance, epoch, seq, setpoints_m(t));
                 rec.states.push((
                     t,
                     state.axes.map(|a| a.chi_in_m),
@@ -316,9 +427,9 @@ fn command(
     instance: u64,
     epoch: u64,
     seq: u64,
-    position_m: f64,
+    positions_m: [f64; 2],
 ) {
-    let axis = msgs::MotorAxisCommand {
+    let axis = |position_m| msgs::MotorAxisCommand {
         position_m,
         tension_ff_n: 0.0,
         mode: msgs::AxisMode::Position as u8,
@@ -331,7 +442,7 @@ fn command(
         instance_id: instance,
         lease_epoch: epoch,
         state_seq: state.header.seq,
-        axes: [axis; msgs::DOFS],
+        axes: positions_m.map(axis),
     };
     let _ = ports.commands.send_copy(sample);
     let _ = ports.command_ready.notify();
@@ -352,10 +463,17 @@ fn drain(ports: &Ports, rec: &mut Recording, start_ns: u64) -> Result<()> {
     }
     while let Some(s) = ports.shapes.receive().map_err(|e| anyhow!("{e:?}"))? {
         if s.failed_modules == 0 {
-            rec.ads.push((
-                node::scenario_time_s(start_ns, s.header.sample_time_ns),
-                s.theta_rad,
-            ));
+            let t = node::scenario_time_s(start_ns, s.header.sample_time_ns);
+            rec.ads.push((t, s.theta_rad));
+            rec.phi_l.push((t, s.phi_l_rad));
+        }
+    }
+    while let Some(imu) = ports.imu.receive().map_err(|e| anyhow!("{e:?}"))? {
+        for (m, module) in imu.modules.iter().enumerate() {
+            if module.valid & msgs::ImuSample::FIELD != 0 {
+                let field = module.mag_ut.map(f64::from);
+                rec.fields.push((m, nalgebra::Vector3::from(field)));
+            }
         }
     }
     Ok(())
@@ -422,6 +540,7 @@ mod tests {
             ads: (0..20)
                 .map(|k| (k as f64 * 5e-3 + 0.2e-3, [k as f64; 2]))
                 .collect(),
+            ..Recording::default()
         };
         let s = align(&rec, 0.1).unwrap();
         assert_eq!(s.steps.len(), 100);

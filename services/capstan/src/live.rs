@@ -251,12 +251,14 @@ fn run_live(
         msgs::subscriber::<msgs::Truth>(&node, msgs::service::TRUTH).map_err(anyhow::Error::msg)?;
     let mut system = System::start(&spec)?;
     wait_until_commanding(&mut system, &node)?;
-    if node::monotonic_ns() > spec.epoch_ns {
+    let now_ns = node::monotonic_ns();
+    if now_ns > spec.epoch_ns {
         bail!("the system took longer than {START_MARGIN:?} to start; scenario time 0 has passed");
     }
     eprintln!(
-        "live {} run of {duration_s} s in domain {domain} (log {})...",
+        "live {} run of {duration_s} s in domain {domain}, commanding {:.2} s before time 0 (log {})...",
         live.scheme,
+        (spec.epoch_ns - now_ns) as f64 * 1e-9,
         spec.log
             .as_ref()
             .map_or("none".into(), |l| l.display().to_string())

@@ -25,7 +25,8 @@ pub struct Spec {
     pub log: Option<PathBuf>,
     /// Each service's stderr goes to `<dir>/<service>.log` instead of ours.
     pub service_logs: Option<PathBuf>,
-    /// The calibration file the controller loads (`None`: its default).
+    /// The calibration file `ads` and the controller load (`None`: their
+    /// default).
     pub calibration: Option<PathBuf>,
     /// Lay the rig out as the calibration bench (sheath length m, fixed
     /// `Phi_L` deg) and start only the rig's side: `rig-sim`, `motor-io`
@@ -88,11 +89,12 @@ impl System {
                 .initial_phi_l_deg
                 .to_string(),
         };
-        system.spawn(
-            spec,
-            "ads",
-            &[&domain[..], &["--initial-phi-l-deg", &initial_phi_deg]].concat(),
-        )?;
+        let calibration = spec.calibration.as_ref().map(|p| p.to_string_lossy());
+        let mut ads = vec!["--initial-phi-l-deg", &initial_phi_deg];
+        if let Some(p) = &calibration {
+            ads.extend(["--calibration", p]);
+        }
+        system.spawn(spec, "ads", &[&domain[..], &ads].concat())?;
         if bench.is_some() {
             return Ok(system);
         }
@@ -107,7 +109,6 @@ impl System {
         let scheme = spec.scheme.name();
         let mut controller = vec!["--scheme", scheme];
         controller.extend(&scenario);
-        let calibration = spec.calibration.as_ref().map(|p| p.to_string_lossy());
         if let Some(p) = &calibration {
             controller.extend(["--calibration", p]);
         }

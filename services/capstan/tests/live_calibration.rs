@@ -1,6 +1,7 @@
 //! `capstan calibrate --live`: the whole protocol on the rig through its
 //! processes (25 sweeps, each on a fresh `rig-sim` laid out as the bench,
-//! `motor-io` and `ads`), against the plant's physics and the offline
+//! `motor-io` and `ads`, after six that calibrate the modules), against
+//! the plant's physics, the emulated modules' hard iron and the offline
 //! protocol, and the file it writes is one the controller accepts.
 
 use eval::calibration_file::{BenchKind, CalibrationFile};
@@ -36,6 +37,36 @@ fn live_calibration_recovers_the_physics_and_agrees_with_the_offline_protocol() 
     let live = CalibrationFile::load(&out).unwrap();
     assert_eq!(live.made_for.bench, BenchKind::Live);
     live.check_fits(&eval::Scenario::paper()).unwrap();
+
+    // The modules: the tip turns about every axis on the bench, the base
+    // about the vertical only (its vertical offset moves no heading), the
+    // proximal one not at all (its heading error is the Phi_L offset).
+    let truth_ut = imu_sim::emulator::EmulatorParams::default().hard_iron_ut;
+    let fitted_ut = live.ads.hard_iron_ut;
+    let off = |m: usize, axes: usize| -> f64 {
+        (0..axes)
+            .map(|a| (fitted_ut[m][a] - truth_ut[m][a]).powi(2))
+            .sum::<f64>()
+            .sqrt()
+    };
+    assert!(
+        off(0, 3) < 0.5,
+        "tip hard iron {:?} vs {:?}",
+        fitted_ut[0],
+        truth_ut[0]
+    );
+    assert!(
+        off(1, 2) < 0.5,
+        "base hard iron {:?} vs {:?}",
+        fitted_ut[1],
+        truth_ut[1]
+    );
+    assert_eq!(fitted_ut[2], [0.0; 3]);
+    let phi_offset_deg = live.ads.phi_l_offset_rad.to_degrees();
+    assert!(
+        phi_offset_deg.abs() > 5.0 && phi_offset_deg.abs() < 45.0,
+        "Phi_L offset {phi_offset_deg} deg: the proximal module's hard iron turns its heading by about 20 deg"
+    );
 
     let offline = eval::experiment::calibration_for(&eval::Scenario::paper()).unwrap();
     let truth = Endoscope::nominal(EndoscopeKind::Gastroscope, Tool::BiopsyForceps);

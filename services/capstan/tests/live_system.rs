@@ -134,6 +134,8 @@ fn live_experiment_orders_the_schemes_as_offline_and_tracks_within_30_percent_of
             .args(["--log", &dir.join("run.mcap").to_string_lossy()]),
     );
     let stdout = String::from_utf8_lossy(&out.stdout);
+    // The tables, for a failure's report.
+    eprintln!("{stdout}");
     assert!(stdout.contains("MSE mm^2"), "{stdout}");
     let report: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
     let mse = |section: &serde_json::Value, k: usize| section[k]["mse_mm2"].as_f64().unwrap();

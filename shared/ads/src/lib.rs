@@ -8,8 +8,10 @@
 //! module 2, unwrapped through full turns, or the sum of the angles between
 //! consecutive tangents when more modules lie along the tube (S-shapes).
 
+pub mod calibration;
 pub mod fusion;
 pub mod pipeline;
 pub mod shape;
 
+pub use calibration::ModuleCalibration;
 pub use shape::{accumulated_angle_rad, bending_angles_rad, tip_orientation, PhiUnwrapper};

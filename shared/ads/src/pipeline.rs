@@ -4,6 +4,7 @@
 //! orientation stands in); its supervisor resets it after repeated failures
 //! and it rejoins when it answers again.
 
+use crate::calibration::ModuleCalibration;
 use crate::fusion::{BiasKalmanParams, Filter, ModuleFusion};
 use crate::shape::{bending_angles_rad, PhiUnwrapper};
 use embedded_hal::delay::DelayNs;
@@ -39,6 +40,8 @@ pub struct PipelineConfig {
     /// module from them (the gyro's integral is lost after a stall).
     pub reseed_above_rad: f64,
     pub reseed_after: u32,
+    /// The modules' hard-iron offsets and the `Phi_L` offset.
+    pub modules: ModuleCalibration,
 }
 
 impl Default for PipelineConfig {
@@ -53,6 +56,7 @@ impl Default for PipelineConfig {
             settle_s: 0.5,
             reseed_above_rad: 10f64.to_radians(),
             reseed_after: 3,
+            modules: ModuleCalibration::default(),
         }
     }
 }
@@ -69,7 +73,8 @@ pub struct ShapeSample {
     pub readings: [Option<Reading>; 3],
 }
 
-/// One module's raw reading in SI units.
+/// One module's raw reading in SI units (the field before the hard-iron
+/// correction, what calibrating it needs).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Reading {
     pub gyro_rad_per_s: Vector3<f64>,
@@ -105,6 +110,7 @@ impl Fusion {
 
 struct Slot<D> {
     driver: Mpu9250<D>,
+    hard_iron_ut: Vector3<f64>,
     fusion: Fusion,
     supervisor: Supervisor,
     ready: bool,
@@ -120,14 +126,22 @@ pub struct Pipeline<D> {
 
 impl<D: I2c> Pipeline<D> {
     pub fn new(drivers: [Mpu9250<D>; 3], config: PipelineConfig) -> Self {
+        let mut module = 0;
         Self {
-            slots: drivers.map(|driver| Slot {
-                driver,
-                fusion: Fusion::new(),
-                supervisor: Supervisor::new(config.failures_before_reset),
-                ready: false,
+            slots: drivers.map(|driver| {
+                module += 1;
+                Slot {
+                    driver,
+                    hard_iron_ut: config.modules.hard_iron(module - 1),
+                    fusion: Fusion::new(),
+                    supervisor: Supervisor::new(config.failures_before_reset),
+                    ready: false,
+                }
             }),
-            unwrapper: PhiUnwrapper::starting_at(config.initial_phi_l_rad),
+            // The unwrapper sees the modules' turn, offset included.
+            unwrapper: PhiUnwrapper::starting_at(
+                config.initial_phi_l_rad + config.modules.phi_l_offset_rad,
+            ),
             config,
             last: [UnitQuaternion::identity(); 3],
             phi_l_rad: config.initial_phi_l_rad,
@@ -164,7 +178,8 @@ impl<D: I2c> Pipeline<D> {
         if failed & ends == 0 {
             self.phi_l_rad = self
                 .unwrapper
-                .update(&self.last[PROXIMAL], &self.last[BASE]);
+                .update(&self.last[PROXIMAL], &self.last[BASE])
+                - self.config.modules.phi_l_offset_rad;
         }
         ShapeSample {
             theta_rad: bending_angles_rad(&self.last[BASE], &self.last[TIP]),
@@ -225,7 +240,11 @@ impl<D: I2c> Slot<D> {
         Some(reading)
     }
 
-    fn fuse(&mut self, r: &Reading, config: &PipelineConfig, dt_s: f64) {
+    fn fuse(&mut self, raw: &Reading, config: &PipelineConfig, dt_s: f64) {
+        let r = &Reading {
+            field_ut: raw.field_ut.map(|f| f - self.hard_iron_ut),
+            ..*raw
+        };
         match &mut self.fusion {
             Fusion::WarmingUp {
                 accel_sum,

@@ -110,11 +110,17 @@ impl AdaptiveDof {
 
     /// Learns from one ADS sample of this DOF's bending angle.
     fn observe(&mut self, sample_time_s: f64, theta_rad: f64) {
-        let Some(obs) = self.distal.observe(sample_time_s, theta_rad) else {
+        // Both the distal integral and the parameters learn only while the
+        // reference moves. At rest the tendon sits in the backlash gap, whose
+        // distal error no small correction removes: integrating it wound the
+        // integral up, and the first motion after a hold overshot (P1 of the
+        // experiment grew from 0.056 to 0.19 mm^2 as the hold before it grew
+        // from 1 to 8 s).
+        let Some(obs) = self.distal.observe(sample_time_s, theta_rad, |r| r.excited) else {
             return;
         };
         if !obs.regressor.excited {
-            return; // the distal integral has learnt; the parameters wait
+            return;
         }
         // Millimetres keep the regressors of order one.
         let (y, u, zn) = (

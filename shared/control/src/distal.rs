@@ -76,9 +76,15 @@ impl<R: Copy + Default> DistalTracker<R> {
             .find(|e| e.time_s <= time_s + 1e-9)
     }
 
-    /// Takes one ADS bending angle: updates the distal integral and returns
+    /// Takes one ADS bending angle: updates the distal integral when
+    /// `integrate` says so for the matched cycle's regressor, and returns
     /// the observation matched to its sampling time.
-    pub fn observe(&mut self, sample_time_s: f64, theta_rad: f64) -> Option<Observation<R>> {
+    pub fn observe(
+        &mut self,
+        sample_time_s: f64,
+        theta_rad: f64,
+        integrate: impl FnOnce(&R) -> bool,
+    ) -> Option<Observation<R>> {
         if !theta_rad.is_finite() || !sample_time_s.is_finite() {
             return None;
         }
@@ -88,8 +94,10 @@ impl<R: Copy + Default> DistalTracker<R> {
             .map_or(0.0, |t| (sample_time_s - t).clamp(0.0, MAX_ADS_GAP_S));
         self.last_sample_s = Some(sample_time_s);
         let chi_out_m = self.lookup.chi_out_m(theta_rad);
-        self.track_m = (self.track_m + self.k_track_per_s * (entry.chi_ref_m - chi_out_m) * dt)
-            .clamp(-TRACK_LIMIT_M, TRACK_LIMIT_M);
+        if integrate(&entry.regressor) {
+            self.track_m = (self.track_m + self.k_track_per_s * (entry.chi_ref_m - chi_out_m) * dt)
+                .clamp(-TRACK_LIMIT_M, TRACK_LIMIT_M);
+        }
         Some(Observation {
             chi_out_m,
             regressor: entry.regressor,
@@ -112,7 +120,7 @@ mod tests {
         for k in 0..100 {
             t.record(k as f64 * 1e-3, 3e-3, k as f64);
         }
-        let obs = t.observe(0.0704, 1.0).unwrap();
+        let obs = t.observe(0.0704, 1.0, |_| true).unwrap();
         assert_eq!(
             obs.regressor, 70.0,
             "the cycle at or before the sample time"
@@ -126,11 +134,14 @@ mod tests {
         for k in 0..100 {
             t.record(k as f64 * 1e-3, 3e-3, 0.0);
         }
-        t.observe(0.05, 0.0);
-        t.observe(0.06, 0.0);
+        t.observe(0.05, 0.0, |_| true);
+        t.observe(0.06, 0.0, |_| true);
         // 2/s * 3 mm * 10 ms.
         assert!((t.track_m() - 6e-5).abs() < 1e-12);
-        assert!(t.observe(0.07, f64::NAN).is_none());
+        assert!(t.observe(0.07, f64::NAN, |_| true).is_none());
+        assert!((t.track_m() - 6e-5).abs() < 1e-12);
+        // Told not to, it matches the sample but leaves the integral.
+        assert!(t.observe(0.08, 0.0, |_| false).is_some());
         assert!((t.track_m() - 6e-5).abs() < 1e-12);
     }
 }

@@ -162,7 +162,7 @@ impl MixedDof {
     /// Learns from one ADS sample: the distal integral always, the static
     /// refinement only in full sliding and when `adapt`.
     fn observe(&mut self, sample_time_s: f64, theta_rad: f64, phi_l_rad: f64, adapt: bool) {
-        let Some(obs) = self.distal.observe(sample_time_s, theta_rad) else {
+        let Some(obs) = self.distal.observe(sample_time_s, theta_rad, |_| true) else {
             return;
         };
         if !(adapt && obs.regressor.sliding) {

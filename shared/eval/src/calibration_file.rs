@@ -3,6 +3,7 @@
 //! which bench, so a controller never runs on another endoscope's numbers.
 
 use crate::Scenario;
+use ads::calibration::SHIPPED_SIM_TOML;
 use control::Calibration;
 use plant::{EndoscopeKind, Tool};
 use serde::{Deserialize, Serialize};
@@ -31,16 +32,15 @@ pub struct MadeFor {
 #[serde(deny_unknown_fields)]
 pub struct CalibrationFile {
     pub made_for: MadeFor,
+    /// The modules' own calibration, what the `ads` service loads.
+    pub ads: ads::ModuleCalibration,
     pub calibration: Calibration,
 }
-
-/// The file `capstan calibrate --live` made on the simulated rig for the
-/// paper's endoscope and tool: what the live controller loads by default.
-const SHIPPED_SIM_TOML: &str = include_str!("../../../data/calibration-sim.toml");
 
 impl CalibrationFile {
     pub fn from_toml(text: &str) -> Result<Self, String> {
         let f: CalibrationFile = toml::from_str(text).map_err(|e| format!("calibration: {e}"))?;
+        f.ads.validate()?;
         f.calibration.validate()?;
         Ok(f)
     }
@@ -53,6 +53,17 @@ impl CalibrationFile {
         let text = std::fs::read_to_string(path)
             .map_err(|e| format!("reading calibration file {}: {e}", path.display()))?;
         Self::from_toml(&text).map_err(|e| format!("{}: {e}", path.display()))
+    }
+
+    /// The simulated modules' calibration (from the shipped file): what
+    /// offline runs sensing through the emulated modules correct them by,
+    /// as the live `ads` does.
+    pub fn shipped_modules() -> ads::ModuleCalibration {
+        static MODULES: std::sync::OnceLock<ads::ModuleCalibration> = std::sync::OnceLock::new();
+        *MODULES.get_or_init(|| {
+            ads::ModuleCalibration::from_calibration_toml(SHIPPED_SIM_TOML)
+                .expect("data/calibration-sim.toml is checked by the tests")
+        })
     }
 
     /// The simulated rig's calibration shipped in `data/`.

@@ -150,8 +150,15 @@ pub fn run_controller(
     })
 }
 
+/// How long a run holds the reference's start before scenario time 0, as
+/// the live system does: it is up and commanding (about 2-2.5 s of the
+/// experiment's 3 s start margin), so the tendons sit at the first
+/// set-point when the reference starts to move.
+pub const PRE_ROLL_S: f64 = 1.0;
+
 /// Runs `controller` through the scenario's configuration schedule with
-/// the reference given as a function of time.
+/// the reference given as a function of scenario time, after the
+/// [`PRE_ROLL_S`] hold at its start.
 pub fn run_with_reference(
     scenario: &Scenario,
     endoscope: Endoscope,
@@ -161,7 +168,8 @@ pub fn run_with_reference(
 ) -> Trace {
     let dt = scenario.control_period_s;
     let steps = (scenario.duration_s / dt).round() as usize;
-    let mut rig = crate::sensing::SensedRig::new(scenario, endoscope, seed);
+    let pre_steps = (PRE_ROLL_S / dt).round() as usize;
+    let mut rig = crate::sensing::SensedRig::new(scenario, endoscope, seed, PRE_ROLL_S);
     let mut trace = Trace {
         time_s: Vec::with_capacity(steps),
         chi_ref_m: Vec::with_capacity(steps),
@@ -169,24 +177,36 @@ pub fn run_with_reference(
         chi_in_m: Vec::with_capacity(steps),
         phi_l_rad: Vec::with_capacity(steps),
     };
+    let start = reference_at(0.0);
+    let held = Reference {
+        chi_ref_rate_m_per_s: [0.0; 2],
+        ..start
+    };
     let mut guard = OfflineGuard::new();
     let mut cmd = Command::default();
-    for _ in 0..steps {
+    for k in 0..pre_steps + steps {
         let out = rig.step(guard.apply(rig.time_s(), &cmd, dt), dt);
-        let reference = reference_at(out.truth.time_s);
+        let time_s = out.truth.time_s - PRE_ROLL_S;
+        let reference = if k < pre_steps {
+            held
+        } else {
+            reference_at(time_s)
+        };
         let m = Measurements {
             configuration: rig.take_configuration(),
             ..measurements(&out)
         };
         cmd = controller.step(&m, &reference, dt);
-        let t = &out.truth;
-        trace.push(
-            t.time_s,
-            reference.chi_ref_m,
-            t.chi_out_m,
-            t.chi_in_m,
-            t.phi_l_rad,
-        );
+        if k >= pre_steps {
+            let t = &out.truth;
+            trace.push(
+                time_s,
+                reference.chi_ref_m,
+                t.chi_out_m,
+                t.chi_in_m,
+                t.phi_l_rad,
+            );
+        }
     }
     trace
 }

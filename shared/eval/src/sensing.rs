@@ -29,8 +29,15 @@ pub struct SensedRig {
 }
 
 impl SensedRig {
-    pub fn new(scenario: &Scenario, endoscope: Endoscope, seed: u64) -> Self {
-        let rig = Rig::new(endoscope, scenario.schedule(), scenario.ads_params(), seed);
+    /// The rig's clock starts `schedule_delay_s` before scenario time 0.
+    pub fn new(
+        scenario: &Scenario,
+        endoscope: Endoscope,
+        seed: u64,
+        schedule_delay_s: f64,
+    ) -> Self {
+        let schedule = scenario.schedule().delayed(schedule_delay_s);
+        let rig = Rig::new(endoscope, schedule, scenario.ads_params(), seed);
         let imu = (scenario.ads.sensing == Sensing::Imu).then(|| ImuSensing::new(scenario, seed));
         Self { rig, imu }
     }
@@ -90,6 +97,7 @@ impl ImuSensing {
             PipelineConfig {
                 rate_hz: FUSION_RATE_HZ,
                 initial_phi_l_rad: scenario.configuration.initial_phi_l_deg.to_radians(),
+                modules: crate::calibration_file::CalibrationFile::shipped_modules(),
                 ..PipelineConfig::default()
             },
         );

@@ -25,6 +25,9 @@ pub struct EmulatorParams {
     pub mag_noise_ut: f64,
     /// The earth's field in the world frame (x north, y west, z up), uT.
     pub earth_field_ut: [f64; 3],
+    /// Each module's own field (tip, base, proximal; accelerometer axes,
+    /// uT): magnetised parts on its board, turning with it.
+    pub hard_iron_ut: [[f64; 3]; MODULES],
     /// Amplitude of the motors' field at the proximal module, uT.
     pub motor_disturbance_ut: f64,
     /// Heading of the proximal module, rad from north.
@@ -46,6 +49,10 @@ impl Default for EmulatorParams {
             accel_noise_m_per_s2: 0.05,
             mag_noise_ut: 0.4,
             earth_field_ut: [20.0, 0.0, -45.0],
+            // Breakout boards measure offsets of tens of uT; these are
+            // comparable with the horizontal earth field, so an
+            // uncalibrated heading is tens of degrees off.
+            hard_iron_ut: [[12.0, -7.0, 5.0], [-9.0, 11.0, -4.0], [6.0, 8.0, -10.0]],
             motor_disturbance_ut: 1.0,
             base_heading_rad: 0.2,
             gyro_average_s: 0.005,
@@ -130,7 +137,7 @@ impl ImuEmulator {
             };
             let rng = &mut self.rng;
             self.bias[m] += Vector3::from_fn(|_, _| walk.sample(rng));
-            let mut field = q.inverse() * earth;
+            let mut field = q.inverse() * earth + Vector3::from(self.p.hard_iron_ut[m]);
             if m == MODULES - 1 {
                 field += Vector3::new(disturbance, 0.5 * disturbance, 0.0);
             }

@@ -1,10 +1,12 @@
 //! The angle-detecting system end to end on the simulated bus: the true
 //! shape drives the register maps through the IMU emulator, the drivers
 //! read them, the fusion and the shape geometry give `theta` and `Phi_L`.
-//! The accuracy the sensing path promises: RMS under 1 deg for `theta` and
-//! under 3 deg for `Phi_L`, through a 450 deg configuration, at 100 Hz.
+//! The accuracy the sensing path promises, once the modules are calibrated
+//! as on the bench: RMS under 1 deg for `theta` and under 3 deg for
+//! `Phi_L`, through a 450 deg configuration, at 100 Hz.
 
-use ads::pipeline::{Pipeline, PipelineConfig};
+use ads::calibration::{ModuleCalibration, ModuleCalibrator};
+use ads::pipeline::{Pipeline, PipelineConfig, ShapeSample};
 use embedded_hal::delay::DelayNs;
 use embedded_hal_bus::i2c::RefCellDevice;
 use imu::registers::ADDRESS_AD0_LOW;
@@ -36,58 +38,140 @@ fn theta_rad(t: f64) -> [f64; 2] {
     ]
 }
 
-#[test]
-fn shape_is_measured_within_1_deg_and_phi_l_within_3_deg_through_450_deg() {
-    let bus = RefCell::new(SimBus::new(
+/// Three modules on a simulated bus behind the emulator, read and fused
+/// by the pipeline.
+struct Sensed<'a> {
+    bus: &'a RefCell<SimBus>,
+    emulator: ImuEmulator,
+    pipeline: Pipeline<RefCellDevice<'a, SimBus>>,
+}
+
+impl<'a> Sensed<'a> {
+    fn new(bus: &'a RefCell<SimBus>, modules: ModuleCalibration, initial_phi_deg: f64) -> Self {
+        let drivers = [0u8, 1, 2].map(|c| {
+            // A hand reconfigures the tube at up to about 1000 deg/s.
+            let config = Config {
+                gyro_range: GyroRange::Dps2000,
+                ..Config::default()
+            };
+            Mpu9250::new(
+                RefCellDevice::new(bus),
+                ADDRESS_AD0_LOW,
+                MuxChannel::new(c),
+                config,
+            )
+        });
+        let config = PipelineConfig {
+            modules,
+            initial_phi_l_rad: initial_phi_deg.to_radians(),
+            ..PipelineConfig::default()
+        };
+        Self {
+            bus,
+            emulator: ImuEmulator::new(EmulatorParams::default(), 5),
+            pipeline: Pipeline::new(drivers, config),
+        }
+    }
+
+    fn sample(&mut self, t: f64, theta: [f64; 2], phi_rad: f64) -> ShapeSample {
+        let felt = self.emulator.feel(t, theta, phi_rad);
+        for (m, f) in self.bus.borrow_mut().modules.iter_mut().zip(&felt) {
+            m.set_truth(t, f.accel_m_per_s2, f.gyro_rad_per_s, 30.0, f.field_ut);
+        }
+        self.pipeline.sample(&mut NoDelay, 1.0 / RATE_HZ)
+    }
+}
+
+fn bus(seed: u64) -> RefCell<SimBus> {
+    RefCell::new(SimBus::new(
         (0..MODULES as u8)
             .map(|c| Module::new(c, ADDRESS_AD0_LOW))
             .collect(),
-        11,
-    ));
-    let drivers = [0u8, 1, 2].map(|c| {
-        // A hand reconfigures the tube at up to about 1000 deg/s.
-        let config = Config {
-            gyro_range: GyroRange::Dps2000,
-            ..Config::default()
-        };
-        Mpu9250::new(
-            RefCellDevice::new(&bus),
-            ADDRESS_AD0_LOW,
-            MuxChannel::new(c),
-            config,
-        )
-    });
-    let mut pipeline = Pipeline::new(drivers, PipelineConfig::default());
-    let mut emulator = ImuEmulator::new(EmulatorParams::default(), 5);
+        seed,
+    ))
+}
+
+/// The bench's module calibration: at six headings the tip bends back and
+/// forth (raw fields for the hard iron), then with the hard iron corrected
+/// the tube rests at three known configurations (the `Phi_L` offset).
+fn calibrate_modules() -> ModuleCalibration {
+    let mut calibrator = ModuleCalibrator::default();
+    let bending = |t: f64| [(1.5 * (t * 0.8).sin()).abs(), 0.8 * (t * 0.5).sin()];
+    for heading_deg in [0.0, 60.0, 120.0, 180.0, 240.0, 300.0] {
+        let bus = bus(1);
+        let mut s = Sensed::new(&bus, ModuleCalibration::default(), heading_deg);
+        for k in 0..(4.0 * RATE_HZ) as usize {
+            let t = k as f64 / RATE_HZ;
+            let sample = s.sample(t, bending(t), f64::to_radians(heading_deg));
+            for (m, r) in sample.readings.iter().enumerate() {
+                if let Some(field) = r.and_then(|r| r.field_ut) {
+                    calibrator.add_field(m, field);
+                }
+            }
+        }
+    }
+    let hard_iron = calibrator.hard_iron().unwrap();
+    for phi_deg in [45.0, 160.0, 180.0] {
+        let bus = bus(2);
+        let mut s = Sensed::new(&bus, hard_iron, phi_deg);
+        for k in 0..(3.0 * RATE_HZ) as usize {
+            let t = k as f64 / RATE_HZ;
+            let sample = s.sample(t, [0.5, 0.1], f64::to_radians(phi_deg));
+            if t > 1.5 && sample.failed_modules == 0 {
+                calibrator.add_phi_l(sample.phi_l_rad, f64::to_radians(phi_deg));
+            }
+        }
+    }
+    calibrator.finish().unwrap()
+}
+
+/// RMS errors of `theta` and `Phi_L` (deg) through the schedule.
+fn shape_errors(modules: ModuleCalibration) -> (f64, f64) {
+    let bus = bus(11);
+    let mut s = Sensed::new(&bus, modules, 160.0);
     let (mut theta_sq, mut phi_sq, mut n) = (0.0, 0.0, 0.0);
-    let mut worst_phi_deg: f64 = 0.0;
     for k in 0..(50.0 * RATE_HZ) as usize {
         let t = k as f64 / RATE_HZ;
         let (theta, phi) = (theta_rad(t), phi_deg(t).to_radians());
-        let felt = emulator.feel(t, theta, phi);
-        for (m, f) in bus.borrow_mut().modules.iter_mut().zip(&felt) {
-            m.set_truth(t, f.accel_m_per_s2, f.gyro_rad_per_s, 30.0, f.field_ut);
-        }
-        let s = pipeline.sample(&mut NoDelay, 1.0 / RATE_HZ);
+        let sample = s.sample(t, theta, phi);
         if t < 2.0 {
             continue; // the modules warm up and settle
         }
-        assert_eq!(s.failed_modules, 0, "at {t} s");
-        for (got, want) in s.theta_rad.iter().zip(theta) {
+        assert_eq!(sample.failed_modules, 0, "at {t} s");
+        for (got, want) in sample.theta_rad.iter().zip(theta) {
             theta_sq += (got - want).to_degrees().powi(2);
         }
-        let phi_err = (s.phi_l_rad - phi).to_degrees();
-        phi_sq += phi_err * phi_err;
-        worst_phi_deg = worst_phi_deg.max(phi_err.abs());
+        phi_sq += (sample.phi_l_rad - phi).to_degrees().powi(2);
         n += 1.0;
     }
-    let theta_rms = (theta_sq / (2.0 * n)).sqrt();
-    let phi_rms = (phi_sq / n).sqrt();
-    eprintln!(
-        "theta RMS {theta_rms:.3} deg, Phi_L RMS {phi_rms:.3} deg, worst {worst_phi_deg:.2} deg"
-    );
+    ((theta_sq / (2.0 * n)).sqrt(), (phi_sq / n).sqrt())
+}
+
+#[test]
+fn calibrated_modules_measure_theta_within_1_deg_and_phi_l_within_3_deg_through_450_deg() {
+    let modules = calibrate_modules();
+    let truth = EmulatorParams::default().hard_iron_ut;
+    for m in [0, 1] {
+        let (got, want) = (modules.hard_iron(m), nalgebra::Vector3::from(truth[m]));
+        assert!(
+            (got.xy() - want.xy()).norm() < 0.5,
+            "module {m}: hard iron {got} vs {want} uT"
+        );
+    }
+    // The proximal module never turns on the bench: its heading error
+    // goes into the Phi_L offset instead.
+    assert_eq!(modules.hard_iron_ut[2], [0.0; 3]);
+    let (theta_rms, phi_rms) = shape_errors(modules);
+    eprintln!("calibrated: theta RMS {theta_rms:.3} deg, Phi_L RMS {phi_rms:.3} deg ({modules:?})");
     assert!(theta_rms < 1.0, "theta RMS {theta_rms} deg");
     assert!(phi_rms < 3.0, "Phi_L RMS {phi_rms} deg");
+}
+
+#[test]
+fn uncalibrated_hard_iron_throws_the_shape_off() {
+    let (theta_rms, phi_rms) = shape_errors(ModuleCalibration::default());
+    eprintln!("uncalibrated: theta RMS {theta_rms:.3} deg, Phi_L RMS {phi_rms:.3} deg");
+    assert!(phi_rms > 10.0, "Phi_L RMS {phi_rms} deg");
 }
 
 #[test]
@@ -106,7 +190,11 @@ fn a_lost_module_is_flagged_and_rejoins_when_it_returns() {
             Config::default(),
         )
     });
-    let mut pipeline = Pipeline::new(drivers, PipelineConfig::default());
+    let config = PipelineConfig {
+        modules: calibrate_modules(),
+        ..PipelineConfig::default()
+    };
+    let mut pipeline = Pipeline::new(drivers, config);
     let mut emulator = ImuEmulator::new(EmulatorParams::default(), 2);
     let mut flags = vec![];
     for k in 0..600 {
