@@ -154,7 +154,7 @@ pub fn experiment(
                 .map(|l| per_scheme_log(l, scheme, schemes.len())),
             ..live.clone()
         };
-        let (trace, tally, log) = run_live(&args, &scenario, duration_s)?;
+        let (trace, tally, log) = run_in_real_time(&args, &scenario, duration_s)?;
         logs.insert(scheme.name().into(), serde_json::json!(log));
         traces.push(trace);
         tallies.push(tally);
@@ -236,6 +236,46 @@ fn per_scheme_log(log: &std::path::Path, scheme: Scheme, schemes: usize) -> Path
     log.with_file_name(format!("{stem}-{}.mcap", scheme.name()))
 }
 
+/// Attempts at a scheme's run before the experiment keeps one that fell
+/// behind real time.
+const ATTEMPTS: u32 = 3;
+/// A run whose rig published fewer of its 1 kHz truth samples than this
+/// share fell behind real time (the machine was busy: on a shared 2-core
+/// host the rig has run at 680-930 Hz) and does not show the system.
+const REAL_TIME_SHARE: f64 = 0.95;
+
+/// One scheme's run, repeated (up to [`ATTEMPTS`]) while the rig fell
+/// behind real time, as a bench operator discards a disturbed run.
+fn run_in_real_time(
+    live: &LiveArgs,
+    scenario: &eval::Scenario,
+    duration_s: f64,
+) -> Result<(Trace, TruthTally, Option<PathBuf>)> {
+    let expected = duration_s * 1e3;
+    let mut attempt = 1;
+    loop {
+        let (trace, mut tally, log) = run_live(live, scenario, duration_s)?;
+        tally.attempts = attempt;
+        let share = tally.published as f64 / expected;
+        if share >= REAL_TIME_SHARE || attempt == ATTEMPTS {
+            if share < REAL_TIME_SHARE {
+                eprintln!(
+                    "warning: {} kept a run whose rig published {:.0} % of its truth samples: the machine did not keep real time",
+                    live.scheme,
+                    100.0 * share
+                );
+            }
+            return Ok((trace, tally, log));
+        }
+        eprintln!(
+            "{}: the rig published {:.0} % of its truth samples (the machine did not keep real time); running it again",
+            live.scheme,
+            100.0 * share
+        );
+        attempt += 1;
+    }
+}
+
 /// One scheme on a fresh live system: the trace, how much of the truth
 /// reached it, and where its log went.
 fn run_live(
@@ -288,6 +328,8 @@ fn run_live(
 pub struct TruthTally {
     pub published: u64,
     pub received: u64,
+    /// The runs it took to get one in real time (see [`ATTEMPTS`]).
+    pub attempts: u32,
 }
 
 impl TruthTally {
