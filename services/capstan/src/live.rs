@@ -3,12 +3,14 @@
 
 use crate::offline::{load_gains, load_scenario, write_json};
 use crate::system::{self, Spec, System};
-use anyhow::{bail, Result};
+use anyhow::{bail, Context, Result};
 use control::Scheme;
 use eval::calibration_file::CalibrationFile;
 use eval::experiment::{table, ExperimentReport, SchemeResult};
 use eval::metrics::metrics;
 use eval::run::Trace;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::service::ipc::Service as Ipc;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
@@ -24,8 +26,8 @@ pub struct LiveArgs {
     #[arg(long)]
     pub scenario: Option<PathBuf>,
     /// The MCAP log (default: `capstan.mcap` in the run folder,
-    /// `$XDG_RUNTIME_DIR/capstan/<domain>` or the temporary folder's: a
-    /// 40 s run logs about 150 MB).
+    /// `$XDG_RUNTIME_DIR/capstan/<domain>` or the temporary folder's: the
+    /// system logs about 150 MB per 40 s).
     #[arg(long)]
     pub log: Option<PathBuf>,
     /// The calibration file the controller loads (default: the simulated
@@ -56,10 +58,7 @@ fn spec(domain: &str, live: &LiveArgs, service_logs: Option<PathBuf>) -> Spec {
     }
 }
 
-fn observer(
-    domain: &str,
-    name: &str,
-) -> Result<iceoryx2::node::Node<iceoryx2::service::ipc::Service>> {
+fn observer(domain: &str, name: &str) -> Result<iceoryx2::node::Node<Ipc>> {
     Ok(node::open_node(&node::Domain::new(domain)?, name)?)
 }
 
@@ -124,10 +123,11 @@ pub fn up(domain: &str, live: &LiveArgs) -> Result<()> {
     outcome
 }
 
-/// `capstan experiment --live`: each scheme in turn on a fresh live system
-/// in its own domain, on the same scenario and seed, scored on
-/// `truth/state` exactly like the offline run, which it also runs for
-/// comparison. `duration_s` defaults to the scenario's length.
+/// `capstan experiment --live`: the four schemes in turn on one live
+/// system, switched at runtime between runs, each run on the same scenario
+/// and seed and scored on `truth/state` exactly like the offline run, which
+/// it also runs for comparison. `duration_s` defaults to the scenario's
+/// length.
 pub fn experiment(
     live: &LiveArgs,
     schemes: &[Scheme],
@@ -142,22 +142,33 @@ pub fn experiment(
             scenario.duration_s
         );
     }
+    let first = *schemes.first().context("no scheme to run")?;
+    let domain = format!("exp{}", std::process::id());
+    let args = LiveArgs {
+        scheme: first,
+        ..live.clone()
+    };
+    let spec = spec(&domain, &args, Some(system::run_dir(&domain).join("logs")));
+    let mut bench = Bench::open(&domain)?;
+    let mut system = System::start(&spec)?;
+    wait_until_commanding(&mut system, &bench.node)?;
+    let mut runs = Runs {
+        system: &mut system,
+        bench: &mut bench,
+        epoch_ns: spec.epoch_ns,
+        count: 0,
+    };
     let mut traces = vec![];
     let mut tallies = vec![];
-    let mut logs = serde_json::Map::new();
     for &scheme in schemes {
-        let args = LiveArgs {
-            scheme,
-            log: live
-                .log
-                .as_ref()
-                .map(|l| per_scheme_log(l, scheme, schemes.len())),
-            ..live.clone()
-        };
-        let (trace, tally, log) = run_in_real_time(&args, &scenario, duration_s)?;
-        logs.insert(scheme.name().into(), serde_json::json!(log));
+        let (trace, tally) = runs.in_real_time(scheme, &scenario, live.seed, duration_s)?;
         traces.push(trace);
         tallies.push(tally);
+    }
+    for (name, status) in system.stop() {
+        if !status.is_some_and(|s| s.success()) {
+            eprintln!("{name} did not stop cleanly: {status:?}");
+        }
     }
     let onsets: Vec<f64> = scenario
         .change_onsets_s()
@@ -212,7 +223,7 @@ pub fn experiment(
             "schemes": live_report.schemes,
             "offline": { "schemes": offline_report.schemes },
             "truth": tallies,
-            "logs": logs,
+            "log": spec.log,
         });
         write_json(p, &value)?;
     }
@@ -225,17 +236,6 @@ pub fn experiment(
     Ok(())
 }
 
-/// `--log F` names one file; with several schemes each gets `F-<scheme>`.
-fn per_scheme_log(log: &std::path::Path, scheme: Scheme, schemes: usize) -> PathBuf {
-    if schemes == 1 {
-        return log.to_path_buf();
-    }
-    let stem = log
-        .file_stem()
-        .map_or("capstan".into(), |s| s.to_string_lossy());
-    log.with_file_name(format!("{stem}-{}.mcap", scheme.name()))
-}
-
 /// Attempts at a scheme's run before the experiment keeps one that fell
 /// behind real time.
 const ATTEMPTS: u32 = 3;
@@ -243,81 +243,170 @@ const ATTEMPTS: u32 = 3;
 /// share fell behind real time (the machine was busy: on a shared 2-core
 /// host the rig has run at 680-930 Hz) and does not show the system.
 const REAL_TIME_SHARE: f64 = 0.95;
+/// From one run's end to the next one's time 0: the reference returns to
+/// its start (1.5 s) and the rig's tube to the initial configuration
+/// (0.4 s), then everything holds.
+const BETWEEN_RUNS: Duration = Duration::from_millis(4000);
+/// The next scheme takes over this long before time 0, at rest, as a
+/// scheme does on a fresh system (it commands about 1.75 s before time 0
+/// there) and offline (held 1 s).
+const SWITCH_BEFORE: Duration = Duration::from_millis(1750);
 
-/// One scheme's run, repeated (up to [`ATTEMPTS`]) while the rig fell
-/// behind real time, as a bench operator discards a disturbed run.
-fn run_in_real_time(
-    live: &LiveArgs,
-    scenario: &eval::Scenario,
-    duration_s: f64,
-) -> Result<(Trace, TruthTally, Option<PathBuf>)> {
-    let expected = duration_s * 1e3;
-    let mut attempt = 1;
-    loop {
-        let (trace, mut tally, log) = run_live(live, scenario, duration_s)?;
-        tally.attempts = attempt;
-        let share = tally.published as f64 / expected;
-        if share >= REAL_TIME_SHARE || attempt == ATTEMPTS {
-            if share < REAL_TIME_SHARE {
-                eprintln!(
-                    "warning: {} kept a run whose rig published {:.0} % of its truth samples: the machine did not keep real time",
-                    live.scheme,
-                    100.0 * share
-                );
-            }
-            return Ok((trace, tally, log));
-        }
-        eprintln!(
-            "{}: the rig published {:.0} % of its truth samples (the machine did not keep real time); running it again",
-            live.scheme,
-            100.0 * share
-        );
-        attempt += 1;
+/// What `capstan experiment --live` listens and talks to.
+struct Bench {
+    node: iceoryx2::node::Node<Ipc>,
+    truth: Subscriber<Ipc, msgs::Truth, ()>,
+    references: Subscriber<Ipc, msgs::Reference, ()>,
+    runs: iceoryx2::port::publisher::Publisher<Ipc, msgs::RunStart, ()>,
+}
+
+impl Bench {
+    fn open(domain: &str) -> Result<Self> {
+        let node = observer(domain, "capstan-experiment")?;
+        let e = anyhow::Error::msg;
+        Ok(Self {
+            truth: msgs::subscriber(&node, msgs::service::TRUTH).map_err(e)?,
+            references: msgs::subscriber(&node, msgs::service::REFERENCE).map_err(e)?,
+            runs: msgs::publisher(&node, msgs::service::EXPERIMENT_RUN).map_err(e)?,
+            node,
+        })
     }
 }
 
-/// One scheme on a fresh live system: the trace, how much of the truth
-/// reached it, and where its log went.
-fn run_live(
-    live: &LiveArgs,
-    scenario: &eval::Scenario,
-    duration_s: f64,
-) -> Result<(Trace, TruthTally, Option<PathBuf>)> {
-    let domain = format!("exp{}{}", std::process::id(), live.scheme.name());
-    let run_dir = system::run_dir(&domain);
-    let spec = spec(&domain, live, Some(run_dir.join("logs")));
-    let node = observer(&domain, "capstan-experiment")?;
-    let truth =
-        msgs::subscriber::<msgs::Truth>(&node, msgs::service::TRUTH).map_err(anyhow::Error::msg)?;
-    let mut system = System::start(&spec)?;
-    wait_until_commanding(&mut system, &node)?;
-    let now_ns = node::monotonic_ns();
-    if now_ns > spec.epoch_ns {
-        bail!("the system took longer than {START_MARGIN:?} to start; scenario time 0 has passed");
-    }
-    eprintln!(
-        "live {} run of {duration_s} s in domain {domain}, commanding {:.2} s before time 0 (log {})...",
-        live.scheme,
-        (spec.epoch_ns - now_ns) as f64 * 1e-9,
-        spec.log
-            .as_ref()
-            .map_or("none".into(), |l| l.display().to_string())
-    );
-    let (trace, tally) = record(
-        &mut system,
-        &node,
-        &truth,
-        scenario,
-        live.seed,
-        spec.epoch_ns,
-        duration_s,
-    )?;
-    for (name, status) in system.stop() {
-        if !status.is_some_and(|s| s.success()) {
-            eprintln!("{name} did not stop cleanly: {status:?}");
+/// The experiment's runs on one system.
+struct Runs<'a> {
+    system: &'a mut System,
+    bench: &'a mut Bench,
+    /// Time 0 of the run under way or next.
+    epoch_ns: u64,
+    /// Runs recorded so far.
+    count: u64,
+}
+
+impl Runs<'_> {
+    /// One scheme's run, repeated (up to [`ATTEMPTS`]) while the rig fell
+    /// behind real time, as a bench operator discards a disturbed run.
+    fn in_real_time(
+        &mut self,
+        scheme: Scheme,
+        scenario: &eval::Scenario,
+        seed: u64,
+        duration_s: f64,
+    ) -> Result<(Trace, TruthTally)> {
+        let expected = duration_s * 1e3;
+        for attempt in 1..=ATTEMPTS {
+            let (trace, mut tally) = self.run(scheme, scenario, seed, duration_s)?;
+            tally.attempts = attempt;
+            let share = tally.published as f64 / expected;
+            if share >= REAL_TIME_SHARE {
+                return Ok((trace, tally));
+            }
+            if attempt == ATTEMPTS {
+                eprintln!(
+                    "warning: {scheme} kept a run whose rig published {:.0} % of its truth samples: the machine did not keep real time",
+                    100.0 * share
+                );
+                return Ok((trace, tally));
+            }
+            eprintln!(
+                "{scheme}: the rig published {:.0} % of its truth samples (the machine did not keep real time); running it again",
+                100.0 * share
+            );
         }
+        unreachable!("the last attempt returns")
     }
-    Ok((trace, tally, spec.log))
+
+    /// One run of `scheme`: the first on the system as started, each later
+    /// one announced on `experiment/run`, with the scheme switched in at
+    /// rest before its time 0.
+    fn run(
+        &mut self,
+        scheme: Scheme,
+        scenario: &eval::Scenario,
+        seed: u64,
+        duration_s: f64,
+    ) -> Result<(Trace, TruthTally)> {
+        if self.count > 0 {
+            self.announce()?;
+            self.wait_until(self.epoch_ns - SWITCH_BEFORE.as_nanos() as u64)?;
+            let request = switch_request(Some(scheme), None)?;
+            request_switch(&self.bench.node, request, "the active controller")?;
+        }
+        let now_ns = node::monotonic_ns();
+        if now_ns > self.epoch_ns {
+            bail!(
+                "run {}: {scheme} took over after its time 0",
+                self.count + 1
+            );
+        }
+        eprintln!(
+            "live {scheme} run {} of {duration_s} s, commanding {:.2} s before time 0...",
+            self.count + 1,
+            (self.epoch_ns - now_ns) as f64 * 1e-9,
+        );
+        let refs = eval::run::references(scenario, seed);
+        let run = record(self, &refs, duration_s)?;
+        self.count += 1;
+        Ok(run)
+    }
+
+    /// Announces the next run and waits until the reference and the rig
+    /// follow it.
+    fn announce(&mut self) -> Result<()> {
+        let now_ns = node::monotonic_ns();
+        self.epoch_ns = now_ns + BETWEEN_RUNS.as_nanos() as u64;
+        let start = msgs::RunStart {
+            header: msgs::Header {
+                seq: self.count + 1,
+                sample_time_ns: now_ns,
+            },
+            epoch_ns: self.epoch_ns,
+        };
+        self.bench
+            .runs
+            .send_copy(start)
+            .map_err(|e| anyhow::anyhow!("announcing run {}: {e:?}", self.count + 1))?;
+        let deadline = Instant::now() + Duration::from_secs(1);
+        let (mut reference, mut rig) = (false, false);
+        while !(reference && rig) {
+            while let Ok(Some(r)) = self.bench.references.receive() {
+                reference |= r.run_epoch_ns == self.epoch_ns;
+            }
+            while let Ok(Some(t)) = self.bench.truth.receive() {
+                rig |= t.run_epoch_ns == self.epoch_ns;
+            }
+            if Instant::now() > deadline {
+                let who = if reference { "rig-sim" } else { "reference" };
+                bail!("{who} did not take up run {} within 1 s", self.count + 1);
+            }
+            self.pause()?;
+        }
+        Ok(())
+    }
+
+    /// Waits (watching the services) until CLOCK_MONOTONIC `at_ns`.
+    fn wait_until(&mut self, at_ns: u64) -> Result<()> {
+        while node::monotonic_ns() < at_ns {
+            // Keep the subscriber's buffer fresh for the run.
+            while let Ok(Some(_)) = self.bench.truth.receive() {}
+            self.pause()?;
+        }
+        Ok(())
+    }
+
+    /// 5 ms of waiting, unless a service exited or we were interrupted.
+    fn pause(&mut self) -> Result<()> {
+        if let Some((name, status)) = self.system.exited() {
+            bail!(
+                "{name} exited during the experiment ({status}){}",
+                self.system.last_words(name)
+            );
+        }
+        if self.bench.node.wait(Duration::from_millis(5)).is_err() {
+            bail!("interrupted");
+        }
+        Ok(())
+    }
 }
 
 /// How much of `truth/state` the recorder saw: `published` counts the
@@ -340,29 +429,27 @@ impl TruthTally {
     }
 }
 
-/// Collects `truth/state` from scenario time 0 to `duration_s`.
+/// Collects the run's `truth/state` from its time 0 to `duration_s`.
 fn record(
-    system: &mut System,
-    node: &iceoryx2::node::Node<iceoryx2::service::ipc::Service>,
-    truth: &iceoryx2::port::subscriber::Subscriber<
-        iceoryx2::service::ipc::Service,
-        msgs::Truth,
-        (),
-    >,
-    scenario: &eval::Scenario,
-    seed: u64,
-    epoch_ns: u64,
+    runs: &mut Runs,
+    refs: &[control::reference::RandomSmoothReference; 2],
     duration_s: f64,
 ) -> Result<(Trace, TruthTally)> {
-    let refs = eval::run::references(scenario, seed);
+    let epoch_ns = runs.epoch_ns;
     let mut trace = Trace::default();
     let (mut tally, mut first_seq) = (TruthTally::default(), None);
-    let deadline = Instant::now() + START_MARGIN + Duration::from_secs_f64(duration_s + 10.0);
+    let until_start = Duration::from_nanos(epoch_ns.saturating_sub(node::monotonic_ns()));
+    let deadline = Instant::now() + until_start + Duration::from_secs_f64(duration_s + 10.0);
     loop {
-        while let Some(t) = truth
+        while let Some(t) = runs
+            .bench
+            .truth
             .receive()
             .map_err(|e| anyhow::anyhow!("truth: {e:?}"))?
         {
+            if t.run_epoch_ns != epoch_ns {
+                continue;
+            }
             let time_s = node::scenario_time_s(epoch_ns, t.header.sample_time_ns);
             if time_s >= duration_s {
                 return Ok((trace, tally));
@@ -373,79 +460,86 @@ fn record(
                 trace.push(time_s, chi_ref, t.chi_out_m, t.chi_in_m, t.phi_l_rad);
             }
         }
-        if let Some((name, status)) = system.exited() {
-            bail!(
-                "{name} exited during the run ({status}){}",
-                system.last_words(name)
-            );
-        }
         if Instant::now() > deadline {
             bail!("truth/state stopped before the run's end");
         }
-        if node.wait(Duration::from_millis(5)).is_err() {
-            bail!("interrupted");
-        }
+        runs.pause()?;
     }
 }
 
 /// `capstan switch`: the active controller changes scheme at its next
 /// cycle, bumpless; or the named instance takes the lease.
 pub fn switch(scheme: Option<Scheme>, instance: Option<&str>, domain: &str) -> Result<()> {
-    let target = match instance {
+    let request = switch_request(scheme, instance)?;
+    let who = instance.map_or("the active controller".to_string(), |n| {
+        format!("instance {n}")
+    });
+    let node = observer(domain, "capstan-switch")?;
+    request_switch(&node, request, &who).with_context(|| format!("in domain {domain}"))?;
+    let scheme = scheme.map_or(String::new(), |s| format!(" runs {s}"));
+    let lease = if instance.is_some() {
+        " takes the lease"
+    } else {
+        ""
+    };
+    println!("{who}{lease}{scheme} from its next cycle");
+    Ok(())
+}
+
+/// The `controller/switch` request for `scheme` (or none: keep it) and the
+/// instance that should take the lease (or none: whichever holds it).
+fn switch_request(scheme: Option<Scheme>, instance: Option<&str>) -> Result<msgs::SwitchRequest> {
+    let instance_id = match instance {
         Some(name) => msgs::InstanceName::parse(name)
             .map_err(anyhow::Error::msg)?
             .id(),
         None if scheme.is_none() => bail!("say what to switch: a SCHEME, or --instance NAME"),
         None => 0,
     };
-    let node = observer(domain, "capstan-switch")?;
+    Ok(msgs::SwitchRequest {
+        instance_id,
+        scheme: scheme.map_or(msgs::SwitchRequest::KEEP_SCHEME, |s| {
+            Scheme::ALL.iter().position(|&x| x == s).unwrap_or(0) as u8
+        }),
+        take_lease: u8::from(instance.is_some()),
+    })
+}
+
+/// Sends `request` and waits up to 2 s for `who` to accept it.
+fn request_switch(
+    node: &iceoryx2::node::Node<Ipc>,
+    request: msgs::SwitchRequest,
+    who: &str,
+) -> Result<()> {
     let client = msgs::open_request_response::<msgs::SwitchRequest, msgs::SwitchReply>(
-        &node,
+        node,
         msgs::service::CONTROLLER_SWITCH,
     )
     .map_err(anyhow::Error::msg)?
     .client_builder()
     .create()
     .map_err(|e| anyhow::anyhow!("controller/switch client: {e:?}"))?;
-    let request = msgs::SwitchRequest {
-        instance_id: target,
-        scheme: scheme.map_or(msgs::SwitchRequest::KEEP_SCHEME, |s| {
-            Scheme::ALL.iter().position(|&x| x == s).unwrap_or(0) as u8
-        }),
-        take_lease: u8::from(instance.is_some()),
-    };
     let pending = client
         .send_copy(request)
         .map_err(|e| anyhow::anyhow!("sending the switch request: {e:?}"))?;
-    let who = instance.map_or("the active controller".to_string(), |n| {
-        format!("instance {n}")
-    });
+    let scheme = Scheme::ALL
+        .get(usize::from(request.scheme))
+        .map_or("the scheme".into(), |s| s.to_string());
     let deadline = Instant::now() + Duration::from_secs(2);
     while Instant::now() < deadline {
         if let Ok(Some(reply)) = pending.receive() {
             return match (reply.accepted, reply.reason) {
-                (1, _) => {
-                    let scheme = scheme.map_or(String::new(), |s| format!(" runs {s}"));
-                    let lease = if instance.is_some() {
-                        " takes the lease"
-                    } else {
-                        ""
-                    };
-                    println!("{who}{lease}{scheme} from its next cycle");
-                    Ok(())
+                (1, _) => Ok(()),
+                (_, msgs::SwitchReply::NEEDS_SENSING) => {
+                    bail!("{scheme} needs ads/shape, which this system does not publish yet")
                 }
-                (_, msgs::SwitchReply::NEEDS_SENSING) => bail!(
-                    "{} needs ads/shape, which this system does not publish yet",
-                    scheme.map_or("the scheme".into(), |s| s.to_string())
-                ),
                 (_, msgs::SwitchReply::UNSAFE) => bail!(
-                    "{who} refused: {} is known to be unsafe on the live system (README, \"The live system\")",
-                    scheme.map_or("the scheme".into(), |s| s.to_string())
+                    "{who} refused: {scheme} is known to be unsafe on the live system (README, \"The live system\")"
                 ),
                 (_, r) => bail!("{who} refused (reason {r})"),
             };
         }
         std::thread::sleep(Duration::from_millis(2));
     }
-    bail!("{who} did not answer in domain {domain} within 2 s")
+    bail!("{who} did not answer within 2 s")
 }

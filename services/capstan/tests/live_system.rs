@@ -119,8 +119,8 @@ fn up_brings_every_service_up_and_the_log_holds_every_topic_without_gaps() {
 
 /// The README's main command as it is, 40 s per scheme through all three
 /// configuration changes (over 20 s the mixed scheme's MSE, 0.0006 mm^2,
-/// came out 17 % below and 45 % above the offline run's in two CI runs): the four schemes in turn, each
-/// on a fresh live system, against the offline run of the same scenario.
+/// came out 17 % below and 45 % above the offline run's in two CI runs): the four schemes in turn on
+/// one live system, switched at runtime between runs, against the offline run of the same scenario.
 #[test]
 fn live_experiment_orders_the_schemes_as_offline_and_mixed_tracks_within_30_percent_of_it() {
     testkit::sibling_binary(CAPSTAN, "rig-sim");
@@ -183,13 +183,17 @@ fn live_experiment_orders_the_schemes_as_offline_and_mixed_tracks_within_30_perc
     }
     let max_mm = live[3]["max_abs_error_mm"].as_f64().unwrap();
     assert!(max_mm < 1.0, "mixed max error {max_mm} mm");
-    for name in names {
-        let log = std::path::PathBuf::from(report["logs"][name].as_str().unwrap());
-        assert!(
-            logger::read(&std::fs::read(&log).unwrap())
-                .unwrap()
-                .complete,
-            "{name}'s log"
-        );
-    }
+    // One system ran them all: its log is whole and holds each later run's
+    // announcement.
+    let log = logger::read(&std::fs::read(report["log"].as_str().unwrap()).unwrap()).unwrap();
+    assert!(log.complete, "the log is whole");
+    let runs: u64 = (0..4)
+        .map(|k| report["truth"][k]["attempts"].as_u64().unwrap())
+        .sum();
+    let announced = log
+        .messages
+        .iter()
+        .filter(|m| m.topic == msgs::service::EXPERIMENT_RUN)
+        .count() as u64;
+    assert_eq!(announced, runs - 1, "one announcement per run after the first");
 }

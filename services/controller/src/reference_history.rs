@@ -111,6 +111,7 @@ mod tests {
             },
             chi_ref_m: [3e-3 * t_s, 0.0],
             chi_ref_rate_m_per_s: [3e-3, 0.0],
+            run_epoch_ns: 0,
         }
     }
 
@@ -138,6 +139,7 @@ mod tests {
                 },
                 chi_ref_m: [-2.0 * t_s * t_s, 0.0],
                 chi_ref_rate_m_per_s: [-4.0 * t_s, 0.0],
+                run_epoch_ns: 0,
             }
         };
         let mut h = ReferenceHistory::default();

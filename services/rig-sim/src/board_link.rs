@@ -104,6 +104,11 @@ impl BoardLink {
         self.rig.bench_reading()
     }
 
+    /// See [`Rig::rerun`].
+    pub fn rerun(&mut self, schedule: &plant::ConfigSchedule, in_s: f64) {
+        self.rig.rerun(schedule, in_s);
+    }
+
     pub fn stats(&self) -> LinkStats {
         self.stats
     }

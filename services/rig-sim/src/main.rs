@@ -71,6 +71,11 @@ fn main() -> Result<()> {
         ),
         None => None,
     };
+    // A bench stays where it is laid out; the endoscope follows the runs.
+    let mut runs = match bench {
+        None => Some(msgs::run::RunFollower::open(&node, epoch_ns).map_err(anyhow::Error::msg)?),
+        Some(_) => None,
+    };
     let rig = rig(&scenario, bench, epoch_ns, args.seed);
     let noise = board_link::LineNoise::new(args.line_noise_per_mille, args.seed);
     let mut link = board_link::BoardLink::open(&args.link, rig)?.with_line_noise(noise);
@@ -91,10 +96,16 @@ fn main() -> Result<()> {
         // (and the schedule) keeps pace with the wall after a late cycle.
         let dt_s = (now - last).as_secs_f64().clamp(0.2e-3, MAX_STEP_S);
         last = now;
+        if let Some(epoch_ns) = runs.as_mut().and_then(|r| r.poll()) {
+            let in_s = -node::scenario_time_s(epoch_ns, node::monotonic_ns());
+            link.rerun(&scenario.schedule(), in_s);
+            tracing::info!(in_s, "the next run: the tube returns to its start");
+        }
         let t = link.cycle(now, dt_s);
         sensors.update(now.as_secs_f64(), &t);
         seq += 1;
-        let sample = truth_sample(seq, node::monotonic_ns(), &t);
+        let run_epoch_ns = runs.as_ref().map_or(epoch_ns, |r| r.epoch_ns());
+        let sample = truth_sample(seq, node::monotonic_ns(), run_epoch_ns, &t);
         if let Ok(s) = truth.loan_uninit() {
             let _ = s.write_payload(sample).send();
         }
@@ -142,12 +153,13 @@ fn rig(
     plant::Rig::new(endoscope, schedule, scenario.ads_params(), seed)
 }
 
-fn truth_sample(seq: u64, sample_time_ns: u64, t: &plant::Truth) -> msgs::Truth {
+fn truth_sample(seq: u64, sample_time_ns: u64, run_epoch_ns: u64, t: &plant::Truth) -> msgs::Truth {
     msgs::Truth {
         header: msgs::Header {
             seq,
             sample_time_ns,
         },
+        run_epoch_ns,
         phi_l_rad: t.phi_l_rad,
         chi_in_m: t.chi_in_m,
         chi_out_m: t.chi_out_m,

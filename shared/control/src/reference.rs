@@ -56,12 +56,21 @@ impl RandomSmoothReference {
             return (*self.values_m.last().unwrap_or(&0.0), 0.0);
         }
         let (t0, t1) = (self.times_s[i - 1], self.times_s[i]);
-        let (v0, v1) = (self.values_m[i - 1], self.values_m[i]);
-        let phase = std::f64::consts::PI * (t_s - t0) / (t1 - t0);
-        let value = v0 + (v1 - v0) * 0.5 * (1.0 - phase.cos());
-        let rate = (v1 - v0) * 0.5 * phase.sin() * std::f64::consts::PI / (t1 - t0);
-        (value, rate)
+        raised_cosine(self.values_m[i - 1], self.values_m[i], t_s - t0, t1 - t0)
     }
+}
+
+/// Value and rate `elapsed_s` into a move from `from` to `to` that lasts
+/// `duration_s` and is at rest at both ends (half a cosine); `to` after it.
+pub fn raised_cosine(from: f64, to: f64, elapsed_s: f64, duration_s: f64) -> (f64, f64) {
+    if elapsed_s >= duration_s || duration_s <= 0.0 {
+        return (to, 0.0);
+    }
+    let pi = std::f64::consts::PI;
+    let phase = pi * elapsed_s.max(0.0) / duration_s;
+    let value = from + (to - from) * 0.5 * (1.0 - phase.cos());
+    let rate = (to - from) * 0.5 * phase.sin() * pi / duration_s;
+    (value, rate)
 }
 
 #[cfg(test)]

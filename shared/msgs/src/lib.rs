@@ -11,6 +11,8 @@ use iceoryx2::prelude::ZeroCopySend;
 use schemars::JsonSchema;
 use serde::Serialize;
 
+pub mod run;
+
 /// Bending DOFs driven at once.
 pub const DOFS: usize = 2;
 /// IMU modules the ADS reads (modules 1-2 on the bending section, 3 at the
@@ -278,12 +280,15 @@ impl Default for I2cResponse {
 
 /// `reference`: the desired distal displacement per DOF.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, JsonSchema)]
-#[type_name("capstan.Reference.v1")]
+#[type_name("capstan.Reference.v2")]
 #[repr(C)]
 pub struct Reference {
     pub header: Header,
     pub chi_ref_m: [f64; DOFS],
     pub chi_ref_rate_m_per_s: [f64; DOFS],
+    /// Time 0 of the run this sample belongs to (see [`RunStart`]),
+    /// CLOCK_MONOTONIC ns.
+    pub run_epoch_ns: u64,
 }
 
 /// `ads/shape`: bending angles and the accumulated angle of the tube.
@@ -360,10 +365,13 @@ pub struct ControllerStatus {
 
 /// `truth/*`: the simulator's ground truth, for evaluation only.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, JsonSchema)]
-#[type_name("capstan.Truth.v1")]
+#[type_name("capstan.Truth.v2")]
 #[repr(C)]
 pub struct Truth {
     pub header: Header,
+    /// Time 0 of the run whose configuration schedule the rig follows
+    /// (see [`RunStart`]), CLOCK_MONOTONIC ns.
+    pub run_epoch_ns: u64,
     pub phi_l_rad: f64,
     pub chi_in_m: [f64; DOFS],
     pub chi_out_m: [f64; DOFS],
@@ -383,6 +391,19 @@ pub struct BenchReading {
     pub t_out_n: [f64; DOFS],
 }
 
+/// `experiment/run`: a new run of the experiment starts at `epoch_ns`
+/// (its scenario time 0, CLOCK_MONOTONIC ns), so the next scheme runs on
+/// the same system without a restart. Until then the reference returns
+/// to its start and holds, and the simulated rig returns the tube to the
+/// initial configuration; `header.seq` numbers the runs.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Serialize, JsonSchema)]
+#[type_name("capstan.RunStart.v1")]
+#[repr(C)]
+pub struct RunStart {
+    pub header: Header,
+    pub epoch_ns: u64,
+}
+
 /// Service names, all in one place.
 pub mod service {
     pub const MOTOR_STATE: &str = "capstan/motor/state";
@@ -399,6 +420,7 @@ pub mod service {
     pub const CONTROLLER_SWITCH: &str = "capstan/controller/switch";
     pub const TRUTH: &str = "capstan/truth/state";
     pub const BENCH_READING: &str = "capstan/bench/reading";
+    pub const EXPERIMENT_RUN: &str = "capstan/experiment/run";
     /// Event: `motor-io` published a `motor/state` sample. The controller
     /// sleeps on it, so each cycle starts when the board's frame arrives.
     pub const MOTOR_STATE_READY: &str = "capstan/motor/state/ready";
@@ -411,7 +433,7 @@ pub mod service {
     pub const MOTOR_COMMAND_READY: &str = "capstan/motor/command/ready";
 
     /// Every publish-subscribe topic, for the logger and `capstan status`.
-    pub const TOPICS: [&str; 9] = [
+    pub const TOPICS: [&str; 10] = [
         MOTOR_STATE,
         MOTOR_COMMAND,
         REFERENCE,
@@ -421,6 +443,7 @@ pub mod service {
         CONTROLLER_STATUS,
         TRUTH,
         BENCH_READING,
+        EXPERIMENT_RUN,
     ];
 }
 
@@ -575,7 +598,8 @@ stamped!(
     ConfigState,
     ControllerStatus,
     Truth,
-    BenchReading
+    BenchReading,
+    RunStart
 );
 
 /// Quality of service, all in one place.

@@ -95,6 +95,20 @@ impl Rig {
         self.time_s
     }
 
+    /// Runs `schedule` (in scenario time) again from `in_s` from now: the
+    /// tube returns from where it is to the schedule's start, then follows
+    /// it. The tendons and their friction keep their state, as on a bench.
+    /// A run that began already (`in_s` <= 0) is joined where it is.
+    pub fn rerun(&mut self, schedule: &ConfigSchedule, in_s: f64) {
+        let now_s = self.time_s;
+        self.schedule = if in_s > 0.0 {
+            let from_deg = self.schedule.phi_l_rad(now_s).to_degrees();
+            ConfigSchedule::rerun(schedule, from_deg, now_s, now_s + in_s)
+        } else {
+            schedule.clone().delayed(now_s + in_s)
+        };
+    }
+
     /// Advances the rig by `dt_s` under the board commands.
     pub fn step(&mut self, commands: [AxisCommand; 2], dt_s: f64) -> RigOutput {
         self.time_s += dt_s;

@@ -48,6 +48,23 @@ impl ConfigSchedule {
         self
     }
 
+    /// `base` run again `delay_s` later, after the tube returns from
+    /// `from_phi_l_deg` (where the last run left it) to the initial
+    /// configuration, a change that begins at `now_s`.
+    pub fn rerun(base: &Self, from_phi_l_deg: f64, now_s: f64, delay_s: f64) -> Self {
+        let back = ConfigChange {
+            at_s: now_s,
+            to_phi_l_deg: base.initial_phi_l_deg,
+        };
+        Self {
+            initial_phi_l_deg: from_phi_l_deg,
+            changes: std::iter::once(back)
+                .chain(base.clone().delayed(delay_s).changes)
+                .collect(),
+            transition_s: base.transition_s,
+        }
+    }
+
     /// Accumulated bend angle of the insertion tube at `t_s`.
     pub fn phi_l_rad(&self, t_s: f64) -> f64 {
         let mut from = self.initial_phi_l_deg;
@@ -91,5 +108,23 @@ mod tests {
         assert!((deg(10.2) - 125.0).abs() < 1e-9, "half way");
         assert!((deg(15.0) - 90.0).abs() < 1e-9);
         assert!((deg(30.0) - 45.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_rerun_returns_the_tube_then_repeats_the_schedule_later() {
+        let base = ConfigSchedule::stepping(160.0, &[(10.0, 90.0)], 0.4);
+        let s = ConfigSchedule::rerun(&base, 180.0, 50.0, 53.0);
+        let deg = |t: f64| s.phi_l_rad(t).to_degrees();
+        assert!(
+            (deg(49.9) - 180.0).abs() < 1e-9,
+            "where the last run left it"
+        );
+        assert!((deg(50.2) - 170.0).abs() < 1e-9, "half way back");
+        assert!((deg(55.0) - 160.0).abs() < 1e-9, "back at the start");
+        assert!(
+            (deg(63.2) - 125.0).abs() < 1e-9,
+            "the first change, 53 s late"
+        );
+        assert!((deg(70.0) - 90.0).abs() < 1e-9);
     }
 }

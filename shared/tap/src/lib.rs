@@ -145,6 +145,7 @@ pub fn open(node: &Node<ipc::Service>, topic: &str, open: Open) -> Result<Box<dy
         service::CONTROLLER_STATUS => typed::<ControllerStatus>(node, name, open),
         service::TRUTH => typed::<Truth>(node, name, open),
         service::BENCH_READING => typed::<BenchReading>(node, name, open),
+        service::EXPERIMENT_RUN => typed::<RunStart>(node, name, open),
         other => Err(TapError::UnknownTopic(other.into())),
     }
 }
