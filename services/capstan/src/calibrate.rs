@@ -251,22 +251,15 @@ struct Ports {
 impl Ports {
     fn open(node: &Node<Ipc>) -> Result<Self> {
         let e = anyhow::Error::msg;
-        let dbg = |x: &dyn std::fmt::Debug| format!("{x:?}");
         Ok(Self {
             states: msgs::subscriber(node, msgs::service::MOTOR_STATE).map_err(e)?,
-            state_ready: msgs::open_event(node, msgs::service::MOTOR_STATE_READY)
-                .and_then(|f| f.listener_builder().create().map_err(|x| dbg(&x)))
-                .map_err(|x| anyhow!("motor/state/ready listener: {x}"))?,
+            state_ready: msgs::listener(node, msgs::service::MOTOR_STATE_READY).map_err(e)?,
             bench: msgs::subscriber(node, msgs::service::BENCH_READING).map_err(e)?,
             shapes: msgs::subscriber(node, msgs::service::ADS_SHAPE).map_err(e)?,
             imu: msgs::subscriber(node, msgs::service::ADS_IMU).map_err(e)?,
             commands: msgs::publisher(node, msgs::service::MOTOR_COMMAND).map_err(e)?,
-            command_ready: msgs::open_event(node, msgs::service::MOTOR_COMMAND_READY)
-                .and_then(|f| f.notifier_builder().create().map_err(|x| dbg(&x)))
-                .map_err(|x| anyhow!("motor/command/ready notifier: {x}"))?,
-            lease: msgs::open_request_response(node, msgs::service::MOTOR_LEASE)
-                .and_then(|f| f.client_builder().create().map_err(|x| dbg(&x)))
-                .map_err(|x| anyhow!("motor/lease client: {x}"))?,
+            command_ready: msgs::notifier(node, msgs::service::MOTOR_COMMAND_READY).map_err(e)?,
+            lease: msgs::client(node, msgs::service::MOTOR_LEASE).map_err(e)?,
         })
     }
 }

@@ -511,14 +511,11 @@ fn request_switch(
     request: msgs::SwitchRequest,
     who: &str,
 ) -> Result<()> {
-    let client = msgs::open_request_response::<msgs::SwitchRequest, msgs::SwitchReply>(
+    let client = msgs::client::<msgs::SwitchRequest, msgs::SwitchReply>(
         node,
         msgs::service::CONTROLLER_SWITCH,
     )
-    .map_err(anyhow::Error::msg)?
-    .client_builder()
-    .create()
-    .map_err(|e| anyhow::anyhow!("controller/switch client: {e:?}"))?;
+    .map_err(anyhow::Error::msg)?;
     let pending = client
         .send_copy(request)
         .map_err(|e| anyhow::anyhow!("sending the switch request: {e:?}"))?;

@@ -6,9 +6,10 @@ mod live;
 mod offline;
 mod system;
 
-use anyhow::{bail, Result};
+use anyhow::Result;
 use clap::{Parser, Subcommand};
 use control::Scheme;
+use eval::calibration_file::BenchKind;
 use eval::Scenario;
 use std::path::PathBuf;
 
@@ -32,13 +33,11 @@ enum Command {
     },
     /// Run the paper's experiment and print the metrics: `--offline` runs
     /// the four schemes on the simulated rig in this process; `--live` runs
-    /// them in turn (or one, `--scheme`), each on a live system of
-    /// processes started for it.
+    /// them in turn (or one, `--scheme`) on a live system of processes
+    /// started for it, switching its controller between runs.
     Experiment {
-        #[arg(long, conflicts_with = "live")]
-        offline: bool,
-        #[arg(long)]
-        live: bool,
+        #[command(flatten)]
+        place: Place,
         #[arg(long)]
         scenario: Option<PathBuf>,
         #[arg(long, default_value_t = 1)]
@@ -50,8 +49,8 @@ enum Command {
         /// (default: the scenario's length).
         #[arg(long)]
         duration: Option<f64>,
-        /// Live: the MCAP log (default: in each run's folder, which the
-        /// command prints; with several schemes, `F-<scheme>.mcap`).
+        /// Live: the MCAP log (default: `capstan.mcap` in the system's run
+        /// folder).
         #[arg(long)]
         log: Option<PathBuf>,
         /// The calibration file (default live: the simulated rig's,
@@ -110,10 +109,8 @@ enum Command {
     /// `motor-io`, `ads`; about 3 minutes), `--offline` on the in-process
     /// plant with the ADS measurement model.
     Calibrate {
-        #[arg(long, conflicts_with = "live")]
-        offline: bool,
-        #[arg(long)]
-        live: bool,
+        #[command(flatten)]
+        place: Place,
         #[arg(long)]
         scenario: Option<PathBuf>,
         #[arg(long, default_value_t = eval::experiment::CALIBRATION_SEED)]
@@ -131,6 +128,27 @@ enum Command {
         #[arg(long)]
         scenario: Option<PathBuf>,
     },
+}
+
+/// Where a command runs: `--offline` (the simulated rig in this process)
+/// or `--live` (the rig through a live system of processes).
+#[derive(clap::Args)]
+#[group(required = true, multiple = false)]
+struct Place {
+    #[arg(long)]
+    offline: bool,
+    #[arg(long)]
+    live: bool,
+}
+
+impl Place {
+    fn kind(&self) -> BenchKind {
+        if self.live {
+            BenchKind::Live
+        } else {
+            BenchKind::Offline
+        }
+    }
 }
 
 /// Where a run writes its results, and which gains it runs with.
@@ -159,8 +177,7 @@ fn main() -> Result<()> {
             Ok(())
         }
         Command::Experiment {
-            offline,
-            live,
+            place,
             scenario,
             seed,
             scheme,
@@ -168,11 +185,11 @@ fn main() -> Result<()> {
             log,
             calibration,
             outputs,
-        } => match (offline, live) {
-            (true, _) => {
+        } => match place.kind() {
+            BenchKind::Offline => {
                 offline::experiment(scenario.as_deref(), seed, calibration.as_deref(), &outputs)
             }
-            (_, true) => {
+            BenchKind::Live => {
                 let schemes = scheme.map_or(Scheme::ALL.to_vec(), |s| vec![s]);
                 let args = live::LiveArgs {
                     scheme: schemes[0],
@@ -183,7 +200,6 @@ fn main() -> Result<()> {
                 };
                 live::experiment(&args, &schemes, duration, &outputs)
             }
-            _ => bail!("say where to run: --offline (simulated, in this process) or --live (a live system of processes)"),
         },
         Command::Study {
             subjects,
@@ -191,19 +207,11 @@ fn main() -> Result<()> {
             outputs,
         } => offline::study(subjects, trials, &outputs),
         Command::Calibrate {
-            offline,
-            live,
+            place,
             scenario,
             seed,
             out,
-        } => {
-            let bench = match (offline, live) {
-                (true, _) => eval::calibration_file::BenchKind::Offline,
-                (_, true) => eval::calibration_file::BenchKind::Live,
-                _ => bail!("say where to calibrate: --live (the rig through its processes) or --offline (the in-process plant)"),
-            };
-            calibrate::calibrate(bench, scenario.as_deref(), seed, &out)
-        }
+        } => calibrate::calibrate(place.kind(), scenario.as_deref(), seed, &out),
         Command::Tune { out, scenario } => offline::tune(&out, scenario.as_deref()),
         Command::Switch {
             scheme,

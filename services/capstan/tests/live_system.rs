@@ -195,5 +195,9 @@ fn live_experiment_orders_the_schemes_as_offline_and_mixed_tracks_within_30_perc
         .iter()
         .filter(|m| m.topic == msgs::service::EXPERIMENT_RUN)
         .count() as u64;
-    assert_eq!(announced, runs - 1, "one announcement per run after the first");
+    assert_eq!(
+        announced,
+        runs - 1,
+        "one announcement per run after the first"
+    );
 }

@@ -58,11 +58,8 @@ fn main() -> Result<()> {
         .map_err(anyhow::Error::msg)?;
     let states = msgs::publisher::<msgs::ConfigState>(&node, msgs::service::CONFIG_STATE)
         .map_err(anyhow::Error::msg)?;
-    let changes = msgs::open_event(&node, msgs::service::CONFIG_CHANGE)
-        .map_err(anyhow::Error::msg)?
-        .notifier_builder()
-        .create()
-        .map_err(|e| anyhow::anyhow!("config/change notifier: {e:?}"))?;
+    let changes =
+        msgs::notifier(&node, msgs::service::CONFIG_CHANGE).map_err(anyhow::Error::msg)?;
     node::systemd::notify_ready();
     let mut watchdog = node::Watchdog::from_env();
     let mut ticker = node::Ticker::new(POLL);

@@ -33,11 +33,7 @@ fn no_false_alarm_in_a_still_minute_and_every_change_detected_within_150_ms() {
     let node = node::open_node(&node::Domain::new(&rig.domain).unwrap(), "test-observer").unwrap();
     let truth = msgs::subscriber::<msgs::Truth>(&node, msgs::service::TRUTH).unwrap();
     let states = msgs::subscriber::<msgs::ConfigState>(&node, msgs::service::CONFIG_STATE).unwrap();
-    let events = msgs::open_event(&node, msgs::service::CONFIG_CHANGE)
-        .unwrap()
-        .listener_builder()
-        .create()
-        .unwrap();
+    let events = msgs::listener(&node, msgs::service::CONFIG_CHANGE).unwrap();
     let (mut truths, mut seen, mut onsets) = (vec![], vec![], 0);
     let start = Instant::now();
     while start.elapsed() < Duration::from_secs_f64(STILL_S + 11.0) {

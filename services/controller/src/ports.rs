@@ -30,27 +30,18 @@ pub struct Ports {
 impl Ports {
     pub fn open(node: &Node<Ipc>) -> Result<Self> {
         let e = anyhow::Error::msg;
-        let dbg = |e: &dyn std::fmt::Debug| format!("{e:?}");
         Ok(Self {
             states: msgs::subscriber(node, service::MOTOR_STATE).map_err(e)?,
-            state_ready: msgs::open_event(node, service::MOTOR_STATE_READY)
-                .and_then(|f| f.listener_builder().create().map_err(|x| dbg(&x)))
-                .map_err(|x| anyhow::anyhow!("motor/state/ready listener: {x}"))?,
+            state_ready: msgs::listener(node, service::MOTOR_STATE_READY).map_err(e)?,
             references: msgs::subscriber(node, service::REFERENCE).map_err(e)?,
             shapes: msgs::subscriber(node, service::ADS_SHAPE).map_err(e)?,
             configuration: msgs::subscriber(node, service::CONFIG_STATE).map_err(e)?,
             observed_commands: msgs::subscriber(node, service::MOTOR_COMMAND).map_err(e)?,
             commands: msgs::publisher(node, service::MOTOR_COMMAND).map_err(e)?,
-            command_ready: msgs::open_event(node, service::MOTOR_COMMAND_READY)
-                .and_then(|f| f.notifier_builder().create().map_err(|x| dbg(&x)))
-                .map_err(|x| anyhow::anyhow!("motor/command/ready notifier: {x}"))?,
+            command_ready: msgs::notifier(node, service::MOTOR_COMMAND_READY).map_err(e)?,
             status: msgs::publisher(node, service::CONTROLLER_STATUS).map_err(e)?,
-            switches: msgs::open_request_response(node, service::CONTROLLER_SWITCH)
-                .and_then(|f| f.server_builder().create().map_err(|x| dbg(&x)))
-                .map_err(|x| anyhow::anyhow!("controller/switch server: {x}"))?,
-            lease: msgs::open_request_response(node, service::MOTOR_LEASE)
-                .and_then(|f| f.client_builder().create().map_err(|x| dbg(&x)))
-                .map_err(|x| anyhow::anyhow!("motor/lease client: {x}"))?,
+            switches: msgs::server(node, service::CONTROLLER_SWITCH).map_err(e)?,
+            lease: msgs::client(node, service::MOTOR_LEASE).map_err(e)?,
         })
     }
 }

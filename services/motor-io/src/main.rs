@@ -136,29 +136,17 @@ fn main() -> Result<()> {
     config.realtime.apply()?;
     let domain = args.service.domain()?;
     let node = node::open_node(&domain, "motor-io")?;
-    let iox = |e: &dyn std::fmt::Debug| anyhow::anyhow!("iceoryx2: {e:?}");
     let state_pub = msgs::publisher::<msgs::MotorState>(&node, msgs::service::MOTOR_STATE)
         .map_err(anyhow::Error::msg)?;
     let command_sub = msgs::subscriber::<msgs::MotorCommand>(&node, msgs::service::MOTOR_COMMAND)
         .map_err(anyhow::Error::msg)?;
-    let state_ready = msgs::open_event(&node, msgs::service::MOTOR_STATE_READY)
-        .map_err(anyhow::Error::msg)?
-        .notifier_builder()
-        .create()
-        .map_err(|e| iox(&e))?;
-    let command_ready = msgs::open_event(&node, msgs::service::MOTOR_COMMAND_READY)
-        .map_err(anyhow::Error::msg)?
-        .listener_builder()
-        .create()
-        .map_err(|e| iox(&e))?;
-    let lease_server = msgs::open_request_response::<msgs::LeaseRequest, msgs::LeaseGrant>(
-        &node,
-        msgs::service::MOTOR_LEASE,
-    )
-    .map_err(anyhow::Error::msg)?
-    .server_builder()
-    .create()
-    .map_err(|e| iox(&e))?;
+    let state_ready =
+        msgs::notifier(&node, msgs::service::MOTOR_STATE_READY).map_err(anyhow::Error::msg)?;
+    let command_ready =
+        msgs::listener(&node, msgs::service::MOTOR_COMMAND_READY).map_err(anyhow::Error::msg)?;
+    let lease_server =
+        msgs::server::<msgs::LeaseRequest, msgs::LeaseGrant>(&node, msgs::service::MOTOR_LEASE)
+            .map_err(anyhow::Error::msg)?;
 
     let mut link = link::BoardLink::open(&port, config.baud)?;
     let mut guard = CommandGuard::new(config.limits.unwrap_or_default(), [0.0; 2]);
@@ -203,7 +191,7 @@ fn main() -> Result<()> {
             if left.is_zero() {
                 break; // late or silent: the guard decides from what it has
             }
-            let _ = command_ready.timed_wait(|_| {}, left);
+            node::event::wait_for(&command_ready, left);
         }
         let out = guard.output(start.elapsed().as_secs_f64(), dt);
         holding = out.holding;

@@ -40,14 +40,9 @@ fn only_the_lease_holder_moves_the_tendon_and_silence_holds() {
         msgs::open_topic::<msgs::MotorCommand>(&node, msgs::service::MOTOR_COMMAND).unwrap();
     let ours = commands.publisher_builder().create().unwrap();
     let rogue = commands.publisher_builder().create().unwrap();
-    let lease_client = msgs::open_request_response::<msgs::LeaseRequest, msgs::LeaseGrant>(
-        &node,
-        msgs::service::MOTOR_LEASE,
-    )
-    .unwrap()
-    .client_builder()
-    .create()
-    .unwrap();
+    let lease_client =
+        msgs::client::<msgs::LeaseRequest, msgs::LeaseGrant>(&node, msgs::service::MOTOR_LEASE)
+            .unwrap();
 
     // Ask for the lease until motor-io answers.
     let deadline = Instant::now() + Duration::from_secs(10);

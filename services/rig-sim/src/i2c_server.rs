@@ -49,17 +49,9 @@ impl SimulatedAds {
 
 fn serve(domain: &node::Domain, bus: &Mutex<SimBus>, stop: &AtomicBool) -> Result<()> {
     let node = node::open_node(domain, "rig-sim-i2c")?;
-    let server =
-        msgs::open_request_response::<I2cRequest, I2cResponse>(&node, msgs::service::SIM_I2C)
-            .map_err(anyhow::Error::msg)?
-            .server_builder()
-            .create()
-            .map_err(|e| anyhow::anyhow!("sim/i2c server: {e:?}"))?;
-    let wake = msgs::open_event(&node, msgs::service::SIM_I2C_REQUEST)
-        .map_err(anyhow::Error::msg)?
-        .listener_builder()
-        .create()
-        .map_err(|e| anyhow::anyhow!("sim/i2c/request listener: {e:?}"))?;
+    let server = msgs::server::<I2cRequest, I2cResponse>(&node, msgs::service::SIM_I2C)
+        .map_err(anyhow::Error::msg)?;
+    let wake = msgs::listener(&node, msgs::service::SIM_I2C_REQUEST).map_err(anyhow::Error::msg)?;
     while !stop.load(Ordering::Relaxed) {
         let _ = wake.timed_wait(|_| {}, Duration::from_millis(50));
         while let Ok(Some(request)) = server.receive() {

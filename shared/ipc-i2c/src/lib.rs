@@ -39,15 +39,8 @@ pub struct IpcI2c {
 
 impl IpcI2c {
     pub fn open(node: &Node<ipc::Service>, timeout: Duration) -> Result<Self, String> {
-        let client =
-            msgs::open_request_response::<I2cRequest, I2cResponse>(node, msgs::service::SIM_I2C)?
-                .client_builder()
-                .create()
-                .map_err(|e| format!("sim/i2c client: {e:?}"))?;
-        let wake = msgs::open_event(node, msgs::service::SIM_I2C_REQUEST)?
-            .notifier_builder()
-            .create()
-            .map_err(|e| format!("sim/i2c/request notifier: {e:?}"))?;
+        let client = msgs::client::<I2cRequest, I2cResponse>(node, msgs::service::SIM_I2C)?;
+        let wake = msgs::notifier(node, msgs::service::SIM_I2C_REQUEST)?;
         Ok(Self {
             client,
             wake,

@@ -564,6 +564,58 @@ pub fn open_event(
         .map_err(|e| format!("event {name}: {e:?}"))
 }
 
+/// A listener on event `name` (it wakes on the event's notifications).
+pub fn listener(
+    node: &iceoryx2::node::Node<Ipc>,
+    name: &str,
+) -> Result<iceoryx2::port::listener::Listener<Ipc>, String> {
+    open_event(node, name)?
+        .listener_builder()
+        .create()
+        .map_err(|e| format!("listener on {name}: {e:?}"))
+}
+
+/// A notifier on event `name`.
+pub fn notifier(
+    node: &iceoryx2::node::Node<Ipc>,
+    name: &str,
+) -> Result<iceoryx2::port::notifier::Notifier<Ipc>, String> {
+    open_event(node, name)?
+        .notifier_builder()
+        .create()
+        .map_err(|e| format!("notifier on {name}: {e:?}"))
+}
+
+/// A client of request-response service `name`.
+pub fn client<Req, Resp>(
+    node: &iceoryx2::node::Node<Ipc>,
+    name: &str,
+) -> Result<iceoryx2::port::client::Client<Ipc, Req, (), Resp, ()>, String>
+where
+    Req: std::fmt::Debug + ZeroCopySend,
+    Resp: std::fmt::Debug + ZeroCopySend,
+{
+    open_request_response::<Req, Resp>(node, name)?
+        .client_builder()
+        .create()
+        .map_err(|e| format!("client of {name}: {e:?}"))
+}
+
+/// The server of request-response service `name`.
+pub fn server<Req, Resp>(
+    node: &iceoryx2::node::Node<Ipc>,
+    name: &str,
+) -> Result<iceoryx2::port::server::Server<Ipc, Req, (), Resp, ()>, String>
+where
+    Req: std::fmt::Debug + ZeroCopySend,
+    Resp: std::fmt::Debug + ZeroCopySend,
+{
+    open_request_response::<Req, Resp>(node, name)?
+        .server_builder()
+        .create()
+        .map_err(|e| format!("server of {name}: {e:?}"))
+}
+
 /// A message that starts with a [`Header`].
 pub trait Stamped:
     Copy + std::fmt::Debug + ZeroCopySend + Serialize + JsonSchema + 'static

@@ -14,11 +14,7 @@ fn a_publish_subscribe_round_allocates_nothing() {
     let publisher = msgs::publisher::<msgs::MotorState>(&node, msgs::service::MOTOR_STATE).unwrap();
     let subscriber =
         msgs::subscriber::<msgs::MotorState>(&node, msgs::service::MOTOR_STATE).unwrap();
-    let notifier = msgs::open_event(&node, msgs::service::MOTOR_STATE_READY)
-        .unwrap()
-        .notifier_builder()
-        .create()
-        .unwrap();
+    let notifier = msgs::notifier(&node, msgs::service::MOTOR_STATE_READY).unwrap();
     let round = |seq: u64| {
         let sample = msgs::MotorState {
             header: msgs::Header {

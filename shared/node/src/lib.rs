@@ -10,6 +10,7 @@
 pub mod alloc;
 pub mod config;
 pub mod domain;
+pub mod event;
 pub mod realtime;
 pub mod systemd;
 

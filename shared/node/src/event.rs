@@ -1,0 +1,88 @@
+//! Waiting for an iceoryx2 event to the microsecond. `Listener::timed_wait`
+//! waits on a socket receive timeout (`SO_RCVTIMEO`), which Linux counts in
+//! scheduler ticks: motor-io's 0.6 ms answer window lasted 4-8 ms on this
+//! kernel (measured), enough to put a dead controller's hold past 20 ms.
+//! `ppoll` on the listener's descriptor keeps the high-resolution timer.
+
+use iceoryx2::port::listener::Listener;
+use iceoryx2::prelude::{ipc, FileDescriptorBased};
+use std::time::Duration;
+
+/// Waits up to `timeout` for a notification on `listener` and consumes
+/// what arrived; true if one did. An interrupted or failed wait counts as
+/// none: the caller's loop decides from its own clock.
+pub fn wait_for(listener: &Listener<ipc::Service>, timeout: Duration) -> bool {
+    let mut poll = libc::pollfd {
+        // SAFETY: the descriptor is only read for this call, while
+        // `listener` (its owner) is borrowed.
+        fd: unsafe { listener.file_descriptor().native_handle() },
+        events: libc::POLLIN,
+        revents: 0,
+    };
+    let timeout = libc::timespec {
+        tv_sec: timeout.as_secs().min(i64::MAX as u64) as libc::time_t,
+        tv_nsec: libc::c_long::from(timeout.subsec_nanos() as i32),
+    };
+    // SAFETY: one valid `pollfd`, a valid `timespec`, no signal mask.
+    let ready = unsafe { libc::ppoll(&mut poll, 1, &timeout, std::ptr::null()) };
+    if ready <= 0 {
+        return false;
+    }
+    let mut woken = false;
+    let _ = listener.try_wait(|_| woken = true);
+    woken
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::time::Instant;
+
+    fn ports(tag: &str) -> (iceoryx2::node::Node<ipc::Service>, Listener<ipc::Service>) {
+        let domain = crate::Domain::new(&format!("ev{tag}{}", std::process::id())).unwrap();
+        let node = crate::open_node(&domain, "event-test").unwrap();
+        let name: iceoryx2::service::service_name::ServiceName = "test/event".try_into().unwrap();
+        let event = node
+            .service_builder(&name)
+            .event()
+            .open_or_create()
+            .unwrap();
+        let listener = event.listener_builder().create().unwrap();
+        (node, listener)
+    }
+
+    #[test]
+    fn a_short_wait_without_notification_ends_near_its_timeout() {
+        let (_node, listener) = ports("t");
+        // The best of a few, so a busy machine does not decide the test;
+        // through `timed_wait` the best was 6.2 ms here.
+        let best = (0..20)
+            .map(|_| {
+                let start = Instant::now();
+                assert!(!wait_for(&listener, Duration::from_micros(600)));
+                start.elapsed()
+            })
+            .min()
+            .unwrap();
+        assert!(
+            best < Duration::from_millis(2),
+            "waited {best:?} for 0.6 ms"
+        );
+        assert!(best >= Duration::from_micros(600), "waited {best:?}");
+    }
+
+    #[test]
+    fn a_notification_wakes_the_wait_and_is_consumed() {
+        let (node, listener) = ports("n");
+        let name: iceoryx2::service::service_name::ServiceName = "test/event".try_into().unwrap();
+        let event = node
+            .service_builder(&name)
+            .event()
+            .open_or_create()
+            .unwrap();
+        let notifier = event.notifier_builder().create().unwrap();
+        notifier.notify().unwrap();
+        assert!(wait_for(&listener, Duration::from_secs(5)));
+        assert!(!wait_for(&listener, Duration::ZERO), "consumed");
+    }
+}
