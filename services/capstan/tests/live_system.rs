@@ -122,7 +122,7 @@ fn up_brings_every_service_up_and_the_log_holds_every_topic_without_gaps() {
 /// came out 17 % below and 45 % above the offline run's in two CI runs): the four schemes in turn on
 /// one live system, switched at runtime between runs, against the offline run of the same scenario.
 #[test]
-fn live_experiment_orders_the_schemes_as_offline_and_mixed_tracks_within_30_percent_of_it() {
+fn live_experiment_orders_the_schemes_as_offline_and_each_tracks_within_30_percent_of_it() {
     testkit::sibling_binary(CAPSTAN, "rig-sim");
     let dir = testkit::scratch_dir("live-exp");
     let json = dir.join("live.json");
@@ -142,15 +142,12 @@ fn live_experiment_orders_the_schemes_as_offline_and_mixed_tracks_within_30_perc
     let (live, offline) = (&report["schemes"], &report["offline"]["schemes"]);
     let names: Vec<&str> = (0..4).map(|k| live[k]["name"].as_str().unwrap()).collect();
     assert_eq!(names, ["feedback", "feedforward", "adaptive", "mixed"]);
-    // The bound is the mixed scheme's: within 30 % of offline. The
-    // baselines must keep their place; the adaptive scheme's start after
-    // the hold is bimodal live (about one run in five: P1 0.135 instead of
-    // 0.05 mm^2, the whole run +70 %), so they get a factor of two.
+    // The bound is the mixed scheme's, within 30 % of offline; the
+    // baselines keep it too (six runs: -10 to +6 %, all schemes).
     for (k, name) in names.iter().enumerate() {
         let (l, o) = (mse(live, k), mse(offline, k));
-        let bound = if *name == "mixed" { 0.3 } else { 1.0 };
         assert!(
-            (l - o).abs() <= bound * o,
+            (l - o).abs() <= 0.3 * o,
             "{name}: live MSE {l} vs offline {o} mm^2"
         );
         // The recorder saw 95 % of what the rig published, and the rig
