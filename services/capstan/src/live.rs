@@ -39,7 +39,7 @@ pub struct LiveArgs {
 /// Time the services get to come up before scenario time 0.
 const START_MARGIN: Duration = Duration::from_secs(3);
 
-fn spec(domain: &str, live: &LiveArgs, service_logs: Option<PathBuf>) -> Spec {
+pub(crate) fn spec(domain: &str, live: &LiveArgs, service_logs: Option<PathBuf>) -> Spec {
     Spec {
         domain: domain.into(),
         scheme: live.scheme,
@@ -58,12 +58,12 @@ fn spec(domain: &str, live: &LiveArgs, service_logs: Option<PathBuf>) -> Spec {
     }
 }
 
-fn observer(domain: &str, name: &str) -> Result<iceoryx2::node::Node<Ipc>> {
+pub(crate) fn observer(domain: &str, name: &str) -> Result<iceoryx2::node::Node<Ipc>> {
     Ok(node::open_node(&node::Domain::new(domain)?, name)?)
 }
 
 /// Waits until the controller's first command reaches `motor/command`.
-fn wait_until_commanding(
+pub(crate) fn wait_until_commanding(
     system: &mut System,
     node: &iceoryx2::node::Node<iceoryx2::service::ipc::Service>,
 ) -> Result<()> {

@@ -1,5 +1,6 @@
 //! `capstan`: the command line of the Capstan endoscope control system.
 
+mod bench;
 mod calibrate;
 mod inspect;
 mod live;
@@ -118,6 +119,11 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Performance figures of the live system, with baselines, as JSON.
+    Bench {
+        #[command(subcommand)]
+        command: bench::BenchCommand,
+    },
     /// Tune every scheme's gains by the same automatic procedure on the
     /// tuning scenario and write the gains file.
     Tune {
@@ -212,6 +218,7 @@ fn main() -> Result<()> {
             seed,
             out,
         } => calibrate::calibrate(place.kind(), scenario.as_deref(), seed, &out),
+        Command::Bench { command } => bench::run(&command),
         Command::Tune { out, scenario } => offline::tune(&out, scenario.as_deref()),
         Command::Switch {
             scheme,

@@ -78,14 +78,25 @@ pub fn study(subjects: u32, trials: u32, out: &Outputs) -> Result<()> {
             bar.inc(1)
         })?;
     bar.finish_and_clear();
+    let wall_s = start.elapsed().as_secs_f64();
     print!("{}", eval::study::table(&report));
+    let run_s = Scenario::paper().duration_s;
+    let simulated_s = runs as f64 * run_s;
     println!(
-        "{runs} runs of {} s in {:.1} s",
-        Scenario::paper().duration_s,
-        start.elapsed().as_secs_f64()
+        "{runs} runs of {run_s} s in {wall_s:.1} s on {} cores: {:.0} simulated s per wall s",
+        cores(),
+        simulated_s / wall_s
     );
     if let Some(p) = &out.json {
-        write_json(p, &report)?;
+        let mut value = serde_json::to_value(&report)?;
+        value["throughput"] = serde_json::json!({
+            "runs": runs,
+            "wall_s": wall_s,
+            "simulated_s": simulated_s,
+            "simulated_s_per_wall_s": simulated_s / wall_s,
+            "cores": cores(),
+        });
+        write_json(p, &value)?;
     }
     if let Some(dir) = &out.plots {
         eprintln!("wrote {}", eval::study::box_plots(dir, &report)?.display());
@@ -113,4 +124,9 @@ pub fn tune(out: &Path, evaluation: Option<&Path>) -> Result<()> {
         .with_context(|| format!("writing {}", out.display()))?;
     eprintln!("wrote {}", out.display());
     Ok(())
+}
+
+/// The cores the study's runs spread over (rayon's default pool).
+fn cores() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
 }

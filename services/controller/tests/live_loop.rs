@@ -49,6 +49,7 @@ fn feedback_drives_the_proximal_end_along_the_reference() {
     let refs = msgs::subscriber::<msgs::Reference>(&node, msgs::service::REFERENCE).unwrap();
     let commands =
         msgs::subscriber::<msgs::MotorCommand>(&node, msgs::service::MOTOR_COMMAND).unwrap();
+    let states = msgs::subscriber::<msgs::MotorState>(&node, msgs::service::MOTOR_STATE).unwrap();
 
     // Wait until the controller commands, then record 3 s.
     let deadline = Instant::now() + Duration::from_secs(15);
@@ -110,8 +111,12 @@ fn feedback_drives_the_proximal_end_along_the_reference() {
         .spawn()
         .unwrap();
     let (mut truth_rows, mut ref_rows, mut command_rows) = (vec![], vec![], vec![]);
+    let mut board_time_us = std::collections::HashMap::new();
     let start = Instant::now();
     while start.elapsed() < Duration::from_secs(3) {
+        while let Ok(Some(s)) = states.receive() {
+            board_time_us.insert(s.header.seq, s.board_time_us);
+        }
         while let Ok(Some(t)) = truth.receive() {
             truth_rows.push((t.header.sample_time_ns, t.chi_out_m[0]));
         }
@@ -119,28 +124,36 @@ fn feedback_drives_the_proximal_end_along_the_reference() {
             ref_rows.push((r.header.sample_time_ns, r.chi_ref_m[0]));
         }
         while let Ok(Some(c)) = commands.receive() {
-            command_rows.push((c.header.seq, c.axes.map(|a| a.position_m)));
+            command_rows.push((c.header.seq, c.state_seq, c.axes.map(|a| a.position_m)));
         }
         std::thread::sleep(Duration::from_millis(1));
     }
     assert!(switch.wait().unwrap().success(), "capstan switch failed");
     // Across the switch, every command step stays within the guard's slew
-    // limit: the controller's own output is bumpless, not just the guard's.
-    let max_step_m = guard::Limits::default().max_speed_m_per_s * 1e-3;
+    // limit over the board time between the states the two commands answer
+    // (1 ms, or more when a loaded machine made a cycle late): the
+    // controller's own output is bumpless, not just the guard's.
+    let max_speed = guard::Limits::default().max_speed_m_per_s;
     let consecutive = command_rows.windows(2).filter(|w| w[1].0 == w[0].0 + 1);
-    let steps: Vec<f64> = consecutive
-        .flat_map(|w| (0..2).map(move |d| (w[1].1[d] - w[0].1[d]).abs()))
+    let steps: Vec<(f64, f64)> = consecutive
+        .filter_map(|w| {
+            let (a, b) = (board_time_us.get(&w[0].1)?, board_time_us.get(&w[1].1)?);
+            let dt_s = f64::from(b.wrapping_sub(*a)).max(1000.0) * 1e-6;
+            Some((0..2).map(move |d| ((w[1].2[d] - w[0].2[d]).abs(), max_speed * dt_s)))
+        })
+        .flatten()
         .collect();
     assert!(
         steps.len() > 2000,
         "{} consecutive command pairs",
         steps.len()
     );
-    let worst = steps.iter().copied().fold(0.0, f64::max);
-    assert!(
-        worst <= max_step_m,
-        "a command step of {worst} m exceeds the slew limit {max_step_m} m"
-    );
+    for (step_m, limit_m) in steps {
+        assert!(
+            step_m <= limit_m + 1e-9,
+            "a command step of {step_m} m exceeds the slew limit {limit_m} m over its cycle"
+        );
+    }
     let from = truth_rows.last().unwrap().0 - 2_000_000_000;
     let distal: Vec<f64> = truth_rows
         .iter()

@@ -72,6 +72,28 @@ const AUDIT_WARMUP_CYCLES: u64 = 2000;
 /// inside the board's 1 ms period.
 const ANSWER_WINDOW: Duration = Duration::from_micros(600);
 
+/// What `motor/state` reports of the loop's own timing.
+#[derive(Debug, Default)]
+struct LoopTiming {
+    last_answer_ns: u32,
+    missed_answers: u32,
+}
+
+impl LoopTiming {
+    /// A cycle read its frame at `read_ns` and wrote its command at
+    /// `written_ns`, with or without the holder's answer.
+    fn answered(&mut self, read_ns: u64, written_ns: u64, answered: bool) {
+        let ns = written_ns.saturating_sub(read_ns);
+        self.last_answer_ns = u32::try_from(ns).unwrap_or(u32::MAX);
+        self.missed_answers = self.missed_answers.saturating_add(u32::from(!answered));
+    }
+
+    fn stamp(&self, m: &mut msgs::MotorState) {
+        m.last_answer_ns = self.last_answer_ns;
+        m.missed_answers = self.missed_answers;
+    }
+}
+
 /// Grants the lease to every requester in turn: the last one holds it.
 fn serve_leases(
     server: &iceoryx2::port::server::Server<
@@ -158,6 +180,7 @@ fn main() -> Result<()> {
     node::systemd::notify_ready();
     tracing::info!(port = %port.display(), domain = %domain, "motor-io ready");
     let mut holding = true;
+    let mut timing = LoopTiming::default();
     let mut audit = node::alloc::AllocationAudit::new(AUDIT_WARMUP_CYCLES);
     while node.wait(Duration::ZERO).is_ok() {
         audit.begin();
@@ -177,29 +200,52 @@ fn main() -> Result<()> {
         // answers it, so the board gets it in this cycle.
         seq += 1;
         let lease = guard.lease().unwrap_or_default();
-        let mut message = link::motor_state(seq, node::monotonic_ns(), &state, holding, lease);
+        let read_ns = node::monotonic_ns();
+        let mut message = link::motor_state(seq, read_ns, &state, holding, lease);
         link.stamp_counters(&mut message);
+        timing.stamp(&mut message);
         let published = node::alloc::in_ipc(|| state_pub.send_copy(message).is_ok());
         let _ = node::alloc::in_ipc(|| state_ready.notify());
         let answer_by = Instant::now() + ANSWER_WINDOW;
-        loop {
+        let answered = loop {
             let now = start.elapsed().as_secs_f64();
             if take_commands(&command_sub, &mut guard, now, seq) {
-                break;
+                break true;
             }
             let left = answer_by.saturating_duration_since(Instant::now());
             if left.is_zero() {
-                break; // late or silent: the guard decides from what it has
+                break false; // late or silent: the guard decides from what it has
             }
             node::event::wait_for(&command_ready, left);
-        }
+        };
         let out = guard.output(start.elapsed().as_secs_f64(), dt);
         holding = out.holding;
         link.send_command(&out)?;
+        timing.answered(read_ns, node::monotonic_ns(), answered);
         watchdog.tick();
         audit.end(u64::from(published));
     }
     audit.log();
     tracing::info!(guard = ?guard.stats(), link = ?link.stats(), "motor-io stopping");
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn loop_timing_reports_the_last_answer_and_counts_the_misses() {
+        let mut t = LoopTiming::default();
+        t.answered(1_000, 301_000, true);
+        t.answered(2_000_000, 2_650_000, false);
+        let mut m = msgs::MotorState::default();
+        t.stamp(&mut m);
+        assert_eq!((m.last_answer_ns, m.missed_answers), (650_000, 1));
+        // A stalled cycle saturates rather than wraps; a clock step back is 0.
+        t.answered(0, u64::MAX, true);
+        assert_eq!(t.last_answer_ns, u32::MAX);
+        t.answered(5, 1, true);
+        assert_eq!((t.last_answer_ns, t.missed_answers), (0, 1));
+    }
 }

@@ -45,7 +45,7 @@ pub struct MotorAxisState {
 
 /// `motor/state`: the board's sample, converted to SI, at the board rate.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, JsonSchema)]
-#[type_name("capstan.MotorState.v2")]
+#[type_name("capstan.MotorState.v3")]
 #[repr(C)]
 pub struct MotorState {
     pub header: Header,
@@ -64,6 +64,13 @@ pub struct MotorState {
     /// payload) and board frames missing from the sequence.
     pub link_rejected_frames: u32,
     pub link_lost_frames: u32,
+    /// The last cycle's answer, from its board frame read to the command
+    /// frame written (through the controller), ns; 0 before the first.
+    pub last_answer_ns: u32,
+    /// Since `motor-io` started: cycles whose command frame went out
+    /// without the lease holder's answer to that cycle's state (late, or
+    /// no controller): the loop's deadline misses.
+    pub missed_answers: u32,
     pub axes: [MotorAxisState; DOFS],
 }
 

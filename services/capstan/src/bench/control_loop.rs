@@ -1,0 +1,279 @@
+//! `capstan bench loop`: the control loop on the live system (rig-sim's
+//! board at 1 kHz, motor-io, the controller running the mixed scheme, and
+//! the rest as `capstan up` starts them), watched on `motor/state`, in four
+//! set-ups: as started, with the loop's processes under `SCHED_FIFO`, and
+//! each with a CPU hog spinning on the second core.
+
+use super::probe::LoopReport;
+use super::LiveRun;
+use anyhow::{bail, Context, Result};
+use serde::Serialize;
+use std::path::PathBuf;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+#[derive(clap::Args, Debug)]
+pub struct LoopArgs {
+    /// Seconds each set-up is watched.
+    #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u32).range(1..=3600))]
+    pub seconds: u32,
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+}
+
+#[derive(clap::Args, Debug)]
+pub struct HogArgs {
+    #[arg(long)]
+    cpu: usize,
+}
+
+/// `SCHED_FIFO` priorities: the board's stand-in above the loop it
+/// paces, motor-io above the controller it waits for.
+const FIFO: [(&str, i32); 3] = [("rig-sim", 90), ("motor-io", 80), ("controller", 70)];
+/// The hog's CPU: the second of the two.
+const HOG_CPU: usize = 1;
+/// Settling after start-up (and after a change of policy) before watching.
+const SETTLE: Duration = Duration::from_secs(2);
+
+#[derive(Debug, Clone, Copy, Serialize)]
+struct Setup {
+    fifo: bool,
+    hog: bool,
+}
+
+impl Setup {
+    fn name(self) -> &'static str {
+        match (self.fifo, self.hog) {
+            (false, false) => "default",
+            (true, false) => "fifo",
+            (false, true) => "hog",
+            (true, true) => "fifo+hog",
+        }
+    }
+}
+
+#[derive(Debug, Serialize)]
+struct ProcessUse {
+    name: &'static str,
+    /// Of one CPU, over the window.
+    cpu_percent: f64,
+    rss_kib: u64,
+    peak_rss_kib: u64,
+}
+
+#[derive(Debug, Serialize)]
+struct SetupReport {
+    setup: &'static str,
+    fifo: bool,
+    hog: bool,
+    seconds: u32,
+    #[serde(flatten)]
+    loop_: LoopReport,
+    processes: Vec<ProcessUse>,
+}
+
+pub fn run(args: &LoopArgs) -> Result<()> {
+    let mut reports = vec![];
+    for (fifo, hog) in [(false, false), (true, false), (false, true), (true, true)] {
+        let setup = Setup { fifo, hog };
+        eprintln!("{}: {} s...", setup.name(), args.seconds);
+        let r = measure(setup, args.seconds)?;
+        print_report(&r);
+        reports.push(r);
+    }
+    if let Some(path) = &args.json {
+        let value = serde_json::json!({
+            "bench": "loop",
+            "scheme": "mixed",
+            "setups": reports,
+            "fifo_priorities": FIFO.iter().map(|(n, p)| serde_json::json!({"process": n, "priority": p})).collect::<Vec<_>>(),
+            "hog_cpu": HOG_CPU,
+            "machine": super::machine(),
+        });
+        crate::offline::write_json(path, &value)?;
+    }
+    Ok(())
+}
+
+fn print_report(r: &SetupReport) {
+    println!("{} ({} cycles):", r.setup, r.loop_.cycles);
+    if let Some(j) = &r.loop_.period_jitter {
+        println!("  period jitter     {}", j.line());
+    }
+    if let Some(a) = &r.loop_.frame_to_command {
+        println!("  frame to command  {}", a.line());
+    }
+    println!("  deadline misses   {}", r.loop_.deadline_misses);
+    for p in &r.processes {
+        println!(
+            "  {:16} cpu {:5.1} %  rss {:6} KiB (peak {})",
+            p.name, p.cpu_percent, p.rss_kib, p.peak_rss_kib
+        );
+    }
+}
+
+fn measure(setup: Setup, seconds: u32) -> Result<SetupReport> {
+    let domain = format!(
+        "loop{}{}{}",
+        std::process::id(),
+        u8::from(setup.fifo),
+        u8::from(setup.hog)
+    );
+    let mut run = LiveRun::start(&domain, control::Scheme::Mixed)?;
+    let outcome = watch(&mut run, setup, seconds);
+    run.stop();
+    outcome
+}
+
+fn watch(run: &mut LiveRun, setup: Setup, seconds: u32) -> Result<SetupReport> {
+    let pids = run.pids();
+    if setup.fifo {
+        for (name, priority) in FIFO {
+            let pid = pids.iter().find(|(n, _)| *n == name).map(|p| p.1);
+            set_fifo(
+                pid.with_context(|| format!("{name} is not running"))?,
+                priority,
+            )
+            .with_context(|| format!("SCHED_FIFO for {name} (needs root or CAP_SYS_NICE)"))?;
+        }
+    }
+    let hog = setup.hog.then(spawn_hog).transpose()?;
+    std::thread::sleep(SETTLE);
+    let before: Vec<_> = pids.iter().map(|&(_, pid)| cpu_ticks(pid)).collect();
+    let start = Instant::now();
+    let probe = run.watch(Duration::from_secs(u64::from(seconds)));
+    let wall_s = start.elapsed().as_secs_f64();
+    let processes = pids
+        .iter()
+        .zip(before)
+        .map(|(&(name, pid), before)| {
+            let used = cpu_ticks(pid).zip(before).map(|(a, b)| a.saturating_sub(b));
+            let (rss_kib, peak_rss_kib) = rss_kib(pid).unwrap_or((0, 0));
+            ProcessUse {
+                name,
+                cpu_percent: used.map_or(0.0, |t| 100.0 * t as f64 / clock_ticks_per_s() / wall_s),
+                rss_kib,
+                peak_rss_kib,
+            }
+        })
+        .collect();
+    if let Some(mut h) = hog {
+        let _ = h.kill();
+        let _ = h.wait();
+    }
+    Ok(SetupReport {
+        setup: setup.name(),
+        fifo: setup.fifo,
+        hog: setup.hog,
+        seconds,
+        loop_: probe?.report(),
+        processes,
+    })
+}
+
+/// Every thread of `pid` under `SCHED_FIFO` at `priority`, as systemd's
+/// `CPUSchedulingPolicy=fifo` puts a service.
+fn set_fifo(pid: u32, priority: i32) -> Result<()> {
+    let tasks = std::fs::read_dir(format!("/proc/{pid}/task"))
+        .with_context(|| format!("listing the threads of {pid}"))?;
+    for task in tasks {
+        let tid: libc::pid_t = task?
+            .file_name()
+            .to_string_lossy()
+            .parse()
+            .context("a thread id")?;
+        let param = libc::sched_param {
+            sched_priority: priority,
+        };
+        // SAFETY: plain syscall on a thread id, with a valid parameter.
+        if unsafe { libc::sched_setscheduler(tid, libc::SCHED_FIFO, &param) } != 0 {
+            bail!(
+                "sched_setscheduler({tid}): {}",
+                std::io::Error::last_os_error()
+            );
+        }
+    }
+    Ok(())
+}
+
+fn spawn_hog() -> Result<Child> {
+    let exe = std::env::current_exe().context("finding the capstan binary")?;
+    Command::new(exe)
+        .args(["bench", "hog", "--cpu", &HOG_CPU.to_string()])
+        .stdin(Stdio::null())
+        .spawn()
+        .context("starting the CPU hog")
+}
+
+/// `capstan bench hog`: pinned to `cpu`, spins until killed.
+pub fn hog(args: &HogArgs) -> Result<()> {
+    let realtime = node::Realtime {
+        cpu: Some(args.cpu),
+        ..Default::default()
+    };
+    realtime.apply()?;
+    let mut x = 0u64;
+    loop {
+        x = std::hint::black_box(x.wrapping_mul(6364136223846793005).wrapping_add(1));
+    }
+}
+
+/// User + system CPU time of `pid`, in clock ticks.
+fn cpu_ticks(pid: u32) -> Option<u64> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    parse_cpu_ticks(&stat)
+}
+
+/// `utime` and `stime` are the 14th and 15th fields; the name (2nd) may
+/// hold spaces and parentheses, so count from its closing one.
+fn parse_cpu_ticks(stat: &str) -> Option<u64> {
+    let rest = &stat[stat.rfind(')')? + 1..];
+    let fields: Vec<&str> = rest.split_whitespace().collect();
+    let field = |k: usize| fields.get(k)?.parse::<u64>().ok();
+    Some(field(11)? + field(12)?)
+}
+
+fn clock_ticks_per_s() -> f64 {
+    // SAFETY: plain query.
+    let hz = unsafe { libc::sysconf(libc::_SC_CLK_TCK) };
+    if hz > 0 {
+        hz as f64
+    } else {
+        100.0
+    }
+}
+
+/// (VmRSS, VmHWM) of `pid`, KiB.
+fn rss_kib(pid: u32) -> Option<(u64, u64)> {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let kib = |key: &str| {
+        status
+            .lines()
+            .find_map(|l| l.strip_prefix(key))?
+            .split_whitespace()
+            .next()?
+            .parse::<u64>()
+            .ok()
+    };
+    Some((kib("VmRSS:")?, kib("VmHWM:")?))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cpu_time_is_read_past_a_name_with_spaces() {
+        let stat =
+            "4242 (motor io) S 1 4242 4242 0 -1 4194560 120 0 0 0 37 5 0 0 20 0 3 0 100 1000 200";
+        assert_eq!(parse_cpu_ticks(stat), Some(42));
+        assert_eq!(parse_cpu_ticks("garbage"), None);
+    }
+
+    #[test]
+    fn this_process_has_a_resident_set() {
+        let (rss, peak) = rss_kib(std::process::id()).unwrap();
+        assert!(rss > 0 && peak >= rss);
+        assert!(cpu_ticks(std::process::id()).is_some());
+    }
+}

@@ -1,0 +1,130 @@
+//! `capstan bench`: the performance figures of the live system, each with
+//! its baseline in the same run, as JSON (BENCHMARKS.md says what each
+//! measured, where and what limits it).
+
+mod control_loop;
+mod ipc;
+mod probe;
+mod summary;
+
+use crate::live::{self, LiveArgs};
+use crate::system::{self, System};
+use anyhow::Result;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::service::ipc::Service as Ipc;
+use probe::LoopProbe;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+#[derive(clap::Subcommand, Debug)]
+pub enum BenchCommand {
+    /// One-way latency: iceoryx2 (event-driven, busy polling) against a
+    /// Unix socket and a pipe; and board frame in -> command frame out
+    /// through motor-io and the controller.
+    Ipc(ipc::IpcArgs),
+    /// The control loop on the live system: period jitter, frame-to-command
+    /// latency, deadline misses, CPU and memory per process; with and
+    /// without SCHED_FIFO, with and without a CPU hog.
+    Loop(control_loop::LoopArgs),
+    /// The sending side of `bench ipc` (started by it).
+    #[command(hide = true)]
+    IpcPeer(ipc::PeerArgs),
+    /// Spins on one CPU until killed (started by `bench loop`).
+    #[command(hide = true)]
+    Hog(control_loop::HogArgs),
+}
+
+pub fn run(command: &BenchCommand) -> Result<()> {
+    match command {
+        BenchCommand::Ipc(args) => ipc::run(args),
+        BenchCommand::Loop(args) => control_loop::run(args),
+        BenchCommand::IpcPeer(args) => ipc::peer(args),
+        BenchCommand::Hog(args) => control_loop::hog(args),
+    }
+}
+
+/// What the figures were measured on.
+fn machine() -> serde_json::Value {
+    let cpuinfo = std::fs::read_to_string("/proc/cpuinfo").unwrap_or_default();
+    let model = cpuinfo
+        .lines()
+        .find_map(|l| l.strip_prefix("model name"))
+        .map(|l| l.trim_start_matches([' ', '\t', ':']).to_string());
+    let kernel = std::fs::read_to_string("/proc/sys/kernel/osrelease").unwrap_or_default();
+    serde_json::json!({
+        "cpus": std::thread::available_parallelism().map_or(1, |n| n.get()),
+        "cpu_model": model,
+        "kernel": kernel.trim(),
+    })
+}
+
+/// The live system as `capstan up` starts it (with its logger), watched
+/// on `motor/state`.
+struct LiveRun {
+    system: System,
+    node: iceoryx2::node::Node<Ipc>,
+    states: Subscriber<Ipc, msgs::MotorState, ()>,
+    log: Option<PathBuf>,
+}
+
+impl LiveRun {
+    fn start(domain: &str, scheme: control::Scheme) -> Result<Self> {
+        let args = LiveArgs {
+            scheme,
+            seed: 1,
+            scenario: None,
+            log: None,
+            calibration: None,
+        };
+        let spec = live::spec(domain, &args, Some(system::run_dir(domain).join("logs")));
+        let node = live::observer(domain, "capstan-bench")?;
+        let states =
+            msgs::subscriber(&node, msgs::service::MOTOR_STATE).map_err(anyhow::Error::msg)?;
+        let mut system = System::start(&spec)?;
+        live::wait_until_commanding(&mut system, &node)?;
+        Ok(Self {
+            system,
+            node,
+            states,
+            log: spec.log,
+        })
+    }
+
+    fn pids(&self) -> Vec<(&'static str, u32)> {
+        self.system.pids()
+    }
+
+    /// Watches the loop for `window`.
+    fn watch(&mut self, window: Duration) -> Result<LoopProbe> {
+        let mut probe = LoopProbe::default();
+        // Only samples from now on.
+        while let Ok(Some(_)) = self.states.receive() {}
+        let end = Instant::now() + window;
+        while Instant::now() < end {
+            while let Ok(Some(s)) = self.states.receive() {
+                probe.observe(&s);
+            }
+            if let Some((name, status)) = self.system.exited() {
+                anyhow::bail!(
+                    "{name} exited during the benchmark ({status}){}",
+                    self.system.last_words(name)
+                );
+            }
+            if self.node.wait(Duration::from_millis(5)).is_err() {
+                anyhow::bail!("interrupted");
+            }
+        }
+        Ok(probe)
+    }
+
+    fn stop(self) {
+        for (name, status) in self.system.stop() {
+            if !status.is_some_and(|s| s.success()) {
+                eprintln!("{name} did not stop cleanly: {status:?}");
+            }
+        }
+        if let Some(log) = self.log {
+            let _ = std::fs::remove_file(log);
+        }
+    }
+}
