@@ -104,6 +104,9 @@ fn print_report(r: &SetupReport) {
         println!("  frame to command  {}", a.line());
     }
     println!("  deadline misses   {}", r.loop_.deadline_misses);
+    if let Some(steal) = r.loop_.steal_percent {
+        println!("  hypervisor steal  {steal:.0} % of the CPU time");
+    }
     for p in &r.processes {
         println!(
             "  {:16} cpu {:5.1} %  rss {:6} KiB (peak {})",
@@ -166,7 +169,7 @@ fn watch(run: &mut LiveRun, setup: Setup, seconds: u32) -> Result<SetupReport> {
         fifo: setup.fifo,
         hog: setup.hog,
         seconds,
-        loop_: probe?.report(),
+        loop_: probe?,
         processes,
     })
 }

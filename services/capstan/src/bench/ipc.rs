@@ -8,6 +8,7 @@
 //! frame read by `motor-io` to the command frame it writes, the
 //! controller's answer in between.
 
+use super::host::CpuTimes;
 use super::probe::LoopReport;
 use super::summary::Summary;
 use crate::system;
@@ -95,6 +96,8 @@ struct TransportReport {
     one_way: Summary,
     /// Samples the receiver did not get.
     lost: u64,
+    /// CPU time the hypervisor took meanwhile, % (see `host`).
+    steal_percent: Option<f64>,
 }
 
 pub fn run(args: &IpcArgs) -> Result<()> {
@@ -108,10 +111,11 @@ pub fn run(args: &IpcArgs) -> Result<()> {
         );
         let r = measure(transport, args)?;
         println!(
-            "{:15} {}  lost {}",
+            "{:15} {}  lost {}  steal {:.0} %",
             transport.name(),
             r.one_way.line(),
-            r.lost
+            r.lost,
+            r.steal_percent.unwrap_or(f64::NAN)
         );
         reports.push(r);
     }
@@ -165,6 +169,7 @@ fn measure(transport: Transport, args: &IpcArgs) -> Result<TransportReport> {
     let total = WARMUP + args.messages;
     let mut peer = PeerCommand::new(transport, &domain, total, args.rate_hz);
     let timeout = Duration::from_secs_f64(f64::from(total) / f64::from(args.rate_hz) + 10.0);
+    let host = CpuTimes::now();
     let stamps = match transport {
         Transport::Iceoryx2Event | Transport::Iceoryx2Poll => {
             let node = node::open_node(&node::Domain::new(&domain)?, "bench-receiver")?;
@@ -211,6 +216,7 @@ fn measure(transport: Transport, args: &IpcArgs) -> Result<TransportReport> {
         transport,
         one_way: Summary::of(one_way).context("no sample arrived")?,
         lost,
+        steal_percent: CpuTimes::now().steal_percent_since(&host),
     })
 }
 
@@ -409,9 +415,9 @@ fn connect(path: &Path) -> Result<UnixDatagram> {
 fn through_the_processes(seconds: u32) -> Result<LoopReport> {
     let domain = format!("ipcloop{}", std::process::id());
     let mut run = super::LiveRun::start(&domain, control::Scheme::Mixed)?;
-    let probe = run.watch(Duration::from_secs(u64::from(seconds)))?;
+    let report = run.watch(Duration::from_secs(u64::from(seconds)))?;
     run.stop();
-    Ok(probe.report())
+    Ok(report)
 }
 
 #[cfg(test)]

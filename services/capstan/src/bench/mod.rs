@@ -3,6 +3,7 @@
 //! measured, where and what limits it).
 
 mod control_loop;
+mod host;
 mod ipc;
 mod probe;
 mod summary;
@@ -12,7 +13,7 @@ use crate::system::{self, System};
 use anyhow::Result;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::service::ipc::Service as Ipc;
-use probe::LoopProbe;
+use probe::{LoopProbe, LoopReport};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
@@ -95,8 +96,9 @@ impl LiveRun {
     }
 
     /// Watches the loop for `window`.
-    fn watch(&mut self, window: Duration) -> Result<LoopProbe> {
+    fn watch(&mut self, window: Duration) -> Result<LoopReport> {
         let mut probe = LoopProbe::default();
+        let host = host::CpuTimes::now();
         // Only samples from now on.
         while let Ok(Some(_)) = self.states.receive() {}
         let end = Instant::now() + window;
@@ -114,7 +116,7 @@ impl LiveRun {
                 anyhow::bail!("interrupted");
             }
         }
-        Ok(probe)
+        Ok(probe.report(host::CpuTimes::now().steal_percent_since(&host)))
     }
 
     fn stop(self) {

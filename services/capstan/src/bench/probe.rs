@@ -33,6 +33,8 @@ pub struct LoopReport {
     /// `motor/state` samples this probe did not see (its own loss, not the
     /// loop's).
     pub unseen_samples: u64,
+    /// CPU time the hypervisor took during the window, % (see `host`).
+    pub steal_percent: Option<f64>,
 }
 
 impl LoopProbe {
@@ -55,8 +57,9 @@ impl LoopProbe {
         self.missed = Some((first, s.missed_answers));
     }
 
-    pub fn report(self) -> LoopReport {
+    pub fn report(self, steal_percent: Option<f64>) -> LoopReport {
         LoopReport {
+            steal_percent,
             cycles: self.jitter_ns.len(),
             period_jitter: Summary::of(self.jitter_ns),
             frame_to_command: Summary::of(self.answers_ns),
@@ -90,7 +93,7 @@ mod tests {
         p.observe(&state(12, 1_980, 45, 4));
         // Sample 13 not seen: no period across the gap.
         p.observe(&state(14, 4_000, 50, 4));
-        let r = p.report();
+        let r = p.report(None);
         assert_eq!(r.cycles, 2);
         let j = r.period_jitter.unwrap();
         assert_eq!((j.p50_ns, j.max_ns), (50_000, 70_000));
