@@ -145,9 +145,9 @@ fn live_experiment_orders_the_schemes_as_offline_and_each_tracks_within_30_perce
     // The issue's bound is the mixed scheme's, within 30 % of offline, and
     // the baselines keep it (seven runs: -7 to +1 %). The mixed scheme
     // mostly does too (-10 to +6 % in six runs), but not always: one CI
-    // run gave +41 % (period 3 at 0.0023 instead of 0.0008 mm^2, no spike,
-    // real time kept) and an earlier one 0.0014 mm^2, unexplained yet;
-    // until it is, the test holds it to a factor of two and the issue
+    // run gave +41 % (the machine stalled ~0.1 s at 25.3 s and the mixed
+    // scheme's error stayed up for 3 s after it); until it recovers from a
+    // stall quickly, the test holds it to a factor of two and the issue
     // stays open.
     for (k, name) in names.iter().enumerate() {
         let (l, o) = (mse(live, k), mse(offline, k));
