@@ -264,6 +264,23 @@ impl Ports {
     }
 }
 
+/// Attempts at a sweep before one that fell behind real time is kept.
+const SWEEP_ATTEMPTS: u32 = 3;
+/// A sweep whose board cycles reached us fewer than this share of 1 kHz,
+/// or with a gap longer than [`MAX_CYCLE_GAP_S`], ran on a machine that did
+/// not keep real time (this shared host stalls for up to 0.1 s) and is
+/// run again, as a bench operator repeats a disturbed sweep.
+const REAL_TIME_SHARE: f64 = 0.95;
+const MAX_CYCLE_GAP_S: f64 = 0.025;
+
+/// The longest time between two recorded board cycles, s.
+fn largest_gap_s(states: &[(f64, [f64; 2], [f64; 2])]) -> f64 {
+    states
+        .windows(2)
+        .map(|w| w[1].0 - w[0].0)
+        .fold(0.0, f64::max)
+}
+
 impl LiveBench {
     fn run(
         &mut self,
@@ -271,7 +288,56 @@ impl LiveBench {
         setpoints_m: &dyn Fn(f64) -> [f64; 2],
         duration_s: f64,
     ) -> Result<Sweep> {
-        let domain = format!("cal{}-{}", std::process::id(), self.sweeps);
+        let mut attempt = 1;
+        let recording = loop {
+            let recording = self.record(setup, setpoints_m, duration_s, attempt)?;
+            let share = recording.states.len() as f64 / (duration_s * 1e3);
+            let gap_s = largest_gap_s(&recording.states);
+            let in_real_time = share >= REAL_TIME_SHARE && gap_s <= MAX_CYCLE_GAP_S;
+            if in_real_time || attempt == SWEEP_ATTEMPTS {
+                if !in_real_time {
+                    eprintln!(
+                        "warning: kept a sweep with {:.0} % of its board cycles and a {:.0} ms gap: the machine did not keep real time",
+                        100.0 * share,
+                        gap_s * 1e3
+                    );
+                }
+                break recording;
+            }
+            eprintln!(
+                "sweep at {} m, {} deg: {:.0} % of its board cycles, a {:.0} ms gap (the machine did not keep real time); running it again",
+                setup.length_m,
+                setup.phi_l_deg,
+                100.0 * share,
+                gap_s * 1e3
+            );
+            attempt += 1;
+        };
+        match self.phase {
+            Phase::HardIron => {
+                for (m, field) in &recording.fields {
+                    self.calibrator.add_field(*m, *field);
+                }
+            }
+            Phase::Protocol => {
+                let known_rad = setup.phi_l_deg.to_radians();
+                for &(_, phi_rad) in &recording.phi_l {
+                    self.calibrator.add_phi_l(phi_rad, known_rad);
+                }
+            }
+        }
+        align(&recording, duration_s)
+    }
+
+    /// One sweep on a freshly started bench.
+    fn record(
+        &mut self,
+        setup: &SweepSetup,
+        setpoints_m: &dyn Fn(f64) -> [f64; 2],
+        duration_s: f64,
+        attempt: u32,
+    ) -> Result<Recording> {
+        let domain = format!("cal{}-{}-{attempt}", std::process::id(), self.sweeps);
         let run_dir = system::run_dir(&domain);
         let spec = Spec {
             domain: domain.clone(),
@@ -294,21 +360,7 @@ impl LiveBench {
                 eprintln!("{name} did not stop cleanly: {status:?}");
             }
         }
-        let recording = outcome?;
-        match self.phase {
-            Phase::HardIron => {
-                for (m, field) in &recording.fields {
-                    self.calibrator.add_field(*m, *field);
-                }
-            }
-            Phase::Protocol => {
-                let known_rad = setup.phi_l_deg.to_radians();
-                for &(_, phi_rad) in &recording.phi_l {
-                    self.calibrator.add_phi_l(phi_rad, known_rad);
-                }
-            }
-        }
-        align(&recording, duration_s)
+        outcome
     }
 
     /// Waits for a settled ADS and the lease, then commands the sweep.
