@@ -38,7 +38,16 @@ mod tests {
     use super::*;
     use std::time::Instant;
 
-    fn ports(tag: &str) -> (iceoryx2::node::Node<ipc::Service>, Listener<ipc::Service>) {
+    type Event = iceoryx2::service::port_factory::event::PortFactory<ipc::Service>;
+
+    /// A node, the test's event service and a listener on it.
+    fn ports(
+        tag: &str,
+    ) -> (
+        iceoryx2::node::Node<ipc::Service>,
+        Event,
+        Listener<ipc::Service>,
+    ) {
         let domain = crate::Domain::new(&format!("ev{tag}{}", std::process::id())).unwrap();
         let node = crate::open_node(&domain, "event-test").unwrap();
         let name: iceoryx2::service::service_name::ServiceName = "test/event".try_into().unwrap();
@@ -48,12 +57,12 @@ mod tests {
             .open_or_create()
             .unwrap();
         let listener = event.listener_builder().create().unwrap();
-        (node, listener)
+        (node, event, listener)
     }
 
     #[test]
     fn a_short_wait_without_notification_ends_near_its_timeout() {
-        let (_node, listener) = ports("t");
+        let (_node, _event, listener) = ports("t");
         // The best of a few, so a busy machine does not decide the test;
         // through `timed_wait` the best was 6.2 ms here.
         let best = (0..20)
@@ -73,13 +82,7 @@ mod tests {
 
     #[test]
     fn a_notification_wakes_the_wait_and_is_consumed() {
-        let (node, listener) = ports("n");
-        let name: iceoryx2::service::service_name::ServiceName = "test/event".try_into().unwrap();
-        let event = node
-            .service_builder(&name)
-            .event()
-            .open_or_create()
-            .unwrap();
+        let (_node, event, listener) = ports("n");
         let notifier = event.notifier_builder().create().unwrap();
         notifier.notify().unwrap();
         assert!(wait_for(&listener, Duration::from_secs(5)));
