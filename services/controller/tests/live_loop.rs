@@ -132,7 +132,9 @@ fn feedback_drives_the_proximal_end_along_the_reference() {
     // Across the switch, every command step stays within the guard's slew
     // limit over the board time between the states the two commands answer
     // (1 ms, or more when a loaded machine made a cycle late): the
-    // controller's own output is bumpless, not just the guard's.
+    // controller asks only for what the guard lets through. (Before the
+    // position loop limited itself, the feedforward's lead term right after
+    // the switch asked for up to 103 % of it.)
     let max_speed = guard::Limits::default().max_speed_m_per_s;
     let consecutive = command_rows.windows(2).filter(|w| w[1].0 == w[0].0 + 1);
     let steps: Vec<(f64, f64)> = consecutive

@@ -1,7 +1,10 @@
 //! The motor position loop every scheme closes around the board's servo: a
 //! PI correction on the filtered proximal position (the process-output
 //! filter `Fp`), a set-point pass-through and a lead term that compensates
-//! the servo's lag.
+//! the servo's lag. The set-point moves no faster than the guard's slew
+//! limit: a scheme asks only for what the servo can follow (the
+//! feedforward's lead term crossing a backlash gap asked for more), and the
+//! guard in `motor-io` stays a backstop.
 
 use crate::filter::SecondOrderFilter;
 use crate::gains::LoopGains;
@@ -32,6 +35,8 @@ pub struct PositionLoop {
     transfer: Fade,
     /// The replaced scheme's tension feed-forward, fading out.
     inherited_tension: Fade,
+    /// The last set-point, for the slew limit.
+    last_setpoint_m: Option<f64>,
 }
 
 impl PositionLoop {
@@ -52,6 +57,7 @@ impl PositionLoop {
                 value: 0.0,
                 max_rate: FADE_MAX_TENSION_RATE_N_PER_S,
             },
+            last_setpoint_m: None,
         }
     }
 
@@ -62,6 +68,9 @@ impl PositionLoop {
     pub fn take_over(&mut self, last: &AxisSetpoint) {
         if last.position_m.is_finite() {
             self.take_over = TakeOver::FirstStep(last.position_m);
+            // The slew limit runs from the replaced command, not from what
+            // this loop computed while it shadowed.
+            self.last_setpoint_m = Some(last.position_m);
         }
         self.inherited_tension.take_over(last.tension_ff_n);
     }
@@ -104,7 +113,7 @@ impl PositionLoop {
         }
         let rate = self.rate_m_per_s;
         let own = target_m + self.gains.lead_s * rate + self.gains.kp * error + self.integral_m;
-        match self.take_over {
+        let setpoint = match self.take_over {
             // The first target rate after a switch is an artefact of the
             // switch (the new scheme has no previous target): hold.
             TakeOver::FirstStep(last) => {
@@ -119,7 +128,19 @@ impl PositionLoop {
                 last
             }
             TakeOver::Done => own + self.transfer.step(dt_s),
-        }
+        };
+        self.slew_limited(setpoint, dt_s)
+    }
+
+    /// `setpoint_m`, moved at most [`guard::MAX_SPEED_M_PER_S`] from the last.
+    fn slew_limited(&mut self, setpoint_m: f64, dt_s: f64) -> f64 {
+        let max_step_m = guard::MAX_SPEED_M_PER_S * dt_s.max(0.0);
+        let limited = match self.last_setpoint_m {
+            Some(last) => setpoint_m.clamp(last - max_step_m, last + max_step_m),
+            None => setpoint_m,
+        };
+        self.last_setpoint_m = Some(limited);
+        limited
     }
 }
 
@@ -227,13 +248,7 @@ mod tests {
     #[test]
     fn a_take_over_fades_no_faster_than_its_speed_bound() {
         let dt = 1e-3;
-        let gains = LoopGains {
-            kp: 0.0,
-            ki_per_s: 0.0,
-            lead_s: 0.0,
-            output_filter_s: 0.0,
-        };
-        let mut l = PositionLoop::new(gains, dt);
+        let mut l = PositionLoop::new(pass_through(), dt);
         // The replaced scheme commanded 5 mm more than this loop wants.
         l.take_over(&AxisSetpoint {
             position_m: 6e-3,
@@ -254,5 +269,45 @@ mod tests {
             "faded out to the loop's own: {}",
             out[1999]
         );
+    }
+
+    fn pass_through() -> LoopGains {
+        LoopGains {
+            kp: 0.0,
+            ki_per_s: 0.0,
+            lead_s: 0.0,
+            output_filter_s: 0.0,
+        }
+    }
+
+    #[test]
+    fn the_set_point_moves_no_faster_than_the_guard_allows() {
+        let dt = 1e-3;
+        let mut l = PositionLoop::new(pass_through(), dt);
+        assert_eq!(l.step(1e-3, 0.0, 1e-3, dt), 1e-3);
+        // A 2 mm jump of the target (a gap crossed by a model's inverse).
+        let out: Vec<f64> = (0..40).map(|_| l.step(3e-3, 0.0, 1e-3, dt)).collect();
+        let max_step = guard::MAX_SPEED_M_PER_S * dt;
+        assert!((out[0] - (1e-3 + max_step)).abs() < 1e-15, "{}", out[0]);
+        assert!(out.windows(2).all(|w| w[1] - w[0] <= max_step + 1e-15));
+        assert!((out[39] - 3e-3).abs() < 1e-15, "arrives: {}", out[39]);
+        // A late cycle may move further, by its own length.
+        let back = l.step(0.0, 0.0, 1e-3, 5.0 * dt);
+        assert!((back - (3e-3 - 5.0 * max_step)).abs() < 1e-15, "{back}");
+    }
+
+    #[test]
+    fn a_take_over_starts_from_the_replaced_command_not_the_shadow() {
+        let dt = 1e-3;
+        let mut l = PositionLoop::new(pass_through(), dt);
+        // Shadowing, this loop computed 1 mm; the holder commanded 6 mm.
+        for _ in 0..10 {
+            l.step(1e-3, 0.0, 1e-3, dt);
+        }
+        l.take_over(&AxisSetpoint {
+            position_m: 6e-3,
+            tension_ff_n: 0.0,
+        });
+        assert_eq!(l.step(1e-3, 0.0, 1e-3, dt), 6e-3);
     }
 }

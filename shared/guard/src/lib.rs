@@ -16,6 +16,11 @@ use serde::Deserialize;
 
 pub const AXES: usize = 2;
 
+/// The default slew limit: what the board's servo follows without lag
+/// building up. Controllers limit their own set-points to it, so the guard
+/// is a backstop, not part of normal control.
+pub const MAX_SPEED_M_PER_S: f64 = 0.1;
+
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Limits {
@@ -33,7 +38,7 @@ impl Default for Limits {
             position_min_m: -2e-3,
             position_max_m: 18e-3,
             tension_ff_max_n: 20.0,
-            max_speed_m_per_s: 0.1,
+            max_speed_m_per_s: MAX_SPEED_M_PER_S,
             // The hold shows in `motor/state` a cycle or two later, and the
             // board's frames may come late on a loaded machine: the tendon
             // holds well within 20 ms of the controller's last command.
