@@ -136,7 +136,7 @@ fn run<D: I2c>(
     tracing::info!(rate_hz, "ads ready");
     let (mut seq, mut last_failed) = (0u64, 0u8);
     let mut last_ns = None;
-    while node.wait(Duration::ZERO).is_ok() {
+    while node::keep_running(node, Duration::ZERO) {
         let sample_time_ns = node::monotonic_ns();
         // The gyro is integrated over the time that really passed: a late
         // cycle must not shrink the motion it saw.

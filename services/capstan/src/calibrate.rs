@@ -14,6 +14,7 @@
 //! (`ads/shape`). The recordings are aligned on their sample times into the
 //! same [`Sweep`] the offline bench produces, so one protocol serves both.
 
+use crate::real_time::{self, Pace};
 use crate::system::{self, Spec, System};
 use anyhow::{anyhow, bail, Context, Result};
 use eval::calibrate::{
@@ -264,22 +265,9 @@ impl Ports {
     }
 }
 
-/// Attempts at a sweep before one that fell behind real time is kept.
-const SWEEP_ATTEMPTS: u32 = 3;
-/// A sweep whose board cycles reached us fewer than this share of 1 kHz,
-/// or with a gap longer than [`MAX_CYCLE_GAP_S`], ran on a machine that did
-/// not keep real time (this shared host stalls for up to 0.1 s) and is
-/// run again, as a bench operator repeats a disturbed sweep.
-const REAL_TIME_SHARE: f64 = 0.95;
+/// A sweep with a gap between its board cycles longer than this ran on a
+/// machine that did not keep real time (its samples no longer align).
 const MAX_CYCLE_GAP_S: f64 = 0.025;
-
-/// The longest time between two recorded board cycles, s.
-fn largest_gap_s(states: &[(f64, [f64; 2], [f64; 2])]) -> f64 {
-    states
-        .windows(2)
-        .map(|w| w[1].0 - w[0].0)
-        .fold(0.0, f64::max)
-}
 
 impl LiveBench {
     fn run(
@@ -288,31 +276,12 @@ impl LiveBench {
         setpoints_m: &dyn Fn(f64) -> [f64; 2],
         duration_s: f64,
     ) -> Result<Sweep> {
-        let mut attempt = 1;
-        let recording = loop {
+        let what = format!("the sweep at {} m, {} deg", setup.length_m, setup.phi_l_deg);
+        let (recording, _, _) = real_time::repeat_until_kept(&what, MAX_CYCLE_GAP_S, |attempt| {
             let recording = self.record(setup, setpoints_m, duration_s, attempt)?;
-            let share = recording.states.len() as f64 / (duration_s * 1e3);
-            let gap_s = largest_gap_s(&recording.states);
-            let in_real_time = share >= REAL_TIME_SHARE && gap_s <= MAX_CYCLE_GAP_S;
-            if in_real_time || attempt == SWEEP_ATTEMPTS {
-                if !in_real_time {
-                    eprintln!(
-                        "warning: kept a sweep with {:.0} % of its board cycles and a {:.0} ms gap: the machine did not keep real time",
-                        100.0 * share,
-                        gap_s * 1e3
-                    );
-                }
-                break recording;
-            }
-            eprintln!(
-                "sweep at {} m, {} deg: {:.0} % of its board cycles, a {:.0} ms gap (the machine did not keep real time); running it again",
-                setup.length_m,
-                setup.phi_l_deg,
-                100.0 * share,
-                gap_s * 1e3
-            );
-            attempt += 1;
-        };
+            let pace = Pace::of(recording.states.iter().map(|s| s.0), duration_s);
+            Ok((recording, pace))
+        })?;
         match self.phase {
             Phase::HardIron => {
                 for (m, field) in &recording.fields {
@@ -461,9 +430,10 @@ fn guard(system: &mut System, node: &Node<Ipc>) -> Result<()> {
     if let Some((name, status)) = system.exited() {
         bail!("{name} exited ({status}){}", system.last_words(name));
     }
-    node.wait(Duration::ZERO)
-        .map_err(|_| anyhow!("interrupted"))
-        .context("calibration sweep")
+    if !node::keep_running(node, Duration::ZERO) {
+        bail!("calibration sweep: interrupted");
+    }
+    Ok(())
 }
 
 fn command(

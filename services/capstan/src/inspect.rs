@@ -111,7 +111,7 @@ fn topics(node: &Node<ipc::Service>) -> Result<Vec<TopicReport>> {
                 })?;
             }
         }
-        if node.wait(Duration::from_millis(2)).is_err() {
+        if !node::keep_running(node, Duration::from_millis(2)) {
             break;
         }
     }
@@ -162,7 +162,7 @@ pub fn echo(domain: &str, topic: &str, count: Option<u64>) -> Result<()> {
     };
     let mut printed = 0u64;
     let mut stdout = std::io::stdout().lock();
-    while node.wait(Duration::from_millis(1)).is_ok() {
+    while node::keep_running(&node, Duration::from_millis(1)) {
         let mut result = Ok(());
         t.drain(&mut |r| {
             if count.is_some_and(|c| printed >= c) || result.is_err() {

@@ -2,6 +2,7 @@
 //! --live` and `switch`.
 
 use crate::offline::{load_gains, load_scenario, write_json};
+use crate::real_time::{self, Pace};
 use crate::system::{self, Spec, System};
 use anyhow::{bail, Context, Result};
 use control::Scheme;
@@ -80,7 +81,7 @@ pub(crate) fn wait_until_commanding(
                 system.last_words(name)
             );
         }
-        if Instant::now() > deadline || node.wait(Duration::from_millis(5)).is_err() {
+        if Instant::now() > deadline || !node::keep_running(node, Duration::from_millis(5)) {
             bail!("no command on motor/command within 30 s of start-up");
         }
     }
@@ -107,7 +108,7 @@ pub fn up(domain: &str, live: &LiveArgs) -> Result<()> {
         println!("logging to {}; Ctrl-C stops", log.display());
     }
     let outcome = loop {
-        if node.wait(Duration::from_millis(100)).is_err() {
+        if !node::keep_running(&node, Duration::from_millis(100)) {
             break Ok(());
         }
         if let Some((name, status)) = system.exited() {
@@ -236,13 +237,11 @@ pub fn experiment(
     Ok(())
 }
 
-/// Attempts at a scheme's run before the experiment keeps one that fell
-/// behind real time.
-const ATTEMPTS: u32 = 3;
-/// A run whose rig published fewer of its 1 kHz truth samples than this
-/// share fell behind real time (the machine was busy: on a shared 2-core
-/// host the rig has run at 680-930 Hz) and does not show the system.
-const REAL_TIME_SHARE: f64 = 0.95;
+/// A run is repeated for its share of truth samples only, not for a gap:
+/// the schemes recover from a stall within a second (and this host stalls
+/// for over 25 ms several times in a few minutes); the longest gap is
+/// reported.
+const MAX_RUN_GAP_S: f64 = f64::INFINITY;
 /// From one run's end to the next one's time 0: the reference returns to
 /// its start (1.5 s) and the rig's tube to the initial configuration
 /// (0.4 s), then everything holds.
@@ -284,8 +283,8 @@ struct Runs<'a> {
 }
 
 impl Runs<'_> {
-    /// One scheme's run, repeated (up to [`ATTEMPTS`]) while the rig fell
-    /// behind real time, as a bench operator discards a disturbed run.
+    /// One scheme's run, repeated while the rig fell behind real time (see
+    /// [`real_time`]), as a bench operator discards a disturbed run.
     fn in_real_time(
         &mut self,
         scheme: Scheme,
@@ -293,27 +292,16 @@ impl Runs<'_> {
         seed: u64,
         duration_s: f64,
     ) -> Result<(Trace, TruthTally)> {
-        let expected = duration_s * 1e3;
-        for attempt in 1..=ATTEMPTS {
-            let (trace, mut tally) = self.run(scheme, scenario, seed, duration_s)?;
-            tally.attempts = attempt;
-            let share = tally.published as f64 / expected;
-            if share >= REAL_TIME_SHARE {
-                return Ok((trace, tally));
-            }
-            if attempt == ATTEMPTS {
-                eprintln!(
-                    "warning: {scheme} kept a run whose rig published {:.0} % of its truth samples: the machine did not keep real time",
-                    100.0 * share
-                );
-                return Ok((trace, tally));
-            }
-            eprintln!(
-                "{scheme}: the rig published {:.0} % of its truth samples (the machine did not keep real time); running it again",
-                100.0 * share
-            );
-        }
-        unreachable!("the last attempt returns")
+        let what = format!("the {scheme} run");
+        let ((trace, mut tally), pace, attempts) =
+            real_time::repeat_until_kept(&what, MAX_RUN_GAP_S, |_| {
+                let (trace, tally) = self.run(scheme, scenario, seed, duration_s)?;
+                let pace = Pace::of(trace.time_s.iter().copied(), duration_s);
+                Ok(((trace, tally), pace))
+            })?;
+        tally.attempts = attempts;
+        tally.pace = pace;
+        Ok((trace, tally))
     }
 
     /// One run of `scheme`: the first on the system as started, each later
@@ -402,7 +390,7 @@ impl Runs<'_> {
                 self.system.last_words(name)
             );
         }
-        if self.bench.node.wait(Duration::from_millis(5)).is_err() {
+        if !node::keep_running(&self.bench.node, Duration::from_millis(5)) {
             bail!("interrupted");
         }
         Ok(())
@@ -417,8 +405,10 @@ impl Runs<'_> {
 pub struct TruthTally {
     pub published: u64,
     pub received: u64,
-    /// The runs it took to get one in real time (see [`ATTEMPTS`]).
+    /// The runs it took to get one in real time (see [`real_time`]).
     pub attempts: u32,
+    /// The kept run's samples per sample expected, and its longest gap.
+    pub pace: Pace,
 }
 
 impl TruthTally {

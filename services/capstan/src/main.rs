@@ -5,6 +5,7 @@ mod calibrate;
 mod inspect;
 mod live;
 mod offline;
+mod real_time;
 mod system;
 
 use anyhow::Result;

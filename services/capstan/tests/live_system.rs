@@ -142,18 +142,14 @@ fn live_experiment_orders_the_schemes_as_offline_and_each_tracks_within_30_perce
     let (live, offline) = (&report["schemes"], &report["offline"]["schemes"]);
     let names: Vec<&str> = (0..4).map(|k| live[k]["name"].as_str().unwrap()).collect();
     assert_eq!(names, ["feedback", "feedforward", "adaptive", "mixed"]);
-    // The issue's bound is the mixed scheme's, within 30 % of offline, and
-    // the baselines keep it (seven runs: -7 to +1 %). The mixed scheme
-    // mostly does too (-10 to +6 % in six runs), but not always: one CI
-    // run gave +41 % (the machine stalled ~0.1 s at 25.3 s and the mixed
-    // scheme's error stayed up for 3 s after it); until it recovers from a
-    // stall quickly, the test holds it to a factor of two and the issue
-    // stays open.
+    // The issue's bound, mixed within 30 % of offline, holds for every
+    // scheme. (A CI run once gave mixed +41 %: the machine stalled 91 ms,
+    // and the controller's cycle clock fell 41 ms behind and took 4 s to
+    // catch up; `live_stalls.rs` now stalls a run on purpose.)
     for (k, name) in names.iter().enumerate() {
         let (l, o) = (mse(live, k), mse(offline, k));
-        let bound = if *name == "mixed" { 1.0 } else { 0.3 };
         assert!(
-            (l - o).abs() <= bound * o,
+            (l - o).abs() <= 0.3 * o,
             "{name}: live MSE {l} vs offline {o} mm^2"
         );
         // The recorder saw 95 % of what the rig published, and the rig

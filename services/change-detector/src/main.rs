@@ -65,7 +65,7 @@ fn main() -> Result<()> {
     let mut ticker = node::Ticker::new(POLL);
     let mut state = Published::default();
     tracing::info!(noise_deg = args.noise_deg, "change-detector ready");
-    while node.wait(Duration::ZERO).is_ok() {
+    while node::keep_running(&node, Duration::ZERO) {
         while let Ok(Some(shape)) = shapes.receive() {
             if shape.failed_modules & PHI_L_MODULES != 0 || !shape.phi_l_rad.is_finite() {
                 continue;

@@ -338,9 +338,9 @@ impl CycleClock {
     /// jump to the stamp. A late read by `motor-io` is not: the board's
     /// clock already says when the frame was sampled.
     const RESYNC_NS: f64 = 50e6;
-    /// A board period outside this range is a glitch; it counts as this
-    /// long. The upper end is the resync threshold: up to it, the cycle
-    /// time advances by what the board's clock says, so the reference
+    /// The range of a cycle's `dt` for the schemes: a shorter board period
+    /// is a glitch, a longer one (a stall) counts as the resync threshold.
+    /// Up to it, `dt` is what the board's clock says, so the reference
     /// sampled at the cycle's time moves by what it really moved in the
     /// cycle's `dt`. (Capping a 23 ms stall at 5 ms made the reference
     /// seem to move 4-5 times faster, and the lead terms kicked the
@@ -348,16 +348,20 @@ impl CycleClock {
     const DT_RANGE_S: (f64, f64) = (0.2e-3, Self::RESYNC_NS * 1e-9);
 
     /// This cycle's time (ns) and length (s); `nominal_dt_s` for the first.
+    /// The time advances by the board's whole increment, even when `dt` is
+    /// capped: advancing a 91 ms stall by the 50 ms cap left the cycle time
+    /// 41 ms behind, under the resync threshold, and the slew took 4 s to
+    /// catch up, the reference sampled late all the while (seen live: the
+    /// mixed scheme's error rose fivefold for 3 s after one stall).
     fn tick(&mut self, stamp_ns: u64, board_time_us: u32, nominal_dt_s: f64) -> (u64, f64) {
-        let dt_s = match self.board_time_us.replace(board_time_us) {
-            Some(last) => (f64::from(board_time_us.wrapping_sub(last)) * 1e-6)
-                .clamp(Self::DT_RANGE_S.0, Self::DT_RANGE_S.1),
+        let advance_s = match self.board_time_us.replace(board_time_us) {
+            Some(last) => f64::from(board_time_us.wrapping_sub(last)) * 1e-6,
             None => nominal_dt_s,
         };
         let stamp = stamp_ns as f64;
         let next = match self.now_ns {
             Some(t) => {
-                let predicted = t + dt_s * 1e9;
+                let predicted = t + advance_s * 1e9;
                 let error = stamp - predicted;
                 if error.abs() > Self::RESYNC_NS {
                     stamp
@@ -368,6 +372,7 @@ impl CycleClock {
             None => stamp,
         };
         self.now_ns = Some(next);
+        let dt_s = advance_s.clamp(Self::DT_RANGE_S.0, Self::DT_RANGE_S.1);
         (next as u64, dt_s)
     }
 }
@@ -429,7 +434,7 @@ mod tests {
     }
 
     #[test]
-    fn after_a_stall_the_cycle_lasts_what_the_board_says_and_keeps_pace() {
+    fn after_a_stall_the_cycle_lasts_what_the_board_says_and_the_time_keeps_pace() {
         let mut clock = CycleClock::default();
         clock.tick(1_000_000_000, 0, 1e-3);
         clock.tick(1_001_000_000, 1_000, 1e-3);
@@ -437,10 +442,17 @@ mod tests {
         let (t, dt) = clock.tick(1_024_000_000, 24_000, 1e-3);
         assert!((dt - 23e-3).abs() < 1e-12, "dt {dt}");
         assert!((t as f64 - 1.024e9).abs() < 1e3, "cycle time {t}");
-        // Beyond the resync threshold the time jumps to the stamp and the
-        // cycle counts as the longest one.
-        let (t, dt) = clock.tick(1_224_000_000, 224_000, 1e-3);
+        // A stall longer than the cap on dt: the time still keeps pace.
+        let (t, dt) = clock.tick(1_115_000_000, 115_000, 1e-3);
+        assert!((dt - CycleClock::RESYNC_NS * 1e-9).abs() < 1e-12, "dt {dt}");
+        assert!((t as f64 - 1.115e9).abs() < 1e3, "cycle time {t}");
+        // The board restarted (its clock went back): the time jumps to the
+        // stamp and the cycle counts as the longest one; then it goes on.
+        let (t, dt) = clock.tick(1_224_000_000, 10, 1e-3);
         assert!((dt - CycleClock::RESYNC_NS * 1e-9).abs() < 1e-12, "dt {dt}");
         assert_eq!(t, 1_224_000_000);
+        let (t, dt) = clock.tick(1_225_000_000, 1_010, 1e-3);
+        assert!((dt - 1e-3).abs() < 1e-12, "dt {dt}");
+        assert!((t as f64 - 1.225e9).abs() < 1e3, "cycle time {t}");
     }
 }

@@ -65,7 +65,7 @@ fn wait_for_sensing(
                 return Ok(());
             }
         }
-        if node.wait(Duration::from_millis(5)).is_err() {
+        if !node::keep_running(node, Duration::from_millis(5)) {
             bail!("terminated while waiting for ads/shape");
         }
     }
@@ -133,11 +133,11 @@ fn main() -> Result<()> {
     tracing::info!(instance = %name, scheme = %args.scheme, standby = args.standby, domain = %domain, "controller ready");
     let mut silent = false;
     let mut audit = node::alloc::AllocationAudit::new(AUDIT_WARMUP_CYCLES);
-    // `Node::wait` returns an error on SIGTERM or SIGINT.
-    while node.wait(Duration::ZERO).is_ok() {
+    // Until SIGTERM or SIGINT.
+    while node::keep_running(&node, Duration::ZERO) {
         let woken = match ports.state_ready.timed_wait(|_| {}, STATE_DEADLINE) {
             Ok(n) => n,
-            // SIGTERM or SIGINT: `Node::wait` ends the loop.
+            // A signal: `keep_running` says whether it asked us to stop.
             Err(ListenerWaitError::InterruptSignal) => continue,
             Err(e) => bail!("waiting for motor/state/ready: {e:?}"),
         };

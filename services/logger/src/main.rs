@@ -123,7 +123,7 @@ fn main() -> Result<()> {
     let mut seqs = vec![SeqTracker::default(); taps.len()];
     let mut dropped = 0u64;
     let mut last_report = Instant::now();
-    while node.wait(POLL).is_ok() {
+    while node::keep_running(&node, POLL) {
         let log_time_ns = wall_clock_ns();
         for (channel, (t, seq)) in taps.iter_mut().zip(&mut seqs).enumerate() {
             drain(t.as_mut(), channel, seq, log_time_ns, &tx, &mut dropped)?;

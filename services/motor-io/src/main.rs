@@ -182,7 +182,7 @@ fn main() -> Result<()> {
     let mut holding = true;
     let mut timing = LoopTiming::default();
     let mut audit = node::alloc::AllocationAudit::new(AUDIT_WARMUP_CYCLES);
-    while node.wait(Duration::ZERO).is_ok() {
+    while node::keep_running(&node, Duration::ZERO) {
         audit.begin();
         let Some(state) = link.next_state()? else {
             // Read timeout: the board is silent. The loop itself is alive.

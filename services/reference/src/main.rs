@@ -101,7 +101,7 @@ fn main() -> Result<()> {
     let mut back = None;
     let mut last_m = [0.0; 2];
     tracing::info!(seed = args.seed, "reference ready");
-    while node.wait(Duration::ZERO).is_ok() {
+    while node::keep_running(&node, Duration::ZERO) {
         let now_ns = node::monotonic_ns();
         if let Some(epoch_ns) = runs.poll() {
             let until_s = -node::scenario_time_s(epoch_ns, now_ns);

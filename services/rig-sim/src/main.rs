@@ -89,8 +89,8 @@ fn main() -> Result<()> {
     let mut ticker = node::Ticker::new(PERIOD);
     let mut seq = 0u64;
     let mut last = Duration::ZERO;
-    // `Node::wait` returns an error on SIGTERM or SIGINT.
-    while node.wait(Duration::ZERO).is_ok() {
+    // Until SIGTERM or SIGINT.
+    while node::keep_running(&node, Duration::ZERO) {
         let now = start.elapsed();
         // The plant advances by the time that really passed, so its clock
         // (and the schedule) keeps pace with the wall after a late cycle.

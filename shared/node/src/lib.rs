@@ -88,6 +88,19 @@ impl Ticker {
     }
 }
 
+/// Waits `cycle` on `node`; false once SIGTERM or SIGINT asked the process
+/// to stop. `Node::wait` also fails when any other signal cuts the sleep
+/// short (SIGCONT after a SIGSTOP, a debugger): that is no request to stop,
+/// and the next call still sees a termination that arrived meanwhile. (A
+/// live experiment whose processes were stopped for 95 ms and continued
+/// used to end with "interrupted".)
+pub fn keep_running(node: &Node<ipc::Service>, cycle: std::time::Duration) -> bool {
+    !matches!(
+        node.wait(cycle),
+        Err(iceoryx2::node::NodeWaitFailure::TerminationRequest)
+    )
+}
+
 /// CLOCK_MONOTONIC now, in nanoseconds: the one clock every process stamps
 /// its samples with, so stamps compare across processes.
 pub fn monotonic_ns() -> u64 {

@@ -112,7 +112,7 @@ impl LiveRun {
                     self.system.last_words(name)
                 );
             }
-            if self.node.wait(Duration::from_millis(5)).is_err() {
+            if !node::keep_running(&self.node, Duration::from_millis(5)) {
                 anyhow::bail!("interrupted");
             }
         }
