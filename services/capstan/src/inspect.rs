@@ -46,9 +46,8 @@ struct StatusReport {
 /// How long `status` listens to each topic to measure its rate.
 const LISTEN: Duration = Duration::from_millis(500);
 
-pub fn status(domain: &str, json: bool) -> Result<()> {
-    let domain = node::Domain::new(domain)?;
-    let node = node::open_node(&domain, "capstan-status")?;
+pub fn status(domain: &node::Domain, json: bool) -> Result<()> {
+    let node = node::open_node(domain, "capstan-status")?;
     let report = StatusReport {
         domain: domain.to_string(),
         nodes: nodes(&node)?,
@@ -152,9 +151,8 @@ fn status_table(r: &StatusReport) -> String {
 }
 
 /// `capstan echo`: a topic's samples as JSON lines.
-pub fn echo(domain: &str, topic: &str, count: Option<u64>) -> Result<()> {
-    let domain = node::Domain::new(domain)?;
-    let node = node::open_node(&domain, "capstan-echo")?;
+pub fn echo(domain: &node::Domain, topic: &str, count: Option<u64>) -> Result<()> {
+    let node = node::open_node(domain, "capstan-echo")?;
     let mut t = match tap::open(&node, topic, Open::Existing) {
         Ok(t) => t,
         Err(tap::TapError::UnknownTopic(_)) => bail!(tap::TapError::UnknownTopic(topic.into())),

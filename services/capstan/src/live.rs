@@ -59,13 +59,19 @@ pub(crate) fn spec(domain: &str, live: &LiveArgs, service_logs: Option<PathBuf>)
     }
 }
 
-pub(crate) fn observer(domain: &str, name: &str) -> Result<iceoryx2::node::Node<Ipc>> {
-    Ok(node::open_node(&node::Domain::new(domain)?, name)?)
+pub(crate) fn observer(domain: &node::Domain, name: &str) -> Result<iceoryx2::node::Node<Ipc>> {
+    Ok(node::open_node(domain, name)?)
 }
 
-/// Waits until the controller's first command reaches `motor/command`.
+/// A domain of a system this process starts.
+pub(crate) fn own_domain(name: &str) -> Result<node::Domain> {
+    Ok(node::Domain::new(name)?)
+}
+
+/// Waits until a controller's command reaches `motor/command`, watching
+/// the services when we started them.
 pub(crate) fn wait_until_commanding(
-    system: &mut System,
+    mut system: Option<&mut System>,
     node: &iceoryx2::node::Node<iceoryx2::service::ipc::Service>,
 ) -> Result<()> {
     let commands = msgs::subscriber::<msgs::MotorCommand>(node, msgs::service::MOTOR_COMMAND)
@@ -75,11 +81,13 @@ pub(crate) fn wait_until_commanding(
         if let Ok(Some(_)) = commands.receive() {
             return Ok(());
         }
-        if let Some((name, status)) = system.exited() {
-            bail!(
-                "{name} exited during start-up ({status}){}",
-                system.last_words(name)
-            );
+        if let Some(system) = system.as_deref_mut() {
+            if let Some((name, status)) = system.exited() {
+                bail!(
+                    "{name} exited during start-up ({status}){}",
+                    system.last_words(name)
+                );
+            }
         }
         if Instant::now() > deadline || !node::keep_running(node, Duration::from_millis(5)) {
             bail!("no command on motor/command within 30 s of start-up");
@@ -92,8 +100,8 @@ pub fn up(domain: &str, live: &LiveArgs) -> Result<()> {
     let start = Instant::now();
     let spec = spec(domain, live, None);
     let mut system = System::start(&spec)?;
-    let node = observer(domain, "capstan-up")?;
-    wait_until_commanding(&mut system, &node)?;
+    let node = observer(&own_domain(domain)?, "capstan-up")?;
+    wait_until_commanding(Some(&mut system), &node)?;
     println!(
         "capstan up in domain {domain} after {:.1} s: {}",
         start.elapsed().as_secs_f64(),
@@ -133,6 +141,7 @@ pub fn experiment(
     live: &LiveArgs,
     schemes: &[Scheme],
     duration_s: Option<f64>,
+    attach: Option<&node::Domain>,
     outputs: &crate::Outputs,
 ) -> Result<()> {
     let scenario = load_scenario(live.scenario.as_deref())?;
@@ -144,19 +153,31 @@ pub fn experiment(
         );
     }
     let first = *schemes.first().context("no scheme to run")?;
-    let domain = format!("exp{}", std::process::id());
-    let args = LiveArgs {
-        scheme: first,
-        ..live.clone()
+    // Our own system in its own domain, or the running one we attach to.
+    let (own, domain, epoch_ns, log) = match attach {
+        Some(domain) => (None, domain.clone(), 0, None),
+        None => {
+            let name = format!("exp{}", std::process::id());
+            let args = LiveArgs {
+                scheme: first,
+                ..live.clone()
+            };
+            let spec = spec(&name, &args, Some(system::run_dir(&name).join("logs")));
+            let domain = own_domain(&name)?;
+            (Some(spec.clone()), domain, spec.epoch_ns, spec.log)
+        }
     };
-    let spec = spec(&domain, &args, Some(system::run_dir(&domain).join("logs")));
     let mut bench = Bench::open(&domain)?;
-    let mut system = System::start(&spec)?;
-    wait_until_commanding(&mut system, &bench.node)?;
+    let mut system = match own {
+        Some(spec) => Some(System::start(&spec)?),
+        None => None,
+    };
+    wait_until_commanding(system.as_mut(), &bench.node)
+        .with_context(|| format!("in domain {domain}"))?;
     let mut runs = Runs {
-        system: &mut system,
+        system: system.as_mut(),
         bench: &mut bench,
-        epoch_ns: spec.epoch_ns,
+        epoch_ns,
         count: 0,
     };
     let mut traces = vec![];
@@ -166,7 +187,7 @@ pub fn experiment(
         traces.push(trace);
         tallies.push(tally);
     }
-    for (name, status) in system.stop() {
+    for (name, status) in system.map(System::stop).unwrap_or_default() {
         if !status.is_some_and(|s| s.success()) {
             eprintln!("{name} did not stop cleanly: {status:?}");
         }
@@ -224,7 +245,7 @@ pub fn experiment(
             "schemes": live_report.schemes,
             "offline": { "schemes": offline_report.schemes },
             "truth": tallies,
-            "log": spec.log,
+            "log": log,
         });
         write_json(p, &value)?;
     }
@@ -237,11 +258,12 @@ pub fn experiment(
     Ok(())
 }
 
-/// A run is repeated for its share of truth samples only, not for a gap:
-/// the schemes recover from a stall within a second (and this host stalls
-/// for over 25 ms several times in a few minutes); the longest gap is
-/// reported.
-const MAX_RUN_GAP_S: f64 = f64::INFINITY;
+/// A run with a gap longer than the board's heartbeat timeout is repeated:
+/// the whole machine froze (the rig too), and the board relaxed the tendons
+/// as it must when the PC falls silent; that shows the host, not the
+/// system. (Gaps over 50 ms: one in 175 s of a loaded run here, none in
+/// two others.) Shorter stalls the schemes ride through.
+const MAX_RUN_GAP_S: f64 = board::emulator::HEARTBEAT_TIMEOUT_US as f64 * 1e-6;
 /// From one run's end to the next one's time 0: the reference returns to
 /// its start (1.5 s) and the rig's tube to the initial configuration
 /// (0.4 s), then everything holds.
@@ -260,7 +282,7 @@ struct Bench {
 }
 
 impl Bench {
-    fn open(domain: &str) -> Result<Self> {
+    fn open(domain: &node::Domain) -> Result<Self> {
         let node = observer(domain, "capstan-experiment")?;
         let e = anyhow::Error::msg;
         Ok(Self {
@@ -272,9 +294,10 @@ impl Bench {
     }
 }
 
-/// The experiment's runs on one system.
+/// The experiment's runs on one system: ours, or one we attached to (whose
+/// every run is announced, as it did not start on our epoch).
 struct Runs<'a> {
-    system: &'a mut System,
+    system: Option<&'a mut System>,
     bench: &'a mut Bench,
     /// Time 0 of the run under way or next.
     epoch_ns: u64,
@@ -314,7 +337,7 @@ impl Runs<'_> {
         seed: u64,
         duration_s: f64,
     ) -> Result<(Trace, TruthTally)> {
-        if self.count > 0 {
+        if self.count > 0 || self.system.is_none() {
             self.announce()?;
             self.wait_until(self.epoch_ns - SWITCH_BEFORE.as_nanos() as u64)?;
             let request = switch_request(Some(scheme), None)?;
@@ -384,11 +407,13 @@ impl Runs<'_> {
 
     /// 5 ms of waiting, unless a service exited or we were interrupted.
     fn pause(&mut self) -> Result<()> {
-        if let Some((name, status)) = self.system.exited() {
-            bail!(
-                "{name} exited during the experiment ({status}){}",
-                self.system.last_words(name)
-            );
+        if let Some(system) = self.system.as_deref_mut() {
+            if let Some((name, status)) = system.exited() {
+                bail!(
+                    "{name} exited during the experiment ({status}){}",
+                    system.last_words(name)
+                );
+            }
         }
         if !node::keep_running(&self.bench.node, Duration::from_millis(5)) {
             bail!("interrupted");
@@ -459,7 +484,7 @@ fn record(
 
 /// `capstan switch`: the active controller changes scheme at its next
 /// cycle, bumpless; or the named instance takes the lease.
-pub fn switch(scheme: Option<Scheme>, instance: Option<&str>, domain: &str) -> Result<()> {
+pub fn switch(scheme: Option<Scheme>, instance: Option<&str>, domain: &node::Domain) -> Result<()> {
     let request = switch_request(scheme, instance)?;
     let who = instance.map_or("the active controller".to_string(), |n| {
         format!("instance {n}")

@@ -7,6 +7,7 @@ mod live;
 mod offline;
 mod real_time;
 mod system;
+mod target;
 
 use anyhow::Result;
 use clap::{Parser, Subcommand};
@@ -36,10 +37,18 @@ enum Command {
     /// Run the paper's experiment and print the metrics: `--offline` runs
     /// the four schemes on the simulated rig in this process; `--live` runs
     /// them in turn (or one, `--scheme`) on a live system of processes
-    /// started for it, switching its controller between runs.
+    /// started for it, switching its controller between runs; `--live
+    /// --attach` on the running system (e.g. the deployed one, sim profile).
     Experiment {
         #[command(flatten)]
         place: Place,
+        /// Live: run on the system already running (`--domain`,
+        /// `--ipc-root`; default: the deployed one) instead of starting one.
+        /// Its rig and reference must run the scenario and seed given here.
+        #[arg(long, requires = "live")]
+        attach: bool,
+        #[command(flatten)]
+        target: target::Target,
         #[arg(long)]
         scenario: Option<PathBuf>,
         #[arg(long, default_value_t = 1)]
@@ -72,16 +81,16 @@ enum Command {
     },
     /// Every service alive or dead, and each topic's rate and last sample age.
     Status {
-        #[arg(long, default_value = "capstan")]
-        domain: String,
+        #[command(flatten)]
+        target: target::Target,
         #[arg(long)]
         json: bool,
     },
     /// Print a topic's samples as JSON lines (e.g. `motor/state`).
     Echo {
         topic: String,
-        #[arg(long, default_value = "capstan")]
-        domain: String,
+        #[command(flatten)]
+        target: target::Target,
         /// Stop after this many samples.
         #[arg(long)]
         count: Option<u64>,
@@ -102,8 +111,8 @@ enum Command {
         /// The controller instance that takes over (started with `--instance NAME`).
         #[arg(long)]
         instance: Option<String>,
-        #[arg(long, default_value = "capstan")]
-        domain: String,
+        #[command(flatten)]
+        target: target::Target,
     },
     /// Run the calibration protocol for the scenario's endoscope and tool
     /// and write the calibration file the controller loads: `--live` on
@@ -191,12 +200,20 @@ fn main() -> Result<()> {
             duration,
             log,
             calibration,
+            attach,
+            target,
             outputs,
         } => match place.kind() {
             BenchKind::Offline => {
                 offline::experiment(scenario.as_deref(), seed, calibration.as_deref(), &outputs)
             }
             BenchKind::Live => {
+                if !attach && target.given() {
+                    anyhow::bail!("--domain and --ipc-root name a running system: add --attach");
+                }
+                if attach && log.is_some() {
+                    anyhow::bail!("--log: an attached system's own logger writes the log");
+                }
                 let schemes = scheme.map_or(Scheme::ALL.to_vec(), |s| vec![s]);
                 let args = live::LiveArgs {
                     scheme: schemes[0],
@@ -205,7 +222,8 @@ fn main() -> Result<()> {
                     log,
                     calibration,
                 };
-                live::experiment(&args, &schemes, duration, &outputs)
+                let attached = attach.then(|| target.domain()).transpose()?;
+                live::experiment(&args, &schemes, duration, attached.as_ref(), &outputs)
             }
         },
         Command::Study {
@@ -224,14 +242,14 @@ fn main() -> Result<()> {
         Command::Switch {
             scheme,
             instance,
-            domain,
-        } => live::switch(scheme, instance.as_deref(), &domain),
+            target,
+        } => live::switch(scheme, instance.as_deref(), &target.domain()?),
         Command::Up { domain, live } => live::up(&domain, &live),
-        Command::Status { domain, json } => inspect::status(&domain, json),
+        Command::Status { target, json } => inspect::status(&target.domain()?, json),
         Command::Echo {
             topic,
-            domain,
+            target,
             count,
-        } => inspect::echo(&domain, &topic, count),
+        } => inspect::echo(&target.domain()?, &topic, count),
     }
 }

@@ -1,15 +1,23 @@
 //! The live system through whole-machine stalls: every process of a live
-//! mixed run is stopped for 80 ms (SIGSTOP) and continued (SIGCONT), twice,
-//! as this shared host froze them once for 91 ms. The run goes on, and the
-//! mixed scheme still tracks within 30 % of the offline run.
+//! mixed run is stopped (SIGSTOP) for 25 ms and continued (SIGCONT), three
+//! times, as this shared host freezes them now and then. The run goes on,
+//! and the mixed scheme still tracks within 30 % of the offline run.
+//!
+//! The stalls stay under the board's 50 ms heartbeat timeout: a longer one
+//! makes the board relax the tendons, by design (the firmware does the
+//! same when the PC falls silent), and the live experiment repeats a run
+//! with such a gap. What a longer stall did to the controller's own clock
+//! (it fell 41 ms behind after 91 ms) is tested in `controller`'s
+//! `cycle.rs`.
 
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 const CAPSTAN: &str = env!("CARGO_BIN_EXE_capstan");
-const STALL: Duration = Duration::from_millis(80);
+const STALL: Duration = Duration::from_millis(25);
 /// Scenario times of the stalls, s.
-const STALLS_AT_S: [f64; 2] = [6.0, 13.0];
+const STALLS_AT_S: [f64; 3] = [5.0, 10.0, 15.0];
+/// Seconds of the run (the `--duration` below).
 const DURATION_S: &str = "20";
 
 /// The processes whose command line names `domain`, and `also`.
@@ -99,13 +107,29 @@ fn stalls_of_every_process_do_not_stop_the_run_or_spoil_the_mixed_scheme() {
         .as_f64()
         .unwrap();
     assert!(
-        gap_s >= 0.07,
+        gap_s >= 0.02,
         "the stalls fell inside the run: gap {gap_s} s"
+    );
+    let log = logger::read(&std::fs::read(dir.join("run.mcap")).unwrap()).unwrap();
+    let timed_out = log
+        .messages
+        .iter()
+        .filter(|m| m.topic == msgs::service::MOTOR_STATE)
+        .filter_map(|m| serde_json::from_slice::<serde_json::Value>(&m.json).ok())
+        .filter(|s| {
+            let t = s["header"]["sample_time_ns"].as_u64().unwrap_or(0);
+            (epoch_ns..epoch_ns + 20_000_000_000).contains(&t)
+        })
+        .filter(|s| s["board_flags"].as_u64().unwrap_or(0) & 1 != 0)
+        .count();
+    assert_eq!(
+        timed_out, 0,
+        "the board's heartbeat timed out during the run"
     );
     let mse = |section: &serde_json::Value| section[0]["mse_mm2"].as_f64().unwrap();
     let (live, offline) = (mse(&report["schemes"]), mse(&report["offline"]["schemes"]));
     assert!(
         (live - offline).abs() <= 0.3 * offline,
-        "mixed through two stalls: live MSE {live} vs offline {offline} mm^2"
+        "mixed through three stalls: live MSE {live} vs offline {offline} mm^2"
     );
 }

@@ -1,0 +1,111 @@
+#!/usr/bin/env bash
+# Installs Capstan as systemd services, idempotently: binaries, units,
+# configuration, the capstan user and group, udev rules.
+#
+#   deploy/install.sh --profile sim|hardware [--bin-dir DIR] [--root DIR] [--now]
+#
+# --profile   sim: rig-sim stands in for the motor board and the IMU
+#             modules; hardware: the board on /dev/capstan-board and the
+#             modules on /dev/capstan-i2c (udev rules name them).
+# --bin-dir   where the release binaries are (default: target/release of
+#             this checkout; build with `cargo build --release --workspace --bins`).
+# --root      install into this root file system instead of / (an image
+#             being built); systemd there is not asked to reload.
+# --now       start capstan.target once installed.
+#
+# Configuration already in /etc/capstan is kept; the shipped defaults land
+# beside it as *.dist when they differ. Running it again changes nothing
+# else; running it with the other profile switches profiles.
+set -euo pipefail
+
+here="$(cd "$(dirname "$0")" && pwd)"
+profile=""
+bin_dir="$here/../target/release"
+root=""
+start_now=0
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --profile) profile="${2:-}"; shift 2 ;;
+    --bin-dir) bin_dir="${2:-}"; shift 2 ;;
+    --root) root="${2:-}"; shift 2 ;;
+    --now) start_now=1; shift ;;
+    -h|--help) sed -n '2,19p' "$0"; exit 0 ;;
+    *) echo "install.sh: unknown option $1 (see --help)" >&2; exit 2 ;;
+  esac
+done
+case "$profile" in
+  sim|hardware) ;;
+  *) echo "install.sh: --profile: expected sim or hardware, got '${profile}'" >&2; exit 2 ;;
+esac
+[ "$(id -u)" -eq 0 ] || { echo "install.sh: must run as root" >&2; exit 1; }
+
+services=(motor-io ads change-detector reference controller logger)
+binaries=("${services[@]}" capstan)
+[ "$profile" = sim ] && binaries+=(rig-sim)
+for b in "${binaries[@]}"; do
+  [ -x "$bin_dir/$b" ] || { echo "install.sh: $bin_dir/$b: missing; build with cargo build --release --workspace --bins" >&2; exit 1; }
+done
+
+lib="$root/usr/lib/capstan"
+units="$root/usr/lib/systemd/system"
+etc="$root/etc/capstan"
+
+# The user and group the services run as; i2c owns the I2C buses (udev).
+in_root() { if [ -n "$root" ]; then chroot "$root" "$@"; else "$@"; fi; }
+in_root getent group i2c >/dev/null || in_root groupadd --system i2c
+in_root getent group capstan >/dev/null || in_root groupadd --system capstan
+if ! in_root getent passwd capstan >/dev/null; then
+  in_root useradd --system --gid capstan --no-create-home --home-dir /nonexistent \
+    --shell /usr/sbin/nologin --comment "Capstan services" capstan
+fi
+
+install -d -m 0755 "$lib" "$units" "$root/usr/bin" "$root/usr/share/doc/capstan" \
+  "$root/usr/lib/udev/rules.d"
+for b in "${binaries[@]}"; do
+  install -m 0755 "$bin_dir/$b" "$lib/$b"
+done
+ln -sf /usr/lib/capstan/capstan "$root/usr/bin/capstan"
+
+install -d -m 0755 "$etc"
+for f in "$here"/etc/capstan/*; do
+  name="$(basename "$f")"
+  if [ ! -e "$etc/$name" ]; then
+    install -m 0644 "$f" "$etc/$name"
+  elif ! cmp -s "$f" "$etc/$name"; then
+    install -m 0644 "$f" "$etc/$name.dist"
+  fi
+done
+
+install -m 0644 "$here"/systemd/capstan.target "$here"/systemd/capstan-*.service "$units/"
+install -d -m 0755 "$units/capstan-.service.d"
+install -m 0644 "$here"/systemd/capstan-.service.d/*.conf "$units/capstan-.service.d/"
+# The profile: its units and drop-ins in, the other profile's out.
+other=hardware; [ "$profile" = hardware ] && other=sim
+for d in "$here/systemd/$other"/*.service.d; do
+  rm -f "$units/$(basename "$d")/profile.conf"
+done
+for u in "$here/systemd/$other"/*.service; do
+  [ -e "$u" ] && rm -f "$units/$(basename "$u")"
+done
+for d in "$here/systemd/$profile"/*.service.d; do
+  install -d -m 0755 "$units/$(basename "$d")"
+  install -m 0644 "$d/profile.conf" "$units/$(basename "$d")/profile.conf"
+done
+for u in "$here/systemd/$profile"/*.service; do
+  [ -e "$u" ] && install -m 0644 "$u" "$units/"
+done
+echo "$profile" > "$etc/profile"
+
+install -m 0644 "$here/udev/60-capstan.rules" "$root/usr/lib/udev/rules.d/"
+install -m 0644 "$here/../README.md" "$root/usr/share/doc/capstan/README.md"
+
+if [ -z "$root" ] && [ -d /run/systemd/system ]; then
+  systemctl daemon-reload
+  udevadm control --reload 2>/dev/null || true
+  systemctl enable capstan.target
+  [ "$start_now" -eq 1 ] && systemctl restart capstan.target
+else
+  in_root systemctl enable capstan.target
+  [ "$start_now" -eq 1 ] && echo "install.sh: --now ignored: systemd is not running here" >&2
+fi
+echo "Capstan installed ($profile profile): systemctl start capstan.target"

@@ -1,0 +1,135 @@
+//! Capstan deployed under real systemd (the sim profile) in a booted
+//! Debian container: the target comes up with every unit active, the units
+//! verify clean, their security exposure is printed and bounded, the paper's
+//! experiment runs on the deployed services and tracks, and each service
+//! killed (SIGKILL) or hung (SIGSTOP, caught by the watchdog) is restarted
+//! by systemd with the system tracking again.
+
+use deployment::Container;
+use std::time::Duration;
+
+const SERVICES: [&str; 7] = [
+    "rig-sim",
+    "motor-io",
+    "ads",
+    "change-detector",
+    "reference",
+    "controller",
+    "logger",
+];
+
+fn unit(service: &str) -> String {
+    format!("capstan-{service}.service")
+}
+
+/// The paper's experiment on the deployed services, one scheme for
+/// `seconds`: its JSON report.
+fn experiment(c: &Container, scheme: &str, seconds: u32) -> serde_json::Value {
+    let json = format!("/root/{scheme}-{}.json", deployment::unique());
+    c.must(&[
+        "capstan",
+        "experiment",
+        "--live",
+        "--attach",
+        "--scheme",
+        scheme,
+        "--duration",
+        &seconds.to_string(),
+        "--json",
+        &json,
+    ]);
+    let text = std::fs::read(c.root().join(json.trim_start_matches('/'))).unwrap();
+    serde_json::from_slice(&text).unwrap()
+}
+
+/// The deployed system tracks: the mixed scheme within 30 % of the offline
+/// run of the same scenario and seed, and under 1 mm of error.
+fn assert_tracks(c: &Container, after: &str) {
+    let report = experiment(c, "mixed", 10);
+    let live = &report["schemes"][0];
+    let offline = report["offline"]["schemes"][0]["mse_mm2"].as_f64().unwrap();
+    let mse = live["mse_mm2"].as_f64().unwrap();
+    let max_mm = live["max_abs_error_mm"].as_f64().unwrap();
+    eprintln!("{after}: mixed MSE {mse:.5} mm^2 (offline {offline:.5}), max {max_mm:.3} mm");
+    assert!(
+        (mse - offline).abs() <= 0.3 * offline && max_mm < 1.0,
+        "{after}: mixed MSE {mse} vs offline {offline} mm^2, max {max_mm} mm"
+    );
+}
+
+fn restarts(c: &Container, service: &str) -> u64 {
+    c.property(&unit(service), "NRestarts").parse().unwrap()
+}
+
+fn active(c: &Container, service: &str) -> bool {
+    c.property(&unit(service), "ActiveState") == "active"
+}
+
+#[test]
+fn deployed_under_systemd_it_comes_up_tracks_and_survives_every_service_failing() {
+    let c = Container::install_and_boot("deploy", "sim");
+    c.wait_until("capstan.target active", Duration::from_secs(60), || {
+        c.property("capstan.target", "ActiveState") == "active"
+            && SERVICES.iter().all(|s| active(&c, s))
+    });
+
+    // The units as installed verify clean.
+    let units: Vec<String> = std::iter::once("capstan.target".to_string())
+        .chain(SERVICES.iter().map(|s| unit(s)))
+        .map(|u| format!("/usr/lib/systemd/system/{u}"))
+        .collect();
+    let mut verify = vec!["systemd-analyze", "verify"];
+    verify.extend(units.iter().map(String::as_str));
+    let out = c.exec(&verify);
+    let complaints = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        out.status.success() && complaints.trim().is_empty(),
+        "systemd-analyze verify: {complaints}"
+    );
+
+    // Every unit's exposure, printed; each at 4.5 ("OK") or lower.
+    for s in SERVICES {
+        let path = format!("/usr/lib/systemd/system/{}", unit(s));
+        let out = c.exec(&[
+            "systemd-analyze",
+            "security",
+            "--offline=yes",
+            "--no-pager",
+            &path,
+        ]);
+        let text = String::from_utf8_lossy(&out.stdout);
+        let exposure = deployment::overall_exposure(&text)
+            .unwrap_or_else(|| panic!("{s}: no overall exposure in:\n{text}"));
+        eprintln!("security exposure of {}: {exposure:.1}", unit(s));
+        assert!(exposure <= 4.5, "{}: exposure {exposure}:\n{text}", unit(s));
+    }
+
+    assert_tracks(&c, "deployed");
+
+    // SIGKILL each service in turn: systemd restarts it and the system
+    // tracks again (a killed service leaves shared memory behind; the
+    // restarted one must not trip over it).
+    for s in SERVICES {
+        let before = restarts(&c, s);
+        c.must(&["systemctl", "kill", "--signal=SIGKILL", &unit(s)]);
+        c.wait_until(
+            &format!("{s} restarted after SIGKILL"),
+            Duration::from_secs(20),
+            || restarts(&c, s) > before && active(&c, s),
+        );
+        assert_tracks(&c, &format!("after {s} was killed"));
+    }
+
+    // A hung controller (SIGSTOP): its loop stops pinging the watchdog, and
+    // systemd kills and restarts it.
+    let before = restarts(&c, "controller");
+    c.must(&["systemctl", "kill", "--signal=SIGSTOP", &unit("controller")]);
+    c.wait_until(
+        "the hung controller restarted by the watchdog",
+        Duration::from_secs(20),
+        || restarts(&c, "controller") > before && active(&c, "controller"),
+    );
+    let result = c.property(&unit("controller"), "Result");
+    eprintln!("hung controller: restarted, last result {result}");
+    assert_tracks(&c, "after the controller hung");
+}
