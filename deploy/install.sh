@@ -46,12 +46,30 @@ for b in "${binaries[@]}"; do
   [ -x "$bin_dir/$b" ] || { echo "install.sh: $bin_dir/$b: missing; build with cargo build --release --workspace --bins" >&2; exit 1; }
 done
 
+# Commands on the installed system (in the root file system with --root).
+in_root() { if [ -n "$root" ]; then chroot "$root" "$@"; else "$@"; fi; }
+
+# What the binaries need at run time (capstan draws its plots through
+# fontconfig and freetype), from the distribution when it has apt.
+runtime=(libfontconfig1 libfreetype6 fonts-dejavu-core)
+missing=()
+for pkg in "${runtime[@]}"; do
+  in_root dpkg -s "$pkg" >/dev/null 2>&1 || missing+=("$pkg")
+done
+if [ ${#missing[@]} -gt 0 ]; then
+  if in_root sh -c 'command -v apt-get' >/dev/null; then
+    in_root apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive in_root apt-get install -y -qq "${missing[@]}"
+  else
+    echo "install.sh: install these first: ${missing[*]}" >&2; exit 1
+  fi
+fi
+
 lib="$root/usr/lib/capstan"
 units="$root/usr/lib/systemd/system"
 etc="$root/etc/capstan"
 
 # The user and group the services run as; i2c owns the I2C buses (udev).
-in_root() { if [ -n "$root" ]; then chroot "$root" "$@"; else "$@"; fi; }
 in_root getent group i2c >/dev/null || in_root groupadd --system i2c
 in_root getent group capstan >/dev/null || in_root groupadd --system capstan
 if ! in_root getent passwd capstan >/dev/null; then
@@ -77,8 +95,12 @@ for f in "$here"/etc/capstan/*; do
 done
 
 install -m 0644 "$here"/systemd/capstan.target "$here"/systemd/capstan-*.service "$units/"
-install -d -m 0755 "$units/capstan-.service.d"
-install -m 0644 "$here"/systemd/capstan-.service.d/*.conf "$units/capstan-.service.d/"
+# Drop-ins: what every unit shares (capstan-.service.d) and the real-time
+# settings of motor-io and the controller.
+for d in "$here"/systemd/capstan-*.service.d; do
+  install -d -m 0755 "$units/$(basename "$d")"
+  install -m 0644 "$d"/*.conf "$units/$(basename "$d")/"
+done
 # The profile: its units and drop-ins in, the other profile's out.
 other=hardware; [ "$profile" = hardware ] && other=sim
 for d in "$here/systemd/$other"/*.service.d; do

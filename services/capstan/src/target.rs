@@ -3,7 +3,7 @@
 //! folder are in `/etc/capstan/capstan.env`) without being told; in
 //! development, the system `capstan up` started.
 
-use anyhow::{Context, Result};
+use anyhow::{bail, Context, Result};
 use std::path::{Path, PathBuf};
 
 /// The deployment's settings, read by every unit (`EnvironmentFile=`).
@@ -46,10 +46,33 @@ impl Target {
         );
         let domain = node::Domain::new(&name)?;
         Ok(match root {
-            Some(root) => domain.with_root(root)?,
+            Some(root) => {
+                same_owner(Path::new(&root))?;
+                domain.with_root(root)?
+            }
             None => domain,
         })
     }
+}
+
+/// iceoryx2 shares its memory with the owner only (files of mode 0600): a
+/// command run as another user than the system's sees its services but
+/// never a sample. Say so instead.
+fn same_owner(root: &Path) -> Result<()> {
+    use std::os::unix::fs::MetadataExt;
+    let Ok(meta) = std::fs::metadata(root) else {
+        return Ok(()); // not running (yet): the command says what it misses
+    };
+    // SAFETY: geteuid has no preconditions and cannot fail.
+    let me = unsafe { libc::geteuid() };
+    if meta.uid() != me {
+        bail!(
+            "{}: the system there runs as uid {} and iceoryx2 shares its memory only with that user; run this as it (e.g. sudo -u capstan capstan ...)",
+            root.display(),
+            meta.uid()
+        );
+    }
+    Ok(())
 }
 
 /// `KEY=VALUE` lines of an environment file (comments and blank lines

@@ -82,6 +82,11 @@ impl LeaseRole {
         if lost {
             // The lease moved on: that epoch is spent.
             self.granted_epoch = None;
+            if lease_instance == 0 {
+                // Nobody holds it: motor-io restarted (its lease starts
+                // vacant). The instance that commanded asks again at once.
+                self.asking_for = Some(RETRY_CYCLES);
+            }
         }
         if self.holder != (lease_instance, lease_epoch) {
             self.holder = (lease_instance, lease_epoch);
@@ -123,6 +128,23 @@ mod tests {
 
     const ME: u64 = 7;
     const OTHER: u64 = 9;
+
+    #[test]
+    fn the_holder_asks_again_when_a_restarted_motor_io_has_no_holder() {
+        let mut r = LeaseRole::new(ME, true);
+        r.on_state(0, 0, true);
+        r.granted(1);
+        assert!(r.on_state(ME, 1, false).command);
+        // motor-io restarted: its lease is vacant, its epochs start afresh.
+        let d = r.on_state(0, 0, true);
+        assert!(d.lost && d.request_lease && !d.command);
+        r.granted(1);
+        let d = r.on_state(ME, 1, true);
+        assert!(d.command && d.took_over);
+        // Lost to another instance, it does not ask.
+        let d = r.on_state(OTHER, 2, false);
+        assert!(d.lost && !d.request_lease);
+    }
 
     #[test]
     fn a_primary_asks_at_once_and_commands_once_the_state_names_it() {

@@ -24,6 +24,9 @@ pub struct LinkStats {
     pub tension_mode_refused: u64,
     /// State frames the line-noise fault knob corrupted on purpose.
     pub frames_corrupted: u64,
+    /// Times the client went away and a fresh pseudo-terminal replaced the
+    /// old one (as a USB adapter's tty is freed when it is closed).
+    pub reattached: u64,
 }
 
 /// A fault knob: flips one random bit in this share of the state frames,
@@ -65,22 +68,30 @@ pub struct BoardLink {
     stats: LinkStats,
     encoder: [i64; 2],
     noise: Option<LineNoise>,
+    /// A client has written to this pseudo-terminal: when it goes, the
+    /// next one gets a fresh pair.
+    client_seen: bool,
+}
+
+/// A fresh PTY pair with `link` pointing at its slave; the master.
+fn attach(link: &Path) -> Result<TTYPort> {
+    let (mut master, mut slave) = TTYPort::pair().context("creating the pseudo-terminal pair")?;
+    master.set_timeout(Duration::ZERO)?;
+    // The client (motor-io) opens the slave path exclusively.
+    slave.set_exclusive(false)?;
+    let slave_path = slave.name().context("the pseudo-terminal has no name")?;
+    if link.symlink_metadata().is_ok() {
+        std::fs::remove_file(link).with_context(|| format!("replacing {}", link.display()))?;
+    }
+    std::os::unix::fs::symlink(&slave_path, link)
+        .with_context(|| format!("linking {} to {slave_path}", link.display()))?;
+    Ok(master)
 }
 
 impl BoardLink {
     /// Creates the PTY pair and points `link` at its slave.
     pub fn open(link: &Path, rig: Rig) -> Result<Self> {
-        let (mut master, mut slave) =
-            TTYPort::pair().context("creating the pseudo-terminal pair")?;
-        master.set_timeout(Duration::ZERO)?;
-        // The client (motor-io) opens the slave path exclusively.
-        slave.set_exclusive(false)?;
-        let slave_path = slave.name().context("the pseudo-terminal has no name")?;
-        if link.symlink_metadata().is_ok() {
-            std::fs::remove_file(link).with_context(|| format!("replacing {}", link.display()))?;
-        }
-        std::os::unix::fs::symlink(&slave_path, link)
-            .with_context(|| format!("linking {} to {slave_path}", link.display()))?;
+        let master = attach(link)?;
         Ok(Self {
             master,
             link: link.into(),
@@ -91,6 +102,7 @@ impl BoardLink {
             stats: LinkStats::default(),
             encoder: [0; 2],
             noise: None,
+            client_seen: false,
         })
     }
 
@@ -140,6 +152,7 @@ impl BoardLink {
             match self.master.read(&mut buf) {
                 Ok(0) => break,
                 Ok(n) => {
+                    self.client_seen = true;
                     let (logic, stats) = (&mut self.logic, &mut self.stats);
                     self.decoder.push_all(&buf[..n], |r| match r {
                         Ok(msg) => {
@@ -150,8 +163,27 @@ impl BoardLink {
                     });
                 }
                 Err(e) if matches!(e.kind(), ErrorKind::TimedOut | ErrorKind::WouldBlock) => break,
-                Err(_) => break, // no client attached (EIO): nothing to read
+                // No client attached (EIO): nothing to read. One that was
+                // here left its exclusive lock on the slave, which a
+                // restarted client (not root) cannot break: a fresh pair.
+                Err(_) => {
+                    if std::mem::take(&mut self.client_seen) {
+                        self.reattach();
+                    }
+                    break;
+                }
             }
+        }
+    }
+
+    fn reattach(&mut self) {
+        match attach(&self.link) {
+            Ok(master) => {
+                self.master = master;
+                self.stats.reattached += 1;
+                tracing::info!(link = %self.link.display(), "the client left: a fresh pseudo-terminal for the next");
+            }
+            Err(e) => tracing::error!("replacing the pseudo-terminal: {e:#}"),
         }
     }
 

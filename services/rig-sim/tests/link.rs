@@ -1,6 +1,6 @@
 //! `rig-sim` as a process: its board appears on a pseudo-terminal at the
-//! configured path, follows position commands, relaxes when they stop, and
-//! exits cleanly on SIGTERM.
+//! configured path, follows position commands, relaxes when they stop,
+//! serves a client that comes back, and exits cleanly on SIGTERM.
 
 use board::{AxisMode, AxisSetpoint, FrameDecoder, Message, AXES, MAX_WIRE};
 use std::path::PathBuf;
@@ -89,6 +89,28 @@ fn the_emulated_board_follows_commands_and_relaxes_without_them() {
         last.axes[0].encoder_count < target / 2,
         "relaxed to {}",
         last.axes[0].encoder_count
+    );
+    // The client goes: the next finds a fresh pseudo-terminal (the old
+    // slave keeps the exclusive lock only root could break).
+    let first = std::fs::read_link(&link).unwrap();
+    drop(port);
+    let deadline = Instant::now() + Duration::from_secs(2);
+    while std::fs::read_link(&link).ok().as_ref() == Some(&first) {
+        assert!(
+            Instant::now() < deadline,
+            "no fresh pseudo-terminal after the client left"
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let mut port = serialport::new(link.to_string_lossy(), board::DEFAULT_BAUD)
+        .timeout(Duration::from_millis(2))
+        .open()
+        .expect("the fresh port opens");
+    let states = exchange(port.as_mut(), Some(target), Duration::from_millis(100));
+    assert!(
+        states.len() > 30,
+        "a restarted client is served: {} states",
+        states.len()
     );
     drop(port);
     let status = rig.terminate();

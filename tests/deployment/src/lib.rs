@@ -9,7 +9,17 @@ use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
 /// The cached root file system; a new name when what goes into it changes.
-const ROOTFS_CACHE: &str = "/var/cache/capstan/rootfs-bookworm-v1";
+const ROOTFS_CACHE: &str = "/var/cache/capstan/rootfs-bookworm-v2";
+/// What the image holds beyond Debian's minimal base: systemd, and the
+/// libraries `capstan` draws its plots with (install.sh would fetch them).
+const PACKAGES: [&str; 6] = [
+    "systemd",
+    "systemd-sysv",
+    "dbus",
+    "libfontconfig1",
+    "libfreetype6",
+    "fonts-dejavu-core",
+];
 /// Written last: a cache without it is an interrupted build.
 const COMPLETE_MARK: &str = ".capstan-rootfs-complete";
 
@@ -58,7 +68,10 @@ pub fn cached_rootfs() -> PathBuf {
     let _ = std::fs::remove_dir_all(&cache);
     std::fs::create_dir_all(cache.parent().unwrap()).unwrap();
     run(Command::new("debootstrap")
-        .args(["--variant=minbase", "--include=systemd,systemd-sysv,dbus"])
+        .args([
+            "--variant=minbase",
+            &format!("--include={}", PACKAGES.join(",")),
+        ])
         .arg("bookworm")
         .arg(&building));
     std::fs::write(building.join(COMPLETE_MARK), b"").unwrap();
@@ -100,6 +113,9 @@ impl Container {
             .arg("-D")
             .arg(&root)
             .args(["-b", "--console=read-only", "--register=no", "--keep-unit"])
+            // motor-io locks its memory with CAP_IPC_LOCK: nspawn does not
+            // pass it by default, and this host cannot raise RLIMIT_MEMLOCK.
+            .arg("--capability=CAP_IPC_LOCK")
             .stdin(Stdio::null())
             .stdout(log.try_clone().unwrap())
             .stderr(log)
@@ -134,10 +150,11 @@ impl Container {
         let out = self.exec(args);
         assert!(
             out.status.success(),
-            "in the container, {args:?} failed ({}):\n{}\n{}",
+            "in the container, {args:?} failed ({}):\n{}\n{}\nthe journal's end:\n{}",
             out.status,
             String::from_utf8_lossy(&out.stdout),
-            String::from_utf8_lossy(&out.stderr)
+            String::from_utf8_lossy(&out.stderr),
+            self.journal_tail()
         );
         String::from_utf8_lossy(&out.stdout).into_owned()
     }
