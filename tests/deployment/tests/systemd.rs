@@ -136,7 +136,57 @@ fn deployed_under_systemd_it_comes_up_tracks_and_survives_every_service_failing(
         Duration::from_secs(20),
         || restarts(&c, "controller") > before && active(&c, "controller"),
     );
-    let result = c.property(&unit("controller"), "Result");
-    eprintln!("hung controller: restarted, last result {result}");
+    let journal = c.must(&["journalctl", "--no-pager", "-u", &unit("controller")]);
+    assert!(
+        journal.contains("Watchdog timeout"),
+        "the watchdog caught the hung controller:\n{journal}"
+    );
     assert_tracks(&c, "after the controller hung");
+
+    // Whenever the controller fell silent while motor-io ran (killed, hung),
+    // motor-io held within 20 ms of its last command: from the deployed
+    // logger's MCAP files.
+    let holds = hold_times_ms(&c.root().join("var/log/capstan"));
+    eprintln!("motor-io held {:.1?} ms after the controller's last command", holds);
+    assert!(holds.len() >= 2, "the killed and the hung controller: {holds:?}");
+    assert!(holds.iter().all(|&ms| ms <= 20.0), "holds {holds:?} ms");
+}
+
+/// For every gap of over 15 ms in `motor/command` while `motor/state` kept
+/// coming, the time from the last command to the first state `motor-io`
+/// flagged as holding, ms.
+fn hold_times_ms(logs: &std::path::Path) -> Vec<f64> {
+    let (mut commands, mut states) = (vec![], vec![]);
+    for entry in std::fs::read_dir(logs).unwrap().flatten() {
+        let log = logger::read(&std::fs::read(entry.path()).unwrap()).unwrap();
+        for m in &log.messages {
+            let json = || serde_json::from_slice::<serde_json::Value>(&m.json).unwrap();
+            if m.topic == msgs::service::MOTOR_COMMAND {
+                commands.push(json()["header"]["sample_time_ns"].as_u64().unwrap());
+            } else if m.topic == msgs::service::MOTOR_STATE {
+                let s = json();
+                let holding = s["io_flags"].as_u64().unwrap() & u64::from(msgs::MotorState::HOLDING) != 0;
+                states.push((s["header"]["sample_time_ns"].as_u64().unwrap(), holding));
+            }
+        }
+    }
+    commands.sort_unstable();
+    states.sort_unstable();
+    let mut holds = vec![];
+    for w in commands.windows(2) {
+        let (last, next) = (w[0], w[1]);
+        if next - last < 15_000_000 {
+            continue;
+        }
+        let i = states.partition_point(|s| s.0 <= last);
+        let after = &states[i..];
+        // motor-io itself gone (its restart starts holding): not this case.
+        if after.first().is_none_or(|s| s.0 > last + 3_000_000) {
+            continue;
+        }
+        if let Some(hold) = after.iter().take_while(|s| s.0 < next).find(|s| s.1) {
+            holds.push((hold.0 - last) as f64 * 1e-6);
+        }
+    }
+    holds
 }
