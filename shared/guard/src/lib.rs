@@ -12,7 +12,7 @@
 //!
 //! Pure: time comes in as an argument, so every rule is tested exactly.
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 pub const AXES: usize = 2;
 
@@ -21,7 +21,7 @@ pub const AXES: usize = 2;
 /// is a backstop, not part of normal control.
 pub const MAX_SPEED_M_PER_S: f64 = 0.1;
 
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct Limits {
     pub position_min_m: f64,
@@ -50,17 +50,15 @@ impl Default for Limits {
 impl Limits {
     /// Checks the limits themselves; the error names the field.
     pub fn validate(&self) -> Result<(), String> {
-        let finite = [
-            self.position_min_m,
-            self.position_max_m,
-            self.tension_ff_max_n,
-            self.max_speed_m_per_s,
-            self.command_timeout_s,
-        ]
-        .iter()
-        .all(|v| v.is_finite());
-        if !finite {
-            return Err("limits: every limit must be finite".into());
+        let fields = [
+            ("position_min_m", self.position_min_m),
+            ("position_max_m", self.position_max_m),
+            ("tension_ff_max_n", self.tension_ff_max_n),
+            ("max_speed_m_per_s", self.max_speed_m_per_s),
+            ("command_timeout_s", self.command_timeout_s),
+        ];
+        if let Some((name, v)) = fields.iter().find(|(_, v)| !v.is_finite()) {
+            return Err(format!("limits.{name} = {v}: must be finite"));
         }
         if self.position_min_m >= self.position_max_m {
             return Err("limits.position_min_m: must be below position_max_m".into());

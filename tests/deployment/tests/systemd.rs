@@ -147,8 +147,14 @@ fn deployed_under_systemd_it_comes_up_tracks_and_survives_every_service_failing(
     // motor-io held within 20 ms of its last command: from the deployed
     // logger's MCAP files.
     let holds = hold_times_ms(&c.root().join("var/log/capstan"));
-    eprintln!("motor-io held {:.1?} ms after the controller's last command", holds);
-    assert!(holds.len() >= 2, "the killed and the hung controller: {holds:?}");
+    eprintln!(
+        "motor-io held {:.1?} ms after the controller's last command",
+        holds
+    );
+    assert!(
+        holds.len() >= 2,
+        "the killed and the hung controller: {holds:?}"
+    );
     assert!(holds.iter().all(|&ms| ms <= 20.0), "holds {holds:?} ms");
 }
 
@@ -165,7 +171,8 @@ fn hold_times_ms(logs: &std::path::Path) -> Vec<f64> {
                 commands.push(json()["header"]["sample_time_ns"].as_u64().unwrap());
             } else if m.topic == msgs::service::MOTOR_STATE {
                 let s = json();
-                let holding = s["io_flags"].as_u64().unwrap() & u64::from(msgs::MotorState::HOLDING) != 0;
+                let holding =
+                    s["io_flags"].as_u64().unwrap() & u64::from(msgs::MotorState::HOLDING) != 0;
                 states.push((s["header"]["sample_time_ns"].as_u64().unwrap(), holding));
             }
         }
