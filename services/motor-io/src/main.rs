@@ -182,18 +182,35 @@ fn main() -> Result<()> {
     let mut holding = true;
     let mut timing = LoopTiming::default();
     let mut audit = node::alloc::AllocationAudit::new(AUDIT_WARMUP_CYCLES);
+    let mut fresh_link = false;
     while node::keep_running(&node, Duration::ZERO) {
         audit.begin();
-        let Some(state) = link.next_state()? else {
+        let state = match link.next_state() {
+            Ok(Some(state)) => state,
             // Read timeout: the board is silent. The loop itself is alive.
-            watchdog.tick();
-            continue;
+            Ok(None) => {
+                watchdog.tick();
+                continue;
+            }
+            // The cable was pulled or the adapter went: the board relaxes on
+            // its own heartbeat timeout; reopen until it is back.
+            Err(e) => {
+                tracing::warn!("the board's link failed ({e:#}); reconnecting");
+                match reconnect(&node, &port, config.baud, &mut watchdog) {
+                    Some(l) => (link, fresh_link, last_cycle) = (l, true, None),
+                    None => break,
+                }
+                continue;
+            }
         };
         let dt = last_cycle
             .replace(Instant::now())
             .map_or(1e-3, |t| t.elapsed().as_secs_f64());
         if seq == 0 {
             guard = CommandGuard::new(config.limits.unwrap_or_default(), link::positions_m(&state));
+        } else if std::mem::take(&mut fresh_link) {
+            guard.restart_at(link::positions_m(&state));
+            holding = true;
         }
         serve_leases(&lease_server, &mut guard, &mut epoch);
         // Publish the sample, then wait briefly for the command that
@@ -220,7 +237,10 @@ fn main() -> Result<()> {
         };
         let out = guard.output(start.elapsed().as_secs_f64(), dt);
         holding = out.holding;
-        link.send_command(&out)?;
+        if let Err(e) = link.send_command(&out) {
+            // The next read fails too and reconnects.
+            tracing::warn!("writing to the board: {e:#}");
+        }
         timing.answered(read_ns, node::monotonic_ns(), answered);
         watchdog.tick();
         audit.end(u64::from(published));
@@ -228,6 +248,42 @@ fn main() -> Result<()> {
     audit.log();
     tracing::info!(guard = ?guard.stats(), link = ?link.stats(), "motor-io stopping");
     Ok(())
+}
+
+/// How often a lost link is tried again.
+const RECONNECT_EVERY: Duration = Duration::from_millis(100);
+
+/// Reopens the board's port every [`RECONNECT_EVERY`] until it opens, the
+/// watchdog fed meanwhile (the loop is alive, only the board is not: a
+/// restart would not help, and systemd would give up after a few);
+/// `None` when told to stop.
+fn reconnect(
+    node: &iceoryx2::node::Node<iceoryx2::service::ipc::Service>,
+    port: &std::path::Path,
+    baud: u32,
+    watchdog: &mut node::Watchdog,
+) -> Option<link::BoardLink> {
+    let since = Instant::now();
+    for attempt in 1u64.. {
+        if !node::keep_running(node, RECONNECT_EVERY) {
+            return None;
+        }
+        watchdog.tick();
+        match link::BoardLink::open(port, baud) {
+            Ok(l) => {
+                tracing::info!(
+                    after_s = since.elapsed().as_secs_f64(),
+                    attempt,
+                    "the board's link is back"
+                );
+                return Some(l);
+            }
+            // Once a second, not every attempt.
+            Err(e) if attempt % 10 == 1 => tracing::warn!("{e:#}; trying again"),
+            Err(_) => {}
+        }
+    }
+    None
 }
 
 #[cfg(test)]

@@ -1,7 +1,7 @@
 //! The motor path as processes: `rig-sim` (board on a pseudo-terminal) and
 //! `motor-io`, with this test as the controller. Only the lease holder moves
 //! the tendon; a rogue publisher is ignored; when the controller falls
-//! silent, `motor-io` holds.
+//! silent, `motor-io` holds; a lost board link is reopened.
 
 use std::time::{Duration, Instant};
 use testkit::Proc;
@@ -220,6 +220,53 @@ fn a_corrupt_byte_stream_is_survived_and_counted() {
         - truth.iter().map(|t| t.chi_in_m[0]).fold(f64::MAX, f64::min);
     assert!(span > 0.2e-3, "proximal end moved {span} m");
     assert!(io.terminate().success(), "motor-io survived the noise");
+    for p in others {
+        assert!(p.terminate().success());
+    }
+}
+
+#[test]
+fn a_lost_board_link_is_reopened_and_the_loop_resumes_without_a_restart() {
+    let tag = format!("r{}", std::process::id());
+    let (mut others, io) = start_loop(&tag, &[]);
+    wait_until_commanding(&tag);
+    // The board vanishes (its pseudo-terminal with it), as a pulled cable
+    // or an unplugged adapter.
+    others.remove(0).kill();
+    let (_, during) = watch(&tag, Duration::from_millis(500));
+    assert!(
+        during.len() < 10,
+        "no board, no states: {} in 0.5 s",
+        during.len()
+    );
+    // It comes back on the same path.
+    let link = testkit::scratch_dir(&tag).join("board.tty");
+    let rig = Proc::spawn(
+        &testkit::sibling_binary(env!("CARGO_BIN_EXE_motor-io"), "rig-sim"),
+        &["--domain", &tag, "--link", &link.to_string_lossy()],
+    );
+    let (_, after) = watch(&tag, Duration::from_secs(3));
+    // The new board's clock starts afresh: where it went back is the first
+    // state after the link came back (a new subscriber is also handed the
+    // last samples from before the loss).
+    let back = after
+        .windows(2)
+        .position(|w| w[1].board_time_us < w[0].board_time_us)
+        .map_or(0, |i| i + 1);
+    let after = &after[back..];
+    let first = after.first().expect("motor-io reads the board again");
+    assert!(
+        first.io_flags & msgs::MotorState::HOLDING != 0,
+        "it holds at first: the command from before the loss is not applied"
+    );
+    assert!(
+        after
+            .iter()
+            .any(|s| s.io_flags & msgs::MotorState::HOLDING == 0),
+        "the controller commands again"
+    );
+    assert!(io.terminate().success(), "motor-io stayed up throughout");
+    assert!(rig.terminate().success());
     for p in others {
         assert!(p.terminate().success());
     }

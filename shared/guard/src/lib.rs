@@ -164,6 +164,17 @@ impl CommandGuard {
         self.stats
     }
 
+    /// The board's link came back after a loss: hold at the measured
+    /// positions again (the board relaxed meanwhile, its heartbeat timed
+    /// out), keeping the lease and the counts; a fresh command moves on
+    /// from there, slew-limited, and a command from before the loss is
+    /// never applied.
+    pub fn restart_at(&mut self, measured_positions_m: [f64; AXES]) {
+        let fresh = Self::new(self.limits, measured_positions_m);
+        self.output = fresh.output;
+        self.pending = None;
+    }
+
     pub fn lease(&self) -> Option<Lease> {
         self.lease
     }
@@ -414,5 +425,42 @@ mod tests {
         };
         assert!(bad.validate().unwrap_err().contains("command_timeout_s"));
         assert!(Limits::default().validate().is_ok());
+    }
+
+    #[test]
+    fn after_a_link_loss_it_holds_where_the_tendon_is_and_keeps_the_lease() {
+        let mut g = CommandGuard::new(Limits::default(), [1e-3, 1e-3]);
+        let lease = Lease {
+            instance_id: 7,
+            epoch: 1,
+        };
+        g.grant(lease);
+        let cmd = Command {
+            from: lease,
+            axes: [AxisSetpoint {
+                position_m: 1.05e-3,
+                tension_ff_n: 2.0,
+            }; AXES],
+        };
+        g.accept(0.0, &cmd).unwrap();
+        assert!(!g.output(0.0, 1e-3).holding);
+        // The link is lost; it comes back with the board relaxed to 0.2 mm.
+        g.restart_at([0.2e-3, f64::NAN]);
+        let out = g.output(0.5, 1e-3);
+        assert!(
+            out.holding,
+            "the command from before the loss is not applied"
+        );
+        assert_eq!(out.axes[0].position_m, 0.2e-3);
+        assert_eq!(
+            out.axes[1].position_m, 0.0,
+            "a non-finite reading holds at 0"
+        );
+        assert_eq!(g.lease(), Some(lease));
+        // A fresh command from the holder moves on, slew-limited.
+        g.accept(0.501, &cmd).unwrap();
+        let out = g.output(0.501, 1e-3);
+        let step = Limits::default().max_speed_m_per_s * 1e-3;
+        assert!((out.axes[0].position_m - (0.2e-3 + step)).abs() < 1e-12);
     }
 }

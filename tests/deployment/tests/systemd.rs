@@ -47,10 +47,11 @@ fn experiment(c: &Container, scheme: &str, seconds: u32) -> serde_json::Value {
 }
 
 /// The deployed system tracks: the mixed scheme's MSE within a factor of
-/// two of the offline run of the same scenario and seed, and under 1 mm of
-/// error. (A 10 s run on a system that has been running is not the full
-/// experiment from a cold start, which `live_system.rs` holds to 30 %: the
-/// first one here scored -36 %, its ADS and detector already settled.)
+/// three of the offline run of the same scenario and seed (a broken chain
+/// scores like feedback, a thousand times more), and under 1 mm of error.
+/// A 10 s run on a running system is not the full experiment from a cold
+/// start, which `live_system.rs` holds to 30 %: here the first run after
+/// boot scored 0.6-2.6 times offline in six runs, the later ones about 0.6.
 fn assert_tracks(c: &Container, after: &str) {
     let report = experiment(c, "mixed", 10);
     let live = &report["schemes"][0];
@@ -59,7 +60,7 @@ fn assert_tracks(c: &Container, after: &str) {
     let max_mm = live["max_abs_error_mm"].as_f64().unwrap();
     eprintln!("{after}: mixed MSE {mse:.5} mm^2 (offline {offline:.5}), max {max_mm:.3} mm");
     assert!(
-        mse <= 2.0 * offline && max_mm < 1.0,
+        mse <= 3.0 * offline && max_mm < 1.0,
         "{after}: mixed MSE {mse} vs offline {offline} mm^2, max {max_mm} mm"
     );
 }
@@ -111,6 +112,8 @@ fn deployed_under_systemd_it_comes_up_tracks_and_survives_every_service_failing(
         assert!(exposure <= 4.5, "{}: exposure {exposure}:\n{text}", unit(s));
     }
 
+    // As an operator would, let the freshly booted system settle first.
+    std::thread::sleep(Duration::from_secs(5));
     assert_tracks(&c, "deployed");
 
     // SIGKILL each service in turn: systemd restarts it and the system
