@@ -278,6 +278,8 @@ struct Bench {
     node: iceoryx2::node::Node<Ipc>,
     truth: Subscriber<Ipc, msgs::Truth, ()>,
     references: Subscriber<Ipc, msgs::Reference, ()>,
+    /// For the board's heartbeat timeouts during a run.
+    states: Subscriber<Ipc, msgs::MotorState, ()>,
     runs: iceoryx2::port::publisher::Publisher<Ipc, msgs::RunStart, ()>,
 }
 
@@ -288,6 +290,7 @@ impl Bench {
         Ok(Self {
             truth: msgs::subscriber(&node, msgs::service::TRUTH).map_err(e)?,
             references: msgs::subscriber(&node, msgs::service::REFERENCE).map_err(e)?,
+            states: msgs::subscriber(&node, msgs::service::MOTOR_STATE).map_err(e)?,
             runs: msgs::publisher(&node, msgs::service::EXPERIMENT_RUN).map_err(e)?,
             node,
         })
@@ -319,7 +322,8 @@ impl Runs<'_> {
         let ((trace, mut tally), pace, attempts) =
             real_time::repeat_until_kept(&what, MAX_RUN_GAP_S, |_| {
                 let (trace, tally) = self.run(scheme, scenario, seed, duration_s)?;
-                let pace = Pace::of(trace.time_s.iter().copied(), duration_s);
+                let pace = Pace::of(trace.time_s.iter().copied(), duration_s)
+                    .with_board_timeouts(tally.board_timeouts);
                 Ok(((trace, tally), pace))
             })?;
         tally.attempts = attempts;
@@ -432,8 +436,11 @@ pub struct TruthTally {
     pub received: u64,
     /// The runs it took to get one in real time (see [`real_time`]).
     pub attempts: u32,
-    /// The kept run's samples per sample expected, and its longest gap.
+    /// The kept run's samples per sample expected, its longest gap and its
+    /// board cycles timed out.
     pub pace: Pace,
+    #[serde(skip)]
+    board_timeouts: u64,
 }
 
 impl TruthTally {
@@ -473,6 +480,13 @@ fn record(
                 tally.count(&mut first_seq, t.header.seq);
                 let chi_ref = [0, 1].map(|d| refs[d].at(time_s).0);
                 trace.push(time_s, chi_ref, t.chi_out_m, t.chi_in_m, t.phi_l_rad);
+            }
+        }
+        while let Ok(Some(s)) = runs.bench.states.receive() {
+            let time_s = node::scenario_time_s(epoch_ns, s.header.sample_time_ns);
+            let timed_out = s.board_flags & board::BoardFlags::HEARTBEAT_TIMEOUT != 0;
+            if timed_out && (0.0..duration_s).contains(&time_s) {
+                tally.board_timeouts += 1;
             }
         }
         if Instant::now() > deadline {

@@ -1,7 +1,9 @@
 //! Whether a live recording kept real time, and repeating one that did not,
 //! as a bench operator repeats a disturbed run: on a shared host the whole
 //! machine stalls now and then (the rig has run at 680-930 Hz, and frozen
-//! for up to 0.1 s), and such a recording shows the host, not the system.
+//! for up to 0.1 s), or the hypervisor takes one vCPU away for 0.1 s (the
+//! processes there stop, the rig on the other goes on and its board relaxes
+//! the tendons); such a recording shows the host, not the system.
 
 use anyhow::Result;
 use std::fmt::Display;
@@ -19,6 +21,9 @@ pub struct Pace {
     pub share: f64,
     /// The longest time between two recorded samples, s.
     pub largest_gap_s: f64,
+    /// Board cycles flagged by its heartbeat timeout: the PC side fell
+    /// silent for over 50 ms and the board relaxed the tendons.
+    pub board_timeouts: u64,
 }
 
 impl Pace {
@@ -35,12 +40,22 @@ impl Pace {
         Self {
             share: count as f64 / (duration_s * 1e3),
             largest_gap_s,
+            board_timeouts: 0,
         }
     }
 
-    /// Kept real time: enough samples, and no gap over `max_gap_s`.
+    /// The same, with `board_timeouts` board cycles timed out.
+    pub fn with_board_timeouts(self, board_timeouts: u64) -> Self {
+        Self {
+            board_timeouts,
+            ..self
+        }
+    }
+
+    /// Kept real time: enough samples, no gap over `max_gap_s`, and the
+    /// board never timed out.
     pub fn kept(&self, max_gap_s: f64) -> bool {
-        self.share >= REAL_TIME_SHARE && self.largest_gap_s <= max_gap_s
+        self.share >= REAL_TIME_SHARE && self.largest_gap_s <= max_gap_s && self.board_timeouts == 0
     }
 }
 
@@ -51,7 +66,15 @@ impl Display for Pace {
             "{:.0} % of its 1 kHz samples, the longest gap {:.0} ms",
             100.0 * self.share,
             1e3 * self.largest_gap_s
-        )
+        )?;
+        if self.board_timeouts > 0 {
+            write!(
+                f,
+                ", {} board cycles timed out (the tendons relaxed)",
+                self.board_timeouts
+            )?;
+        }
+        Ok(())
     }
 }
 
@@ -93,6 +116,9 @@ mod tests {
         assert!(!pace.kept(f64::INFINITY), "too few samples");
         let steady = Pace::of((0..1000).map(|k| k as f64 * 1e-3), 1.0);
         assert!(steady.kept(0.025) && !steady.kept(0.5e-3));
+        let relaxed = steady.with_board_timeouts(3);
+        assert!(!relaxed.kept(0.025));
+        assert!(relaxed.to_string().contains("3 board cycles timed out"));
     }
 
     #[test]
@@ -104,7 +130,7 @@ mod tests {
                 attempt * 10,
                 Pace {
                     share,
-                    largest_gap_s: 0.0,
+                    ..Pace::default()
                 },
             ))
         })
@@ -116,7 +142,7 @@ mod tests {
                 (),
                 Pace {
                     share: 0.5,
-                    largest_gap_s: 0.0,
+                    ..Pace::default()
                 },
             ))
         })

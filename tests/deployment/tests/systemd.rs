@@ -1,9 +1,10 @@
 //! Capstan deployed under real systemd (the sim profile) in a booted
 //! Debian container: the target comes up with every unit active, the units
 //! verify clean, their security exposure is printed and bounded, the paper's
-//! experiment runs on the deployed services and tracks, and each service
+//! experiment runs on the deployed services and tracks, each service
 //! killed (SIGKILL) or hung (SIGSTOP, caught by the watchdog) is restarted
-//! by systemd with the system tracking again.
+//! by systemd with the system tracking again, motor-io holds within 20 ms
+//! of the controller's last command, and a full log disk stops nothing.
 
 use deployment::Container;
 use std::time::Duration;
@@ -159,6 +160,29 @@ fn deployed_under_systemd_it_comes_up_tracks_and_survives_every_service_failing(
         "the killed and the hung controller: {holds:?}"
     );
     assert!(holds.iter().all(|&ms| ms <= 20.0), "holds {holds:?} ms");
+
+    // The log's disk full (a 2 MB file system where the logs go; the
+    // logger writes about 4 MB/s): the logger counts what it loses and
+    // stays up, control goes on.
+    let uid = c.must(&["id", "-u", "capstan"]).trim().to_string();
+    let options = format!("size=2M,mode=0750,uid={uid},gid={uid}");
+    c.must(&[
+        "mount",
+        "-t",
+        "tmpfs",
+        "-o",
+        &options,
+        "tmpfs",
+        "/var/log/capstan",
+    ]);
+    c.must(&["systemctl", "restart", &unit("logger")]);
+    assert_tracks(&c, "with the log's disk full");
+    assert!(active(&c, "logger"), "the logger stays up on a full disk");
+    let journal = c.must(&["journalctl", "--no-pager", "-u", &unit("logger")]);
+    assert!(
+        journal.contains("counting lost messages"),
+        "the logger reports the loss:\n{journal}"
+    );
 }
 
 /// For every gap of over 15 ms in `motor/command` while `motor/state` kept
