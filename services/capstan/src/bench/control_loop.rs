@@ -1,8 +1,9 @@
 //! `capstan bench loop`: the control loop on the live system (rig-sim's
 //! board at 1 kHz, motor-io, the controller running the mixed scheme, and
 //! the rest as `capstan up` starts them), watched on `motor/state`, in four
-//! set-ups: as started, with the loop's processes under `SCHED_FIFO`, and
-//! each with a CPU hog spinning on the second core.
+//! set-ups: as started, with the loop's processes under `SCHED_FIFO` and
+//! pinned as the deployed units pin them, and each with a CPU hog spinning
+//! on the second core.
 
 use super::probe::LoopReport;
 use super::LiveRun;
@@ -27,9 +28,16 @@ pub struct HogArgs {
     cpu: usize,
 }
 
-/// `SCHED_FIFO` priorities: the board's stand-in above the loop it
-/// paces, motor-io above the controller it waits for.
-const FIFO: [(&str, i32); 3] = [("rig-sim", 90), ("motor-io", 80), ("controller", 70)];
+/// `SCHED_FIFO` priorities and CPUs: the board's stand-in above the loop it
+/// paces and on a CPU of its own, motor-io above the controller it waits
+/// for, both on CPU 1 as the deployed units put them (unpinned, a woken
+/// FIFO task goes to the other, idle vCPU: the frame-to-command median
+/// doubled, 69 -> 144 us).
+const FIFO: [(&str, i32, usize); 3] = [
+    ("rig-sim", 90, 0),
+    ("motor-io", 80, 1),
+    ("controller", 70, 1),
+];
 /// The hog's CPU: the second of the two.
 const HOG_CPU: usize = 1;
 /// Settling after start-up (and after a change of policy) before watching.
@@ -86,7 +94,7 @@ pub fn run(args: &LoopArgs) -> Result<()> {
             "bench": "loop",
             "scheme": "mixed",
             "setups": reports,
-            "fifo_priorities": FIFO.iter().map(|(n, p)| serde_json::json!({"process": n, "priority": p})).collect::<Vec<_>>(),
+            "fifo_priorities": FIFO.iter().map(|(n, p, cpu)| serde_json::json!({"process": n, "priority": p, "cpu": cpu})).collect::<Vec<_>>(),
             "hog_cpu": HOG_CPU,
             "machine": super::machine(),
         });
@@ -131,11 +139,12 @@ fn measure(setup: Setup, seconds: u32) -> Result<SetupReport> {
 fn watch(run: &mut LiveRun, setup: Setup, seconds: u32) -> Result<SetupReport> {
     let pids = run.pids();
     if setup.fifo {
-        for (name, priority) in FIFO {
+        for (name, priority, cpu) in FIFO {
             let pid = pids.iter().find(|(n, _)| *n == name).map(|p| p.1);
             set_fifo(
                 pid.with_context(|| format!("{name} is not running"))?,
                 priority,
+                cpu,
             )
             .with_context(|| format!("SCHED_FIFO for {name} (needs root or CAP_SYS_NICE)"))?;
         }
@@ -174,9 +183,9 @@ fn watch(run: &mut LiveRun, setup: Setup, seconds: u32) -> Result<SetupReport> {
     })
 }
 
-/// Every thread of `pid` under `SCHED_FIFO` at `priority`, as systemd's
-/// `CPUSchedulingPolicy=fifo` puts a service.
-fn set_fifo(pid: u32, priority: i32) -> Result<()> {
+/// Every thread of `pid` under `SCHED_FIFO` at `priority` on `cpu`, as
+/// systemd's `CPUSchedulingPolicy=fifo` and `CPUAffinity=` put a service.
+fn set_fifo(pid: u32, priority: i32, cpu: usize) -> Result<()> {
     let tasks = std::fs::read_dir(format!("/proc/{pid}/task"))
         .with_context(|| format!("listing the threads of {pid}"))?;
     for task in tasks {
@@ -192,6 +201,20 @@ fn set_fifo(pid: u32, priority: i32) -> Result<()> {
         if unsafe { libc::sched_setscheduler(tid, libc::SCHED_FIFO, &param) } != 0 {
             bail!(
                 "sched_setscheduler({tid}): {}",
+                std::io::Error::last_os_error()
+            );
+        }
+        // SAFETY: a zeroed cpu_set_t is a valid empty set, and `cpu` (0 or
+        // 1, from FIFO) is far below CPU_SETSIZE.
+        let set = unsafe {
+            let mut set: libc::cpu_set_t = std::mem::zeroed();
+            libc::CPU_SET(cpu, &mut set);
+            set
+        };
+        // SAFETY: plain syscall with a valid set of the right size.
+        if unsafe { libc::sched_setaffinity(tid, std::mem::size_of_val(&set), &set) } != 0 {
+            bail!(
+                "sched_setaffinity({tid}, CPU {cpu}): {}",
                 std::io::Error::last_os_error()
             );
         }
