@@ -7,6 +7,7 @@
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
+use testkit::succeed as run;
 
 /// The cached root file system; a new name when what goes into it changes.
 const ROOTFS_CACHE: &str = "/var/cache/capstan/rootfs-bookworm-v2";
@@ -39,21 +40,6 @@ pub fn bin_dir() -> PathBuf {
         dir.display()
     );
     dir
-}
-
-/// Runs `command`, insisting it succeeds; the error shows its output.
-pub fn run(command: &mut Command) -> Output {
-    let out = command
-        .output()
-        .unwrap_or_else(|e| panic!("running {command:?}: {e}"));
-    assert!(
-        out.status.success(),
-        "{command:?} failed ({}):\n{}\n{}",
-        out.status,
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    out
 }
 
 /// The cached Debian root file system, made with `debootstrap` on first use
