@@ -427,9 +427,7 @@ impl LiveBench {
 
 /// Fails when a service died or we were told to stop.
 fn guard(system: &mut System, node: &Node<Ipc>) -> Result<()> {
-    if let Some((name, status)) = system.exited() {
-        bail!("{name} exited ({status}){}", system.last_words(name));
-    }
+    system.ensure_running("during the calibration sweep")?;
     if !node::keep_running(node, Duration::ZERO) {
         bail!("calibration sweep: interrupted");
     }

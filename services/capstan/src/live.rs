@@ -82,12 +82,7 @@ pub(crate) fn wait_until_commanding(
             return Ok(());
         }
         if let Some(system) = system.as_deref_mut() {
-            if let Some((name, status)) = system.exited() {
-                bail!(
-                    "{name} exited during start-up ({status}){}",
-                    system.last_words(name)
-                );
-            }
+            system.ensure_running("during start-up")?;
         }
         if Instant::now() > deadline || !node::keep_running(node, Duration::from_millis(5)) {
             bail!("no command on motor/command within 30 s of start-up");
@@ -412,12 +407,7 @@ impl Runs<'_> {
     /// 5 ms of waiting, unless a service exited or we were interrupted.
     fn pause(&mut self) -> Result<()> {
         if let Some(system) = self.system.as_deref_mut() {
-            if let Some((name, status)) = system.exited() {
-                bail!(
-                    "{name} exited during the experiment ({status}){}",
-                    system.last_words(name)
-                );
-            }
+            system.ensure_running("during the experiment")?;
         }
         if !node::keep_running(&self.bench.node, Duration::from_millis(5)) {
             bail!("interrupted");

@@ -161,6 +161,15 @@ impl System {
 
     /// Why service `name` ended, as far as its log says: its last lines
     /// (when its log went to a file), for the error a user reads.
+    /// Fails, naming the service and its last log lines, if one exited;
+    /// `during` says when ("during start-up").
+    pub fn ensure_running(&mut self, during: &str) -> Result<()> {
+        if let Some((name, status)) = self.exited() {
+            bail!("{name} exited {during} ({status}){}", self.last_words(name));
+        }
+        Ok(())
+    }
+
     pub fn last_words(&self, name: &str) -> String {
         let Some(dir) = &self.service_logs else {
             return String::new();

@@ -106,12 +106,7 @@ impl LiveRun {
             while let Ok(Some(s)) = self.states.receive() {
                 probe.observe(&s);
             }
-            if let Some((name, status)) = self.system.exited() {
-                anyhow::bail!(
-                    "{name} exited during the benchmark ({status}){}",
-                    self.system.last_words(name)
-                );
-            }
+            self.system.ensure_running("during the benchmark")?;
             if !node::keep_running(&self.node, Duration::from_millis(5)) {
                 anyhow::bail!("interrupted");
             }
