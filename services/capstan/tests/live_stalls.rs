@@ -50,22 +50,33 @@ fn stall(pids: &[libc::pid_t]) {
     }
 }
 
-/// Time 0 of the live run in `domain`: the epoch its truth samples carry.
-fn run_epoch_ns(domain: &str) -> u64 {
-    let node = node::open_node(&node::Domain::new(domain).unwrap(), "test-stalls").unwrap();
-    let deadline = Instant::now() + Duration::from_secs(60);
-    loop {
-        if let Ok(truth) = msgs::subscriber::<msgs::Truth>(&node, msgs::service::TRUTH) {
-            loop {
-                if let Ok(Some(t)) = truth.receive() {
-                    return t.run_epoch_ns;
-                }
-                assert!(Instant::now() < deadline, "no truth/state in {domain}");
-                std::thread::sleep(Duration::from_millis(10));
+/// The runs of the live experiment in `domain`, by the epoch (time 0) its
+/// truth samples carry: a repeated run has a new one.
+struct Runs {
+    _node: iceoryx2::node::Node<iceoryx2::service::ipc::Service>,
+    truth: iceoryx2::port::subscriber::Subscriber<iceoryx2::service::ipc::Service, msgs::Truth, ()>,
+}
+
+impl Runs {
+    fn open(domain: &str) -> Self {
+        let node = node::open_node(&node::Domain::new(domain).unwrap(), "test-stalls").unwrap();
+        let deadline = Instant::now() + Duration::from_secs(60);
+        loop {
+            if let Ok(truth) = msgs::subscriber::<msgs::Truth>(&node, msgs::service::TRUTH) {
+                return Self { _node: node, truth };
             }
+            assert!(Instant::now() < deadline, "no truth/state in {domain}");
+            std::thread::sleep(Duration::from_millis(50));
         }
-        assert!(Instant::now() < deadline, "no truth/state in {domain}");
-        std::thread::sleep(Duration::from_millis(50));
+    }
+
+    /// The epoch of the newest truth sample, if one arrived.
+    fn newest_epoch_ns(&self) -> Option<u64> {
+        let mut newest = None;
+        while let Ok(Some(t)) = self.truth.receive() {
+            newest = Some(t.run_epoch_ns);
+        }
+        newest
     }
 }
 
@@ -74,7 +85,7 @@ fn stalls_of_every_process_do_not_stop_the_run_or_spoil_the_mixed_scheme() {
     testkit::sibling_binary(CAPSTAN, "rig-sim");
     let dir = testkit::scratch_dir("live-stalls");
     let json = dir.join("live.json");
-    let experiment = Command::new(CAPSTAN)
+    let mut experiment = Command::new(CAPSTAN)
         .current_dir(&dir)
         .args(["experiment", "--live", "--scheme", "mixed"])
         .args(["--duration", DURATION_S])
@@ -84,17 +95,27 @@ fn stalls_of_every_process_do_not_stop_the_run_or_spoil_the_mixed_scheme() {
         .spawn()
         .unwrap();
     let domain = format!("exp{}", experiment.id());
-    let epoch_ns = run_epoch_ns(&domain);
-    let mut stalled = 0;
-    for at_s in STALLS_AT_S {
-        let at_ns = epoch_ns + (at_s * 1e9) as u64;
-        std::thread::sleep(Duration::from_nanos(
-            at_ns.saturating_sub(node::monotonic_ns()),
-        ));
-        let pids = processes_of(&domain, experiment.id());
-        stall(&pids);
-        stalled = stalled.max(pids.len());
+    // Every run is stalled, a repeated one too (the experiment repeats a
+    // run whose board timed out), so the kept run is a stalled one.
+    let runs = Runs::open(&domain);
+    let (mut stalled, mut epoch_ns) = (0, None);
+    while experiment.try_wait().unwrap().is_none() {
+        let Some(epoch) = runs.newest_epoch_ns().filter(|&e| Some(e) != epoch_ns) else {
+            std::thread::sleep(Duration::from_millis(20));
+            continue;
+        };
+        epoch_ns = Some(epoch);
+        for at_s in STALLS_AT_S {
+            let at_ns = epoch + (at_s * 1e9) as u64;
+            std::thread::sleep(Duration::from_nanos(
+                at_ns.saturating_sub(node::monotonic_ns()),
+            ));
+            let pids = processes_of(&domain, experiment.id());
+            stall(&pids);
+            stalled = stalled.max(pids.len());
+        }
     }
+    let epoch_ns = epoch_ns.expect("the run's truth samples");
     let out = experiment.wait_with_output().unwrap();
     let stdout = String::from_utf8_lossy(&out.stdout);
     eprintln!("{stdout}");
