@@ -146,10 +146,7 @@ fn run<D: I2c>(
         last_ns = Some(sample_time_ns);
         let s = pipeline.sample(&mut StdDelay, elapsed_s);
         if s.failed_modules != last_failed {
-            tracing::warn!(
-                failed_modules = format!("{:03b}", s.failed_modules),
-                "ADS modules changed health"
-            );
+            log_health(&s);
             last_failed = s.failed_modules;
         }
         seq += 1;
@@ -169,6 +166,25 @@ fn run<D: I2c>(
     }
     tracing::info!(samples = seq, "ads stopping");
     Ok(())
+}
+
+/// Which modules failed, and why (a module still warming up has no fault).
+fn log_health(s: &ads::pipeline::ShapeSample) {
+    const NAMES: [&str; 3] = ["tip", "base", "proximal"];
+    let why = |i: usize| s.faults[i].unwrap_or("warming up");
+    let failed: Vec<String> = (0..3)
+        .filter(|i| s.failed_modules & (1 << i) != 0)
+        .map(|i| format!("{} ({})", NAMES[i], why(i)))
+        .collect();
+    if failed.is_empty() {
+        tracing::info!("every ADS module is healthy");
+    } else {
+        tracing::warn!(
+            failed_modules = format!("{:03b}", s.failed_modules),
+            "ADS modules failed: {}",
+            failed.join(", ")
+        );
+    }
 }
 
 /// The raw readings, for logs: a failed module's slot stays zero.

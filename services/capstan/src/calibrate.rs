@@ -239,28 +239,20 @@ struct Recording {
 }
 
 struct Ports {
-    states: iceoryx2::port::subscriber::Subscriber<Ipc, msgs::MotorState, ()>,
-    state_ready: iceoryx2::port::listener::Listener<Ipc>,
+    motor: msgs::commanding::CommandPorts,
     bench: iceoryx2::port::subscriber::Subscriber<Ipc, msgs::BenchReading, ()>,
     shapes: iceoryx2::port::subscriber::Subscriber<Ipc, msgs::AdsShape, ()>,
     imu: iceoryx2::port::subscriber::Subscriber<Ipc, msgs::AdsImu, ()>,
-    commands: iceoryx2::port::publisher::Publisher<Ipc, msgs::MotorCommand, ()>,
-    command_ready: iceoryx2::port::notifier::Notifier<Ipc>,
-    lease: iceoryx2::port::client::Client<Ipc, msgs::LeaseRequest, (), msgs::LeaseGrant, ()>,
 }
 
 impl Ports {
     fn open(node: &Node<Ipc>) -> Result<Self> {
         let e = anyhow::Error::msg;
         Ok(Self {
-            states: msgs::subscriber(node, msgs::service::MOTOR_STATE).map_err(e)?,
-            state_ready: msgs::listener(node, msgs::service::MOTOR_STATE_READY).map_err(e)?,
+            motor: msgs::commanding::CommandPorts::open(node).map_err(e)?,
             bench: msgs::subscriber(node, msgs::service::BENCH_READING).map_err(e)?,
             shapes: msgs::subscriber(node, msgs::service::ADS_SHAPE).map_err(e)?,
             imu: msgs::subscriber(node, msgs::service::ADS_IMU).map_err(e)?,
-            commands: msgs::publisher(node, msgs::service::MOTOR_COMMAND).map_err(e)?,
-            command_ready: msgs::notifier(node, msgs::service::MOTOR_COMMAND_READY).map_err(e)?,
-            lease: msgs::client(node, msgs::service::MOTOR_LEASE).map_err(e)?,
         })
     }
 }
@@ -352,9 +344,10 @@ impl LiveBench {
         loop {
             guard(system, node)?;
             let _ = ports
+                .motor
                 .state_ready
                 .timed_wait(|_| {}, Duration::from_millis(10));
-            while let Some(state) = ports.states.receive().map_err(|e| anyhow!("{e:?}"))? {
+            while let Some(state) = ports.motor.states.receive().map_err(|e| anyhow!("{e:?}"))? {
                 let start = *start_ns.get_or_insert(state.header.sample_time_ns);
                 let t = node::scenario_time_s(start, state.header.sample_time_ns);
                 if t >= duration_s {
@@ -362,7 +355,15 @@ impl LiveBench {
                     return Ok(rec);
                 }
                 seq += 1;
-                command(ports, &state, instance, epoch, seq, setpoints_m(t));
+                let at_ns = node::monotonic_ns();
+                let cmd = msgs::commanding::position_command(
+                    &state,
+                    (instance, epoch),
+                    seq,
+                    at_ns,
+                    setpoints_m(t),
+                );
+                ports.motor.send(cmd);
                 rec.states.push((
                     t,
                     state.axes.map(|a| a.chi_in_m),
@@ -392,20 +393,14 @@ impl LiveBench {
                 bail!("no settled ads/shape within {START_TIMEOUT:?}");
             }
             while let Some(s) = ports.shapes.receive().map_err(|e| anyhow!("{e:?}"))? {
-                healthy = if s.failed_modules == 0 {
-                    healthy + 1
-                } else {
-                    0
-                };
+                healthy = if s.is_healthy() { healthy + 1 } else { 0 };
             }
             std::thread::sleep(Duration::from_millis(5));
         }
         let pending = ports
-            .lease
-            .send_copy(msgs::LeaseRequest {
-                instance_id: instance,
-            })
-            .map_err(|e| anyhow!("motor/lease request: {e:?}"))?;
+            .motor
+            .ask_lease(instance)
+            .map_err(anyhow::Error::msg)?;
         loop {
             guard(system, node)?;
             if let Some(grant) = pending.receive().map_err(|e| anyhow!("{e:?}"))? {
@@ -434,33 +429,6 @@ fn guard(system: &mut System, node: &Node<Ipc>) -> Result<()> {
     Ok(())
 }
 
-fn command(
-    ports: &Ports,
-    state: &msgs::MotorState,
-    instance: u64,
-    epoch: u64,
-    seq: u64,
-    positions_m: [f64; 2],
-) {
-    let axis = |position_m| msgs::MotorAxisCommand {
-        position_m,
-        tension_ff_n: 0.0,
-        mode: msgs::AxisMode::Position as u8,
-    };
-    let sample = msgs::MotorCommand {
-        header: msgs::Header {
-            seq,
-            sample_time_ns: node::monotonic_ns(),
-        },
-        instance_id: instance,
-        lease_epoch: epoch,
-        state_seq: state.header.seq,
-        axes: positions_m.map(axis),
-    };
-    let _ = ports.commands.send_copy(sample);
-    let _ = ports.command_ready.notify();
-}
-
 /// Moves what arrived on `bench/reading` and `ads/shape` into the
 /// recording, in sweep time.
 fn drain(ports: &Ports, rec: &mut Recording, start_ns: u64) -> Result<()> {
@@ -475,7 +443,7 @@ fn drain(ports: &Ports, rec: &mut Recording, start_ns: u64) -> Result<()> {
         ));
     }
     while let Some(s) = ports.shapes.receive().map_err(|e| anyhow!("{e:?}"))? {
-        if s.failed_modules == 0 {
+        if s.is_healthy() {
             let t = node::scenario_time_s(start_ns, s.header.sample_time_ns);
             rec.ads.push((t, s.theta_rad));
             rec.phi_l.push((t, s.phi_l_rad));

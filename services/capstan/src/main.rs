@@ -2,6 +2,7 @@
 
 mod bench;
 mod calibrate;
+mod fault;
 mod inspect;
 mod live;
 mod offline;
@@ -129,6 +130,16 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Inject a fault into a running system (the deployed one by default):
+    /// hardware faults through the simulated rig, a broken controller, a
+    /// rogue publisher or a broken angle-detecting system played by this
+    /// process.
+    Fault {
+        #[command(subcommand)]
+        command: fault::FaultCommand,
+        #[command(flatten)]
+        target: target::Target,
+    },
     /// Performance figures of the live system, with baselines, as JSON.
     Bench {
         #[command(subcommand)]
@@ -246,6 +257,7 @@ fn main() -> Result<()> {
         } => live::switch(scheme, instance.as_deref(), &target.domain()?),
         Command::Up { domain, live } => live::up(&domain, &live),
         Command::Status { target, json } => inspect::status(&target.domain()?, json),
+        Command::Fault { command, target } => fault::run(command, &target.domain()?),
         Command::Echo {
             topic,
             target,

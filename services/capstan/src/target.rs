@@ -14,11 +14,11 @@ const DEFAULT_DOMAIN: &str = "capstan";
 pub struct Target {
     /// The system's domain [default: $CAPSTAN_DOMAIN, else the deployed
     /// system's (/etc/capstan/capstan.env), else "capstan"].
-    #[arg(long)]
+    #[arg(long, global = true)]
     domain: Option<String>,
     /// The folder of its iceoryx2 files [default: $CAPSTAN_IPC_ROOT, else
     /// the deployed system's, else iceoryx2's own].
-    #[arg(long)]
+    #[arg(long, global = true)]
     ipc_root: Option<PathBuf>,
 }
 

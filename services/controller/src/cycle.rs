@@ -3,18 +3,14 @@
 
 use crate::ports::Ports;
 use crate::reference_history::ReferenceHistory;
-use crate::role::LeaseRole;
+use crate::role::{HolderSeen, LeaseRole};
 use anyhow::Result;
 use control::shape_rate::ShapeRate;
 use control::Scheme;
 use control::{AxisSetpoint, Calibration, Command, Controller, Gains, Measurements, Proximal};
-use iceoryx2::pending_response::PendingResponse;
-use iceoryx2::prelude::*;
 
 /// `controller/status` goes out every this many cycles (10 Hz at 1 kHz).
 const STATUS_EVERY: u64 = 100;
-
-type LeaseReply = PendingResponse<ipc::Service, msgs::LeaseRequest, (), msgs::LeaseGrant, ()>;
 
 pub struct Cycle {
     name: msgs::InstanceName,
@@ -37,7 +33,7 @@ pub struct Cycle {
     was_sensing: Option<bool>,
     /// The samples handed to the schemes, at the scenario's ADS rate.
     shape_rate: ShapeRate,
-    lease_reply: Option<LeaseReply>,
+    lease_reply: Option<msgs::commanding::PendingLease>,
     start_ns: u64,
     cycles: u64,
     seq: u64,
@@ -88,7 +84,7 @@ impl Cycle {
             self.references.push(*r);
         }
         let mut latest = None;
-        while let Ok(Some(s)) = ports.states.receive() {
+        while let Ok(Some(s)) = ports.motor.states.receive() {
             latest = Some(*s);
         }
         let Some(state) = latest else {
@@ -97,15 +93,21 @@ impl Cycle {
         let mut published = 0;
         self.observe_holder(ports, &state);
         self.poll_lease_reply();
-        let decision = self.role.on_state(
-            state.lease_instance_id,
-            state.lease_epoch,
-            state.io_flags & msgs::MotorState::HOLDING != 0,
-        );
+        let seen = HolderSeen::of(state.io_flags);
+        let decision = self
+            .role
+            .on_state(state.lease_instance_id, state.lease_epoch, seen);
         let measured = measured_positions(&state);
         let last = *self.last_command.get_or_insert(measured);
         if decision.took_over {
-            let from = self.holder_command.unwrap_or(measured);
+            // From the old holder's command while the tendons follow it (a
+            // handover); from the set-point motor-io holds otherwise (a
+            // failover: the old holder's last commands may be the invalid
+            // ones motor-io refused).
+            let from = match seen {
+                HolderSeen::Commanded => self.holder_command.unwrap_or(measured),
+                HolderSeen::Holding | HolderSeen::Rejecting => held_setpoints(&state),
+            };
             self.scheme.take_over(&from);
             tracing::info!(instance = %self.name, epoch = state.lease_epoch, "took the lease; commanding");
         }
@@ -154,7 +156,7 @@ impl Cycle {
     fn take_shape(&mut self, ports: &Ports) -> Option<control::Shape> {
         let mut newest = None;
         while let Ok(Some(s)) = ports.shapes.receive() {
-            if s.failed_modules == 0 {
+            if s.is_healthy() {
                 newest = Some(*s);
             }
         }
@@ -219,12 +221,9 @@ impl Cycle {
     }
 
     fn request_lease(&mut self, ports: &Ports) {
-        let request = msgs::LeaseRequest {
-            instance_id: self.name.id(),
-        };
-        match ports.lease.send_copy(request) {
+        match ports.motor.ask_lease(self.name.id()) {
             Ok(pending) => self.lease_reply = Some(pending),
-            Err(e) => tracing::warn!("lease request: {e:?}"),
+            Err(e) => tracing::warn!("{e}"),
         }
     }
 
@@ -288,9 +287,7 @@ impl Cycle {
                 mode: msgs::AxisMode::Position as u8,
             }),
         };
-        let sent = node::alloc::in_ipc(|| ports.commands.send_copy(sample).is_ok());
-        let _ = node::alloc::in_ipc(|| ports.command_ready.notify());
-        u64::from(sent)
+        u64::from(node::alloc::in_ipc(|| ports.motor.send(sample)))
     }
 
     fn publish_status(&mut self, ports: &Ports) -> u64 {
@@ -374,6 +371,15 @@ impl CycleClock {
         self.now_ns = Some(next);
         let dt_s = advance_s.clamp(Self::DT_RANGE_S.0, Self::DT_RANGE_S.1);
         (next as u64, dt_s)
+    }
+}
+
+fn held_setpoints(state: &msgs::MotorState) -> Command {
+    Command {
+        axes: state.axes.map(|a| AxisSetpoint {
+            position_m: a.setpoint_m,
+            tension_ff_n: 0.0,
+        }),
     }
 }
 

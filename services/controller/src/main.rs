@@ -61,7 +61,7 @@ fn wait_for_sensing(
     let deadline = std::time::Instant::now() + timeout;
     while std::time::Instant::now() < deadline {
         if let Ok(Some(s)) = ports.shapes.receive() {
-            if s.failed_modules == 0 {
+            if s.is_healthy() {
                 return Ok(());
             }
         }
@@ -135,7 +135,7 @@ fn main() -> Result<()> {
     let mut audit = node::alloc::AllocationAudit::new(AUDIT_WARMUP_CYCLES);
     // Until SIGTERM or SIGINT.
     while node::keep_running(&node, Duration::ZERO) {
-        let woken = match ports.state_ready.timed_wait(|_| {}, STATE_DEADLINE) {
+        let woken = match ports.motor.state_ready.timed_wait(|_| {}, STATE_DEADLINE) {
             Ok(n) => n,
             // A signal: `keep_running` says whether it asked us to stop.
             Err(ListenerWaitError::InterruptSignal) => continue,

@@ -2,7 +2,6 @@
 
 use anyhow::Result;
 use iceoryx2::port::publisher::Publisher;
-use iceoryx2::port::{client::Client, listener::Listener, notifier::Notifier};
 use iceoryx2::port::{server::Server, subscriber::Subscriber};
 use iceoryx2::prelude::*;
 use msgs::service;
@@ -10,8 +9,8 @@ use msgs::service;
 type Ipc = ipc::Service;
 
 pub struct Ports {
-    pub states: Subscriber<Ipc, msgs::MotorState, ()>,
-    pub state_ready: Listener<Ipc>,
+    /// `motor/state` in, `motor/command` out, the lease.
+    pub motor: msgs::commanding::CommandPorts,
     pub references: Subscriber<Ipc, msgs::Reference, ()>,
     /// The angle-detecting system's samples (adaptive and mixed need them).
     pub shapes: Subscriber<Ipc, msgs::AdsShape, ()>,
@@ -20,28 +19,21 @@ pub struct Ports {
     pub configuration: Subscriber<Ipc, msgs::ConfigState, ()>,
     /// What the lease holder commands: a shadow takes over from it.
     pub observed_commands: Subscriber<Ipc, msgs::MotorCommand, ()>,
-    pub commands: Publisher<Ipc, msgs::MotorCommand, ()>,
-    pub command_ready: Notifier<Ipc>,
     pub status: Publisher<Ipc, msgs::ControllerStatus, ()>,
     pub switches: Server<Ipc, msgs::SwitchRequest, (), msgs::SwitchReply, ()>,
-    pub lease: Client<Ipc, msgs::LeaseRequest, (), msgs::LeaseGrant, ()>,
 }
 
 impl Ports {
     pub fn open(node: &Node<Ipc>) -> Result<Self> {
         let e = anyhow::Error::msg;
         Ok(Self {
-            states: msgs::subscriber(node, service::MOTOR_STATE).map_err(e)?,
-            state_ready: msgs::listener(node, service::MOTOR_STATE_READY).map_err(e)?,
+            motor: msgs::commanding::CommandPorts::open(node).map_err(e)?,
             references: msgs::subscriber(node, service::REFERENCE).map_err(e)?,
             shapes: msgs::subscriber(node, service::ADS_SHAPE).map_err(e)?,
             configuration: msgs::subscriber(node, service::CONFIG_STATE).map_err(e)?,
             observed_commands: msgs::subscriber(node, service::MOTOR_COMMAND).map_err(e)?,
-            commands: msgs::publisher(node, service::MOTOR_COMMAND).map_err(e)?,
-            command_ready: msgs::notifier(node, service::MOTOR_COMMAND_READY).map_err(e)?,
             status: msgs::publisher(node, service::CONTROLLER_STATUS).map_err(e)?,
             switches: msgs::server(node, service::CONTROLLER_SWITCH).map_err(e)?,
-            lease: msgs::client(node, service::MOTOR_LEASE).map_err(e)?,
         })
     }
 }

@@ -16,6 +16,30 @@ pub struct Decision {
     pub request_lease: bool,
 }
 
+/// What `motor-io` did with the lease holder's commands last cycle.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum HolderSeen {
+    /// A fresh valid command moved the tendons.
+    Commanded,
+    /// Holding for want of one (the holder is silent, or none yet).
+    Holding,
+    /// Holding because the holder's commands are invalid: it is alive but
+    /// broken, which counts as having spoken, so a standby fails over.
+    Rejecting,
+}
+
+impl HolderSeen {
+    pub fn of(io_flags: u8) -> Self {
+        if io_flags & msgs::MotorState::REJECTING != 0 {
+            Self::Rejecting
+        } else if io_flags & msgs::MotorState::HOLDING != 0 {
+            Self::Holding
+        } else {
+            Self::Commanded
+        }
+    }
+}
+
 /// `motor-io` holding for this many consecutive cycles (after its own
 /// 20 ms command timeout) means the active instance is gone.
 pub const FAILOVER_CYCLES: u32 = 20;
@@ -72,9 +96,15 @@ impl LeaseRole {
         self.asking_for = None;
     }
 
-    /// One `motor/state` sample: who holds the lease, and whether
-    /// `motor-io` is holding for want of commands.
-    pub fn on_state(&mut self, lease_instance: u64, lease_epoch: u64, holding: bool) -> Decision {
+    /// One `motor/state` sample: who holds the lease, and what `motor-io`
+    /// did with its commands.
+    pub fn on_state(
+        &mut self,
+        lease_instance: u64,
+        lease_epoch: u64,
+        seen: HolderSeen,
+    ) -> Decision {
+        let holding = seen != HolderSeen::Commanded;
         let holder = lease_instance == self.id && Some(lease_epoch) == self.granted_epoch;
         let took_over = holder && !self.active;
         let lost = !holder && self.active;
@@ -93,11 +123,11 @@ impl LeaseRole {
             self.holder_commanded = false;
             self.holding_cycles = 0;
         }
-        self.holder_commanded |= !holding;
+        self.holder_commanded |= seen != HolderSeen::Holding;
         self.holding_cycles = if holding { self.holding_cycles + 1 } else { 0 };
-        // Fail over only from a holder that commanded and then went silent:
-        // not at start-up, and not while a new holder's first command is
-        // on its way.
+        // Fail over only from a holder that commanded (validly or not) and
+        // then held for long: not at start-up, and not while a new
+        // holder's first command is on its way.
         let orphaned = lease_instance != 0 && !holder && self.holder_commanded;
         if orphaned && self.asking_for.is_none() && self.holding_cycles >= FAILOVER_CYCLES {
             self.asking_for = Some(RETRY_CYCLES);
@@ -132,31 +162,31 @@ mod tests {
     #[test]
     fn the_holder_asks_again_when_a_restarted_motor_io_has_no_holder() {
         let mut r = LeaseRole::new(ME, true);
-        r.on_state(0, 0, true);
+        r.on_state(0, 0, HolderSeen::Holding);
         r.granted(1);
-        assert!(r.on_state(ME, 1, false).command);
+        assert!(r.on_state(ME, 1, HolderSeen::Commanded).command);
         // motor-io restarted: its lease is vacant, its epochs start afresh.
-        let d = r.on_state(0, 0, true);
+        let d = r.on_state(0, 0, HolderSeen::Holding);
         assert!(d.lost && d.request_lease && !d.command);
         r.granted(1);
-        let d = r.on_state(ME, 1, true);
+        let d = r.on_state(ME, 1, HolderSeen::Holding);
         assert!(d.command && d.took_over);
         // Lost to another instance, it does not ask.
-        let d = r.on_state(OTHER, 2, false);
+        let d = r.on_state(OTHER, 2, HolderSeen::Commanded);
         assert!(d.lost && !d.request_lease);
     }
 
     #[test]
     fn a_primary_asks_at_once_and_commands_once_the_state_names_it() {
         let mut r = LeaseRole::new(ME, true);
-        let d = r.on_state(0, 0, true);
+        let d = r.on_state(0, 0, HolderSeen::Holding);
         assert!(d.request_lease && !d.command);
         // No second request while the first is outstanding.
-        assert!(!r.on_state(0, 0, true).request_lease);
+        assert!(!r.on_state(0, 0, HolderSeen::Holding).request_lease);
         r.granted(1);
-        let d = r.on_state(ME, 1, true);
+        let d = r.on_state(ME, 1, HolderSeen::Holding);
         assert!(d.command && d.took_over);
-        let d = r.on_state(ME, 1, false);
+        let d = r.on_state(ME, 1, HolderSeen::Commanded);
         assert!(d.command && !d.took_over && !d.request_lease);
     }
 
@@ -164,41 +194,65 @@ mod tests {
     fn a_standby_shadows_until_the_active_instance_goes_silent() {
         let mut r = LeaseRole::new(ME, false);
         for _ in 0..1000 {
-            let d = r.on_state(OTHER, 1, false);
+            let d = r.on_state(OTHER, 1, HolderSeen::Commanded);
             assert!(!d.command && !d.request_lease);
         }
         // The active instance died: motor-io holds.
         let asked: Vec<bool> = (0..FAILOVER_CYCLES)
-            .map(|_| r.on_state(OTHER, 1, true).request_lease)
+            .map(|_| r.on_state(OTHER, 1, HolderSeen::Holding).request_lease)
             .collect();
         assert_eq!(asked.iter().filter(|&&a| a).count(), 1);
         assert!(asked[FAILOVER_CYCLES as usize - 1]);
         r.granted(2);
-        assert!(r.on_state(ME, 2, true).took_over);
+        assert!(r.on_state(ME, 2, HolderSeen::Holding).took_over);
     }
 
     #[test]
     fn a_standby_does_not_grab_the_lease_before_the_holder_commanded() {
         let mut r = LeaseRole::new(ME, false);
         for _ in 0..10 * FAILOVER_CYCLES {
-            assert!(!r.on_state(0, 0, true).request_lease);
+            assert!(!r.on_state(0, 0, HolderSeen::Holding).request_lease);
         }
         // The primary just got the lease; its first command is on its way.
         for _ in 0..10 * FAILOVER_CYCLES {
-            assert!(!r.on_state(OTHER, 1, true).request_lease);
+            assert!(!r.on_state(OTHER, 1, HolderSeen::Holding).request_lease);
         }
     }
 
     #[test]
     fn a_handover_elsewhere_makes_the_holder_a_shadow() {
         let mut r = LeaseRole::new(ME, true);
-        r.on_state(0, 0, true);
+        r.on_state(0, 0, HolderSeen::Holding);
         r.granted(1);
-        r.on_state(ME, 1, false);
-        let d = r.on_state(OTHER, 2, false);
+        r.on_state(ME, 1, HolderSeen::Commanded);
+        let d = r.on_state(OTHER, 2, HolderSeen::Commanded);
         assert!(d.lost && !d.command && !d.request_lease);
         // A stale epoch of our own id is not the lease either.
-        assert!(!r.on_state(ME, 1, false).command);
+        assert!(!r.on_state(ME, 1, HolderSeen::Commanded).command);
+    }
+
+    #[test]
+    fn a_standby_takes_over_from_a_holder_whose_commands_are_all_invalid() {
+        let mut r = LeaseRole::new(ME, false);
+        // It never commanded validly: motor-io rejects and holds from the start.
+        let asked: Vec<bool> = (0..FAILOVER_CYCLES)
+            .map(|_| r.on_state(OTHER, 1, HolderSeen::Rejecting).request_lease)
+            .collect();
+        assert_eq!(asked.iter().filter(|&&a| a).count(), 1);
+        assert!(asked[FAILOVER_CYCLES as usize - 1]);
+        r.granted(2);
+        assert!(r.on_state(ME, 2, HolderSeen::Holding).took_over);
+    }
+
+    #[test]
+    fn the_flags_say_what_motor_io_did() {
+        use msgs::MotorState as M;
+        assert_eq!(HolderSeen::of(0), HolderSeen::Commanded);
+        assert_eq!(HolderSeen::of(M::HOLDING), HolderSeen::Holding);
+        assert_eq!(
+            HolderSeen::of(M::HOLDING | M::REJECTING),
+            HolderSeen::Rejecting
+        );
     }
 
     #[test]
@@ -206,7 +260,7 @@ mod tests {
         let mut r = LeaseRole::new(ME, false);
         r.ask();
         let requests = (0..2 * RETRY_CYCLES)
-            .filter(|_| r.on_state(0, 0, true).request_lease)
+            .filter(|_| r.on_state(0, 0, HolderSeen::Holding).request_lease)
             .count();
         assert_eq!(requests, 2);
     }

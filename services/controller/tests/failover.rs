@@ -2,7 +2,9 @@
 //! and a `--standby` shadow. A planned handover (`capstan switch
 //! --instance`) is seamless; a SIGKILLed primary makes `motor-io` hold
 //! within 20 ms of its last command (from the logged timestamps) and the
-//! standby takes over, continuing from the primary's last command.
+//! standby takes over, continuing from the primary's last command. A
+//! holder that sends invalid commands (played by `capstan fault commands`)
+//! is refused and held, and a healthy instance takes the lease from it.
 
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -205,4 +207,57 @@ fn a_planned_handover_is_seamless() {
     // The primary is a shadow now: it sends nothing more.
     let after = commands_of(&log, "primary").filter(|v| stamp(v) > stamp(&first) + 5_000_000);
     assert_eq!(after.count(), 0, "the old holder kept commanding");
+}
+
+#[test]
+fn a_holder_sending_invalid_commands_is_held_and_a_healthy_instance_takes_over() {
+    for kind in ["nan", "absurd"] {
+        let tag = format!("bad{kind}{}", std::process::id());
+        let rig = Rig::start(&tag);
+        wait_for_holder(&tag, "primary", Duration::from_secs(15));
+        std::thread::sleep(Duration::from_millis(500));
+        let out = testkit::succeed(
+            std::process::Command::new(binary("capstan"))
+                .args(["fault", "commands", kind, "--for-s", "1", "--domain", &tag]),
+        );
+        let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        eprintln!("{kind}: {r}");
+        let log = rig.stop_and_read();
+        assert_eq!(r["lease_granted"], true, "{kind}: {r}");
+        assert!(r["rejected_commands"].as_u64().unwrap() > 0, "{kind}: {r}");
+        assert!(r["states_rejecting"].as_u64().unwrap() > 0, "{kind}: {r}");
+        // motor-io holds 10 ms after the last valid command, the instances
+        // fail over after 20 held cycles: tens of ms, with a margin.
+        let lost_s = r["lease_lost_after_s"]
+            .as_f64()
+            .expect("a healthy instance took over");
+        assert!(lost_s < 0.5, "{kind}: took {lost_s} s");
+        // Never toward the command: 1 m, clamped, would have run the tendon
+        // toward the end of its stroke at the 0.1 m/s slew limit until the
+        // failover (3 mm in 30 ms). What it does move is the servo settling
+        // on the last valid command (0.2 mm here).
+        let moved_m = r["largest_motion_while_holding_m"].as_f64().unwrap();
+        assert!(moved_m < 1e-3, "{kind}: moved {moved_m} m");
+        let healthy = ["primary", "standby"]
+            .iter()
+            .map(|i| {
+                commands_of(&log, i)
+                    .filter(|v| position_mm(v).is_finite())
+                    .count()
+            })
+            .sum::<usize>();
+        assert!(healthy > 0);
+        let broken_from = commands_of(&log, "fault-broken").map(stamp).min().unwrap();
+        let commanding_again = log.iter().any(|(t, v)| {
+            let holder = v["lease_instance_id"].as_u64();
+            t == msgs::service::MOTOR_STATE
+                && stamp(v) > broken_from
+                && [Some(id("primary")), Some(id("standby"))].contains(&holder)
+                && !holding(v)
+        });
+        assert!(
+            commanding_again,
+            "{kind}: a healthy instance commands again"
+        );
+    }
 }

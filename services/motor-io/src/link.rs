@@ -119,7 +119,7 @@ pub fn motor_state(
     seq: u64,
     sample_time_ns: u64,
     s: &BoardState,
-    holding: bool,
+    io_flags: u8,
     lease: guard::Lease,
 ) -> msgs::MotorState {
     let mut m = msgs::MotorState {
@@ -130,11 +130,7 @@ pub fn motor_state(
         board_time_us: s.board_time_us,
         ack_seq: s.ack_seq,
         board_flags: s.flags.0,
-        io_flags: if holding {
-            msgs::MotorState::HOLDING
-        } else {
-            0
-        },
+        io_flags,
         lease_instance_id: lease.instance_id,
         lease_epoch: lease.epoch,
         ..Default::default()
@@ -147,6 +143,8 @@ pub fn motor_state(
             torque_count: i32::from(a.torque_count),
             status: a.status.0,
             mode: AxisMode::Position as u8,
+            // Stamped from the guard by the caller.
+            setpoint_m: 0.0,
         };
     }
     m

@@ -94,6 +94,46 @@ impl LoopTiming {
     }
 }
 
+/// What the guard's last output says in `motor/state`, and the log lines
+/// when the lease holder starts and stops sending invalid commands.
+#[derive(Debug)]
+struct GuardReport {
+    holding: bool,
+    rejecting: bool,
+}
+
+impl GuardReport {
+    fn update(&mut self, out: &guard::Output, stats: &guard::GuardStats) {
+        if out.rejecting != self.rejecting {
+            if out.rejecting {
+                tracing::error!(
+                    non_finite = stats.rejected_non_finite,
+                    out_of_envelope = stats.rejected_out_of_envelope,
+                    "the lease holder's commands are invalid: holding the tendons"
+                );
+            } else {
+                tracing::info!("the lease holder's commands are valid again");
+            }
+        }
+        (self.holding, self.rejecting) = (out.holding, out.rejecting);
+    }
+
+    fn io_flags(&self) -> u8 {
+        let flag = |on: bool, bit: u8| if on { bit } else { 0 };
+        flag(self.holding, msgs::MotorState::HOLDING)
+            | flag(self.rejecting, msgs::MotorState::REJECTING)
+    }
+
+    fn stamp(m: &mut msgs::MotorState, guard: &CommandGuard) {
+        let stats = guard.stats();
+        let invalid = stats.rejected_non_finite + stats.rejected_out_of_envelope;
+        m.rejected_commands = u32::try_from(invalid).unwrap_or(u32::MAX);
+        for (axis, setpoint) in m.axes.iter_mut().zip(guard.setpoints()) {
+            axis.setpoint_m = setpoint.position_m;
+        }
+    }
+}
+
 /// Grants the lease to every requester in turn: the last one holds it.
 fn serve_leases(
     server: &iceoryx2::port::server::Server<
@@ -141,6 +181,7 @@ fn take_commands(
     while let Ok(Some(sample)) = sub.receive() {
         match guard.accept(now_s, &link::to_guard(&sample)) {
             Ok(()) => answered |= sample.state_seq == seq,
+            // Counted, reported in `motor/state`, logged per episode.
             Err(why) => tracing::debug!("command refused: {why}"),
         }
     }
@@ -179,7 +220,10 @@ fn main() -> Result<()> {
     let mut watchdog = node::Watchdog::from_env();
     node::systemd::notify_ready();
     tracing::info!(port = %port.display(), domain = %domain, "motor-io ready");
-    let mut holding = true;
+    let mut report = GuardReport {
+        holding: true,
+        rejecting: false,
+    };
     let mut timing = LoopTiming::default();
     let mut audit = node::alloc::AllocationAudit::new(AUDIT_WARMUP_CYCLES);
     let mut fresh_link = false;
@@ -210,7 +254,7 @@ fn main() -> Result<()> {
             guard = CommandGuard::new(config.limits.unwrap_or_default(), link::positions_m(&state));
         } else if std::mem::take(&mut fresh_link) {
             guard.restart_at(link::positions_m(&state));
-            holding = true;
+            report.holding = true;
         }
         serve_leases(&lease_server, &mut guard, &mut epoch);
         // Publish the sample, then wait briefly for the command that
@@ -218,8 +262,9 @@ fn main() -> Result<()> {
         seq += 1;
         let lease = guard.lease().unwrap_or_default();
         let read_ns = node::monotonic_ns();
-        let mut message = link::motor_state(seq, read_ns, &state, holding, lease);
+        let mut message = link::motor_state(seq, read_ns, &state, report.io_flags(), lease);
         link.stamp_counters(&mut message);
+        GuardReport::stamp(&mut message, &guard);
         timing.stamp(&mut message);
         let published = node::alloc::in_ipc(|| state_pub.send_copy(message).is_ok());
         let _ = node::alloc::in_ipc(|| state_ready.notify());
@@ -236,7 +281,7 @@ fn main() -> Result<()> {
             node::event::wait_for(&command_ready, left);
         };
         let out = guard.output(start.elapsed().as_secs_f64(), dt);
-        holding = out.holding;
+        report.update(&out, &guard.stats());
         if let Err(e) = link.send_command(&out) {
             // The next read fails too and reconnects.
             tracing::warn!("writing to the board: {e:#}");

@@ -27,6 +27,8 @@ pub struct LinkStats {
     /// Times the client went away and a fresh pseudo-terminal replaced the
     /// old one (as a USB adapter's tty is freed when it is closed).
     pub reattached: u64,
+    /// Times the cable was pulled on request (`sim/fault`).
+    pub unplugged: u64,
 }
 
 /// A fault knob: flips one random bit in this share of the state frames,
@@ -59,7 +61,9 @@ impl LineNoise {
 }
 
 pub struct BoardLink {
-    master: TTYPort,
+    /// `None` while the cable is pulled (`unplugged_until`).
+    master: Option<TTYPort>,
+    unplugged_until: Option<Duration>,
     link: PathBuf,
     rig: Rig,
     logic: BoardLogic,
@@ -93,7 +97,8 @@ impl BoardLink {
     pub fn open(link: &Path, rig: Rig) -> Result<Self> {
         let master = attach(link)?;
         Ok(Self {
-            master,
+            master: Some(master),
+            unplugged_until: None,
             link: link.into(),
             rig,
             logic: BoardLogic::new(),
@@ -125,6 +130,36 @@ impl BoardLink {
         self.stats
     }
 
+    /// Pulls the cable at `now` for `span`: the port disappears (the
+    /// client's reads fail), the board hears nothing and relaxes on its
+    /// heartbeat timeout; then a fresh port appears at the same path.
+    pub fn unplug(&mut self, now: Duration, span: Duration) {
+        self.master = None;
+        self.unplugged_until = Some(now + span);
+        self.stats.unplugged += 1;
+        if let Err(e) = std::fs::remove_file(&self.link) {
+            tracing::warn!("removing {}: {e}", self.link.display());
+        }
+        tracing::warn!(link = %self.link.display(), for_s = span.as_secs_f64(), "the serial cable is pulled");
+    }
+
+    fn replug_when_due(&mut self, now: Duration) {
+        if self.unplugged_until.is_none_or(|t| now < t) {
+            return;
+        }
+        match attach(&self.link) {
+            Ok(master) => {
+                (self.master, self.unplugged_until) = (Some(master), None);
+                self.client_seen = false;
+                tracing::info!(link = %self.link.display(), "the serial cable is back");
+            }
+            Err(e) => {
+                tracing::error!("plugging the cable back: {e:#}; trying again");
+                self.unplugged_until = Some(now + Duration::from_millis(100));
+            }
+        }
+    }
+
     /// One board period of `dt_s`: read commands, drive the plant, send a
     /// state frame. A period longer than [`SUB_STEP_S`] (the process was
     /// late) is stepped in sub-steps, so the plant's time keeps pace with
@@ -132,6 +167,7 @@ impl BoardLink {
     /// had, and the schedule stays on the scenario's epoch.
     pub fn cycle(&mut self, now: Duration, dt_s: f64) -> Truth {
         let now_us = now.as_micros() as u32;
+        self.replug_when_due(now);
         self.read_commands(now_us);
         let hold = self.encoder.map(|c| c as i32);
         let drives = self.logic.drive(now_us, [hold[0], hold[1], 0]);
@@ -149,7 +185,10 @@ impl BoardLink {
     fn read_commands(&mut self, now_us: u32) {
         let mut buf = [0u8; 1024];
         loop {
-            match self.master.read(&mut buf) {
+            let Some(master) = self.master.as_mut() else {
+                return; // unplugged
+            };
+            match master.read(&mut buf) {
                 Ok(0) => break,
                 Ok(n) => {
                     self.client_seen = true;
@@ -179,7 +218,7 @@ impl BoardLink {
     fn reattach(&mut self) {
         match attach(&self.link) {
             Ok(master) => {
-                self.master = master;
+                self.master = Some(master);
                 self.stats.reattached += 1;
                 tracing::info!(link = %self.link.display(), "the client left: a fresh pseudo-terminal for the next");
             }
@@ -232,7 +271,10 @@ impl BoardLink {
                 self.stats.frames_corrupted += 1;
             }
         }
-        if self.master.write_all(&out[..n]).is_err() {
+        let Some(master) = self.master.as_mut() else {
+            return; // unplugged: nobody hears it
+        };
+        if master.write_all(&out[..n]).is_err() {
             self.stats.frames_dropped += 1;
         }
     }

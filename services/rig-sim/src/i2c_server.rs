@@ -38,6 +38,34 @@ impl SimulatedAds {
             .set_felt(time_s, &felt);
     }
 
+    /// Gives ADS module `module` (on the bus) `fault` from now on.
+    pub fn set_fault(&self, module: u8, fault: msgs::fault::ImuFault) {
+        use msgs::fault::ImuFault;
+        let mut bus = self.bus.lock().unwrap_or_else(PoisonError::into_inner);
+        let Some(m) = bus.modules.get_mut(usize::from(module)) else {
+            return;
+        };
+        m.faults = match fault {
+            ImuFault::Healthy => imu_sim::Faults::default(),
+            ImuFault::Unplugged => imu_sim::Faults {
+                absent: true,
+                ..Default::default()
+            },
+            ImuFault::Frozen => imu_sim::Faults {
+                stuck: true,
+                ..Default::default()
+            },
+            ImuFault::Saturated => imu_sim::Faults {
+                saturated: true,
+                ..Default::default()
+            },
+            ImuFault::Nacks { per_mille } => imu_sim::Faults {
+                nack_probability: f64::from(per_mille) / 1000.0,
+                ..Default::default()
+            },
+        };
+    }
+
     /// Starts the thread that answers `sim/i2c` in `domain` until `stop`.
     /// (iceoryx2 reports SIGTERM to one waiter, the main loop, which then
     /// sets `stop`.)

@@ -82,6 +82,11 @@ fn main() -> Result<()> {
     let mut sensors = i2c_server::SimulatedAds::new(args.seed);
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
     let i2c = sensors.serve(domain.clone(), std::sync::Arc::clone(&stop));
+    let faults = msgs::server::<msgs::fault::FaultRequest, msgs::fault::FaultReply>(
+        &node,
+        msgs::service::SIM_FAULT,
+    )
+    .map_err(anyhow::Error::msg)?;
     tracing::info!(link = %args.link.display(), domain = %domain, "rig-sim ready");
     node::systemd::notify_ready();
     let mut watchdog = node::Watchdog::from_env();
@@ -101,6 +106,7 @@ fn main() -> Result<()> {
             link.rerun(&scenario.schedule(), in_s);
             tracing::info!(in_s, "the next run: the tube returns to its start");
         }
+        inject_faults(&faults, &mut link, &sensors, now);
         let t = link.cycle(now, dt_s);
         sensors.update(now.as_secs_f64(), &t);
         seq += 1;
@@ -129,6 +135,45 @@ fn main() -> Result<()> {
     }
     link.close();
     Ok(())
+}
+
+type FaultServer = iceoryx2::port::server::Server<
+    iceoryx2::service::ipc::Service,
+    msgs::fault::FaultRequest,
+    (),
+    msgs::fault::FaultReply,
+    (),
+>;
+
+/// Applies every waiting `sim/fault` request and answers it.
+fn inject_faults(
+    server: &FaultServer,
+    link: &mut board_link::BoardLink,
+    sensors: &i2c_server::SimulatedAds,
+    now: Duration,
+) {
+    use msgs::fault::SimFault;
+    while let Ok(Some(request)) = server.receive() {
+        let modules = imu_sim::emulator::MODULES as u8;
+        let accepted = match SimFault::from_request(&request, modules) {
+            Ok(SimFault::Imu { module, fault }) => {
+                sensors.set_fault(module, fault);
+                tracing::warn!(module, ?fault, "fault injected into an ADS module");
+                true
+            }
+            Ok(SimFault::SerialUnplugged { for_ms }) => {
+                link.unplug(now, Duration::from_millis(u64::from(for_ms)));
+                true
+            }
+            Err(e) => {
+                tracing::error!("sim/fault request refused: {e}");
+                false
+            }
+        };
+        let _ = request.send_copy(msgs::fault::FaultReply {
+            accepted: u8::from(accepted),
+        });
+    }
 }
 
 /// The scenario's endoscope on its schedule (which starts at the epoch;

@@ -71,6 +71,8 @@ pub struct ShapeSample {
     pub orientations: [UnitQuaternion<f64>; 3],
     /// What each module read this sample (`None` if it failed).
     pub readings: [Option<Reading>; 3],
+    /// Why each failed module's last read failed (`None`: it read fine).
+    pub faults: [Option<&'static str>; 3],
 }
 
 /// One module's raw reading in SI units (the field before the hard-iron
@@ -114,6 +116,7 @@ struct Slot<D> {
     fusion: Fusion,
     supervisor: Supervisor,
     ready: bool,
+    fault: Option<&'static str>,
 }
 
 pub struct Pipeline<D> {
@@ -136,6 +139,7 @@ impl<D: I2c> Pipeline<D> {
                     fusion: Fusion::new(),
                     supervisor: Supervisor::new(config.failures_before_reset),
                     ready: false,
+                    fault: None,
                 }
             }),
             // The unwrapper sees the modules' turn, offset included.
@@ -163,14 +167,21 @@ impl<D: I2c> Pipeline<D> {
         };
         let mut failed = 0u8;
         let mut readings = [None; 3];
+        let mut faults = [None; 3];
         for (i, slot) in self.slots.iter_mut().enumerate() {
             readings[i] = slot.step(delay, &self.config, dt_s);
             let healthy = readings[i].is_some() && slot.settled(&self.config);
-            if let (true, Some(q)) = (healthy, slot.orientation()) {
-                self.last[i] = q;
-            } else {
-                failed |= 1 << i;
+            match (healthy, slot.orientation()) {
+                (true, Some(q)) if q.coords.iter().all(|c| c.is_finite()) => self.last[i] = q,
+                (true, Some(_)) => {
+                    // Never expected; never passed on either: start over.
+                    slot.fusion = Fusion::new();
+                    slot.fault = Some("non-finite orientation");
+                    failed |= 1 << i;
+                }
+                _ => failed |= 1 << i,
             }
+            faults[i] = slot.fault;
         }
         // The turn counter sees fused orientations only: a stand-in would
         // count a whole turn that never happened.
@@ -187,6 +198,7 @@ impl<D: I2c> Pipeline<D> {
             failed_modules: failed,
             orientations: self.last,
             readings,
+            faults,
         }
     }
 }
@@ -211,21 +223,27 @@ impl<D: I2c> Slot<D> {
         dt_s: f64,
     ) -> Option<Reading> {
         if !self.ready {
-            if self.driver.init(delay).is_err() {
+            if let Err(e) = self.driver.init(delay) {
+                self.fault = Some(fault_name(&e));
                 self.supervisor.failure();
                 return None;
             }
             self.ready = true;
         }
-        let Ok((inertial, magnetic)) = self.driver.read_sample() else {
-            if self.supervisor.failure() {
-                // A reset module starts over: its filter has missed motion.
-                self.ready = false;
-                self.fusion = Fusion::new();
+        let (inertial, magnetic) = match self.driver.read_sample() {
+            Ok(sample) => sample,
+            Err(e) => {
+                self.fault = Some(fault_name(&e));
+                if self.supervisor.failure() {
+                    // A reset module starts over: its filter has missed motion.
+                    self.ready = false;
+                    self.fusion = Fusion::new();
+                }
+                return None;
             }
-            return None;
         };
         self.supervisor.success();
+        self.fault = None;
         let v = |a: [f32; 3]| Vector3::from(a.map(f64::from));
         let reading = Reading {
             gyro_rad_per_s: v(inertial.gyro_rad_per_s),
@@ -298,6 +316,18 @@ impl<D: I2c> Slot<D> {
                 }
             }
         }
+    }
+}
+
+/// What a failed read says, for the logs.
+fn fault_name<E>(e: &imu::Error<E>) -> &'static str {
+    match e {
+        imu::Error::Bus(_) => "no answer on the bus",
+        imu::Error::Mpu6500NoMagnetometer | imu::Error::WrongPart { .. } => "wrong part",
+        imu::Error::WrongMagnetometer { .. } => "wrong magnetometer",
+        imu::Error::NotInitialised => "not initialised",
+        imu::Error::Saturated => "saturated",
+        imu::Error::Frozen => "frozen",
     }
 }
 

@@ -4,7 +4,10 @@
 //! neither).
 //!
 //! - Only the holder of the current lease (instance id + epoch) commands.
-//! - A command with any non-finite value is rejected.
+//! - A command with any non-finite value is rejected, and so is one whose
+//!   position lies further outside the stroke than the stroke is long: no
+//!   saturating controller asks that, a broken one does, and clamping it
+//!   would drive the tendon to the end of its stroke.
 //! - Positions are clamped to the stroke, tension feed-forward to its bound.
 //! - The set-point moves at most `max_speed * dt` per cycle.
 //! - No accepted command for `command_timeout_s`: hold the last set-point
@@ -100,6 +103,14 @@ pub struct Command {
 pub enum Rejection {
     NotLeaseHolder { instance_id: u64, epoch: u64 },
     NonFinite { axis: usize },
+    OutOfEnvelope { axis: usize, position_m: f64 },
+}
+
+impl Rejection {
+    /// The sender holds the lease, but what it sent is no command.
+    pub fn is_invalid_command(&self) -> bool {
+        !matches!(self, Self::NotLeaseHolder { .. })
+    }
 }
 
 impl std::fmt::Display for Rejection {
@@ -112,6 +123,10 @@ impl std::fmt::Display for Rejection {
                 )
             }
             Self::NonFinite { axis } => write!(f, "axis {axis}: non-finite position or tension"),
+            Self::OutOfEnvelope { axis, position_m } => write!(
+                f,
+                "axis {axis}: position {position_m} m, far outside the stroke"
+            ),
         }
     }
 }
@@ -122,6 +137,7 @@ pub struct GuardStats {
     pub accepted: u64,
     pub rejected_lease: u64,
     pub rejected_non_finite: u64,
+    pub rejected_out_of_envelope: u64,
     /// Cycles held for want of a fresh command.
     pub stale_cycles: u64,
     pub clamped: u64,
@@ -135,6 +151,8 @@ pub struct CommandGuard {
     pending: Option<(f64, [AxisSetpoint; AXES])>,
     output: [AxisSetpoint; AXES],
     stats: GuardStats,
+    /// The lease holder's latest command was refused as invalid.
+    holder_invalid: bool,
 }
 
 /// One cycle's output to the board.
@@ -143,6 +161,9 @@ pub struct Output {
     pub axes: [AxisSetpoint; AXES],
     /// True when holding for want of a fresh command.
     pub holding: bool,
+    /// Holding because the lease holder's commands are invalid (it is
+    /// alive, but broken): a standby should take over.
+    pub rejecting: bool,
 }
 
 impl CommandGuard {
@@ -157,6 +178,7 @@ impl CommandGuard {
                 tension_ff_n: 0.0,
             }),
             stats: GuardStats::default(),
+            holder_invalid: false,
         }
     }
 
@@ -175,6 +197,11 @@ impl CommandGuard {
         self.pending = None;
     }
 
+    /// The set-points of the last output (held, while holding).
+    pub fn setpoints(&self) -> [AxisSetpoint; AXES] {
+        self.output
+    }
+
     pub fn lease(&self) -> Option<Lease> {
         self.lease
     }
@@ -185,6 +212,7 @@ impl CommandGuard {
     /// handover is seamless, not a hold.
     pub fn grant(&mut self, lease: Lease) {
         self.lease = Some(lease);
+        self.holder_invalid = false;
     }
 
     /// Takes a command received at `now_s`.
@@ -196,17 +224,41 @@ impl CommandGuard {
                 epoch: cmd.from.epoch,
             });
         }
-        if let Some(axis) = cmd
-            .axes
-            .iter()
-            .position(|a| !(a.position_m.is_finite() && a.tension_ff_n.is_finite()))
-        {
-            self.stats.rejected_non_finite += 1;
-            return Err(Rejection::NonFinite { axis });
+        let invalid = self.invalid(cmd);
+        self.holder_invalid = invalid.is_some();
+        match invalid {
+            Some(r @ Rejection::NonFinite { .. }) => {
+                self.stats.rejected_non_finite += 1;
+                return Err(r);
+            }
+            Some(r) => {
+                self.stats.rejected_out_of_envelope += 1;
+                return Err(r);
+            }
+            None => {}
         }
         self.stats.accepted += 1;
         self.pending = Some((now_s, cmd.axes));
         Ok(())
+    }
+
+    /// Why the lease holder's `cmd` is no command, if it is not.
+    fn invalid(&self, cmd: &Command) -> Option<Rejection> {
+        let l = self.limits;
+        let stroke_m = l.position_max_m - l.position_min_m;
+        let envelope_m = (l.position_min_m - stroke_m)..=(l.position_max_m + stroke_m);
+        cmd.axes.iter().enumerate().find_map(|(axis, a)| {
+            if !(a.position_m.is_finite() && a.tension_ff_n.is_finite()) {
+                Some(Rejection::NonFinite { axis })
+            } else if !envelope_m.contains(&a.position_m) {
+                Some(Rejection::OutOfEnvelope {
+                    axis,
+                    position_m: a.position_m,
+                })
+            } else {
+                None
+            }
+        })
     }
 
     /// The set-points for this cycle.
@@ -222,6 +274,7 @@ impl CommandGuard {
             return Output {
                 axes: self.output,
                 holding: true,
+                rejecting: self.holder_invalid,
             };
         };
         let l = self.limits;
@@ -246,6 +299,7 @@ impl CommandGuard {
         Output {
             axes: self.output,
             holding: false,
+            rejecting: false,
         }
     }
 }
@@ -353,11 +407,54 @@ mod tests {
     }
 
     #[test]
+    fn a_position_far_outside_the_stroke_is_refused_not_clamped() {
+        let mut g = guard();
+        g.accept(0.0, &command(A, 2e-3, 0.0)).unwrap();
+        g.output(0.0, DT);
+        // 20 mm stroke (-2..18 mm): 37.9 mm is still a (clamped) command.
+        assert!(g.accept(0.001, &command(A, 37.9e-3, 0.0)).is_ok());
+        for (k, bad) in [38.1e-3, -22.1e-3, 1.0, -1e9].into_iter().enumerate() {
+            let t = 0.002 + k as f64 * DT;
+            assert_eq!(
+                g.accept(t, &command(A, bad, 0.0)),
+                Err(Rejection::OutOfEnvelope {
+                    axis: 0,
+                    position_m: bad
+                })
+            );
+        }
+        assert_eq!(g.stats().rejected_out_of_envelope, 4);
+        let timeout = Limits::default().command_timeout_s;
+        let out = g.output(0.001 + timeout + 1e-6, DT);
+        assert!(out.holding && out.rejecting, "holds, and says why");
+        assert!(out.axes[0].position_m < 3e-3, "never moved toward them");
+        // A valid command clears it.
+        g.accept(0.1, &command(A, 2e-3, 0.0)).unwrap();
+        let out = g.output(0.1, DT);
+        assert!(!out.holding && !out.rejecting);
+    }
+
+    #[test]
+    fn a_silent_holder_is_not_reported_as_rejected() {
+        let mut g = guard();
+        let rogue = Lease {
+            instance_id: 9,
+            epoch: 1,
+        };
+        let _ = g.accept(0.0, &command(rogue, f64::NAN, 0.0));
+        let out = g.output(0.0, DT);
+        assert!(
+            out.holding && !out.rejecting,
+            "a rogue's nonsense is not the holder's"
+        );
+    }
+
+    #[test]
     fn positions_and_tensions_are_clamped() {
         let mut g = guard();
         for k in 0..1000 {
             let t = k as f64 * DT;
-            g.accept(t, &command(A, 1.0, 500.0)).unwrap();
+            g.accept(t, &command(A, 25e-3, 500.0)).unwrap();
             g.output(t, DT);
         }
         let out = g.output(0.999, DT);

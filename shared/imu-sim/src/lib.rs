@@ -3,8 +3,8 @@
 //! TCA9548A multiplexer, implementing `embedded_hal::i2c::I2c`, so the
 //! `imu` driver runs unchanged against it. The rig sets each module's true
 //! motion and field; the registers encode them with the ranges the driver
-//! configured. Fault knobs: NACKs, frozen data, a wrong WHO_AM_I, a module
-//! unplugged.
+//! configured. Fault knobs: NACKs, frozen data, data pegged at full scale,
+//! a wrong WHO_AM_I, a module unplugged.
 
 pub mod emulator;
 mod registers_model;
@@ -33,6 +33,8 @@ pub struct Faults {
     pub nack_probability: f64,
     /// The data registers stop updating.
     pub stuck: bool,
+    /// The accelerometer and gyro read full scale on every axis.
+    pub saturated: bool,
     /// Unplugged: nothing answers on its channel.
     pub absent: bool,
 }
@@ -71,7 +73,12 @@ impl Module {
         if self.faults.stuck {
             return;
         }
-        self.mpu.set_sample(accel, gyro, temp_c);
+        if self.faults.saturated {
+            // Beyond every range: each word clips at full scale.
+            self.mpu.set_sample([1e6; 3], [1e6; 3], temp_c);
+        } else {
+            self.mpu.set_sample(accel, gyro, temp_c);
+        }
         self.ak.set_field(time_s, field_ut);
     }
 }

@@ -185,11 +185,43 @@ fn nacks_degrade_then_reset_and_the_module_recovers() {
 }
 
 #[test]
-fn frozen_data_stays_frozen() {
+fn frozen_data_is_refused_once_it_repeats_too_often() {
     let mut imu = started(bus(), 2, Config::default());
     imu.bus_mut().modules[0].set_truth(0.0, ACCEL, GYRO, 25.0, FIELD_UT);
     let before = imu.read_inertial().unwrap();
     imu.bus_mut().modules[0].faults.stuck = true;
     imu.bus_mut().modules[0].set_truth(1.0, [0.0; 3], [0.0; 3], 40.0, [0.0; 3]);
-    assert_eq!(imu.read_inertial().unwrap(), before);
+    // Reading faster than the part samples repeats a burst a few times.
+    for _ in 1..imu::FROZEN_AFTER_REPEATS {
+        assert_eq!(imu.read_inertial().unwrap(), before, "the registers froze");
+    }
+    assert!(matches!(imu.read_inertial(), Err(Error::Frozen)));
+    assert!(
+        matches!(imu.read_inertial(), Err(Error::Frozen)),
+        "and stays refused"
+    );
+    // Sampling again, it is read again.
+    imu.bus_mut().modules[0].faults.stuck = false;
+    imu.bus_mut().modules[0].set_truth(2.0, ACCEL, GYRO, 25.5, FIELD_UT);
+    imu.read_inertial().unwrap();
+}
+
+#[test]
+fn a_module_pegged_at_full_scale_is_refused_as_saturated() {
+    let mut imu = started(bus(), 2, Config::default());
+    imu.bus_mut().modules[0].faults.saturated = true;
+    for k in 1..imu::SATURATED_AFTER_READS {
+        // Distinct bursts (the temperature moves), so none is "frozen".
+        let temp_c = 25.0 + f64::from(k);
+        imu.bus_mut().modules[0].set_truth(0.0, ACCEL, GYRO, temp_c, FIELD_UT);
+        assert!(
+            imu.read_inertial().is_ok(),
+            "a clip or two is a shock, passed on"
+        );
+    }
+    imu.bus_mut().modules[0].set_truth(0.0, ACCEL, GYRO, 40.0, FIELD_UT);
+    assert!(matches!(imu.read_inertial(), Err(Error::Saturated)));
+    imu.bus_mut().modules[0].faults.saturated = false;
+    imu.bus_mut().modules[0].set_truth(0.001, ACCEL, GYRO, 25.0, FIELD_UT);
+    imu.read_inertial().unwrap();
 }

@@ -101,7 +101,23 @@ pub enum Error<E> {
     },
     /// A read before `init` succeeded.
     NotInitialised,
+    /// An accelerometer or gyro axis read full scale
+    /// [`SATURATED_AFTER_READS`] times in a row: the part is pegged.
+    Saturated,
+    /// The same inertial burst [`FROZEN_AFTER_REPEATS`] times in a row:
+    /// the part stopped sampling (its noise alone changes a healthy
+    /// part's burst every sample).
+    Frozen,
 }
+
+/// Identical inertial bursts in a row that mean a frozen part: 100 ms of
+/// samples at the default 200 Hz, however much faster it is read.
+pub const FROZEN_AFTER_REPEATS: u16 = 20;
+
+/// Clipped bursts in a row that mean a pegged part. A single clipped one
+/// is passed on: a shock beyond the range (a stick-slip jump of the tip
+/// outruns 500 dps for a sample) is still best told by its clipped value.
+pub const SATURATED_AFTER_READS: u16 = 5;
 
 impl<E: core::fmt::Debug> core::fmt::Display for Error<E> {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
@@ -119,6 +135,14 @@ impl<E: core::fmt::Debug> core::fmt::Display for Error<E> {
                 write!(f, "AK8963 WIA {wia:#04x}: expected 0x48")
             }
             Self::NotInitialised => write!(f, "read before a successful init"),
+            Self::Saturated => write!(
+                f,
+                "an accelerometer or gyro axis at full scale {SATURATED_AFTER_READS} times in a row"
+            ),
+            Self::Frozen => write!(
+                f,
+                "the same reading {FROZEN_AFTER_REPEATS} times in a row: the part stopped sampling"
+            ),
         }
     }
 }
@@ -159,6 +183,11 @@ pub struct Mpu9250<I2C> {
     config: Config,
     /// AK8963 sensitivity adjustment per axis (from its fuse ROM).
     mag_adjust: Option<[f32; 3]>,
+    /// The last inertial burst, and how many times in a row it came.
+    last_burst: [u8; 14],
+    repeats: u16,
+    /// Clipped bursts in a row.
+    clipped: u16,
 }
 
 type Result<T, E> = core::result::Result<T, Error<E>>;
@@ -171,6 +200,9 @@ impl<I2C: I2c> Mpu9250<I2C> {
             mux,
             config,
             mag_adjust: None,
+            last_burst: [0; 14],
+            repeats: 0,
+            clipped: 0,
         }
     }
 
@@ -187,6 +219,7 @@ impl<I2C: I2c> Mpu9250<I2C> {
     /// Reset, identify, configure and start the magnetometer.
     pub fn init(&mut self, delay: &mut impl DelayNs) -> Result<Part, I2C::Error> {
         self.mag_adjust = None;
+        (self.repeats, self.clipped) = (0, 0);
         self.write(self.address, PWR_MGMT_1, PWR_MGMT_1_H_RESET)?;
         delay.delay_ms(100);
         self.write(self.address, PWR_MGMT_1, PWR_MGMT_1_CLKSEL_PLL)?;
@@ -240,6 +273,7 @@ impl<I2C: I2c> Mpu9250<I2C> {
     fn inertial_on_channel(&mut self) -> Result<Inertial, I2C::Error> {
         let mut raw = [0u8; 14];
         self.burst_on_channel(self.address, ACCEL_XOUT_H, &mut raw)?;
+        self.check_plausible(&raw)?;
         let word = |i: usize| f32::from(i16::from_be_bytes([raw[2 * i], raw[2 * i + 1]]));
         let accel_scale = G_M_PER_S2 / self.config.accel_range.lsb_per_g();
         let gyro_scale = (1.0 / self.config.gyro_range.lsb_per_dps()).to_radians();
@@ -287,6 +321,33 @@ impl<I2C: I2c> Mpu9250<I2C> {
         });
         // Datasheet: the AK8963's axes are the accelerometer's y, x, -z.
         Ok(Magnetic::Field([m[1], m[0], -m[2]]))
+    }
+
+    /// Refuses a burst clipped or repeated too often in a row.
+    fn check_plausible(&mut self, raw: &[u8; 14]) -> Result<(), I2C::Error> {
+        self.repeats = if *raw == self.last_burst {
+            self.repeats.saturating_add(1)
+        } else {
+            0
+        };
+        self.last_burst = *raw;
+        if self.repeats >= FROZEN_AFTER_REPEATS {
+            return Err(Error::Frozen);
+        }
+        // Words 0-2 accelerometer, 3 temperature, 4-6 gyro.
+        let clipped = [0, 1, 2, 4, 5, 6].into_iter().any(|i| {
+            let w = i16::from_be_bytes([raw[2 * i], raw[2 * i + 1]]);
+            w == i16::MAX || w == i16::MIN
+        });
+        self.clipped = if clipped {
+            self.clipped.saturating_add(1)
+        } else {
+            0
+        };
+        if self.clipped >= SATURATED_AFTER_READS {
+            return Err(Error::Saturated);
+        }
+        Ok(())
     }
 
     fn select(&mut self) -> Result<(), I2C::Error> {

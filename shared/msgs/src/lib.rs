@@ -11,6 +11,8 @@ use iceoryx2::prelude::ZeroCopySend;
 use schemars::JsonSchema;
 use serde::Serialize;
 
+pub mod commanding;
+pub mod fault;
 pub mod run;
 
 /// Bending DOFs driven at once.
@@ -35,6 +37,9 @@ pub struct Header {
 pub struct MotorAxisState {
     pub chi_in_m: f64,
     pub t_in_n: f64,
+    /// The position `motor-io` sent the board last cycle (after the
+    /// guard): where a hold holds the tendon.
+    pub setpoint_m: f64,
     pub encoder_count: i64,
     pub torque_count: i32,
     /// The board's per-axis status bits.
@@ -45,7 +50,7 @@ pub struct MotorAxisState {
 
 /// `motor/state`: the board's sample, converted to SI, at the board rate.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, JsonSchema)]
-#[type_name("capstan.MotorState.v3")]
+#[type_name("capstan.MotorState.v4")]
 #[repr(C)]
 pub struct MotorState {
     pub header: Header,
@@ -71,6 +76,9 @@ pub struct MotorState {
     /// without the lease holder's answer to that cycle's state (late, or
     /// no controller): the loop's deadline misses.
     pub missed_answers: u32,
+    /// Since `motor-io` started: the lease holder's commands refused as
+    /// invalid (non-finite, or far outside the stroke).
+    pub rejected_commands: u32,
     pub axes: [MotorAxisState; DOFS],
 }
 
@@ -79,6 +87,9 @@ impl MotorState {
     pub const HOLDING: u8 = 1 << 0;
     /// The serial link is down; `motor-io` is reconnecting.
     pub const LINK_DOWN: u8 = 1 << 1;
+    /// Holding because the lease holder's latest command was invalid: the
+    /// holder is alive but broken, and a standby takes over.
+    pub const REJECTING: u8 = 1 << 2;
 }
 
 /// What an axis is told to do: the motor-board protocol's own modes, so
@@ -310,6 +321,16 @@ pub struct AdsShape {
     pub failed_modules: u8,
 }
 
+impl AdsShape {
+    /// Every module healthy and every value finite: a sample to act on.
+    /// (Consumers check both: a publisher may be broken.)
+    pub fn is_healthy(&self) -> bool {
+        self.failed_modules == 0
+            && self.phi_l_rad.is_finite()
+            && self.theta_rad.iter().all(|t| t.is_finite())
+    }
+}
+
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, JsonSchema)]
 #[repr(C)]
 pub struct ImuSample {
@@ -435,6 +456,8 @@ pub mod service {
     pub const SIM_I2C: &str = "capstan/sim/i2c";
     /// Event: an `sim/i2c` request is waiting.
     pub const SIM_I2C_REQUEST: &str = "capstan/sim/i2c/request";
+    /// Request-response: inject a fault into the simulated rig.
+    pub const SIM_FAULT: &str = "capstan/sim/fault";
     /// Event: a controller published a `motor/command` sample. `motor-io`
     /// waits on it to send the answer to a state in the same board cycle.
     pub const MOTOR_COMMAND_READY: &str = "capstan/motor/command/ready";
