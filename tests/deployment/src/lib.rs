@@ -131,6 +131,17 @@ impl Container {
             .unwrap_or_else(|e| panic!("nsenter {args:?}: {e}"))
     }
 
+    /// `args` started inside, running on beside the test; its output piped.
+    pub fn spawn(&self, args: &[&str]) -> Child {
+        Command::new("nsenter")
+            .args(["-t", &self.init_pid.to_string(), "-a"])
+            .args(args)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap_or_else(|e| panic!("nsenter {args:?}: {e}"))
+    }
+
     /// `args` run inside; they must succeed. Returns stdout.
     pub fn must(&self, args: &[&str]) -> String {
         let out = self.exec(args);

@@ -4,7 +4,11 @@
 //! experiment runs on the deployed services and tracks, each service
 //! killed (SIGKILL) or hung (SIGSTOP, caught by the watchdog) is restarted
 //! by systemd with the system tracking again, motor-io holds within 20 ms
-//! of the controller's last command, and a full log disk stops nothing.
+//! of the controller's last command; then faults injected into the running
+//! deployment (`capstan fault`): the serial cable pulled, ADS modules
+//! unplugged, frozen and saturated, a broken controller's NaN and absurd
+//! commands, a rogue publisher on `motor/command` and NaN `ads/shape`
+//! samples, each survived without a restart; a full log disk stops nothing.
 
 use deployment::Container;
 use std::time::Duration;
@@ -23,27 +27,32 @@ fn unit(service: &str) -> String {
     format!("capstan-{service}.service")
 }
 
+/// `capstan ARGS` inside, as the services' user (iceoryx2 shares memory
+/// with its owner only); its stdout.
+fn capstan(c: &Container, args: &[&str]) -> String {
+    let mut command = vec!["runuser", "-u", "capstan", "--", "capstan"];
+    command.extend_from_slice(args);
+    c.must(&command)
+}
+
 /// The paper's experiment on the deployed services, one scheme for
 /// `seconds`: its JSON report.
 fn experiment(c: &Container, scheme: &str, seconds: u32) -> serde_json::Value {
-    // As the services' user: iceoryx2 shares memory with its owner only.
     let json = format!("/tmp/{scheme}-{}.json", deployment::unique());
-    c.must(&[
-        "runuser",
-        "-u",
-        "capstan",
-        "--",
-        "capstan",
-        "experiment",
-        "--live",
-        "--attach",
-        "--scheme",
-        scheme,
-        "--duration",
-        &seconds.to_string(),
-        "--json",
-        &json,
-    ]);
+    capstan(
+        c,
+        &[
+            "experiment",
+            "--live",
+            "--attach",
+            "--scheme",
+            scheme,
+            "--duration",
+            &seconds.to_string(),
+            "--json",
+            &json,
+        ],
+    );
     serde_json::from_str(&c.must(&["cat", &json])).unwrap()
 }
 
@@ -161,6 +170,10 @@ fn deployed_under_systemd_it_comes_up_tracks_and_survives_every_service_failing(
     );
     assert!(holds.iter().all(|&ms| ms <= 20.0), "holds {holds:?} ms");
 
+    survives_the_serial_cable_pulled(&c);
+    survives_ads_module_faults(&c);
+    survives_bad_commands_and_samples(&c);
+
     // The log's disk full (a 2 MB file system where the logs go; the
     // logger writes about 4 MB/s): the logger counts what it loses and
     // stays up, control goes on.
@@ -183,6 +196,133 @@ fn deployed_under_systemd_it_comes_up_tracks_and_survives_every_service_failing(
         journal.contains("counting lost messages"),
         "the logger reports the loss:\n{journal}"
     );
+}
+
+/// How often `needle` appears in `service`'s journal.
+fn journal_count(c: &Container, service: &str, needle: &str) -> usize {
+    c.must(&["journalctl", "--no-pager", "-u", &unit(service)])
+        .matches(needle)
+        .count()
+}
+
+/// Waits until `service`'s journal says `needle` once more than `before`.
+fn wait_for_journal(c: &Container, service: &str, needle: &str, before: usize, within_s: u64) {
+    c.wait_until(
+        &format!("{service} says {needle:?}"),
+        Duration::from_secs(within_s),
+        || journal_count(c, service, needle) > before,
+    );
+}
+
+/// Every service's restart count.
+fn all_restarts(c: &Container) -> Vec<u64> {
+    SERVICES.iter().map(|s| restarts(c, s)).collect()
+}
+
+/// The motor board's serial cable pulled for 1 s: motor-io reopens the
+/// port when it is back, in-process (no restart), and the system tracks.
+fn survives_the_serial_cable_pulled(c: &Container) {
+    let before = all_restarts(c);
+    let back = journal_count(c, "motor-io", "the board's link is back");
+    capstan(c, &["fault", "serial", "--unplug-ms", "1000"]);
+    wait_for_journal(c, "motor-io", "the board's link is back", back, 10);
+    assert_eq!(all_restarts(c), before, "reconnected without a restart");
+    assert_tracks(c, "after the serial cable was pulled for 1 s");
+}
+
+/// The controller's `sensing` flag, from its next status.
+fn sensing(c: &Container) -> bool {
+    let line = capstan(c, &["echo", "controller/status", "--count", "1"]);
+    let status: serde_json::Value = serde_json::from_str(line.trim()).unwrap();
+    status["sensing"] == 1
+}
+
+/// Each ADS module unplugged, frozen or pegged at full scale on the I2C
+/// bus for 2 s: the ads service names the module and the fault, the
+/// controller runs on its last estimates meanwhile, the module rejoins
+/// when it is healthy again, nothing restarts, and the system tracks.
+fn survives_ads_module_faults(c: &Container) {
+    let before = all_restarts(c);
+    let faults = [
+        ("tip", "unplugged", "tip (no answer on the bus)"),
+        ("base", "frozen", "base (frozen)"),
+        ("proximal", "saturated", "proximal (saturated)"),
+    ];
+    for (module, fault, says) in faults {
+        let (named, healthy) = (
+            journal_count(c, "ads", says),
+            journal_count(c, "ads", "every ADS module is healthy"),
+        );
+        let injected = std::time::Instant::now();
+        capstan(c, &["fault", "imu", module, fault]);
+        wait_for_journal(c, "ads", says, named, 5);
+        let named_s = injected.elapsed().as_secs_f64();
+        c.wait_until(
+            &format!("the controller knows of {module} {fault}"),
+            Duration::from_secs(5),
+            || !sensing(c),
+        );
+        std::thread::sleep(Duration::from_secs(2));
+        let healed = std::time::Instant::now();
+        capstan(c, &["fault", "imu", module, "healthy"]);
+        wait_for_journal(c, "ads", "every ADS module is healthy", healthy, 10);
+        let rejoined_s = healed.elapsed().as_secs_f64();
+        c.wait_until(
+            &format!("the controller senses again after {module} {fault}"),
+            Duration::from_secs(5),
+            || sensing(c),
+        );
+        // Polled every 100 ms through the journal: upper bounds.
+        eprintln!(
+            "ADS module {module} {fault}: named within {named_s:.1} s, rejoined within {rejoined_s:.1} s"
+        );
+    }
+    assert_eq!(all_restarts(c), before, "no service restarted");
+    assert_tracks(c, "after the ADS module faults");
+}
+
+/// A broken controller (it takes the lease, then sends NaN or 1 m): motor-io
+/// refuses and holds, the deployed controller takes the lease back. Then
+/// a rogue publisher on `motor/command` (no lease) and a broken ADS
+/// publishing NaN `ads/shape` samples flagged healthy, both during a run:
+/// ignored, the system tracks.
+fn survives_bad_commands_and_samples(c: &Container) {
+    let before = all_restarts(c);
+    for kind in ["nan", "absurd"] {
+        let out = capstan(c, &["fault", "commands", kind, "--for-s", "1"]);
+        let r: serde_json::Value = serde_json::from_str(&out).unwrap();
+        eprintln!("a broken controller's {kind} commands: {r}");
+        assert!(r["rejected_commands"].as_u64().unwrap() > 0, "{kind}: {r}");
+        assert!(r["states_rejecting"].as_u64().unwrap() > 0, "{kind}: {r}");
+        let lost_s = r["lease_lost_after_s"].as_f64();
+        assert!(
+            lost_s.is_some_and(|s| s < 0.5),
+            "{kind}: the deployed controller takes the lease back: {r}"
+        );
+        // The servo settling on the last valid command; 1 m clamped would
+        // have run the tendon 3 mm toward the end of its stroke by then.
+        let moved_m = r["largest_motion_while_holding_m"].as_f64().unwrap();
+        assert!(moved_m < 1e-3, "{kind}: moved {moved_m} m");
+    }
+    let as_capstan = ["runuser", "-u", "capstan", "--", "capstan", "fault"];
+    let rogue = c.spawn(&[&as_capstan[..], &["commands", "rogue", "--for-s", "14"]].concat());
+    let shapes = c.spawn(&[&as_capstan[..], &["shape", "--for-s", "14"]].concat());
+    assert_tracks(c, "with a rogue publisher and NaN ads/shape samples");
+    let rogue = rogue.wait_with_output().unwrap();
+    let shapes = shapes.wait_with_output().unwrap();
+    assert!(rogue.status.success() && shapes.status.success());
+    let r: serde_json::Value = serde_json::from_slice(&rogue.stdout).unwrap();
+    eprintln!(
+        "a rogue publisher: {r}; NaN shapes: {}",
+        String::from_utf8_lossy(&shapes.stdout).trim()
+    );
+    assert_eq!(
+        r["states_holding"], 0,
+        "motor-io never held for the rogue: {r}"
+    );
+    assert!(r["commands_sent"].as_u64().unwrap() > 10_000, "{r}");
+    assert_eq!(all_restarts(c), before, "no service restarted");
+    assert_tracks(c, "after the broken controller and the rogue publishers");
 }
 
 /// For every gap of over 15 ms in `motor/command` while `motor/state` kept
