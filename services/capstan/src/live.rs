@@ -318,7 +318,7 @@ impl Runs<'_> {
             real_time::repeat_until_kept(&what, MAX_RUN_GAP_S, |_| {
                 let (trace, tally) = self.run(scheme, scenario, seed, duration_s)?;
                 let pace = Pace::of(trace.time_s.iter().copied(), duration_s)
-                    .with_board_timeouts(tally.board_timeouts);
+                    .with_board_timeouts(tally.pace.board_timeouts);
                 Ok(((trace, tally), pace))
             })?;
         tally.attempts = attempts;
@@ -427,10 +427,8 @@ pub struct TruthTally {
     /// The runs it took to get one in real time (see [`real_time`]).
     pub attempts: u32,
     /// The kept run's samples per sample expected, its longest gap and its
-    /// board cycles timed out.
+    /// board cycles timed out (`record` counts those).
     pub pace: Pace,
-    #[serde(skip)]
-    board_timeouts: u64,
 }
 
 impl TruthTally {
@@ -476,7 +474,7 @@ fn record(
             let time_s = node::scenario_time_s(epoch_ns, s.header.sample_time_ns);
             let timed_out = s.board_flags & board::BoardFlags::HEARTBEAT_TIMEOUT != 0;
             if timed_out && (0.0..duration_s).contains(&time_s) {
-                tally.board_timeouts += 1;
+                tally.pace.board_timeouts += 1;
             }
         }
         if Instant::now() > deadline {
