@@ -397,26 +397,11 @@ impl LiveBench {
             }
             std::thread::sleep(Duration::from_millis(5));
         }
-        let pending = ports
+        let alive = || guard(system, node).map_err(|e| format!("{e:#}"));
+        ports
             .motor
-            .ask_lease(instance)
-            .map_err(anyhow::Error::msg)?;
-        loop {
-            guard(system, node)?;
-            if let Some(grant) = pending.receive().map_err(|e| anyhow!("{e:?}"))? {
-                if grant.instance_id == instance {
-                    return Ok(grant.lease_epoch);
-                }
-                bail!(
-                    "motor-io granted the lease to instance {}",
-                    grant.instance_id
-                );
-            }
-            if Instant::now() > deadline {
-                bail!("motor-io did not grant the lease within {START_TIMEOUT:?}");
-            }
-            std::thread::sleep(Duration::from_millis(2));
-        }
+            .take_lease(instance, deadline, alive)
+            .map_err(|e| anyhow!("{e} (waited up to {START_TIMEOUT:?})"))
     }
 }
 

@@ -233,20 +233,15 @@ fn observe(
 
 /// Asks `motor-io` for the lease; its epoch.
 fn take_lease(node: &Node<Ipc>, ports: &CommandPorts, me: u64) -> Result<u64> {
-    let pending = ports.ask_lease(me).map_err(anyhow::Error::msg)?;
     let deadline = Instant::now() + Duration::from_secs(2);
-    while Instant::now() < deadline && node::keep_running(node, Duration::from_millis(1)) {
-        if let Some(grant) = pending.receive().map_err(|e| anyhow!("{e:?}"))? {
-            if grant.instance_id == me {
-                return Ok(grant.lease_epoch);
-            }
-            bail!(
-                "motor-io granted the lease to instance {}",
-                grant.instance_id
-            );
-        }
-    }
-    bail!("motor-io did not grant the lease within 2 s: is it running?")
+    let alive = || {
+        node::keep_running(node, Duration::ZERO)
+            .then_some(())
+            .ok_or_else(|| "interrupted".to_string())
+    };
+    ports
+        .take_lease(me, deadline, alive)
+        .map_err(|e| anyhow!("{e} (waited 2 s)"))
 }
 
 /// Publishes non-finite `ads/shape` samples flagged healthy for `span`.

@@ -42,6 +42,37 @@ impl CommandPorts {
             .map_err(|e| format!("motor/lease request: {e:?}"))
     }
 
+    /// Asks for the lease and waits for `motor-io`'s grant until
+    /// `deadline`, calling `alive` between polls (its error ends the wait:
+    /// a service died, or this process was told to stop); the epoch.
+    pub fn take_lease(
+        &self,
+        instance_id: u64,
+        deadline: std::time::Instant,
+        mut alive: impl FnMut() -> Result<(), String>,
+    ) -> Result<u64, String> {
+        let pending = self.ask_lease(instance_id)?;
+        loop {
+            alive()?;
+            if let Some(grant) = pending
+                .receive()
+                .map_err(|e| format!("motor/lease: {e:?}"))?
+            {
+                if grant.instance_id == instance_id {
+                    return Ok(grant.lease_epoch);
+                }
+                return Err(format!(
+                    "motor-io granted the lease to instance {}",
+                    grant.instance_id
+                ));
+            }
+            if std::time::Instant::now() > deadline {
+                return Err("motor-io did not grant the lease in time: is it running?".into());
+            }
+            std::thread::sleep(std::time::Duration::from_millis(1));
+        }
+    }
+
     /// Publishes `command` and wakes `motor-io`, which is waiting for it.
     pub fn send(&self, command: MotorCommand) -> bool {
         let sent = self.commands.send_copy(command).is_ok();
