@@ -1,103 +1,147 @@
-//! The angle-detecting system dies under the mixed scheme and comes back:
+//! The angle-detecting system fails under the mixed scheme and comes back:
+//! the whole `ads` service killed and restarted, or one module failing on
+//! the simulated I2C bus (unplugged, frozen, pegged at full scale, injected
+//! with `capstan fault imu`) and healthy again. Each time
 //! `controller/status` flags the loss within half a second, the scheme
-//! runs on its last estimates (the tube is still) and keeps the tip on
-//! the reference, and a restarted `ads` is taken back once its modules
-//! have warmed up.
+//! runs on its last estimates (the tube is still) and keeps the tip on the
+//! reference, and the ADS is taken back once its modules have warmed up.
 
 use std::time::{Duration, Instant};
 use testkit::LiveRig;
 
-#[test]
-fn an_ads_outage_is_flagged_the_tip_stays_on_track_and_the_new_ads_is_taken_back() {
+/// A live system with the mixed scheme on a still tube, sensing.
+fn sensing_rig(tag: &str) -> (LiveRig, Watch) {
     let mut scenario = eval::Scenario::paper();
     scenario.configuration.changes.clear();
     let mut rig = LiveRig::start(
         env!("CARGO_BIN_EXE_controller"),
-        "outage",
+        tag,
         &scenario.to_commented_toml(),
         &[],
     );
     rig.add("ads", &["--initial-phi-l-deg", "160"]);
     rig.add("change-detector", &[]);
     rig.add("controller", &["--scheme", "mixed"]);
-    let node = node::open_node(&node::Domain::new(&rig.domain).unwrap(), "test-observer").unwrap();
-    let status =
-        msgs::subscriber::<msgs::ControllerStatus>(&node, msgs::service::CONTROLLER_STATUS)
-            .unwrap();
-    let truth = msgs::subscriber::<msgs::Truth>(&node, msgs::service::TRUTH).unwrap();
-    let refs = msgs::subscriber::<msgs::Reference>(&node, msgs::service::REFERENCE).unwrap();
-    let mut watch = Watch::default();
-    // Up and sensing, 3 s to settle from rest, then 3 s of tracking.
-    watch.until(&status, &truth, &refs, Duration::from_secs(20), |w| {
-        w.sensing == Some(true)
-    });
-    watch.run(&status, &truth, &refs, Duration::from_secs(3));
+    let mut watch = Watch::open(&rig.domain);
+    // Up and sensing, 3 s to settle from rest.
+    watch.until(Duration::from_secs(20), |w| w.sensing == Some(true));
+    watch.run(Duration::from_secs(3));
+    (rig, watch)
+}
+
+/// The tip's worst error before, during and after an outage that `lose`
+/// starts and `restore` ends, and how long the loss took to be flagged
+/// and the ADS to be taken back; each asserted.
+fn outage(
+    what: &str,
+    (rig, watch): (&mut LiveRig, &mut Watch),
+    lose: impl FnOnce(&mut LiveRig),
+    restore: impl FnOnce(&mut LiveRig),
+) {
     watch.worst_mm = 0.0;
-    watch.run(&status, &truth, &refs, Duration::from_secs(3));
+    watch.run(Duration::from_secs(3));
     let before_mm = std::mem::take(&mut watch.worst_mm);
 
-    rig.kill("ads");
-    let killed = Instant::now();
-    watch.until(&status, &truth, &refs, Duration::from_secs(2), |w| {
-        w.sensing == Some(false)
-    });
-    let flagged_s = killed.elapsed().as_secs_f64();
-    watch.run(&status, &truth, &refs, Duration::from_secs(3));
+    lose(rig);
+    let lost = Instant::now();
+    watch.until(Duration::from_secs(2), |w| w.sensing == Some(false));
+    let flagged_s = lost.elapsed().as_secs_f64();
+    watch.run(Duration::from_secs(3));
     let during_mm = std::mem::take(&mut watch.worst_mm);
 
-    rig.add("ads", &["--initial-phi-l-deg", "160"]);
-    let restarted = Instant::now();
-    watch.until(&status, &truth, &refs, Duration::from_secs(10), |w| {
-        w.sensing == Some(true)
-    });
-    let back_s = restarted.elapsed().as_secs_f64();
-    watch.run(&status, &truth, &refs, Duration::from_secs(2));
+    restore(rig);
+    let restored = Instant::now();
+    watch.until(Duration::from_secs(10), |w| w.sensing == Some(true));
+    let back_s = restored.elapsed().as_secs_f64();
+    watch.run(Duration::from_secs(2));
     let after_mm = watch.worst_mm;
-    rig.stop();
 
     eprintln!(
-        "tip within {before_mm:.3} mm before, {during_mm:.3} mm during, {after_mm:.3} mm after; \
-         loss flagged after {flagged_s:.2} s, new ads taken back after {back_s:.2} s"
+        "{what}: tip within {before_mm:.3} mm before, {during_mm:.3} mm during, {after_mm:.3} mm after; \
+         loss flagged after {flagged_s:.2} s, ADS taken back after {back_s:.2} s"
     );
-    assert!(flagged_s < 0.5, "loss flagged after {flagged_s} s");
+    assert!(flagged_s < 0.5, "{what}: loss flagged after {flagged_s} s");
     assert!(
         during_mm < 1.0,
-        "tip {during_mm} mm off the reference without the ADS"
+        "{what}: tip {during_mm} mm off the reference without the ADS"
     );
     assert!(
         after_mm < 1.0,
-        "tip {after_mm} mm off after the ADS came back"
+        "{what}: tip {after_mm} mm off after the ADS came back"
     );
-    assert!(back_s < 5.0, "taken back after {back_s} s");
+    assert!(back_s < 5.0, "{what}: taken back after {back_s} s");
+}
+
+#[test]
+fn an_ads_outage_is_flagged_the_tip_stays_on_track_and_the_new_ads_is_taken_back() {
+    let (mut rig, mut watch) = sensing_rig("outage");
+    outage(
+        "ads killed",
+        (&mut rig, &mut watch),
+        |rig| rig.kill("ads"),
+        |rig| rig.add("ads", &["--initial-phi-l-deg", "160"]),
+    );
+    rig.stop();
+}
+
+#[test]
+fn a_module_failing_on_the_bus_is_flagged_the_tip_stays_on_track_and_it_rejoins() {
+    let (mut rig, mut watch) = sensing_rig("module");
+    let capstan = testkit::sibling_binary(env!("CARGO_BIN_EXE_controller"), "capstan");
+    let fault = |rig: &mut LiveRig, kind: &str| {
+        let args = ["fault", "imu", "tip", kind, "--domain", &rig.domain];
+        testkit::succeed(std::process::Command::new(&capstan).args(args));
+    };
+    for kind in ["unplugged", "frozen", "saturated"] {
+        outage(
+            &format!("tip module {kind}"),
+            (&mut rig, &mut watch),
+            |rig| fault(rig, kind),
+            |rig| fault(rig, "healthy"),
+        );
+    }
+    rig.stop();
 }
 
 /// What the test sees: the controller's sensing flag and the tip's worst
 /// distance from the reference at the same time.
-#[derive(Default)]
 struct Watch {
     sensing: Option<bool>,
     refs: Vec<(u64, [f64; 2])>,
     worst_mm: f64,
+    status: Sub<msgs::ControllerStatus>,
+    truth: Sub<msgs::Truth>,
+    references: Sub<msgs::Reference>,
+    _node: iceoryx2::node::Node<iceoryx2::service::ipc::Service>,
 }
 
 type Sub<T> = iceoryx2::port::subscriber::Subscriber<iceoryx2::service::ipc::Service, T, ()>;
 
 impl Watch {
-    fn poll(
-        &mut self,
-        status: &Sub<msgs::ControllerStatus>,
-        truth: &Sub<msgs::Truth>,
-        refs: &Sub<msgs::Reference>,
-    ) {
-        while let Ok(Some(s)) = status.receive() {
+    fn open(domain: &str) -> Self {
+        let node = node::open_node(&node::Domain::new(domain).unwrap(), "test-observer").unwrap();
+        let service = msgs::service::CONTROLLER_STATUS;
+        Self {
+            sensing: None,
+            refs: vec![],
+            worst_mm: 0.0,
+            status: msgs::subscriber(&node, service).unwrap(),
+            truth: msgs::subscriber(&node, msgs::service::TRUTH).unwrap(),
+            references: msgs::subscriber(&node, msgs::service::REFERENCE).unwrap(),
+            _node: node,
+        }
+    }
+
+    fn poll(&mut self) {
+        while let Ok(Some(s)) = self.status.receive() {
             if s.active == 1 {
                 self.sensing = Some(s.sensing == 1);
             }
         }
-        while let Ok(Some(r)) = refs.receive() {
+        while let Ok(Some(r)) = self.references.receive() {
             self.refs.push((r.header.sample_time_ns, r.chi_ref_m));
         }
-        while let Ok(Some(t)) = truth.receive() {
+        while let Ok(Some(t)) = self.truth.receive() {
             let i = self
                 .refs
                 .partition_point(|r| r.0 <= t.header.sample_time_ns);
@@ -110,31 +154,18 @@ impl Watch {
         std::thread::sleep(Duration::from_millis(2));
     }
 
-    fn run(
-        &mut self,
-        s: &Sub<msgs::ControllerStatus>,
-        t: &Sub<msgs::Truth>,
-        r: &Sub<msgs::Reference>,
-        d: Duration,
-    ) {
+    fn run(&mut self, d: Duration) {
         let start = Instant::now();
         while start.elapsed() < d {
-            self.poll(s, t, r);
+            self.poll();
         }
     }
 
-    fn until(
-        &mut self,
-        s: &Sub<msgs::ControllerStatus>,
-        t: &Sub<msgs::Truth>,
-        r: &Sub<msgs::Reference>,
-        limit: Duration,
-        done: impl Fn(&Self) -> bool,
-    ) {
+    fn until(&mut self, limit: Duration, done: impl Fn(&Self) -> bool) {
         let start = Instant::now();
         while !done(self) {
             assert!(start.elapsed() < limit, "not within {limit:?}");
-            self.poll(s, t, r);
+            self.poll();
         }
     }
 }
