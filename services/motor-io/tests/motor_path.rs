@@ -271,3 +271,44 @@ fn a_lost_board_link_is_reopened_and_the_loop_resumes_without_a_restart() {
         assert!(p.terminate().success());
     }
 }
+
+#[test]
+fn a_pulled_serial_cable_is_survived_in_process_holding_until_a_fresh_command() {
+    let tag = format!("u{}", std::process::id());
+    let (others, io) = start_loop(&tag, &[]);
+    wait_until_commanding(&tag);
+    let capstan = testkit::sibling_binary(env!("CARGO_BIN_EXE_motor-io"), "capstan");
+    let pull = ["fault", "serial", "--unplug-ms", "500", "--domain", &tag];
+    testkit::succeed(std::process::Command::new(&capstan).args(pull));
+    let (_, states) = watch(&tag, Duration::from_secs(3));
+    // While the cable is out, no board frame, no state.
+    let (i, gap_ns) = states
+        .windows(2)
+        .map(|w| w[1].header.sample_time_ns - w[0].header.sample_time_ns)
+        .enumerate()
+        .max_by_key(|&(_, ns)| ns)
+        .expect("states before and after");
+    let gap_s = gap_ns as f64 * 1e-9;
+    assert!((0.4..2.0).contains(&gap_s), "the link was out {gap_s} s");
+    let (before, after) = (&states[i], &states[i + 1..]);
+    assert_eq!(
+        after[0].header.seq,
+        before.header.seq + 1,
+        "the same motor-io publishes on: reconnected in-process"
+    );
+    assert!(
+        after[0].io_flags & msgs::MotorState::HOLDING != 0,
+        "it holds at first: the command from before the loss is not applied"
+    );
+    assert!(
+        after
+            .iter()
+            .any(|s| s.io_flags & msgs::MotorState::HOLDING == 0),
+        "the controller commands again"
+    );
+    eprintln!("the link was out {gap_s:.3} s");
+    assert!(io.terminate().success(), "motor-io stayed up throughout");
+    for p in others {
+        assert!(p.terminate().success());
+    }
+}
