@@ -198,8 +198,14 @@ mod tests {
             assert!(!d.command && !d.request_lease);
         }
         // The active instance died: motor-io holds.
+        fails_over_after_failover_cycles(&mut r, HolderSeen::Holding);
+    }
+
+    /// `r` asks for the lease once, at the last of FAILOVER_CYCLES states
+    /// `seen` from the holder, and takes over when granted.
+    fn fails_over_after_failover_cycles(r: &mut LeaseRole, seen: HolderSeen) {
         let asked: Vec<bool> = (0..FAILOVER_CYCLES)
-            .map(|_| r.on_state(OTHER, 1, HolderSeen::Holding).request_lease)
+            .map(|_| r.on_state(OTHER, 1, seen).request_lease)
             .collect();
         assert_eq!(asked.iter().filter(|&&a| a).count(), 1);
         assert!(asked[FAILOVER_CYCLES as usize - 1]);
@@ -235,13 +241,7 @@ mod tests {
     fn a_standby_takes_over_from_a_holder_whose_commands_are_all_invalid() {
         let mut r = LeaseRole::new(ME, false);
         // It never commanded validly: motor-io rejects and holds from the start.
-        let asked: Vec<bool> = (0..FAILOVER_CYCLES)
-            .map(|_| r.on_state(OTHER, 1, HolderSeen::Rejecting).request_lease)
-            .collect();
-        assert_eq!(asked.iter().filter(|&&a| a).count(), 1);
-        assert!(asked[FAILOVER_CYCLES as usize - 1]);
-        r.granted(2);
-        assert!(r.on_state(ME, 2, HolderSeen::Holding).took_over);
+        fails_over_after_failover_cycles(&mut r, HolderSeen::Rejecting);
     }
 
     #[test]

@@ -152,6 +152,21 @@ fn watch(tag: &str, span: Duration) -> (Vec<msgs::Truth>, Vec<msgs::MotorState>)
     (t, s)
 }
 
+/// The states after a lost link came back: held at first (the command
+/// from before the loss is not applied), then commanded again.
+fn holds_then_obeys(after: &[msgs::MotorState]) {
+    let holding = |s: &msgs::MotorState| s.io_flags & msgs::MotorState::HOLDING != 0;
+    let first = after.first().expect("motor-io reads the board again");
+    assert!(
+        holding(first),
+        "it holds at first: the command from before the loss is not applied"
+    );
+    assert!(
+        after.iter().any(|s| !holding(s)),
+        "the controller commands again"
+    );
+}
+
 fn wait_until_commanding(tag: &str) {
     let deadline = Instant::now() + Duration::from_secs(15);
     loop {
@@ -254,17 +269,7 @@ fn a_lost_board_link_is_reopened_and_the_loop_resumes_without_a_restart() {
         .position(|w| w[1].board_time_us < w[0].board_time_us)
         .map_or(0, |i| i + 1);
     let after = &after[back..];
-    let first = after.first().expect("motor-io reads the board again");
-    assert!(
-        first.io_flags & msgs::MotorState::HOLDING != 0,
-        "it holds at first: the command from before the loss is not applied"
-    );
-    assert!(
-        after
-            .iter()
-            .any(|s| s.io_flags & msgs::MotorState::HOLDING == 0),
-        "the controller commands again"
-    );
+    holds_then_obeys(after);
     assert!(io.terminate().success(), "motor-io stayed up throughout");
     assert!(rig.terminate().success());
     for p in others {
@@ -296,16 +301,7 @@ fn a_pulled_serial_cable_is_survived_in_process_holding_until_a_fresh_command() 
         before.header.seq + 1,
         "the same motor-io publishes on: reconnected in-process"
     );
-    assert!(
-        after[0].io_flags & msgs::MotorState::HOLDING != 0,
-        "it holds at first: the command from before the loss is not applied"
-    );
-    assert!(
-        after
-            .iter()
-            .any(|s| s.io_flags & msgs::MotorState::HOLDING == 0),
-        "the controller commands again"
-    );
+    holds_then_obeys(after);
     eprintln!("the link was out {gap_s:.3} s");
     assert!(io.terminate().success(), "motor-io stayed up throughout");
     for p in others {
