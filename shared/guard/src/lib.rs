@@ -313,6 +313,11 @@ mod tests {
         instance_id: 1,
         epoch: 1,
     };
+    /// Never granted the lease.
+    const ROGUE: Lease = Lease {
+        instance_id: 9,
+        epoch: 1,
+    };
 
     fn command(from: Lease, position_m: f64, tension_ff_n: f64) -> Command {
         Command {
@@ -333,12 +338,8 @@ mod tests {
     #[test]
     fn only_the_lease_holder_commands() {
         let mut g = guard();
-        let rogue = Lease {
-            instance_id: 9,
-            epoch: 1,
-        };
         assert!(matches!(
-            g.accept(0.0, &command(rogue, 5e-3, 0.0)),
+            g.accept(0.0, &command(ROGUE, 5e-3, 0.0)),
             Err(Rejection::NotLeaseHolder { .. })
         ));
         let old_epoch = Lease {
@@ -437,11 +438,7 @@ mod tests {
     #[test]
     fn a_silent_holder_is_not_reported_as_rejected() {
         let mut g = guard();
-        let rogue = Lease {
-            instance_id: 9,
-            epoch: 1,
-        };
-        let _ = g.accept(0.0, &command(rogue, f64::NAN, 0.0));
+        let _ = g.accept(0.0, &command(ROGUE, f64::NAN, 0.0));
         let out = g.output(0.0, DT);
         assert!(
             out.holding && !out.rejecting,
