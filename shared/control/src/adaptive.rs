@@ -72,15 +72,6 @@ impl AdaptiveDof {
         }
     }
 
-    fn unit_loop(&self) -> HysteresisParams {
-        HysteresisParams {
-            c: 1.0,
-            alpha_per_m: self.params.alpha_per_m,
-            beta: -self.params.alpha_per_m,
-            offset_m: 0.0,
-        }
-    }
-
     /// One control cycle: the servo set-point for this DOF.
     fn step(&mut self, time_s: f64, chi_in_m: f64, r: (f64, f64), dt_s: f64) -> f64 {
         let (chi_ref_m, rate_m_per_s) = r;
@@ -90,6 +81,7 @@ impl AdaptiveDof {
             self.started = true;
         }
         self.zn = self
+            .params
             .unit_loop()
             .advance_z(self.zn, chi_in_m - self.last_chi_in_m);
         self.last_chi_in_m = chi_in_m;
@@ -134,14 +126,14 @@ impl AdaptiveDof {
         let error = y - (c * u + h * zn + d);
         let norm = 1.0 + g.gamma_c * u * u + g.gamma_h * zn * zn + g.gamma_d;
         let c = (c + g.gamma_c * u * error / norm).clamp(0.2, 2.0);
-        let alpha_per_mm = p.alpha_per_m * 1e-3;
-        let h = (h + g.gamma_h * zn * error / norm).clamp(1e-4, (0.5 * c / alpha_per_mm).min(3.0));
+        let full_dead_zone_mm = p.max_half_gap_m(c) * 1e3;
+        let h = (h + g.gamma_h * zn * error / norm).clamp(1e-4, full_dead_zone_mm.min(3.0));
         let d = (d + g.gamma_d * error / norm).clamp(-5.0, 5.0);
         self.reseed(HysteresisParams {
             c,
-            alpha_per_m: p.alpha_per_m,
             beta: -p.alpha_per_m * h * 1e-3,
             offset_m: d * 1e-3,
+            ..p
         });
     }
 }

@@ -83,6 +83,14 @@ impl DofCalibration {
             check(&format!("{name}.alpha_per_m"), h.alpha_per_m, 0.0, 1e9)?;
             check(&format!("{name}.beta"), h.beta, -10.0, 10.0)?;
             check(&format!("{name}.offset_m"), h.offset_m, -0.1, 0.1)?;
+            let exponent = h.transition_exponent;
+            check(&format!("{name}.transition_exponent"), exponent, 0.0, 1.0)?;
+            if !h.is_valid() {
+                return Err(format!(
+                    "{name}: beta {} with alpha_per_m {} and c {} is a gap wider than a full dead zone",
+                    h.beta, h.alpha_per_m, h.c
+                ));
+            }
         }
         Ok(())
     }
@@ -103,7 +111,7 @@ mod tests {
     use models::LengthPenalty;
 
     fn calibration() -> Calibration {
-        let h = HysteresisParams::from_shape(0.9, 0.5e-3, 0.8, 0.0);
+        let h = HysteresisParams::from_shape(0.9, 0.5e-3, 0.8, 0.0, 0.0);
         let dof = DofCalibration {
             lookup: LookupTable::new(vec![0.0, 1.0], vec![0.0, 4e-3], vec![0.5, 2.0]).unwrap(),
             feedforward: h,

@@ -1,14 +1,16 @@
-//! How well the paper's continuous model (2)-(3) can describe the truth
-//! plant at all: fitted to the plant's own truth (no sensor noise) at
-//! 160 deg, it still leaves a structural error, because it has one slope
-//! for both branches and an exponential transition where the sheath has a
-//! sharp capstan dead zone. The README quotes this figure.
+//! How well the continuous model can describe the truth plant at all,
+//! fitted to the plant's own truth (no sensor noise) at 160 deg. The
+//! paper's (2), an exponential transition to the branch, leaves a structural
+//! error because the sheath has a sharp capstan dead zone; the straight
+//! transition (exponent 0) that identification may choose removes most of
+//! it. The README quotes these figures.
 
 use control::reference::{RandomSmoothReference, ReferenceShape};
+use models::identify::{fit_hysteresis, fit_hysteresis_among};
 use plant::{AdsParams, AxisCommand, ConfigSchedule, Endoscope, EndoscopeKind, Rig, Tool};
 
-#[test]
-fn hysteresis_model_leaves_a_structural_error_on_the_plant() {
+/// Proximal and distal truth of DOF 0 under a random smooth input, 100 Hz.
+fn truth_sweep() -> (Vec<f64>, Vec<f64>) {
     let input = RandomSmoothReference::new(
         ReferenceShape {
             min_m: 1.5e-3,
@@ -39,11 +41,21 @@ fn hysteresis_model_leaves_a_structural_error_on_the_plant() {
             y.push(out.truth.chi_out_m[0]);
         }
     }
-    let fit = models::identify::fit_hysteresis(&u, &y, 200).unwrap();
-    let rms_mm = fit.rms_error_m * 1e3;
-    eprintln!(
-        "(2)-(3) on the plant at 160 deg: {:?}, RMS {rms_mm:.3} mm",
-        fit.params
+    (u, y)
+}
+
+#[test]
+fn a_sharp_transition_describes_the_plant_far_better_than_the_exponential() {
+    let (u, y) = truth_sweep();
+    let exponential = fit_hysteresis_among(&u, &y, 200, &[1.0]).unwrap();
+    let chosen = fit_hysteresis(&u, &y, 200).unwrap();
+    let (exp_mm, chosen_mm) = (exponential.rms_error_m * 1e3, chosen.rms_error_m * 1e3);
+    eprintln!("exponential (2) on the plant at 160 deg: {exponential:?}, RMS {exp_mm:.3} mm");
+    eprintln!("identified transition: {chosen:?}, RMS {chosen_mm:.3} mm");
+    assert!((0.15..0.5).contains(&exp_mm), "exponential RMS {exp_mm} mm");
+    assert!(
+        chosen.params.transition_exponent <= 0.4,
+        "a capstan dead zone ends in a corner: {chosen:?}"
     );
-    assert!((0.15..0.5).contains(&rms_mm), "RMS {rms_mm} mm");
+    assert!(chosen_mm < 0.3 * exp_mm, "chosen RMS {chosen_mm} mm");
 }

@@ -10,6 +10,15 @@
 //! the exact solution of (2) over a monotone increment, which is stable for
 //! any step size. With `beta < 0` the output lags the input (backlash); the
 //! half-gap between the branches is `-beta / alpha`.
+//!
+//! One generalisation, because (2) reaches its branch exponentially while a
+//! capstan dead zone ends in a sharp corner (fitted to the truth plant, (2)
+//! leaves 0.12 mm RMS unconstrained, 0.28 mm with a physical slope; the
+//! straight transition 0.03 mm): with `w = |z_branch - z| / half_gap`,
+//! `dw/d|chi_in| = -alpha * w^p`. The transition exponent `p = 1` is (2)
+//! itself; `p = 0` is the classical backlash (play) operator, whose `z`
+//! crosses the gap at a constant rate and stops at the branch. Every `p` in
+//! `[0, 1]` has a closed-form solution over a monotone increment.
 
 use serde::{Deserialize, Serialize};
 
@@ -21,27 +30,60 @@ pub struct HysteresisParams {
     pub c: f64,
     /// Rate at which `z` reaches its branch, per metre of input travel.
     pub alpha_per_m: f64,
-    /// Coupling of input rate into `z`; `-c/2 <= beta <= 0` for backlash.
+    /// Coupling of input rate into `z`; `beta <= 0` for backlash, and at
+    /// least `-c / 2^p` so the tendon never moves backwards after a reversal.
     pub beta: f64,
     pub offset_m: f64,
+    /// Shape of the transition to the branch: 1 is the exponential of (2),
+    /// 0 a straight line ending in a sharp corner (files without it mean 1).
+    #[serde(default = "exponential_transition")]
+    pub transition_exponent: f64,
 }
 
+fn exponential_transition() -> f64 {
+    1.0
+}
+
+/// Exponents this close to 1 use the exponential itself: the closed form
+/// below loses precision as `1 - p` vanishes.
+const EXPONENTIAL_FROM: f64 = 1.0 - 1e-6;
+
 impl HysteresisParams {
-    /// Builds parameters from the branch geometry: mean slope, half-gap and
-    /// the fraction of the slope lost right after a reversal
-    /// (`dead_fraction = 1` is a full dead zone, `beta = -c/2`).
-    pub fn from_shape(c: f64, half_gap_m: f64, dead_fraction: f64, offset_m: f64) -> Self {
-        let beta = -0.5 * c * dead_fraction.clamp(0.0, 1.0);
+    /// Builds parameters from the branch geometry: mean slope, half-gap, the
+    /// fraction of the slope lost right after a reversal (1 is a full dead
+    /// zone) and the transition exponent.
+    pub fn from_shape(
+        c: f64,
+        half_gap_m: f64,
+        dead_fraction: f64,
+        transition_exponent: f64,
+        offset_m: f64,
+    ) -> Self {
+        let p = transition_exponent.clamp(0.0, 1.0);
         let alpha_per_m = if half_gap_m > 1e-12 {
-            -beta / half_gap_m
+            c * dead_fraction.clamp(0.0, 1.0) / (half_gap_m * 2f64.powf(p))
         } else {
             1e6
         };
         Self {
             c,
             alpha_per_m,
-            beta,
+            beta: -alpha_per_m * half_gap_m.max(0.0),
             offset_m,
+            transition_exponent: p,
+        }
+    }
+
+    /// The normalised loop of the same shape: unit slope and unit half-gap,
+    /// no offset. Its `z` is the regressor that makes the output linear in
+    /// `(c, half_gap, offset)`.
+    pub fn unit_loop(&self) -> Self {
+        Self {
+            c: 1.0,
+            alpha_per_m: self.alpha_per_m,
+            beta: -self.alpha_per_m,
+            offset_m: 0.0,
+            transition_exponent: self.transition_exponent,
         }
     }
 
@@ -50,21 +92,33 @@ impl HysteresisParams {
         -self.beta / self.alpha_per_m
     }
 
+    /// The widest half-gap this shape allows at slope `c`: a full dead zone.
+    pub fn max_half_gap_m(&self, c: f64) -> f64 {
+        c / (self.alpha_per_m * 2f64.powf(self.transition_exponent))
+    }
+
     /// Fraction of the mean slope lost right after a reversal.
     pub fn dead_fraction(&self) -> f64 {
-        -2.0 * self.beta / self.c
+        self.half_gap_m() / self.max_half_gap_m(self.c)
     }
 
     /// The physically meaningful set: positive slope and rate, a tendon that
     /// never moves backwards after a reversal, finite values.
     pub fn is_valid(&self) -> bool {
-        [self.c, self.alpha_per_m, self.beta, self.offset_m]
-            .iter()
-            .all(|v| v.is_finite())
+        [
+            self.c,
+            self.alpha_per_m,
+            self.beta,
+            self.offset_m,
+            self.transition_exponent,
+        ]
+        .iter()
+        .all(|v| v.is_finite())
             && self.c > 0.0
             && self.alpha_per_m > 0.0
-            && self.beta >= -0.5 * self.c - 1e-12
             && self.beta <= 0.0
+            && (0.0..=1.0).contains(&self.transition_exponent)
+            && self.half_gap_m() <= self.max_half_gap_m(self.c) * (1.0 + 1e-9)
     }
 
     /// Steady branch value of `z` for an input moving in direction `sign`.
@@ -72,13 +126,23 @@ impl HysteresisParams {
         self.beta / self.alpha_per_m * sign
     }
 
-    /// `z` after an input increment `d_m` from `z` (exact solution of (2)).
+    /// `z` after an input increment `d_m` from `z` (exact solution of the
+    /// transition law over a monotone increment).
     pub fn advance_z(&self, z: f64, d_m: f64) -> f64 {
         if d_m == 0.0 {
             return z;
         }
         let z_ss = self.z_branch(d_m.signum());
-        z_ss + (z - z_ss) * (-self.alpha_per_m * d_m.abs()).exp()
+        let travel = self.alpha_per_m * d_m.abs();
+        let half_gap_m = self.half_gap_m();
+        if self.transition_exponent >= EXPONENTIAL_FROM || half_gap_m <= 0.0 {
+            return z_ss + (z - z_ss) * (-travel).exp();
+        }
+        // d(w^q)/d|chi_in| = -q*alpha with q = 1 - p: w^q falls linearly.
+        let q = 1.0 - self.transition_exponent;
+        let w0 = (z - z_ss).abs() / half_gap_m;
+        let w = (w0.powf(q) - q * travel).max(0.0).powf(q.recip());
+        z_ss + (z - z_ss).signum() * w * half_gap_m
     }
 
     pub fn output_m(&self, chi_in_m: f64, z: f64) -> f64 {
@@ -203,29 +267,43 @@ mod tests {
     use super::*;
 
     fn params() -> HysteresisParams {
-        HysteresisParams::from_shape(0.8, 0.6e-3, 0.9, 0.1e-3)
+        HysteresisParams::from_shape(0.8, 0.6e-3, 0.9, 1.0, 0.1e-3)
+    }
+
+    /// A full dead zone with a straight transition: the backlash operator.
+    fn sharp() -> HysteresisParams {
+        HysteresisParams::from_shape(0.8, 0.6e-3, 1.0, 0.0, 0.1e-3)
+    }
+
+    fn shapes() -> [HysteresisParams; 3] {
+        [
+            params(),
+            sharp(),
+            HysteresisParams::from_shape(0.8, 0.6e-3, 0.9, 0.4, 0.1e-3),
+        ]
     }
 
     #[test]
     fn steady_branches_are_separated_by_the_gap() {
-        let p = params();
-        let mut h = Hysteresis::new(p, 0.0);
-        for i in 0..=1000 {
-            h.step(i as f64 * 2e-5);
+        for p in shapes() {
+            let mut h = Hysteresis::new(p, 0.0);
+            for i in 0..=1000 {
+                h.step(i as f64 * 2e-5);
+            }
+            let up = h.output_m() - p.c * h.chi_in_m() - p.offset_m;
+            for i in (0..=1000).rev() {
+                h.step(i as f64 * 2e-5);
+            }
+            let down = h.output_m() - p.c * h.chi_in_m() - p.offset_m;
+            assert!(
+                (up + p.half_gap_m()).abs() < 1e-6,
+                "{p:?}: pull branch below: {up}"
+            );
+            assert!(
+                (down - p.half_gap_m()).abs() < 1e-6,
+                "{p:?}: release branch above: {down}"
+            );
         }
-        let up = h.output_m() - p.c * h.chi_in_m() - p.offset_m;
-        for i in (0..=1000).rev() {
-            h.step(i as f64 * 2e-5);
-        }
-        let down = h.output_m() - p.c * h.chi_in_m() - p.offset_m;
-        assert!(
-            (up + p.half_gap_m()).abs() < 1e-6,
-            "pull branch below: {up}"
-        );
-        assert!(
-            (down - p.half_gap_m()).abs() < 1e-6,
-            "release branch above: {down}"
-        );
     }
 
     #[test]
@@ -243,31 +321,59 @@ mod tests {
     }
 
     #[test]
-    fn advance_is_step_size_independent() {
-        let p = params();
-        let mut coarse = Hysteresis::new(p, 0.0);
-        let mut fine = Hysteresis::new(p, 0.0);
-        coarse.step(3e-3);
-        for i in 1..=3000 {
-            fine.step(i as f64 * 1e-6);
+    fn straight_transition_is_a_dead_zone_with_a_sharp_corner() {
+        let p = sharp();
+        let mut h = Hysteresis::new(p, 0.0);
+        h.step(5e-3);
+        let y0 = h.output_m();
+        // The input must travel 2*half_gap/c back before the output moves.
+        let dead_m = 2.0 * p.half_gap_m() / p.c;
+        assert!((h.step(5e-3 - 0.999 * dead_m) - y0).abs() < 1e-12);
+        let moved = h.step(5e-3 - dead_m - 1e-4) - y0;
+        assert!((moved + p.c * 1e-4).abs() < 1e-9, "{moved}");
+    }
+
+    #[test]
+    fn exponent_near_one_is_the_exponential() {
+        let exp = params();
+        let mut near = exp;
+        near.transition_exponent = 1.0 - 1e-5;
+        let (mut a, mut b) = (Hysteresis::new(exp, 0.0), Hysteresis::new(near, 0.0));
+        for k in 0..2000 {
+            let u = 2e-3 * (k as f64 * 0.01).sin();
+            assert!((a.step(u) - b.step(u)).abs() < 1e-8, "at sample {k}");
         }
-        assert!((coarse.output_m() - fine.output_m()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn advance_is_step_size_independent() {
+        for p in shapes() {
+            let mut coarse = Hysteresis::new(p, 0.0);
+            let mut fine = Hysteresis::new(p, 0.0);
+            coarse.step(3e-3);
+            for i in 1..=3000 {
+                fine.step(i as f64 * 1e-6);
+            }
+            let gap = (coarse.output_m() - fine.output_m()).abs();
+            assert!(gap < 1e-12, "{p:?}: {gap}");
+        }
     }
 
     #[test]
     fn inverse_cancels_the_model() {
-        let p = params();
-        let mut inv = HysteresisInverse::new(p, 0.0);
-        let mut plant = Hysteresis::new(p, 0.0);
-        let mut worst = 0.0_f64;
-        for k in 0..20_000 {
-            let t = k as f64 * 1e-3;
-            let r = 3e-3 + 2e-3 * (0.7 * t).sin() + 0.5e-3 * (2.3 * t).sin();
-            let u = inv.step(r);
-            let y = plant.step(u);
-            worst = worst.max((y - r).abs());
+        for p in shapes() {
+            let mut inv = HysteresisInverse::new(p, 0.0);
+            let mut plant = Hysteresis::new(p, 0.0);
+            let mut worst = 0.0_f64;
+            for k in 0..20_000 {
+                let t = k as f64 * 1e-3;
+                let r = 3e-3 + 2e-3 * (0.7 * t).sin() + 0.5e-3 * (2.3 * t).sin();
+                let u = inv.step(r);
+                let y = plant.step(u);
+                worst = worst.max((y - r).abs());
+            }
+            assert!(worst < 1e-9, "{p:?}: inverse leaves {worst} m");
         }
-        assert!(worst < 1e-9, "inverse leaves {worst} m");
     }
 
     #[test]
@@ -283,10 +389,18 @@ mod tests {
 
     #[test]
     fn validity() {
-        assert!(params().is_valid());
+        for p in shapes() {
+            assert!(p.is_valid(), "{p:?}");
+        }
         let mut p = params();
         p.beta = -0.6 * p.c;
         assert!(!p.is_valid(), "tendon would move backwards after reversal");
+        p = sharp();
+        p.beta *= 1.01;
+        assert!(!p.is_valid(), "a straight transition allows no wider gap");
+        p = params();
+        p.transition_exponent = 1.5;
+        assert!(!p.is_valid());
         p = params();
         p.c = f64::NAN;
         assert!(!p.is_valid());

@@ -6,7 +6,7 @@
 //! - [`fit_compliance`]: the axial stiffness `EA` and pre-tension from
 //!   elongation in full sliding (linear least squares).
 //! - [`fit_hysteresis`]: the parameters of (2)-(3) from one input/output sweep
-//!   at a fixed configuration (Nelder-Mead on the simulated output error).
+//!   at a fixed configuration (separable least squares on the output error).
 
 use crate::capstan::{mean_tension_factor, Direction, LengthPenalty};
 use crate::hysteresis::{Hysteresis, HysteresisParams};
@@ -189,13 +189,25 @@ pub struct HysteresisFit {
 /// are not scored, so the unknown initial `z` does not bias the fit.
 ///
 /// Separable least squares: with `z = h*zn`, the normalised loop state `zn`
-/// depends on `alpha` alone and the output `c*chi_in + h*zn + offset` is
-/// linear in `(c, h, offset)`. So `alpha` is searched on a log grid refined by
-/// golden section, each candidate solved exactly by linear least squares.
+/// depends on `alpha` and the transition exponent alone, and the output
+/// `c*chi_in + h*zn + offset` is linear in `(c, h, offset)`. So for each
+/// exponent on a grid, `alpha` is searched on a log grid refined by golden
+/// section, each candidate solved exactly by linear least squares.
 pub fn fit_hysteresis(
     chi_in_m: &[f64],
     chi_out_m: &[f64],
     warmup: usize,
+) -> Result<HysteresisFit, IdentifyError> {
+    fit_hysteresis_among(chi_in_m, chi_out_m, warmup, &TRANSITION_EXPONENTS)
+}
+
+/// [`fit_hysteresis`] with the transition exponent chosen among
+/// `exponents` (`&[1.0]` fits (2) itself).
+pub fn fit_hysteresis_among(
+    chi_in_m: &[f64],
+    chi_out_m: &[f64],
+    warmup: usize,
+    exponents: &[f64],
 ) -> Result<HysteresisFit, IdentifyError> {
     const WHAT: &str = "hysteresis fit";
     if chi_in_m.len() != chi_out_m.len() || chi_in_m.len() < warmup + 10 {
@@ -216,7 +228,46 @@ pub fn fit_hysteresis(
             why: "non-finite displacement",
         });
     }
-    let solve = |ln_alpha: f64| linear_part(chi_in_m, chi_out_m, warmup, ln_alpha.exp());
+    let (params, mse) = exponents
+        .iter()
+        .filter_map(|&p| best_alpha(chi_in_m, chi_out_m, warmup, p))
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .ok_or(IdentifyError::NotEnoughData {
+            what: WHAT,
+            needed: 3,
+            got: 0,
+        })?;
+    if !params.is_valid() {
+        return Err(IdentifyError::Unphysical { what: WHAT });
+    }
+    Ok(HysteresisFit {
+        params,
+        rms_error_m: mse.sqrt(),
+    })
+}
+
+/// Transition exponents tried, from the sharp backlash corner (0) to the
+/// exponential of (2) (1).
+const TRANSITION_EXPONENTS: [f64; 6] = [0.0, 0.2, 0.4, 0.6, 0.8, 1.0];
+
+/// For one transition exponent, `alpha` on a log grid refined by golden
+/// section, each candidate solved by [`linear_part`].
+fn best_alpha(
+    chi_in_m: &[f64],
+    chi_out_m: &[f64],
+    warmup: usize,
+    transition_exponent: f64,
+) -> Option<(HysteresisParams, f64)> {
+    let solve = |ln_alpha: f64| {
+        let shape = HysteresisParams {
+            c: 1.0,
+            alpha_per_m: ln_alpha.exp(),
+            beta: -ln_alpha.exp(),
+            offset_m: 0.0,
+            transition_exponent,
+        };
+        linear_part(chi_in_m, chi_out_m, warmup, shape)
+    };
     let cost = |ln_alpha: f64| solve(ln_alpha).map_or(f64::INFINITY, |(_, mse)| mse);
     let (lo, hi) = (10.0_f64.ln(), 1e5_f64.ln());
     let grid = 40;
@@ -229,34 +280,19 @@ pub fn fit_hysteresis(
         at(best_i.saturating_sub(1)),
         at((best_i + 1).min(grid)),
     );
-    let (params, mse) = solve(ln_alpha).ok_or(IdentifyError::NotEnoughData {
-        what: WHAT,
-        needed: 3,
-        got: 0,
-    })?;
-    if !params.is_valid() {
-        return Err(IdentifyError::Unphysical { what: WHAT });
-    }
-    Ok(HysteresisFit {
-        params,
-        rms_error_m: mse.sqrt(),
-    })
+    solve(ln_alpha)
 }
 
-/// For a given `alpha`, the least-squares `(c, h, offset)` and its mean
-/// squared error; `beta = -alpha*h` is clamped to the physical set.
+/// For the transition of `shape` (its `alpha` and exponent), the
+/// least-squares `(c, h, offset)` and its mean squared error; `h` is
+/// clamped to the physical set.
 fn linear_part(
     chi_in_m: &[f64],
     chi_out_m: &[f64],
     warmup: usize,
-    alpha_per_m: f64,
+    shape: HysteresisParams,
 ) -> Option<(HysteresisParams, f64)> {
-    let unit_loop = HysteresisParams {
-        c: 1.0,
-        alpha_per_m,
-        beta: -alpha_per_m,
-        offset_m: 0.0,
-    };
+    let unit_loop = shape.unit_loop();
     let mut zn = 0.0;
     let mut rows = Vec::with_capacity(chi_in_m.len());
     for (k, &u) in chi_in_m.iter().enumerate() {
@@ -276,28 +312,31 @@ fn linear_part(
     let b = DVector::from_column_slice(&chi_out_m[warmup..]);
     let x = least_squares(a, b.clone())?;
     let (mut c, mut h, mut offset_m) = (x[0], x[1].max(0.0), x[2]);
-    if alpha_per_m * h > 0.5 * c {
+    // The widest gap per unit slope: a full dead zone.
+    let full_dead_zone = unit_loop.max_half_gap_m(1.0);
+    if h > c * full_dead_zone {
         // The gap would make the tendon move backwards after a reversal:
-        // solve on the boundary h = c/(2*alpha), linear in (c, offset).
+        // solve on the boundary h = c*full_dead_zone, linear in (c, offset).
         let a = DMatrix::from_fn(n, 2, |r, col| {
             if col == 0 {
-                rows[r].0 + rows[r].1 / (2.0 * alpha_per_m)
+                rows[r].0 + rows[r].1 * full_dead_zone
             } else {
                 1.0
             }
         });
         let x = least_squares(a, b)?;
         (c, offset_m) = (x[0], x[1]);
-        h = c / (2.0 * alpha_per_m);
+        h = c * full_dead_zone;
     }
     if c.is_nan() || c <= 0.0 {
         return None;
     }
     let params = HysteresisParams {
         c,
-        alpha_per_m,
-        beta: (-alpha_per_m * h).max(-0.5 * c),
+        alpha_per_m: shape.alpha_per_m,
+        beta: -shape.alpha_per_m * h.min(c * full_dead_zone),
         offset_m,
+        transition_exponent: shape.transition_exponent,
     };
     let mut model = Hysteresis::new(params, chi_in_m[0]);
     let mut sum = 0.0;
@@ -424,13 +463,24 @@ mod tests {
 
     #[test]
     fn hysteresis_fit_recovers_known_parameters() {
-        recovers(HysteresisParams::from_shape(0.85, 0.7e-3, 0.8, 0.2e-3));
+        recovers(HysteresisParams::from_shape(0.85, 0.7e-3, 0.8, 1.0, 0.2e-3));
     }
 
     #[test]
     fn hysteresis_fit_recovers_a_full_dead_zone() {
-        // On the boundary beta = -c/2 the fit is constrained, not clipped.
-        recovers(HysteresisParams::from_shape(0.8, 0.9e-3, 1.0, -0.3e-3));
+        // On the boundary of a full dead zone the fit is constrained, not
+        // clipped.
+        recovers(HysteresisParams::from_shape(0.8, 0.9e-3, 1.0, 1.0, -0.3e-3));
+    }
+
+    #[test]
+    fn hysteresis_fit_recovers_a_sharp_backlash() {
+        recovers(HysteresisParams::from_shape(0.8, 0.9e-3, 1.0, 0.0, -0.3e-3));
+    }
+
+    #[test]
+    fn hysteresis_fit_recovers_an_intermediate_transition() {
+        recovers(HysteresisParams::from_shape(0.85, 0.7e-3, 0.9, 0.6, 0.2e-3));
     }
 
     fn recovers(truth: HysteresisParams) {
@@ -450,6 +500,7 @@ mod tests {
             "{p:?}"
         );
         assert!((p.offset_m - truth.offset_m).abs() < 2e-5, "{p:?}");
+        assert_eq!(p.transition_exponent, truth.transition_exponent, "{p:?}");
         assert!(fit.rms_error_m < 2e-5, "rms {}", fit.rms_error_m);
     }
 }
