@@ -98,10 +98,17 @@ impl PositionLoop {
     ) -> f64 {
         if !self.started {
             self.fp.reset(chi_in_m);
+            // The slew limit runs from where the motor is (or from the
+            // replaced command): a first set-point 6 mm away went out
+            // whole, the guard slewed it, and the integral wound up behind
+            // the guard's back (2 mm of overshoot, the tip left on the
+            // other branch).
+            self.last_setpoint_m.get_or_insert(chi_in_m);
             self.started = true;
         }
         let filtered = self.fp.step(chi_in_m);
         let error = target_m - filtered;
+        let integral_before_m = self.integral_m;
         self.integral_m = (self.integral_m + self.gains.ki_per_s * error * dt_s)
             .clamp(-INTEGRAL_LIMIT_M, INTEGRAL_LIMIT_M);
         // A target that moved by a re-estimate or jumped says nothing about
@@ -129,7 +136,16 @@ impl PositionLoop {
             }
             TakeOver::Done => own + self.transfer.step(dt_s),
         };
-        self.slew_limited(setpoint, dt_s)
+        let limited = self.slew_limited(setpoint, dt_s);
+        if limited != setpoint {
+            // Anti-windup: while the slew limit holds the set-point back
+            // (a target that jumped across a dead zone, a start far from
+            // the tendon), the lag is the limit's, not the servo's;
+            // integrating it overshot by up to 2 mm and left the tendon on
+            // the other branch.
+            self.integral_m = integral_before_m;
+        }
+        limited
     }
 
     /// `setpoint_m`, moved at most [`guard::MAX_SPEED_M_PER_S`] from the last.
@@ -211,7 +227,10 @@ mod tests {
             position_m: 4.7e-3,
             tension_ff_n: 0.0,
         });
-        let first = l.step(4e-3, 0.05, 3.9e-3, 1e-3);
+        // A target rate whose lead (50 um) the slew limit lets through: a
+        // limited step would freeze the integral of `own` below (the
+        // anti-windup) and not of `l`, which holds then.
+        let first = l.step(4e-3, 1e-3, 3.9e-3, 1e-3);
         assert!((first - 4.7e-3).abs() < 1e-12, "{first}");
         let second = l.step(4e-3, 0.0, 3.9e-3, 1e-3);
         assert!((second - first).abs() < 2e-5, "no jump after: {second}");
@@ -219,7 +238,7 @@ mod tests {
         for _ in 0..100 {
             own.step(4e-3, 0.0, 3.9e-3, 1e-3);
         }
-        own.step(4e-3, 0.05, 3.9e-3, 1e-3);
+        own.step(4e-3, 1e-3, 3.9e-3, 1e-3);
         own.step(4e-3, 0.0, 3.9e-3, 1e-3);
         let (mut a, mut b) = (0.0, 0.0);
         for _ in 0..1000 {
@@ -294,6 +313,28 @@ mod tests {
         // A late cycle may move further, by its own length.
         let back = l.step(0.0, 0.0, 1e-3, 5.0 * dt);
         assert!((back - (3e-3 - 5.0 * max_step)).abs() < 1e-15, "{back}");
+    }
+
+    #[test]
+    fn the_integral_does_not_wind_up_while_the_slew_limit_holds() {
+        let dt = 1e-3;
+        let integrating = LoopGains {
+            ki_per_s: 20.0,
+            ..pass_through()
+        };
+        let mut l = PositionLoop::new(integrating, dt);
+        l.step(0.0, 0.0, 0.0, dt);
+        // A 6 mm jump, the tendon not moving at all while the set-point
+        // slews toward it (60 ms): the integral stays where it was.
+        for _ in 0..50 {
+            l.step(6e-3, 0.0, 0.0, dt);
+        }
+        assert_eq!(l.integral_m, 0.0);
+        // Once the set-point can follow, the servo's lag is integrated.
+        for _ in 0..20 {
+            l.step(6e-3, 0.0, 5.9e-3, dt);
+        }
+        assert!(l.integral_m > 0.0, "{}", l.integral_m);
     }
 
     #[test]

@@ -201,6 +201,10 @@ impl Hysteresis {
     }
 }
 
+/// The inverse holds the input while the model's output is this close to
+/// the reference: far above rounding, far below anything a sensor sees.
+const AT_REFERENCE_M: f64 = 1e-12;
+
 /// Causal inverse of (2)-(3): the input that makes the model output equal the
 /// reference, solved exactly per step (the output is monotone in the
 /// increment because `c + 2*beta >= 0`).
@@ -234,7 +238,10 @@ impl HysteresisInverse {
         let (chi0, z0) = (self.model.chi_in_m, self.model.z);
         let residual = |d: f64| p.output_m(chi0 + d, p.advance_z(z0, d)) - chi_ref_m;
         let r0 = residual(0.0);
-        if r0 == 0.0 || !r0.is_finite() {
+        // Inside a full dead zone the output is flat over the whole gap: a
+        // rounding error's sign would send the input across it and back on
+        // alternate cycles (2.3 mm of chatter on a resting reference).
+        if r0.abs() <= AT_REFERENCE_M || !r0.is_finite() {
             return chi0;
         }
         let dir = -r0.signum();
@@ -373,6 +380,23 @@ mod tests {
                 worst = worst.max((y - r).abs());
             }
             assert!(worst < 1e-9, "{p:?}: inverse leaves {worst} m");
+        }
+    }
+
+    #[test]
+    fn inverse_holds_still_inside_a_full_dead_zone() {
+        let p = sharp();
+        let mut inv = HysteresisInverse::new(p, 0.0);
+        for k in 0..=400 {
+            inv.step(k as f64 * 1e-5);
+        }
+        // Resting on a reference reached, the input stays where it is
+        // whatever the rounding of the output.
+        let r = inv.model().output_m();
+        let held = inv.step(r);
+        for k in 0..1000 {
+            let u = inv.step(r + (k % 3) as f64 * 1e-19);
+            assert_eq!(u, held, "cycle {k}");
         }
     }
 
