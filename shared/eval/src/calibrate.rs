@@ -10,6 +10,7 @@ use control::{Calibration, DofCalibration};
 use models::identify::{self, ElongationSample, IdentifyError, TensionSample};
 use models::{CapstanModel, Direction};
 use plant::{AdsParams, AxisCommand, ConfigSchedule, Endoscope, EndoscopeKind, Rig, Tool};
+use std::f64::consts::PI;
 
 #[derive(Debug, thiserror::Error)]
 pub enum CalibrationError {
@@ -133,12 +134,18 @@ fn record_lookup(
     let s = bench.sweep(&setup, &triangle, 10.0)?;
     let table = |dof: usize| {
         const BINS: usize = 48;
+        // The sweep bends past 180 deg, where the live ADS's angle wraps to
+        // -180: taken as read, those rows put 11 mm at -176 deg, first in
+        // the table, and a tip bent a little read 0.5 mm off between them
+        // and the first true row.
+        let thetas = unwrapped(s.ads.iter().map(|(_, theta)| theta[dof]));
         let rows: Vec<(f64, f64, f64)> = s
             .ads
             .iter()
-            .map(|&(k, theta)| {
+            .zip(thetas)
+            .map(|(&(k, _), theta)| {
                 let b = s.steps[k].bench;
-                (theta[dof], b.chi_out_m[dof], b.t_out_n[dof])
+                (theta, b.chi_out_m[dof], b.t_out_n[dof])
             })
             .collect();
         let (lo, hi) = rows
@@ -160,6 +167,20 @@ fn record_lookup(
         LookupTable::new(th, chi, t)
     };
     Ok([table(0)?, table(1)?])
+}
+
+/// A sequence of angles made continuous: each step taken the short way round.
+fn unwrapped(angles: impl Iterator<Item = f64>) -> Vec<f64> {
+    let mut out: Vec<f64> = vec![];
+    for a in angles {
+        // Whole turns only, so an angle that needs none stays bit-exact.
+        let turns = out
+            .last()
+            .map_or(0.0, |&last| ((a - last) / (2.0 * PI)).round());
+        let next = a - turns * 2.0 * PI;
+        out.push(next);
+    }
+    out
 }
 
 /// Consecutive windows of `width` ADS samples, all taken at sweep times
@@ -400,6 +421,16 @@ fn distal_stiffness(t: &LookupTable) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn angles_past_half_a_turn_are_unwrapped() {
+        let angles = unwrapped([3.0, -3.1, -2.9, 3.1, 0.5].into_iter());
+        let turn = 2.0 * PI;
+        let expected = [3.0, turn - 3.1, turn - 2.9, 3.1, 0.5];
+        for (a, e) in angles.iter().zip(expected) {
+            assert!((a - e).abs() < 1e-12, "{angles:?}");
+        }
+    }
 
     #[test]
     fn calibration_recovers_the_plant_physics() {
