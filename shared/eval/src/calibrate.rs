@@ -134,15 +134,15 @@ fn record_lookup(
     let s = bench.sweep(&setup, &triangle, 10.0)?;
     let table = |dof: usize| {
         const BINS: usize = 48;
+        // The sweep bends past 180 deg, where the live ADS's angle wraps to
+        // -180: taken as read, those rows put 11 mm at -176 deg, first in
+        // the table, and a tip bent a little read 0.5 mm off between them
+        // and the first true row.
         let thetas = unwrapped(s.ads.iter().map(|(_, theta)| theta[dof]));
-        // The sweep bends past 180 deg, where the ADS's angle wraps to
-        // -180: unwrapped, those rows would name angles it never reports,
-        // and wrapped they put 11 mm at -176 deg (the live table did).
         let rows: Vec<(f64, f64, f64)> = s
             .ads
             .iter()
             .zip(thetas)
-            .filter(|(_, theta)| theta.abs() <= PI)
             .map(|(&(k, _), theta)| {
                 let b = s.steps[k].bench;
                 (theta, b.chi_out_m[dof], b.t_out_n[dof])
@@ -173,10 +173,11 @@ fn record_lookup(
 fn unwrapped(angles: impl Iterator<Item = f64>) -> Vec<f64> {
     let mut out: Vec<f64> = vec![];
     for a in angles {
-        let next = match out.last() {
-            Some(&last) => last + (a - last + PI).rem_euclid(2.0 * PI) - PI,
-            None => a,
-        };
+        // Whole turns only, so an angle that needs none stays bit-exact.
+        let turns = out
+            .last()
+            .map_or(0.0, |&last| ((a - last) / (2.0 * PI)).round());
+        let next = a - turns * 2.0 * PI;
         out.push(next);
     }
     out
