@@ -137,12 +137,15 @@ impl PositionLoop {
             TakeOver::Done => own + self.transfer.step(dt_s),
         };
         let limited = self.slew_limited(setpoint, dt_s);
-        if limited != setpoint {
+        let handing_over = self.take_over != TakeOver::Done || self.transfer.value.abs() > FADED_M;
+        if limited != setpoint || handing_over {
             // Anti-windup: while the slew limit holds the set-point back
             // (a target that jumped across a dead zone, a start far from
-            // the tendon), the lag is the limit's, not the servo's;
-            // integrating it overshot by up to 2 mm and left the tendon on
-            // the other branch.
+            // the tendon) or a take-over fades from the replaced command,
+            // the lag is theirs, not the servo's; integrating it overshot
+            // by up to 2 mm and left the tendon on the other branch (a
+            // live mixed run switched in at rest: max 0.25 mm instead of
+            // 0.09).
             self.integral_m = integral_before_m;
         }
         limited
@@ -178,6 +181,8 @@ struct Fade {
     max_rate: f64,
 }
 
+/// A take-over's fade counts as done once under this.
+const FADED_M: f64 = 1e-6;
 /// Time constant of the fade: a few servo periods.
 const FADE_TAU_S: f64 = 0.1;
 /// The position fade moves the set-point at most this fast: a fifth of the
@@ -221,29 +226,29 @@ mod tests {
     fn take_over_continues_from_the_last_set_point() {
         let mut l = PositionLoop::new(gains(), 1e-3);
         for _ in 0..100 {
-            l.step(4e-3, 0.0, 3.9e-3, 1e-3);
+            l.step(4e-3, 0.0, 4e-3, 1e-3);
         }
         l.take_over(&AxisSetpoint {
             position_m: 4.7e-3,
             tension_ff_n: 0.0,
         });
-        // A target rate whose lead (50 um) the slew limit lets through: a
-        // limited step would freeze the integral of `own` below (the
-        // anti-windup) and not of `l`, which holds then.
-        let first = l.step(4e-3, 1e-3, 3.9e-3, 1e-3);
+        // The tendon at the target, so the integral (which holds during a
+        // take-over) is the same in both loops; a target rate whose lead
+        // (50 um) the slew limit lets through.
+        let first = l.step(4e-3, 1e-3, 4e-3, 1e-3);
         assert!((first - 4.7e-3).abs() < 1e-12, "{first}");
-        let second = l.step(4e-3, 0.0, 3.9e-3, 1e-3);
+        let second = l.step(4e-3, 0.0, 4e-3, 1e-3);
         assert!((second - first).abs() < 2e-5, "no jump after: {second}");
         let mut own = PositionLoop::new(gains(), 1e-3);
         for _ in 0..100 {
-            own.step(4e-3, 0.0, 3.9e-3, 1e-3);
+            own.step(4e-3, 0.0, 4e-3, 1e-3);
         }
-        own.step(4e-3, 1e-3, 3.9e-3, 1e-3);
-        own.step(4e-3, 0.0, 3.9e-3, 1e-3);
+        own.step(4e-3, 1e-3, 4e-3, 1e-3);
+        own.step(4e-3, 0.0, 4e-3, 1e-3);
         let (mut a, mut b) = (0.0, 0.0);
         for _ in 0..1000 {
-            a = l.step(4e-3, 0.0, 3.9e-3, 1e-3);
-            b = own.step(4e-3, 0.0, 3.9e-3, 1e-3);
+            a = l.step(4e-3, 0.0, 4e-3, 1e-3);
+            b = own.step(4e-3, 0.0, 4e-3, 1e-3);
         }
         assert!(
             (a - b).abs() < 1e-7,
