@@ -43,6 +43,9 @@ struct AdaptiveDof {
     zn: f64,
     last_chi_in_m: f64,
     started: bool,
+    /// The inverse's place on its loop is known: from the reference's
+    /// motion, or from an ADS sample taken at rest (see [`Self::place`]).
+    placed: bool,
 }
 
 impl AdaptiveDof {
@@ -61,6 +64,7 @@ impl AdaptiveDof {
             zn: 0.0,
             last_chi_in_m: 0.0,
             started: false,
+            placed: false,
         }
     }
 
@@ -85,19 +89,41 @@ impl AdaptiveDof {
             .unit_loop()
             .advance_z(self.zn, chi_in_m - self.last_chi_in_m);
         self.last_chi_in_m = chi_in_m;
+        let excited = rate_m_per_s.abs() > MIN_EXCITATION_M_PER_S;
+        self.placed |= excited;
         self.distal.record(
             time_s,
             chi_ref_m,
             Regressor {
                 chi_in_m,
                 zn: self.zn,
-                excited: rate_m_per_s.abs() > MIN_EXCITATION_M_PER_S,
+                excited,
             },
         );
         let before = self.inverse.model().chi_in_m();
-        let target = self.inverse.step(chi_ref_m + self.distal.track_m());
+        // Until placed, hold: the inverse would start from mid-loop.
+        let target = if self.placed {
+            self.inverse.step(chi_ref_m + self.distal.track_m())
+        } else {
+            before
+        };
         self.position
             .step(target, (target - before) / dt_s, chi_in_m, dt_s)
+    }
+
+    /// A scheme that starts or takes over at rest does not know on which
+    /// branch the tendon lies (feedback left the tip 0.65 mm above a still
+    /// reference, and the inverse, started mid-loop, pulled): it holds the
+    /// tendon until the first ADS sample puts the loop's state where the tip
+    /// is.
+    fn place(&mut self, chi_out_m: f64) {
+        let model = self.inverse.model_mut();
+        model.place_at_output(chi_out_m);
+        let half_gap_m = self.params.half_gap_m();
+        if half_gap_m > 1e-12 {
+            self.zn = model.z() / half_gap_m;
+        }
+        self.placed = true;
     }
 
     /// Learns from one ADS sample of this DOF's bending angle.
@@ -111,6 +137,9 @@ impl AdaptiveDof {
         let Some(obs) = self.distal.observe(sample_time_s, theta_rad, |r| r.excited) else {
             return;
         };
+        if !self.placed && !obs.regressor.excited {
+            self.place(obs.chi_out_m);
+        }
         if !obs.regressor.excited {
             return;
         }

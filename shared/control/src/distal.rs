@@ -24,6 +24,8 @@ struct Entry<R> {
 pub struct Observation<R> {
     /// Distal displacement estimated from the bending angle.
     pub chi_out_m: f64,
+    /// The reference of the matched cycle.
+    pub chi_ref_m: f64,
     pub regressor: R,
 }
 
@@ -100,6 +102,7 @@ impl<R: Copy + Default> DistalTracker<R> {
         }
         Some(Observation {
             chi_out_m,
+            chi_ref_m: entry.chi_ref_m,
             regressor: entry.regressor,
         })
     }

@@ -39,6 +39,59 @@ const ADAPT_HOLDOFF_S: f64 = 0.25;
 const SLIDING_AFTER_S: f64 = 0.25;
 /// Reference speed below which the tendon is taken as not sliding.
 const MIN_SLIDING_SPEED_M_PER_S: f64 = 0.5e-3;
+/// A distal error beyond this, with the reference at rest, shows which
+/// side of the dead zone the tendon lies on (about three standard
+/// deviations of the ADS's angle noise, in displacement).
+const BRANCH_EVIDENCE_M: f64 = 0.1e-3;
+
+/// The branch the tendon slides along, for the static inverse.
+///
+/// A scheme that starts or takes over with the reference at rest cannot know
+/// which side of the dead zone the tendon lies on: the replaced scheme may
+/// have left the tip a backlash above a still reference (live, feedback
+/// left it 0.65 mm up, and mixed, inverting the pull branch, held it there
+/// until the reference moved). So it holds the tendon until the first ADS
+/// sample, and slides toward the reference while one shows the tip off it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Branch {
+    /// No ADS sample yet and a still reference: hold.
+    Unseen,
+    /// The tip sat at the still reference: pull is as good as release.
+    Assumed,
+    Known(Direction),
+}
+
+impl Branch {
+    fn direction(self) -> Direction {
+        match self {
+            Self::Unseen | Self::Assumed => Direction::Pull,
+            Self::Known(d) => d,
+        }
+    }
+
+    /// From the reference's motion, if it moves.
+    fn of_motion(self, rate_m_per_s: f64) -> Self {
+        match rate_m_per_s.partial_cmp(&0.0) {
+            Some(std::cmp::Ordering::Greater) => Self::Known(Direction::Pull),
+            Some(std::cmp::Ordering::Less) => Self::Known(Direction::Release),
+            _ => self,
+        }
+    }
+
+    /// From a sample of the tip, unless the reference's motion told: the
+    /// tendon must slide toward the reference.
+    fn of_evidence(self, chi_ref_m: f64, chi_out_m: f64) -> Self {
+        if matches!(self, Self::Known(_)) {
+            self
+        } else if chi_out_m - chi_ref_m > BRANCH_EVIDENCE_M {
+            Self::Known(Direction::Release)
+        } else if chi_ref_m - chi_out_m > BRANCH_EVIDENCE_M {
+            Self::Known(Direction::Pull)
+        } else {
+            Self::Assumed
+        }
+    }
+}
 
 #[derive(Debug, Clone, Copy)]
 struct Regressor {
@@ -69,7 +122,7 @@ struct MixedDof {
     dahl: Dahl,
     position: PositionLoop,
     load_filter: SecondOrderFilter,
-    dir: Direction,
+    branch: Branch,
     last_reversal_s: f64,
     previous_target_m: Option<f64>,
 }
@@ -85,7 +138,7 @@ impl MixedDof {
             dahl: Dahl::new(1.0, 1.0),
             position: PositionLoop::new(gains.position, dt_s),
             load_filter: SecondOrderFilter::new(gains.load_filter_s, dt_s),
-            dir: Direction::Pull,
+            branch: Branch::Unseen,
             last_reversal_s: f64::NEG_INFINITY,
             previous_target_m: None,
         }
@@ -111,15 +164,12 @@ impl MixedDof {
         phi_l_rad: f64,
         dt_s: f64,
     ) -> AxisSetpoint {
-        let dir = match rate_m_per_s.partial_cmp(&0.0) {
-            Some(std::cmp::Ordering::Greater) => Direction::Pull,
-            Some(std::cmp::Ordering::Less) => Direction::Release,
-            _ => self.dir,
-        };
-        if dir != self.dir {
+        let branch = self.branch.of_motion(rate_m_per_s);
+        let dir = branch.direction();
+        if dir != self.branch.direction() {
             self.last_reversal_s = time_s;
         }
-        self.dir = dir;
+        self.branch = branch;
         let sliding = time_s - self.last_reversal_s > SLIDING_AFTER_S
             && rate_m_per_s.abs() > MIN_SLIDING_SPEED_M_PER_S;
         self.distal.record(
@@ -132,8 +182,13 @@ impl MixedDof {
             },
         );
         let y = r_m + self.distal.track_m();
-        let target = self.input_for_m(y, phi_l_rad, dir);
-        let before = self.previous_target_m.replace(target).unwrap_or(chi_in_m);
+        let before = self.previous_target_m.unwrap_or(chi_in_m);
+        let target = if branch == Branch::Unseen {
+            before
+        } else {
+            self.input_for_m(y, phi_l_rad, dir)
+        };
+        self.previous_target_m = Some(target);
         let load = self.tension_signal_n(y, target - before, phi_l_rad);
         AxisSetpoint {
             position_m: self
@@ -165,6 +220,7 @@ impl MixedDof {
         let Some(obs) = self.distal.observe(sample_time_s, theta_rad, |_| true) else {
             return;
         };
+        self.branch = self.branch.of_evidence(obs.chi_ref_m, obs.chi_out_m);
         if !(adapt && obs.regressor.sliding) {
             return;
         }

@@ -3,10 +3,11 @@
 //! unexcited adaptive law have nothing real to learn from) for 30 s
 //! through two configuration changes, with the ADS's noise throughout.
 
-use control::{Reference, Scheme};
+use control::{Command, Reference, Scheme};
 use eval::experiment::calibration_for;
-use eval::run::{endoscope_of, run_with_reference};
+use eval::run::{endoscope_of, measurements, run_with_reference, OfflineGuard};
 use eval::Scenario;
+use plant::Rig;
 
 #[test]
 fn every_scheme_holds_a_resting_reference_without_winding_up() {
@@ -50,5 +51,84 @@ fn every_scheme_holds_a_resting_reference_without_winding_up() {
                 );
             }
         }
+    }
+}
+
+/// Between two live runs the reference returns to 0 mm and rests, and the
+/// next scheme takes over there from the last one. Feedback leaves the tip
+/// on the release branch, a backlash above the reference; a scheme that
+/// sees the tip must bring it down before time 0, whichever side of the
+/// dead zone it found the tendon on.
+#[test]
+fn a_scheme_switched_in_at_rest_brings_the_tip_to_the_reference() {
+    let scenario = Scenario::paper();
+    let cal = calibration_for(&scenario).unwrap();
+    let gains = eval::tune::shipped_gains().unwrap();
+    let dt = scenario.control_period_s;
+    // Up to 5 mm and back to rest at 0 mm by 3 s.
+    let reference = |t: f64| {
+        let (x, rate) = if t < 3.0 {
+            let w = std::f64::consts::PI / 3.0;
+            (5e-3 * (w * t).sin().powi(2), 5e-3 * w * (2.0 * w * t).sin())
+        } else {
+            (0.0, 0.0)
+        };
+        Reference {
+            chi_ref_m: [x; 2],
+            chi_ref_rate_m_per_s: [rate; 2],
+        }
+    };
+    for (from, to) in [
+        (Scheme::Feedback, Scheme::Mixed),
+        (Scheme::Feedback, Scheme::Adaptive),
+        (Scheme::Feedforward, Scheme::Mixed),
+    ] {
+        let mut rig = Rig::new(
+            endoscope_of(&scenario),
+            scenario.schedule(),
+            scenario.ads_params(),
+            4,
+        );
+        let mut guard = OfflineGuard::new();
+        let mut active = control::build(from, &cal, &gains, dt);
+        let mut cmd = Command::default();
+        let mut tip_at_switch_mm = 0.0;
+        let mut worst_late_mm = 0.0f64;
+        for k in 0..8000 {
+            if k == 5000 {
+                let mut next = control::build(to, &cal, &gains, dt);
+                next.take_over(&cmd);
+                active = next;
+            }
+            let out = rig.step(guard.apply(rig.time_s(), &cmd, dt), dt);
+            cmd = active.step(&measurements(&out), &reference(out.truth.time_s), dt);
+            let tip_mm = out.truth.chi_out_m[0]
+                .abs()
+                .max(out.truth.chi_out_m[1].abs())
+                * 1e3;
+            if k == 5000 {
+                tip_at_switch_mm = tip_mm;
+            }
+            // 1.75 s after the switch: a live run's time 0.
+            if k >= 6750 {
+                worst_late_mm = worst_late_mm.max(tip_mm);
+            }
+        }
+        eprintln!(
+            "{from} -> {to} at rest: tip {tip_at_switch_mm:.2} mm off at the switch, \
+             within {worst_late_mm:.3} mm from 1.75 s on"
+        );
+        // Mixed inverts the static model at the measured configuration;
+        // adaptive starts from parameters learnt at 180 deg and learns only in
+        // motion, so only the branch is its to find at rest.
+        let bound_mm = match to {
+            Scheme::Mixed => 0.15,
+            _ => 0.5 * tip_at_switch_mm,
+        };
+        assert!(
+            worst_late_mm < bound_mm,
+            "{from} -> {to} at rest: tip {worst_late_mm} mm off 1.75 s after the switch \
+             ({tip_at_switch_mm} mm at it)"
+        );
     }
 }
