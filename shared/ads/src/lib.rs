@@ -14,4 +14,6 @@ pub mod pipeline;
 pub mod shape;
 
 pub use calibration::ModuleCalibration;
-pub use shape::{accumulated_angle_rad, bending_angles_rad, tip_orientation, PhiUnwrapper};
+pub use shape::{
+    accumulated_angle_rad, bending_angles_rad, nearest_turn_rad, tip_orientation, PhiUnwrapper,
+};

@@ -44,12 +44,20 @@ fn wrap(a: f64) -> f64 {
     }
 }
 
+/// `angle_rad` moved by whole turns to lie nearest `near_rad`: one step of
+/// unwrapping a sequence of angles whose steps are under half a turn. Whole
+/// turns only, so an angle that needs none stays bit-exact.
+pub fn nearest_turn_rad(angle_rad: f64, near_rad: f64) -> f64 {
+    let tau = std::f64::consts::TAU;
+    angle_rad + ((near_rad - angle_rad) / tau).round() * tau
+}
+
 /// Follows `Phi_L` between two modules through full turns: each sample's
-/// net turn is wrapped, and the change from the last sample (which must be
-/// under half a turn: at 100 Hz, 18000 deg/s) is accumulated.
+/// net turn is wrapped, and placed the whole turns nearest the last value
+/// (the change between samples must be under half a turn: at 100 Hz,
+/// 18000 deg/s).
 #[derive(Debug, Clone, Default)]
 pub struct PhiUnwrapper {
-    last_wrapped: Option<f64>,
     unwrapped: f64,
 }
 
@@ -59,22 +67,13 @@ impl PhiUnwrapper {
     /// cannot tell.
     pub fn starting_at(initial_rad: f64) -> Self {
         Self {
-            last_wrapped: None,
             unwrapped: initial_rad,
         }
     }
 
     /// `Phi_L` from module 3 (`proximal`) to module 2 (`distal`).
     pub fn update(&mut self, proximal: &UnitQuaternion<f64>, distal: &UnitQuaternion<f64>) -> f64 {
-        let w = net_turn_rad(proximal, distal);
-        match self.last_wrapped.replace(w) {
-            Some(last) => self.unwrapped += wrap(w - last),
-            // The first sample: the whole turns come from the start value.
-            None => {
-                let turns = ((self.unwrapped - w) / std::f64::consts::TAU).round();
-                self.unwrapped = w + turns * std::f64::consts::TAU;
-            }
-        }
+        self.unwrapped = nearest_turn_rad(net_turn_rad(proximal, distal), self.unwrapped);
         self.unwrapped
     }
 }

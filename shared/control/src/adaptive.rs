@@ -114,8 +114,8 @@ impl AdaptiveDof {
     /// A scheme that starts or takes over at rest does not know on which
     /// branch the tendon lies (feedback left the tip 0.65 mm above a still
     /// reference, and the inverse, started mid-loop, pulled): it holds the
-    /// tendon until the first ADS sample puts the loop's state where the tip
-    /// is.
+    /// tendon until the first ADS sample, and if that shows the tip off the
+    /// reference, puts the loop's state where the tip is.
     fn place(&mut self, chi_out_m: f64) {
         let model = self.inverse.model_mut();
         model.place_at_output(chi_out_m);
@@ -123,7 +123,6 @@ impl AdaptiveDof {
         if half_gap_m > 1e-12 {
             self.zn = model.z() / half_gap_m;
         }
-        self.placed = true;
     }
 
     /// Learns from one ADS sample of this DOF's bending angle.
@@ -138,7 +137,11 @@ impl AdaptiveDof {
             return;
         };
         if !self.placed && !obs.regressor.excited {
-            self.place(obs.chi_out_m);
+            // A tip at the reference leaves the model's own place standing.
+            if obs.slide_toward_reference().is_some() {
+                self.place(obs.chi_out_m);
+            }
+            self.placed = true;
         }
         if !obs.regressor.excited {
             return;

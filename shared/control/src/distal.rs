@@ -3,6 +3,7 @@
 //! ADS samples against, and the integral action on the distal tracking error.
 
 use crate::lookup::LookupTable;
+use models::Direction;
 
 /// Cycles of history kept to match delayed ADS samples (0.5 s at 1 kHz).
 const HISTORY: usize = 512;
@@ -10,6 +11,10 @@ const HISTORY: usize = 512;
 const TRACK_LIMIT_M: f64 = 2e-3;
 /// Longest gap between ADS samples that still counts as continuous.
 const MAX_ADS_GAP_S: f64 = 0.1;
+/// A distal error beyond this shows which side of the dead zone the tendon
+/// lies on (about three standard deviations of the ADS's angle noise, in
+/// displacement).
+const OFF_REFERENCE_M: f64 = 0.1e-3;
 
 /// One cycle's record; `R` is the scheme's own regressor.
 #[derive(Debug, Clone, Copy, Default)]
@@ -27,6 +32,22 @@ pub struct Observation<R> {
     /// The reference of the matched cycle.
     pub chi_ref_m: f64,
     pub regressor: R,
+}
+
+impl<R> Observation<R> {
+    /// Which way the tendon must slide to bring the tip to the reference,
+    /// if the sample shows it clearly off: a tip above the reference lies
+    /// on the release branch, one below on the pull branch.
+    pub fn slide_toward_reference(&self) -> Option<Direction> {
+        let error_m = self.chi_ref_m - self.chi_out_m;
+        if error_m > OFF_REFERENCE_M {
+            Some(Direction::Pull)
+        } else if error_m < -OFF_REFERENCE_M {
+            Some(Direction::Release)
+        } else {
+            None
+        }
+    }
 }
 
 #[derive(Debug, Clone)]
@@ -146,5 +167,24 @@ mod tests {
         // Told not to, it matches the sample but leaves the integral.
         assert!(t.observe(0.08, 0.0, |_| false).is_some());
         assert!((t.track_m() - 6e-5).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_tip_clearly_off_the_reference_shows_the_branch() {
+        let at = |chi_out_m: f64| Observation {
+            chi_out_m,
+            chi_ref_m: 1e-3,
+            regressor: (),
+        };
+        assert_eq!(
+            at(1.5e-3).slide_toward_reference(),
+            Some(Direction::Release)
+        );
+        assert_eq!(at(0.5e-3).slide_toward_reference(), Some(Direction::Pull));
+        assert_eq!(
+            at(1.05e-3).slide_toward_reference(),
+            None,
+            "within the noise"
+        );
     }
 }

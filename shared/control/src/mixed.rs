@@ -39,11 +39,6 @@ const ADAPT_HOLDOFF_S: f64 = 0.25;
 const SLIDING_AFTER_S: f64 = 0.25;
 /// Reference speed below which the tendon is taken as not sliding.
 const MIN_SLIDING_SPEED_M_PER_S: f64 = 0.5e-3;
-/// A distal error beyond this, with the reference at rest, shows which
-/// side of the dead zone the tendon lies on (about three standard
-/// deviations of the ADS's angle noise, in displacement).
-const BRANCH_EVIDENCE_M: f64 = 0.1e-3;
-
 /// The branch the tendon slides along, for the static inverse.
 ///
 /// A scheme that starts or takes over with the reference at rest cannot know
@@ -80,15 +75,11 @@ impl Branch {
 
     /// From a sample of the tip, unless the reference's motion told: the
     /// tendon must slide toward the reference.
-    fn of_evidence(self, chi_ref_m: f64, chi_out_m: f64) -> Self {
-        if matches!(self, Self::Known(_)) {
-            self
-        } else if chi_out_m - chi_ref_m > BRANCH_EVIDENCE_M {
-            Self::Known(Direction::Release)
-        } else if chi_ref_m - chi_out_m > BRANCH_EVIDENCE_M {
-            Self::Known(Direction::Pull)
-        } else {
-            Self::Assumed
+    fn of_evidence(self, toward_reference: Option<Direction>) -> Self {
+        match (self, toward_reference) {
+            (Self::Known(_), _) => self,
+            (_, Some(dir)) => Self::Known(dir),
+            (_, None) => Self::Assumed,
         }
     }
 }
@@ -220,7 +211,7 @@ impl MixedDof {
         let Some(obs) = self.distal.observe(sample_time_s, theta_rad, |_| true) else {
             return;
         };
-        self.branch = self.branch.of_evidence(obs.chi_ref_m, obs.chi_out_m);
+        self.branch = self.branch.of_evidence(obs.slide_toward_reference());
         if !(adapt && obs.regressor.sliding) {
             return;
         }

@@ -10,7 +10,6 @@ use control::{Calibration, DofCalibration};
 use models::identify::{self, ElongationSample, IdentifyError, TensionSample};
 use models::{CapstanModel, Direction};
 use plant::{AdsParams, AxisCommand, ConfigSchedule, Endoscope, EndoscopeKind, Rig, Tool};
-use std::f64::consts::PI;
 
 #[derive(Debug, thiserror::Error)]
 pub enum CalibrationError {
@@ -173,12 +172,7 @@ fn record_lookup(
 fn unwrapped(angles: impl Iterator<Item = f64>) -> Vec<f64> {
     let mut out: Vec<f64> = vec![];
     for a in angles {
-        // Whole turns only, so an angle that needs none stays bit-exact.
-        let turns = out
-            .last()
-            .map_or(0.0, |&last| ((a - last) / (2.0 * PI)).round());
-        let next = a - turns * 2.0 * PI;
-        out.push(next);
+        out.push(out.last().map_or(a, |&last| ads::nearest_turn_rad(a, last)));
     }
     out
 }
@@ -425,7 +419,7 @@ mod tests {
     #[test]
     fn angles_past_half_a_turn_are_unwrapped() {
         let angles = unwrapped([3.0, -3.1, -2.9, 3.1, 0.5].into_iter());
-        let turn = 2.0 * PI;
+        let turn = std::f64::consts::TAU;
         let expected = [3.0, turn - 3.1, turn - 2.9, 3.1, 0.5];
         for (a, e) in angles.iter().zip(expected) {
             assert!((a - e).abs() < 1e-12, "{angles:?}");
