@@ -126,6 +126,50 @@ impl Default for OfflineGuard {
     }
 }
 
+/// The plant (with the ADS measurement model) behind the offline command
+/// guard, one control cycle at a time, for runs that switch schemes.
+pub struct GuardedRig {
+    rig: plant::Rig,
+    guard: OfflineGuard,
+    command: Command,
+    dt_s: f64,
+}
+
+impl GuardedRig {
+    pub fn new(scenario: &Scenario, seed: u64) -> Self {
+        Self {
+            rig: plant::Rig::new(
+                endoscope_of(scenario),
+                scenario.schedule(),
+                scenario.ads_params(),
+                seed,
+            ),
+            guard: OfflineGuard::new(),
+            command: Command::default(),
+            dt_s: scenario.control_period_s,
+        }
+    }
+
+    /// One cycle: the last command through the guard to the board, then
+    /// `controller`'s next from what that step measured.
+    pub fn step(
+        &mut self,
+        controller: &mut dyn Controller,
+        reference_at: impl Fn(f64) -> Reference,
+    ) -> RigOutput {
+        let dt = self.dt_s;
+        let board = self.guard.apply(self.rig.time_s(), &self.command, dt);
+        let out = self.rig.step(board, dt);
+        self.command = controller.step(&measurements(&out), &reference_at(out.truth.time_s), dt);
+        out
+    }
+
+    /// The controller's last command: what a scheme switched in takes over.
+    pub fn command(&self) -> &Command {
+        &self.command
+    }
+}
+
 pub fn to_board(cmd: &Command) -> [AxisCommand; 2] {
     cmd.axes.map(|a| AxisCommand {
         position_m: a.position_m,

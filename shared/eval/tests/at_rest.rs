@@ -3,11 +3,10 @@
 //! unexcited adaptive law have nothing real to learn from) for 30 s
 //! through two configuration changes, with the ADS's noise throughout.
 
-use control::{Command, Reference, Scheme};
+use control::{Reference, Scheme};
 use eval::experiment::calibration_for;
-use eval::run::{endoscope_of, measurements, run_with_reference, OfflineGuard};
+use eval::run::{endoscope_of, run_with_reference, GuardedRig};
 use eval::Scenario;
-use plant::Rig;
 
 #[test]
 fn every_scheme_holds_a_resting_reference_without_winding_up() {
@@ -83,25 +82,17 @@ fn a_scheme_switched_in_at_rest_brings_the_tip_to_the_reference() {
         (Scheme::Feedback, Scheme::Adaptive),
         (Scheme::Feedforward, Scheme::Mixed),
     ] {
-        let mut rig = Rig::new(
-            endoscope_of(&scenario),
-            scenario.schedule(),
-            scenario.ads_params(),
-            4,
-        );
-        let mut guard = OfflineGuard::new();
+        let mut rig = GuardedRig::new(&scenario, 4);
         let mut active = control::build(from, &cal, &gains, dt);
-        let mut cmd = Command::default();
         let mut tip_at_switch_mm = 0.0;
         let mut worst_late_mm = 0.0f64;
         for k in 0..8000 {
             if k == 5000 {
                 let mut next = control::build(to, &cal, &gains, dt);
-                next.take_over(&cmd);
+                next.take_over(rig.command());
                 active = next;
             }
-            let out = rig.step(guard.apply(rig.time_s(), &cmd, dt), dt);
-            cmd = active.step(&measurements(&out), &reference(out.truth.time_s), dt);
+            let out = rig.step(active.as_mut(), reference);
             let tip_mm = out.truth.chi_out_m[0]
                 .abs()
                 .max(out.truth.chi_out_m[1].abs())

@@ -1,11 +1,10 @@
 //! Hot swap: any scheme takes over from any other at a cycle boundary
 //! without a jump in the command, and then tracks as it should.
 
-use control::{Command, Reference, Scheme};
+use control::{Reference, Scheme};
 use eval::experiment::calibration_for;
-use eval::run::{endoscope_of, measurements, references, OfflineGuard};
+use eval::run::{references, GuardedRig};
 use eval::Scenario;
-use plant::Rig;
 
 #[test]
 fn every_switch_is_bumpless() {
@@ -23,29 +22,21 @@ fn every_switch_is_bumpless() {
     };
     for from in Scheme::ALL {
         for to in Scheme::ALL.into_iter().filter(|&s| s != from) {
-            let mut rig = Rig::new(
-                endoscope_of(&scenario),
-                scenario.schedule(),
-                scenario.ads_params(),
-                5,
-            );
-            let mut guard = OfflineGuard::new();
+            let mut rig = GuardedRig::new(&scenario, 5);
             let mut active = control::build(from, &cal, &gains, dt);
-            let mut cmd = Command::default();
             for _ in 0..3000 {
-                let out = rig.step(guard.apply(rig.time_s(), &cmd, dt), dt);
-                cmd = active.step(&measurements(&out), &reference(out.truth.time_s), dt);
+                rig.step(active.as_mut(), reference);
             }
-            let last = cmd;
+            let last = *rig.command();
             let mut next = control::build(to, &cal, &gains, dt);
             next.take_over(&last);
             active = next;
             let mut errors = vec![];
             let mut positions = vec![last.axes.map(|a| a.position_m)];
             for k in 0..3000 {
-                let out = rig.step(guard.apply(rig.time_s(), &cmd, dt), dt);
+                let out = rig.step(active.as_mut(), reference);
                 let r = reference(out.truth.time_s);
-                cmd = active.step(&measurements(&out), &r, dt);
+                let cmd = *rig.command();
                 positions.push(cmd.axes.map(|a| a.position_m));
                 if k == 0 {
                     for (a, b) in cmd.axes.iter().zip(&last.axes) {
