@@ -10,10 +10,11 @@ fn capstan(args: &[&str]) -> std::process::Output {
         .expect("capstan runs")
 }
 
-fn temp(name: &str) -> std::path::PathBuf {
-    let dir = std::env::temp_dir().join(format!("capstan-cli-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir.join(name)
+/// A file `name` in a scratch folder of its own, removed with the folder.
+fn temp(name: &str) -> (testkit::ScratchDir, std::path::PathBuf) {
+    let dir = testkit::scratch_dir(&format!("cli-{name}"));
+    let path = dir.join(name);
+    (dir, path)
 }
 
 #[test]
@@ -22,7 +23,7 @@ fn default_scenario_round_trips_through_the_cli() {
     assert!(out.status.success());
     let text = String::from_utf8(out.stdout).unwrap();
     assert!(text.contains("initial_phi_l_deg = 160.0"));
-    let path = temp("scenario.toml");
+    let (_dir, path) = temp("scenario.toml");
     std::fs::write(
         &path,
         text.replace("duration_s = 40.0", "duration_s = 31.0"),
@@ -44,7 +45,7 @@ fn default_scenario_round_trips_through_the_cli() {
 #[test]
 fn bad_scenario_field_is_named() {
     let text = String::from_utf8(capstan(&["scenario", "default"]).stdout).unwrap();
-    let path = temp("bad.toml");
+    let (_dir, path) = temp("bad.toml");
     std::fs::write(&path, text.replace("rate_hz = ", "rate_hx = ")).unwrap();
     let out = capstan(&[
         "experiment",
@@ -59,7 +60,7 @@ fn bad_scenario_field_is_named() {
 
 #[test]
 fn experiment_json_has_every_scheme_and_is_bit_identical_across_runs() {
-    let (a, b) = (temp("a.json"), temp("b.json"));
+    let ((_dir_a, a), (_dir_b, b)) = (temp("a.json"), temp("b.json"));
     for p in [&a, &b] {
         let out = capstan(&[
             "experiment",
@@ -98,7 +99,7 @@ fn experiment_json_has_every_scheme_and_is_bit_identical_across_runs() {
 
 #[test]
 fn small_study_writes_every_cell_and_the_anova() {
-    let json = temp("study.json");
+    let (_dir, json) = temp("study.json");
     let out = capstan(&[
         "study",
         "--subjects",
@@ -139,7 +140,7 @@ fn experiment_without_a_mode_says_which_modes_exist() {
 
 #[test]
 fn offline_calibration_file_runs_the_experiment_and_a_corrupt_one_is_named() {
-    let file = temp("calibration.toml");
+    let (_dir, file) = temp("calibration.toml");
     let out = capstan(&["calibrate", "--offline", "--out", file.to_str().unwrap()]);
     assert!(
         out.status.success(),
@@ -164,7 +165,7 @@ fn offline_calibration_file_runs_the_experiment_and_a_corrupt_one_is_named() {
     );
     assert!(String::from_utf8_lossy(&out.stdout).contains("mixed"));
 
-    let bad = temp("bad-calibration.toml");
+    let (_dir, bad) = temp("bad-calibration.toml");
     std::fs::write(
         &bad,
         text.replacen("k_distal_n_per_m = ", "k_distal_n_per_m = -", 1),
@@ -172,7 +173,7 @@ fn offline_calibration_file_runs_the_experiment_and_a_corrupt_one_is_named() {
     .unwrap();
     let err = String::from_utf8_lossy(&run(&bad).stderr).into_owned();
     assert!(err.contains("dofs[0].capstan.k_distal_n_per_m"), "{err}");
-    let other = temp("snare-calibration.toml");
+    let (_dir, other) = temp("snare-calibration.toml");
     std::fs::write(
         &other,
         text.replace("tool = \"biopsy_forceps\"", "tool = \"snare\""),

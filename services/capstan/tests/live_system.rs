@@ -39,7 +39,8 @@ fn all_alive(status: &serde_json::Value) -> bool {
 fn up_brings_every_service_up_and_the_log_holds_every_topic_without_gaps() {
     testkit::sibling_binary(CAPSTAN, "logger");
     let domain = format!("up{}", std::process::id());
-    let log = testkit::scratch_dir("up").join("run.mcap");
+    let dir = testkit::scratch_dir("up");
+    let log = dir.join("run.mcap");
     let up = Proc::spawn(
         std::path::Path::new(CAPSTAN),
         &["up", "--domain", &domain, "--log", &log.to_string_lossy()],

@@ -22,6 +22,8 @@ fn id(name: &str) -> u64 {
 struct Rig {
     procs: Vec<(&'static str, Proc)>,
     log: PathBuf,
+    /// Last: removed after the processes stop.
+    _dir: testkit::ScratchDir,
 }
 
 impl Rig {
@@ -45,7 +47,11 @@ impl Rig {
         procs.push(("primary", Proc::spawn(&binary("controller"), &primary)));
         let standby = [&d[..], &["--instance", "standby", "--standby"]].concat();
         procs.push(("standby", Proc::spawn(&binary("controller"), &standby)));
-        Self { procs, log }
+        Self {
+            procs,
+            log,
+            _dir: dir,
+        }
     }
 
     fn take(&mut self, name: &str) -> Proc {

@@ -33,7 +33,8 @@ fn ads_schemes_refuse_to_start_without_ads_shape() {
 #[test]
 fn feedback_drives_the_proximal_end_along_the_reference() {
     let tag = format!("l{}", std::process::id());
-    let link = testkit::scratch_dir("live").join("board.tty");
+    let dir = testkit::scratch_dir("live");
+    let link = dir.join("board.tty");
     let link_s = link.to_string_lossy().to_string();
     let rig = Proc::spawn(&binary("rig-sim"), &["--domain", &tag, "--link", &link_s]);
     testkit::wait_for_path(&link, "rig-sim");

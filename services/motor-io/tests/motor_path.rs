@@ -22,7 +22,8 @@ fn command(instance_id: u64, lease_epoch: u64, position_m: f64) -> msgs::MotorCo
 #[test]
 fn only_the_lease_holder_moves_the_tendon_and_silence_holds() {
     let tag = format!("m{}", std::process::id());
-    let link = testkit::scratch_dir("motorpath").join("board.tty");
+    let dir = testkit::scratch_dir("motorpath");
+    let link = dir.join("board.tty");
     let link_s = link.to_string_lossy().to_string();
     let rig = Proc::spawn(
         &testkit::sibling_binary(env!("CARGO_BIN_EXE_motor-io"), "rig-sim"),
@@ -111,8 +112,9 @@ fn only_the_lease_holder_moves_the_tendon_and_silence_holds() {
 
 /// The whole motor path with the real controller: rig-sim (with `rig_args`),
 /// motor-io, reference and a feedback controller.
-fn start_loop(tag: &str, rig_args: &[&str]) -> (Vec<Proc>, Proc) {
-    let link = testkit::scratch_dir(tag).join("board.tty");
+fn start_loop(tag: &str, rig_args: &[&str]) -> (testkit::ScratchDir, Vec<Proc>, Proc) {
+    let dir = testkit::scratch_dir(tag);
+    let link = dir.join("board.tty");
     let link_s = link.to_string_lossy().to_string();
     let bin = |n| testkit::sibling_binary(env!("CARGO_BIN_EXE_motor-io"), n);
     let d = ["--domain", tag];
@@ -130,7 +132,7 @@ fn start_loop(tag: &str, rig_args: &[&str]) -> (Vec<Proc>, Proc) {
         Proc::spawn(&bin("reference"), &d),
         Proc::spawn(&bin("controller"), &d),
     ];
-    (others, io)
+    (dir, others, io)
 }
 
 /// Collects truth and state for `span`.
@@ -184,7 +186,7 @@ fn wait_until_commanding(tag: &str) {
 #[test]
 fn sigkill_of_motor_io_makes_the_emulated_board_relax_the_tendons() {
     let tag = format!("k{}", std::process::id());
-    let (others, io) = start_loop(&tag, &[]);
+    let (_dir, others, io) = start_loop(&tag, &[]);
     wait_until_commanding(&tag);
     let (truth, _) = watch(&tag, Duration::from_millis(1500));
     let pulled_m = truth.last().unwrap().chi_in_m[0];
@@ -208,7 +210,7 @@ fn sigkill_of_motor_io_makes_the_emulated_board_relax_the_tendons() {
 fn a_corrupt_byte_stream_is_survived_and_counted() {
     let tag = format!("c{}", std::process::id());
     // 5 % of the board's frames with a flipped bit.
-    let (others, io) = start_loop(&tag, &["--line-noise-per-mille", "50"]);
+    let (_dir, others, io) = start_loop(&tag, &["--line-noise-per-mille", "50"]);
     wait_until_commanding(&tag);
     let (truth, states) = watch(&tag, Duration::from_secs(2));
     let first = states.first().unwrap();
@@ -243,7 +245,7 @@ fn a_corrupt_byte_stream_is_survived_and_counted() {
 #[test]
 fn a_lost_board_link_is_reopened_and_the_loop_resumes_without_a_restart() {
     let tag = format!("r{}", std::process::id());
-    let (mut others, io) = start_loop(&tag, &[]);
+    let (dir, mut others, io) = start_loop(&tag, &[]);
     wait_until_commanding(&tag);
     // The board vanishes (its pseudo-terminal with it), as a pulled cable
     // or an unplugged adapter.
@@ -255,7 +257,7 @@ fn a_lost_board_link_is_reopened_and_the_loop_resumes_without_a_restart() {
         during.len()
     );
     // It comes back on the same path.
-    let link = testkit::scratch_dir(&tag).join("board.tty");
+    let link = dir.join("board.tty");
     let rig = Proc::spawn(
         &testkit::sibling_binary(env!("CARGO_BIN_EXE_motor-io"), "rig-sim"),
         &["--domain", &tag, "--link", &link.to_string_lossy()],
@@ -280,7 +282,7 @@ fn a_lost_board_link_is_reopened_and_the_loop_resumes_without_a_restart() {
 #[test]
 fn a_pulled_serial_cable_is_survived_in_process_holding_until_a_fresh_command() {
     let tag = format!("u{}", std::process::id());
-    let (others, io) = start_loop(&tag, &[]);
+    let (_dir, others, io) = start_loop(&tag, &[]);
     wait_until_commanding(&tag);
     let capstan = testkit::sibling_binary(env!("CARGO_BIN_EXE_motor-io"), "capstan");
     let pull = ["fault", "serial", "--unplug-ms", "500", "--domain", &tag];

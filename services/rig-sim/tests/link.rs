@@ -8,15 +8,16 @@ use std::time::{Duration, Instant};
 use testkit::Proc;
 
 /// rig-sim with its board's port at a private path.
-fn start(tag: &str) -> (Proc, PathBuf) {
-    let link = testkit::scratch_dir(&format!("rigsim-{tag}")).join("board.tty");
+fn start(tag: &str) -> (testkit::ScratchDir, Proc, PathBuf) {
+    let dir = testkit::scratch_dir(&format!("rigsim-{tag}"));
+    let link = dir.join("board.tty");
     let domain = format!("t{}{tag}", std::process::id());
     let rig = Proc::spawn(
         std::path::Path::new(env!("CARGO_BIN_EXE_rig-sim")),
         &["--domain", &domain, "--link", &link.to_string_lossy()],
     );
     testkit::wait_for_path(&link, "rig-sim");
-    (rig, link)
+    (dir, rig, link)
 }
 
 /// Reads state frames for `duration`, sending `command` (if any) every 1 ms.
@@ -59,7 +60,7 @@ fn exchange(
 
 #[test]
 fn the_emulated_board_follows_commands_and_relaxes_without_them() {
-    let (rig, link) = start("a");
+    let (_dir, rig, link) = start("a");
     let mut port = serialport::new(link.to_string_lossy(), board::DEFAULT_BAUD)
         .timeout(Duration::from_millis(2))
         .open()

@@ -37,9 +37,8 @@ fn domains_do_not_see_each_other() {
 
 #[test]
 fn a_domain_can_live_under_its_own_root() {
-    let dir = std::env::temp_dir().join(format!("capstan-ipc-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let domain = unique_domain("r").with_root(&dir).unwrap();
+    let dir = testkit::scratch_dir("ipc");
+    let domain = unique_domain("r").with_root(dir.to_path_buf()).unwrap();
     let n = open_node(&domain, "rooted").unwrap();
     let _svc = n
         .service_builder(&service_name())
@@ -75,8 +74,7 @@ struct DemoConfig {
 
 #[test]
 fn config_errors_name_the_file_and_the_field() {
-    let dir = std::env::temp_dir().join(format!("capstan-cfg-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = testkit::scratch_dir("cfg");
     let path = dir.join("demo.toml");
     std::fs::write(&path, "rate_hz = 1000.0\nrate_hx = 3\n").unwrap();
     let err = load_toml::<DemoConfig>(&path, |_| Ok(()))
@@ -105,8 +103,7 @@ fn config_errors_name_the_file_and_the_field() {
 
 #[test]
 fn readiness_and_watchdog_reach_systemd() {
-    let dir = std::env::temp_dir().join(format!("capstan-notify-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = testkit::scratch_dir("notify");
     let socket_path = dir.join("notify.sock");
     let _ = std::fs::remove_file(&socket_path);
     let socket = UnixDatagram::bind(&socket_path).unwrap();

@@ -105,11 +105,39 @@ pub fn wait_for_path(path: &Path, what: &str) {
     }
 }
 
-/// A scratch folder private to this test process and `tag`.
-pub fn scratch_dir(tag: &str) -> PathBuf {
+/// A scratch folder private to this test process and `tag`, removed when
+/// dropped unless the test is failing (then its logs stay for a look; the
+/// folders of passing runs piled up by the hundred on the CI machine).
+pub struct ScratchDir(PathBuf);
+
+impl std::ops::Deref for ScratchDir {
+    type Target = Path;
+
+    fn deref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl AsRef<Path> for ScratchDir {
+    fn as_ref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl Drop for ScratchDir {
+    fn drop(&mut self) {
+        if !std::thread::panicking() {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
+}
+
+/// Creates the [`ScratchDir`] for `tag`: keep it alive while it is in use.
+#[must_use = "the folder is removed when this is dropped"]
+pub fn scratch_dir(tag: &str) -> ScratchDir {
     let dir = std::env::temp_dir().join(format!("capstan-{tag}-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("creating the scratch folder");
-    dir
+    ScratchDir(dir)
 }
 
 /// A live simulated system in its own iceoryx2 domain: `rig-sim` with the
@@ -119,8 +147,9 @@ pub fn scratch_dir(tag: &str) -> PathBuf {
 pub struct LiveRig {
     own_binary: String,
     pub domain: String,
-    pub dir: PathBuf,
     procs: Vec<(String, Proc)>,
+    /// Last, so it is removed after the processes are stopped.
+    pub dir: ScratchDir,
 }
 
 impl LiveRig {
@@ -135,8 +164,8 @@ impl LiveRig {
         let mut rig = Self {
             own_binary: own_binary.to_string(),
             domain,
-            dir,
             procs: vec![],
+            dir,
         };
         let (link_s, scenario_s) = (link.to_string_lossy(), scenario.to_string_lossy());
         rig.add(
