@@ -220,6 +220,10 @@ impl Drop for Container {
         let _ = self.nspawn.wait();
         if std::env::var_os("CAPSTAN_KEEP_CONTAINER").is_none() {
             let _ = std::fs::remove_dir_all(&self.root);
+            // A failing test's console tells why; a passing one's is noise.
+            if !std::thread::panicking() {
+                let _ = std::fs::remove_file(self.root.with_extension("console.log"));
+            }
         }
     }
 }
