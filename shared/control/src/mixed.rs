@@ -39,6 +39,7 @@ const ADAPT_HOLDOFF_S: f64 = 0.25;
 const SLIDING_AFTER_S: f64 = 0.25;
 /// Reference speed below which the tendon is taken as not sliding.
 const MIN_SLIDING_SPEED_M_PER_S: f64 = 0.5e-3;
+
 /// The branch the tendon slides along, for the static inverse.
 ///
 /// A scheme that starts or takes over with the reference at rest cannot know
