@@ -154,6 +154,10 @@ enum Command {
         /// tuning scenario takes (default: the paper's).
         #[arg(long)]
         scenario: Option<PathBuf>,
+        /// Tune only these schemes (comma-separated); the others keep the
+        /// gains of the file being replaced.
+        #[arg(long, value_delimiter = ',')]
+        scheme: Vec<Scheme>,
     },
 }
 
@@ -249,7 +253,11 @@ fn main() -> Result<()> {
             out,
         } => calibrate::calibrate(place.kind(), scenario.as_deref(), seed, &out),
         Command::Bench { command } => bench::run(&command),
-        Command::Tune { out, scenario } => offline::tune(&out, scenario.as_deref()),
+        Command::Tune {
+            out,
+            scenario,
+            scheme,
+        } => offline::tune(&out, scenario.as_deref(), &scheme),
         Command::Switch {
             scheme,
             instance,

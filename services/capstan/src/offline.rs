@@ -104,13 +104,18 @@ pub fn study(subjects: u32, trials: u32, out: &Outputs) -> Result<()> {
     Ok(())
 }
 
-pub fn tune(out: &Path, evaluation: Option<&Path>) -> Result<()> {
+pub fn tune(out: &Path, evaluation: Option<&Path>, schemes: &[Scheme]) -> Result<()> {
     let scenario = Scenario::tuning_for(&load_scenario(evaluation)?);
     let cal = calibration_for(&scenario)?;
-    eprintln!("tuning every scheme on the tuning scenario (this takes minutes)...");
+    let schemes = if schemes.is_empty() {
+        &Scheme::ALL[..]
+    } else {
+        schemes
+    };
+    eprintln!("tuning {schemes:?} on the tuning scenario (this takes minutes)...");
     // The gains the schemes ran with before: the file being replaced, if any.
     let previous = load_gains(out.exists().then_some(out))?;
-    let (gains, tuned) = eval::tune::tune_all(&scenario, &cal, &previous);
+    let (gains, tuned) = eval::tune::tune(&scenario, &cal, &previous, schemes);
     for t in &tuned {
         eprintln!(
             "{:<12} tuning cost {:.4} mm^2 after {} runs",

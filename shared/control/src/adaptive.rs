@@ -1,172 +1,159 @@
-//! Adaptive control (Do et al. type): the inverse of (2)-(3) with its
-//! parameters adapted online from the distal estimate of the ADS.
-//!
-//! With `z = h*zn`, where the normalised loop state `zn` follows the measured
-//! proximal input, the model output `c*chi_in + h*zn + d` is linear in
-//! `(c, h, d)`. Each ADS sample (bending angle -> `chi_out` through the
-//! calibration lookup table) updates them by a normalised gradient law on
-//! the prediction error, matched to the regressor at the sample's own time
-//! (the ADS is delayed). An integral on the distal tracking error removes
-//! what the model cannot explain. It starts from parameters learnt at
-//! another configuration and, after a change, must re-learn them from the
-//! motion: the gap only shows at reversals.
+//! Adaptive control (Do et al. type, the example law of MODELS section 2,
+//! scheme 3): the TSS seen as `chi_out = c*chi_in + d`, its hysteresis a
+//! bounded disturbance. A sliding variable `s = e + lambda*int(e)` on the
+//! delayed ADS error drives the proximal velocity `u = phi*v`,
+//! `v = chi_ref_dot - lambda*e - k*s - D*tanh(s/eps)`, through the
+//! estimated inverse gain `phi = 1/c`; `phi` and the robust term's bound `D`
+//! adapt online (`phi' = -gamma_phi*s*v`, `D' = gamma_d*s*tanh(s/eps)`).
+//! `phi` starts from the slope identified at 180 deg, `D` from zero, so the
+//! law must learn the backlash from the error at the start and again after
+//! each change. What keeps it sound on a 12 Hz, delayed ADS over hours:
+//! leakage, adaptation only in motion and beyond the noise, and a slow,
+//! stopping approach at rest (below).
 
 use crate::calibration::{Calibration, DofCalibration};
 use crate::distal::DistalTracker;
 use crate::gains::AdaptiveGains;
 use crate::position_loop::PositionLoop;
 use crate::{inputs_finite, AxisSetpoint, Command, Controller, Measurements, Reference, Scheme};
-use models::{HysteresisInverse, HysteresisParams};
 
-/// Reference speed below which a sample carries no information on the
-/// loop's slope and gap: at rest the gradient law only sees noise and the
-/// distal integral's own correction, and it wound the tendon to the
-/// stroke limit on the live rig.
+/// Bounds of the adapted inverse gain.
+const PHI_RANGE: (f64, f64) = (0.3, 3.0);
+/// Bound of the adapted disturbance bound (five times the most it reached
+/// in ten minutes on the simulated rig).
+const MAX_D_MM_PER_S: f64 = 5.0;
+/// Leakage of both estimates toward where they started (`sigma`
+/// modification). The law reads the backlash as a low slope and a growing
+/// disturbance, so without a leak `phi` and `D` only climb: before the
+/// noise band below, a 200 s run on the simulated rig went unstable after
+/// 50 s and ran the tip to the stroke (12.8 mm), and 0.02 1/s still
+/// diverged; with the band and no leak, `long_run.rs`'s last cycle scored
+/// six times its first. 0.1 and 0.2 1/s held 600 s on two seeds.
+const LEAK_PER_S: f64 = 0.1;
+/// The ADS's noise in displacement (about three standard deviations). Both
+/// adaptation laws grow on noise alone (`s*tanh(s/eps)` and, at rest,
+/// `-s*v` are never negative), so over a long hold `D` and `phi` would climb
+/// to their bounds and the tip chatter: they adapt only while the reference
+/// moves, on a sliding variable beyond this band; at rest the tendon stops
+/// once the tip is inside it.
+const NOISE_BAND_MM: f64 = 0.1;
+/// Reference speed below which a sample says nothing of the slope or the
+/// backlash.
 const MIN_EXCITATION_M_PER_S: f64 = 0.5e-3;
+/// A reference this long below [`MIN_EXCITATION_M_PER_S`] is at rest, not
+/// passing through a reversal.
+const STILL_FOR_S: f64 = 0.25;
+/// At rest the law crosses the dead zone no faster than this. At full
+/// speed the ADS's delay let the tendon run on past the reference, back
+/// and forth across the gap: switched in at rest 0.67 mm off, the tip
+/// hunted by +-0.6 mm about a still reference (at 2 mm/s by +-0.15 mm).
+const REST_SPEED_MM_PER_S: f64 = 1.0;
+/// How far the integrated velocity command may run ahead of the measured
+/// tendon: a servo held back (by the guard's slew or stroke limit, or a
+/// stalled motor) must not wind the target up behind its back.
+const MAX_LEAD_M: f64 = 3e-3;
 
-/// What the adaptive law needs of one cycle.
+/// What the adaptive law needs of one cycle, matched to a delayed sample.
 #[derive(Debug, Clone, Copy, Default)]
 struct Regressor {
-    chi_in_m: f64,
-    zn: f64,
+    v_mm_per_s: f64,
     excited: bool,
 }
 
-/// The adaptive law and inverse for one DOF.
+/// The adaptive law for one DOF.
 #[derive(Debug, Clone)]
 struct AdaptiveDof {
     gains: AdaptiveGains,
     distal: DistalTracker<Regressor>,
-    params: HysteresisParams,
-    inverse: HysteresisInverse,
     position: PositionLoop,
-    zn: f64,
-    last_chi_in_m: f64,
-    started: bool,
-    /// The inverse's place on its loop is known: from the reference's
-    /// motion, or from an ADS sample taken at rest (see [`Self::place`]).
-    placed: bool,
+    /// The estimate of `1/c`, and where it started (the offline fit).
+    phi: f64,
+    phi_start: f64,
+    d_mm_per_s: f64,
+    /// The latest distal error `chi_out - chi_ref`, held between samples.
+    e_mm: f64,
+    /// How long the reference has been still.
+    still_s: f64,
+    target_m: Option<f64>,
 }
 
 impl AdaptiveDof {
-    pub fn new(
-        cal: &DofCalibration,
-        start: HysteresisParams,
-        gains: AdaptiveGains,
-        dt_s: f64,
-    ) -> Self {
+    fn new(cal: &DofCalibration, gains: AdaptiveGains, dt_s: f64) -> Self {
+        let phi_start = (1.0 / cal.adaptive_start.c).clamp(PHI_RANGE.0, PHI_RANGE.1);
         Self {
             gains,
-            distal: DistalTracker::new(cal.lookup.clone(), gains.k_track_per_s),
-            params: start,
-            inverse: HysteresisInverse::new(start, 0.0),
+            // The tracker's integral is `-lambda * int(e)`.
+            distal: DistalTracker::new(cal.lookup.clone(), gains.lambda_per_s),
             position: PositionLoop::new(gains.position, dt_s),
-            zn: 0.0,
-            last_chi_in_m: 0.0,
-            started: false,
-            placed: false,
+            phi: phi_start,
+            phi_start,
+            d_mm_per_s: 0.0,
+            e_mm: 0.0,
+            still_s: 0.0,
+            target_m: None,
         }
     }
 
-    /// Replaces the parameters, keeping the inverse's place on its loop.
-    fn reseed(&mut self, params: HysteresisParams) {
-        if params.is_valid() {
-            self.params = params;
-            self.inverse.model_mut().reseed(params);
-        }
+    /// `s = e + lambda * int(e)`.
+    fn sliding_mm(&self) -> f64 {
+        self.e_mm - self.distal.track_m() * 1e3
     }
 
-    /// One control cycle: the servo set-point for this DOF.
     fn step(&mut self, time_s: f64, chi_in_m: f64, r: (f64, f64), dt_s: f64) -> f64 {
         let (chi_ref_m, rate_m_per_s) = r;
-        if !self.started {
-            self.inverse = HysteresisInverse::new(self.params, chi_in_m);
-            self.last_chi_in_m = chi_in_m;
-            self.started = true;
-        }
-        self.zn = self
-            .params
-            .unit_loop()
-            .advance_z(self.zn, chi_in_m - self.last_chi_in_m);
-        self.last_chi_in_m = chi_in_m;
         let excited = rate_m_per_s.abs() > MIN_EXCITATION_M_PER_S;
-        self.placed |= excited;
+        self.still_s = if excited { 0.0 } else { self.still_s + dt_s };
+        let v_mm_per_s = self.velocity_mm_per_s(rate_m_per_s * 1e3);
         self.distal.record(
             time_s,
             chi_ref_m,
             Regressor {
-                chi_in_m,
-                zn: self.zn,
+                v_mm_per_s,
                 excited,
             },
         );
-        let before = self.inverse.model().chi_in_m();
-        // Until placed, hold: the inverse would start from mid-loop.
-        let target = if self.placed {
-            self.inverse.step(chi_ref_m + self.distal.track_m())
-        } else {
-            before
-        };
-        self.position
-            .step(target, (target - before) / dt_s, chi_in_m, dt_s)
+        let u_m_per_s = self.phi * v_mm_per_s * 1e-3;
+        let target = self.target_m.unwrap_or(chi_in_m) + u_m_per_s * dt_s;
+        let target = target.clamp(chi_in_m - MAX_LEAD_M, chi_in_m + MAX_LEAD_M);
+        self.target_m = Some(target);
+        self.position.step(target, u_m_per_s, chi_in_m, dt_s)
     }
 
-    /// A scheme that starts or takes over at rest does not know on which
-    /// branch the tendon lies (feedback left the tip 0.65 mm above a still
-    /// reference, and the inverse, started mid-loop, pulled): it holds the
-    /// tendon until the first ADS sample, and if that shows the tip off the
-    /// reference, puts the loop's state where the tip is.
-    fn place(&mut self, chi_out_m: f64) {
-        let model = self.inverse.model_mut();
-        model.place_at_output(chi_out_m);
-        let half_gap_m = self.params.half_gap_m();
-        if half_gap_m > 1e-12 {
-            self.zn = model.z() / half_gap_m;
+    /// The law's `v`; at rest, slowed, and zero once the tip is in the band.
+    fn velocity_mm_per_s(&self, rate_mm_per_s: f64) -> f64 {
+        let g = &self.gains;
+        let s = self.sliding_mm();
+        let v = rate_mm_per_s
+            - g.lambda_per_s * self.e_mm
+            - g.k_per_s * s
+            - self.d_mm_per_s * (s / g.eps_mm).tanh();
+        if self.still_s < STILL_FOR_S {
+            v
+        } else if self.e_mm.abs() <= NOISE_BAND_MM {
+            0.0
+        } else {
+            v.clamp(-REST_SPEED_MM_PER_S, REST_SPEED_MM_PER_S)
         }
     }
 
     /// Learns from one ADS sample of this DOF's bending angle.
     fn observe(&mut self, sample_time_s: f64, theta_rad: f64) {
-        // Both the distal integral and the parameters learn only while the
-        // reference moves. At rest the tendon sits in the backlash gap, whose
-        // distal error no small correction removes: integrating it wound the
-        // integral up, and the first motion after a hold overshot (P1 of the
-        // experiment grew from 0.056 to 0.19 mm^2 as the hold before it grew
-        // from 1 to 8 s).
+        // The integral too learns only in motion: at rest it would wind up
+        // on the error left inside the noise band.
         let Some(obs) = self.distal.observe(sample_time_s, theta_rad, |r| r.excited) else {
             return;
         };
-        if !self.placed && !obs.regressor.excited {
-            // A tip at the reference leaves the model's own place standing.
-            if obs.slide_toward_reference().is_some() {
-                self.place(obs.chi_out_m);
-            }
-            self.placed = true;
-        }
-        if !obs.regressor.excited {
+        self.e_mm = (obs.chi_out_m - obs.chi_ref_m) * 1e3;
+        let s = self.sliding_mm();
+        if !obs.regressor.excited || s.abs() <= NOISE_BAND_MM {
             return;
         }
-        // Millimetres keep the regressors of order one.
-        let (y, u, zn) = (
-            obs.chi_out_m * 1e3,
-            obs.regressor.chi_in_m * 1e3,
-            obs.regressor.zn,
-        );
-        let p = self.params;
-        let (c, h, d) = (p.c, p.half_gap_m() * 1e3, p.offset_m * 1e3);
-        let g = &self.gains;
-        let error = y - (c * u + h * zn + d);
-        let norm = 1.0 + g.gamma_c * u * u + g.gamma_h * zn * zn + g.gamma_d;
-        let c = (c + g.gamma_c * u * error / norm).clamp(0.2, 2.0);
-        let full_dead_zone_mm = p.max_half_gap_m(c) * 1e3;
-        let h = (h + g.gamma_h * zn * error / norm).clamp(1e-4, full_dead_zone_mm.min(3.0));
-        let d = (d + g.gamma_d * error / norm).clamp(-5.0, 5.0);
-        self.reseed(HysteresisParams {
-            c,
-            beta: -p.alpha_per_m * h * 1e-3,
-            offset_m: d * 1e-3,
-            ..p
-        });
+        let (g, dt) = (&self.gains, obs.interval_s);
+        let v = obs.regressor.v_mm_per_s;
+        let phi_rate = g.gamma_phi * s * v + LEAK_PER_S * (self.phi - self.phi_start);
+        self.phi = (self.phi - phi_rate * dt).clamp(PHI_RANGE.0, PHI_RANGE.1);
+        let d_rate = g.gamma_d * s * (s / g.eps_mm).tanh() - LEAK_PER_S * self.d_mm_per_s;
+        self.d_mm_per_s = (self.d_mm_per_s + d_rate * dt).clamp(0.0, MAX_D_MM_PER_S);
     }
 }
 
@@ -178,8 +165,7 @@ pub struct Adaptive {
 impl Adaptive {
     pub fn new(cal: &Calibration, gains: AdaptiveGains, dt_s: f64) -> Self {
         Self {
-            dofs: [0, 1]
-                .map(|d| AdaptiveDof::new(&cal.dofs[d], cal.dofs[d].adaptive_start, gains, dt_s)),
+            dofs: [0, 1].map(|d| AdaptiveDof::new(&cal.dofs[d], gains, dt_s)),
             last: None,
         }
     }
@@ -198,7 +184,6 @@ impl Controller for Adaptive {
         for (d, dof) in self.dofs.iter_mut().enumerate() {
             if let Some(s) = &m.shape {
                 dof.observe(s.sample_time_s, s.theta_rad[d]);
-                dof.position.model_updated();
             }
             cmd.axes[d] = AxisSetpoint {
                 position_m: dof.step(
@@ -219,5 +204,204 @@ impl Controller for Adaptive {
             dof.position.take_over(a);
         }
         self.last = Some(*last);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::calibration::test_calibration;
+    use crate::gains::LoopGains;
+    use crate::{Proximal, Shape};
+
+    const DT_S: f64 = 1e-3;
+    /// The ADS of the paper: 12 Hz, its samples 30 ms late.
+    const ADS_PERIOD_S: f64 = 1.0 / 12.0;
+    const ADS_DELAY_S: f64 = 0.03;
+    /// `test_calibration`'s lookup table: 4 mm of tip travel per radian.
+    const MM_PER_RAD: f64 = 4.0;
+
+    fn gains() -> AdaptiveGains {
+        AdaptiveGains {
+            position: LoopGains {
+                kp: 0.36,
+                ki_per_s: 17.0,
+                lead_s: 0.024,
+                output_filter_s: 0.002,
+            },
+            lambda_per_s: 0.8,
+            k_per_s: 10.0,
+            eps_mm: 0.27,
+            gamma_phi: 0.16,
+            gamma_d: 0.36,
+        }
+    }
+
+    /// A tendon of slope `c` with a play of `half_gap_m` behind an ideal
+    /// servo, seen through a delayed 12 Hz ADS with uniform noise.
+    struct ToyRig {
+        c: f64,
+        half_gap_m: f64,
+        noise_m: f64,
+        chi_in_m: f64,
+        play_m: f64,
+        pending: Vec<Shape>,
+        next_sample_s: f64,
+        seed: u64,
+    }
+
+    impl ToyRig {
+        fn new(c: f64, half_gap_m: f64, noise_m: f64) -> Self {
+            Self {
+                c,
+                half_gap_m,
+                noise_m,
+                chi_in_m: 0.0,
+                play_m: 0.0,
+                pending: Vec::new(),
+                next_sample_s: 0.0,
+                seed: 7,
+            }
+        }
+
+        fn chi_out_m(&self) -> f64 {
+            self.c * self.play_m
+        }
+
+        fn noise_m(&mut self) -> f64 {
+            self.seed = self.seed.wrapping_mul(6364136223846793005).wrapping_add(1);
+            let unit = (self.seed >> 11) as f64 / (1u64 << 53) as f64;
+            self.noise_m * (2.0 * unit - 1.0)
+        }
+
+        fn measure(&mut self, time_s: f64) -> Measurements {
+            if time_s >= self.next_sample_s {
+                let theta_rad = (self.chi_out_m() + self.noise_m()) * 1e3 / MM_PER_RAD;
+                self.pending.push(Shape {
+                    sample_time_s: time_s,
+                    theta_rad: [theta_rad; 2],
+                    phi_l_rad: 1.0,
+                });
+                self.next_sample_s += ADS_PERIOD_S;
+            }
+            let due = self
+                .pending
+                .iter()
+                .position(|s| s.sample_time_s + ADS_DELAY_S <= time_s);
+            Measurements {
+                time_s,
+                proximal: [Proximal {
+                    chi_in_m: self.chi_in_m,
+                    t_in_n: 0.0,
+                }; 2],
+                shape: due.map(|i| self.pending.remove(i)),
+                configuration: None,
+            }
+        }
+
+        fn actuate(&mut self, cmd: &Command) {
+            self.chi_in_m = cmd.axes[0].position_m;
+            self.play_m = self.play_m.clamp(
+                self.chi_in_m - self.half_gap_m,
+                self.chi_in_m + self.half_gap_m,
+            );
+        }
+    }
+
+    /// Runs the scheme on `rig` for `duration_s` after `from_s`; returns the
+    /// tip's mean absolute error (mm).
+    fn run(
+        scheme: &mut Adaptive,
+        rig: &mut ToyRig,
+        from_s: f64,
+        duration_s: f64,
+        reference: impl Fn(f64) -> (f64, f64),
+    ) -> f64 {
+        let steps = (duration_s / DT_S).round() as usize;
+        let mut error_mm = 0.0;
+        for k in 0..steps {
+            let t = from_s + k as f64 * DT_S;
+            let (chi_ref_m, rate_m_per_s) = reference(t);
+            let m = rig.measure(t);
+            let r = Reference {
+                chi_ref_m: [chi_ref_m; 2],
+                chi_ref_rate_m_per_s: [rate_m_per_s; 2],
+            };
+            let cmd = scheme.step(&m, &r, DT_S);
+            rig.actuate(&cmd);
+            error_mm += (rig.chi_out_m() - chi_ref_m).abs() * 1e3;
+        }
+        error_mm / steps as f64
+    }
+
+    fn sine(t: f64) -> (f64, f64) {
+        let w = 2.0 * std::f64::consts::PI * 0.2;
+        (3e-3 + 2e-3 * (w * t).sin(), 2e-3 * w * (w * t).cos())
+    }
+
+    #[test]
+    fn noise_at_rest_leaves_the_law_where_it_was() {
+        let mut scheme = Adaptive::new(&test_calibration(), gains(), DT_S);
+        let mut rig = ToyRig::new(0.9, 0.0, 0.05e-3);
+        let rest = |_| (2e-3, 0.0);
+        run(&mut scheme, &mut rig, 0.0, 10.0, rest);
+        let (phi, d) = (scheme.dofs[0].phi, scheme.dofs[0].d_mm_per_s);
+        // Ten minutes of a still reference and ADS noise alone.
+        let error_mm = run(&mut scheme, &mut rig, 10.0, 600.0, rest);
+        assert_eq!(scheme.dofs[0].phi, phi);
+        assert_eq!(scheme.dofs[0].d_mm_per_s, d);
+        assert!(error_mm < 0.05, "the tip held within {error_mm} mm");
+    }
+
+    #[test]
+    fn learns_the_backlash_and_tracks_better_for_it() {
+        let mut scheme = Adaptive::new(&test_calibration(), gains(), DT_S);
+        let mut rig = ToyRig::new(0.9, 0.6e-3, 0.02e-3);
+        let first_mm = run(&mut scheme, &mut rig, 0.0, 5.0, sine);
+        run(&mut scheme, &mut rig, 5.0, 30.0, sine);
+        let last_mm = run(&mut scheme, &mut rig, 35.0, 5.0, sine);
+        assert!(scheme.dofs[0].d_mm_per_s > 0.2, "D grew to cover the play");
+        assert!(
+            last_mm < 0.6 * first_mm,
+            "mean error {first_mm} mm in the first 5 s, {last_mm} mm after 35 s"
+        );
+    }
+
+    #[test]
+    fn adapts_the_inverse_gain_toward_the_tendon_slope() {
+        let mut scheme = Adaptive::new(&test_calibration(), gains(), DT_S);
+        let start_phi = scheme.dofs[0].phi;
+        let mut rig = ToyRig::new(0.6, 0.0, 0.02e-3);
+        run(&mut scheme, &mut rig, 0.0, 60.0, sine);
+        let (before, after) = (start_phi - 1.0 / 0.6, scheme.dofs[0].phi - 1.0 / 0.6);
+        assert!(
+            after.abs() < 0.5 * before.abs(),
+            "phi {start_phi} -> {}, the slope's inverse is {}",
+            scheme.dofs[0].phi,
+            1.0 / 0.6
+        );
+    }
+
+    #[test]
+    fn a_held_servo_does_not_wind_the_target_up() {
+        let mut scheme = Adaptive::new(&test_calibration(), gains(), DT_S);
+        // The tendon is stuck at 0 (a stalled motor) while the tip should
+        // be at 4 mm: the set-point runs ahead by a bounded lead, then stops.
+        let mut rig = ToyRig::new(0.9, 0.0, 0.0);
+        let r = Reference {
+            chi_ref_m: [4e-3; 2],
+            chi_ref_rate_m_per_s: [0.0; 2],
+        };
+        let mut setpoint_m = |t: f64| scheme.step(&rig.measure(t), &r, DT_S).axes[0].position_m;
+        let at_2_s = (0..2000)
+            .map(|k| setpoint_m(k as f64 * DT_S))
+            .last()
+            .unwrap();
+        let at_5_s = (2000..5000)
+            .map(|k| setpoint_m(k as f64 * DT_S))
+            .last()
+            .unwrap();
+        assert!(at_2_s < 10e-3, "set-point {at_2_s} m after 2 s");
+        assert!(at_5_s <= at_2_s + 1e-9, "set-point {at_2_s} -> {at_5_s} m");
     }
 }

@@ -105,57 +105,60 @@ fn check(name: &str, v: f64, min: f64, max: f64) -> Result<(), String> {
     }
 }
 
+/// A small calibration for unit tests: a linear lookup table of 4 mm over
+/// 1 rad and one loop of half-gap 0.5 mm for both DOFs.
+#[cfg(test)]
+pub(crate) fn test_calibration() -> Calibration {
+    use models::LengthPenalty;
+    let h = HysteresisParams::from_shape(0.9, 0.5e-3, 0.8, 0.0, 0.0);
+    let dof = DofCalibration {
+        lookup: LookupTable::new(vec![0.0, 1.0], vec![0.0, 4e-3], vec![0.5, 2.0]).unwrap(),
+        feedforward: h,
+        adaptive_start: h,
+        capstan: CapstanModel {
+            mu: 0.2,
+            penalty: LengthPenalty {
+                p1_rad: 0.3,
+                p0_rad: 0.4,
+            },
+            length_m: 1.0,
+            ea_n: 3000.0,
+            t0_n: 1.0,
+            k_distal_n_per_m: 400.0,
+        },
+    };
+    Calibration {
+        dofs: [dof.clone(), dof],
+        feedforward_phi_l_rad: 2.8,
+        adaptive_phi_l_rad: 3.1,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use models::LengthPenalty;
-
-    fn calibration() -> Calibration {
-        let h = HysteresisParams::from_shape(0.9, 0.5e-3, 0.8, 0.0, 0.0);
-        let dof = DofCalibration {
-            lookup: LookupTable::new(vec![0.0, 1.0], vec![0.0, 4e-3], vec![0.5, 2.0]).unwrap(),
-            feedforward: h,
-            adaptive_start: h,
-            capstan: CapstanModel {
-                mu: 0.2,
-                penalty: LengthPenalty {
-                    p1_rad: 0.3,
-                    p0_rad: 0.4,
-                },
-                length_m: 1.0,
-                ea_n: 3000.0,
-                t0_n: 1.0,
-                k_distal_n_per_m: 400.0,
-            },
-        };
-        Calibration {
-            dofs: [dof.clone(), dof],
-            feedforward_phi_l_rad: 2.8,
-            adaptive_phi_l_rad: 3.1,
-        }
-    }
 
     #[test]
     fn round_trips_through_its_file() {
-        let c = calibration();
+        let c = test_calibration();
         assert_eq!(Calibration::from_toml(&c.to_toml()).unwrap(), c);
     }
 
     #[test]
     fn a_wrong_file_names_the_field() {
-        let mut c = calibration();
+        let mut c = test_calibration();
         c.dofs[1].capstan.mu = f64::NAN;
         let err = Calibration::from_toml(&c.to_toml()).unwrap_err();
         assert!(err.contains("dofs[1].capstan.mu"), "{err}");
-        let mut c = calibration();
+        let mut c = test_calibration();
         c.dofs[0].lookup.theta_rad = vec![1.0, 0.5];
         let err = Calibration::from_toml(&c.to_toml()).unwrap_err();
         assert!(
             err.contains("dofs[0].lookup") && err.contains("increase"),
             "{err}"
         );
-        let err =
-            Calibration::from_toml(&format!("bogus = 1\n{}", calibration().to_toml())).unwrap_err();
+        let err = Calibration::from_toml(&format!("bogus = 1\n{}", test_calibration().to_toml()))
+            .unwrap_err();
         assert!(err.contains("bogus"), "{err}");
     }
 }

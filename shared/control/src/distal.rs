@@ -32,6 +32,9 @@ pub struct Observation<R> {
     /// The reference of the matched cycle.
     pub chi_ref_m: f64,
     pub regressor: R,
+    /// Time since the previous sample (zero for the first, bounded after a
+    /// gap): what a law integrating over samples weighs this one by.
+    pub interval_s: f64,
 }
 
 impl<R> Observation<R> {
@@ -112,19 +115,21 @@ impl<R: Copy + Default> DistalTracker<R> {
             return None;
         }
         let entry = self.entry_at(sample_time_s)?;
-        let dt = self
+        let interval_s = self
             .last_sample_s
             .map_or(0.0, |t| (sample_time_s - t).clamp(0.0, MAX_ADS_GAP_S));
         self.last_sample_s = Some(sample_time_s);
         let chi_out_m = self.lookup.chi_out_m(theta_rad);
         if integrate(&entry.regressor) {
-            self.track_m = (self.track_m + self.k_track_per_s * (entry.chi_ref_m - chi_out_m) * dt)
+            self.track_m = (self.track_m
+                + self.k_track_per_s * (entry.chi_ref_m - chi_out_m) * interval_s)
                 .clamp(-TRACK_LIMIT_M, TRACK_LIMIT_M);
         }
         Some(Observation {
             chi_out_m,
             chi_ref_m: entry.chi_ref_m,
             regressor: entry.regressor,
+            interval_s,
         })
     }
 }
@@ -158,8 +163,9 @@ mod tests {
         for k in 0..100 {
             t.record(k as f64 * 1e-3, 3e-3, 0.0);
         }
-        t.observe(0.05, 0.0, |_| true);
-        t.observe(0.06, 0.0, |_| true);
+        assert_eq!(t.observe(0.05, 0.0, |_| true).unwrap().interval_s, 0.0);
+        let second = t.observe(0.06, 0.0, |_| true).unwrap();
+        assert!((second.interval_s - 0.01).abs() < 1e-12);
         // 2/s * 3 mm * 10 ms.
         assert!((t.track_m() - 6e-5).abs() < 1e-12);
         assert!(t.observe(0.07, f64::NAN, |_| true).is_none());
@@ -175,6 +181,7 @@ mod tests {
             chi_out_m,
             chi_ref_m: 1e-3,
             regressor: (),
+            interval_s: 0.08,
         };
         assert_eq!(
             at(1.5e-3).slide_toward_reference(),

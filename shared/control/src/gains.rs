@@ -23,14 +23,16 @@ pub struct LoopGains {
 pub struct AdaptiveGains {
     #[serde(rename = "loop")]
     pub position: LoopGains,
-    /// Adaptation rate of the mean slope `c`.
-    pub gamma_c: f64,
-    /// Adaptation rate of the half-gap `h`.
-    pub gamma_h: f64,
-    /// Adaptation rate of the offset.
+    /// Weight of the error's integral in the sliding variable `s`.
+    pub lambda_per_s: f64,
+    /// Feedback on the sliding variable.
+    pub k_per_s: f64,
+    /// Width of the robust term's boundary layer.
+    pub eps_mm: f64,
+    /// Adaptation rate of the inverse gain `phi = 1/c`.
+    pub gamma_phi: f64,
+    /// Adaptation rate of the disturbance bound `D`.
     pub gamma_d: f64,
-    /// Integral action on the distal tracking error.
-    pub k_track_per_s: f64,
 }
 
 /// The mixed scheme's refinement law and its position loop.
@@ -89,24 +91,29 @@ const LOOP_BOUNDS: [Bound; 4] = [
     },
 ];
 
-const ADAPTIVE_BOUNDS: [Bound; 4] = [
+const ADAPTIVE_BOUNDS: [Bound; 5] = [
     Bound {
-        name: "gamma_c",
+        name: "lambda_per_s",
         min: 0.0,
-        max: 1.5,
+        max: 20.0,
     },
     Bound {
-        name: "gamma_h",
+        name: "k_per_s",
         min: 0.0,
-        max: 1.5,
+        max: 60.0,
+    },
+    Bound {
+        name: "eps_mm",
+        min: 0.01,
+        max: 5.0,
+    },
+    Bound {
+        name: "gamma_phi",
+        min: 0.0,
+        max: 5.0,
     },
     Bound {
         name: "gamma_d",
-        min: 0.0,
-        max: 1.5,
-    },
-    Bound {
-        name: "k_track_per_s",
         min: 0.0,
         max: 20.0,
     },
@@ -153,17 +160,24 @@ impl LoopGains {
 impl AdaptiveGains {
     fn to_vec(self) -> Vec<f64> {
         let mut v = self.position.to_vec();
-        v.extend([self.gamma_c, self.gamma_h, self.gamma_d, self.k_track_per_s]);
+        v.extend([
+            self.lambda_per_s,
+            self.k_per_s,
+            self.eps_mm,
+            self.gamma_phi,
+            self.gamma_d,
+        ]);
         v
     }
 
     fn from_slice(x: &[f64]) -> Self {
         Self {
             position: LoopGains::from_slice(&x[..4]),
-            gamma_c: x[4],
-            gamma_h: x[5],
-            gamma_d: x[6],
-            k_track_per_s: x[7],
+            lambda_per_s: x[4],
+            k_per_s: x[5],
+            eps_mm: x[6],
+            gamma_phi: x[7],
+            gamma_d: x[8],
         }
     }
 }
@@ -205,10 +219,11 @@ impl Gains {
             feedforward: position,
             adaptive: AdaptiveGains {
                 position,
-                gamma_c: 0.02,
-                gamma_h: 0.05,
-                gamma_d: 0.05,
-                k_track_per_s: 1.0,
+                lambda_per_s: 1.0,
+                k_per_s: 1.0,
+                eps_mm: 0.2,
+                gamma_phi: 0.05,
+                gamma_d: 0.5,
             },
             mixed: MixedGains {
                 position,

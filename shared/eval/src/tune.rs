@@ -108,16 +108,21 @@ pub fn tune_scheme(
     }
 }
 
-/// Tunes every scheme (in parallel), starting also from `previous`, and
-/// returns the gains file's content.
-pub fn tune_all(scenario: &Scenario, cal: &Calibration, previous: &Gains) -> (Gains, Vec<Tuned>) {
-    let tuned: Vec<Tuned> = Scheme::ALL
+/// Tunes `schemes` (in parallel), starting also from `previous`, and returns
+/// the gains file's content: the others keep their `previous` gains.
+pub fn tune(
+    scenario: &Scenario,
+    cal: &Calibration,
+    previous: &Gains,
+    schemes: &[Scheme],
+) -> (Gains, Vec<Tuned>) {
+    let tuned: Vec<Tuned> = schemes
         .par_iter()
         .map(|&s| tune_scheme(scenario, cal, s, previous))
         .collect();
     let gains = tuned
         .iter()
-        .fold(Gains::untuned(), |g, t| g.with_vector(t.scheme, &t.gains));
+        .fold(*previous, |g, t| g.with_vector(t.scheme, &t.gains));
     (gains, tuned)
 }
 

@@ -110,8 +110,8 @@ fn a_scheme_switched_in_at_rest_brings_the_tip_to_the_reference() {
              within {worst_late_mm:.3} mm from 1.75 s on"
         );
         // Mixed inverts the static model at the measured configuration;
-        // adaptive starts from parameters learnt at 180 deg and learns only in
-        // motion, so only the branch is its to find at rest.
+        // adaptive crosses the dead zone at rest at its rest speed (the
+        // ADS's delay), so at 1.75 s it may still be on the way.
         let bound_mm = match to {
             Scheme::Mixed => 0.15,
             _ => 0.5 * tip_at_switch_mm,

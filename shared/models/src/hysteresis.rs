@@ -187,17 +187,6 @@ impl Hysteresis {
         self.output_m()
     }
 
-    /// Puts the state where a measured output says it is: the `z` that
-    /// gives `output_m` at the present input, within the loop. A model that
-    /// starts or takes over does not know on which branch the tendon lies.
-    pub fn place_at_output(&mut self, output_m: f64) {
-        let half_gap_m = self.params.half_gap_m().abs();
-        let z = output_m - self.params.c * self.chi_in_m - self.params.offset_m;
-        if z.is_finite() {
-            self.z = z.clamp(-half_gap_m, half_gap_m);
-        }
-    }
-
     /// Swaps the parameters, keeping the output continuous: `z` keeps its
     /// normalised position on the loop and the offset absorbs the rest.
     pub fn reseed(&mut self, params: HysteresisParams) {
@@ -231,16 +220,8 @@ impl HysteresisInverse {
         }
     }
 
-    pub fn from_model(model: Hysteresis) -> Self {
-        Self { model }
-    }
-
     pub fn model(&self) -> &Hysteresis {
         &self.model
-    }
-
-    pub fn model_mut(&mut self) -> &mut Hysteresis {
-        &mut self.model
     }
 
     /// Input displacement that drives the modelled output to `chi_ref_m`.
@@ -420,27 +401,6 @@ mod tests {
         p2.alpha_per_m *= 0.5;
         h.reseed(p2);
         assert!((h.z() / h.params.half_gap_m() - frac).abs() < 1e-12);
-    }
-
-    #[test]
-    fn placed_at_a_measured_output_within_the_loop() {
-        let p = sharp();
-        let mut h = Hysteresis::new(p, 2e-3);
-        let inside = h.output_m() + 0.5 * p.half_gap_m();
-        h.place_at_output(inside);
-        assert!((h.output_m() - inside).abs() < 1e-15);
-        // A tip beyond the release branch is on it, not off the loop.
-        h.place_at_output(inside + 5e-3);
-        assert!((h.z() - p.half_gap_m()).abs() < 1e-15);
-        // From the release branch, lowering the output releases at once.
-        let mut inverse = HysteresisInverse::from_model(h);
-        let target = h.output_m() - 0.1e-3;
-        assert!((inverse.step(target) - (2e-3 - 0.1e-3 / p.c)).abs() < 1e-9);
-        h.place_at_output(f64::NAN);
-        assert!(
-            (h.z() - p.half_gap_m()).abs() < 1e-15,
-            "NaN leaves the state"
-        );
     }
 
     #[test]
