@@ -53,6 +53,15 @@ const REST_SPEED_MM_PER_S: f64 = 1.0;
 /// stalled motor) must not wind the target up behind its back.
 const MAX_LEAD_M: f64 = 3e-3;
 
+/// Largest phase lag the error loop may take from the ADS's lag at its
+/// crossover (a phase margin of 44 deg). The gains tuned on the fused
+/// modules stay below it; behind the measurement model's 60 ms delay the
+/// same gains went unstable (22.6 mm^2, the tip at 11.5 mm), and switched
+/// in after feedback on that path the tip ran off by 5 mm RMS.
+const MAX_LOOP_PHASE_RAD: f64 = 0.8;
+/// Weight of each new sample in the lag estimate.
+const LAG_SMOOTHING: f64 = 0.1;
+
 /// What the adaptive law needs of one cycle, matched to a delayed sample.
 #[derive(Debug, Clone, Copy, Default)]
 struct Regressor {
@@ -74,6 +83,9 @@ struct AdaptiveDof {
     e_mm: f64,
     /// How long the reference has been still.
     still_s: f64,
+    /// The ADS's lag as the loop sees it: delivery delay plus half the
+    /// sample interval (the hold), smoothed.
+    lag_s: Option<f64>,
     target_m: Option<f64>,
 }
 
@@ -90,6 +102,7 @@ impl AdaptiveDof {
             d_mm_per_s: 0.0,
             e_mm: 0.0,
             still_s: 0.0,
+            lag_s: None,
             target_m: None,
         }
     }
@@ -119,14 +132,27 @@ impl AdaptiveDof {
         self.position.step(target, u_m_per_s, chi_in_m, dt_s)
     }
 
+    /// What keeps the error loop stable behind the ADS's lag `tau`: the
+    /// loop's slope at `s = 0`, `k + lambda + D/eps`, times `tau` is its
+    /// phase lag at crossover, held to [`MAX_LOOP_PHASE_RAD`].
+    fn feedback_scale(&self) -> f64 {
+        let g = &self.gains;
+        let slope_per_s = g.k_per_s + g.lambda_per_s + self.d_mm_per_s / g.eps_mm;
+        match self.lag_s {
+            Some(lag_s) if slope_per_s * lag_s > MAX_LOOP_PHASE_RAD => {
+                MAX_LOOP_PHASE_RAD / (slope_per_s * lag_s)
+            }
+            _ => 1.0,
+        }
+    }
+
     /// The law's `v`; at rest, slowed, and zero once the tip is in the band.
     fn velocity_mm_per_s(&self, rate_mm_per_s: f64) -> f64 {
         let g = &self.gains;
         let s = self.sliding_mm();
-        let v = rate_mm_per_s
-            - g.lambda_per_s * self.e_mm
-            - g.k_per_s * s
-            - self.d_mm_per_s * (s / g.eps_mm).tanh();
+        let feedback =
+            -g.lambda_per_s * self.e_mm - g.k_per_s * s - self.d_mm_per_s * (s / g.eps_mm).tanh();
+        let v = rate_mm_per_s + self.feedback_scale() * feedback;
         if self.still_s < STILL_FOR_S {
             v
         } else if self.e_mm.abs() <= NOISE_BAND_MM {
@@ -137,13 +163,20 @@ impl AdaptiveDof {
     }
 
     /// Learns from one ADS sample of this DOF's bending angle.
-    fn observe(&mut self, sample_time_s: f64, theta_rad: f64) {
+    fn observe(&mut self, now_s: f64, sample_time_s: f64, theta_rad: f64) {
         // The integral too learns only in motion: at rest it would wind up
         // on the error left inside the noise band.
         let Some(obs) = self.distal.observe(sample_time_s, theta_rad, |r| r.excited) else {
             return;
         };
         self.e_mm = (obs.chi_out_m - obs.chi_ref_m) * 1e3;
+        if obs.interval_s > 0.0 {
+            let lag_s = (now_s - sample_time_s).max(0.0) + 0.5 * obs.interval_s;
+            self.lag_s = Some(
+                self.lag_s
+                    .map_or(lag_s, |l| l + LAG_SMOOTHING * (lag_s - l)),
+            );
+        }
         let s = self.sliding_mm();
         if !obs.regressor.excited || s.abs() <= NOISE_BAND_MM {
             return;
@@ -183,7 +216,7 @@ impl Controller for Adaptive {
         let mut cmd = Command::default();
         for (d, dof) in self.dofs.iter_mut().enumerate() {
             if let Some(s) = &m.shape {
-                dof.observe(s.sample_time_s, s.theta_rad[d]);
+                dof.observe(m.time_s, s.sample_time_s, s.theta_rad[d]);
             }
             cmd.axes[d] = AxisSetpoint {
                 position_m: dof.step(
@@ -243,6 +276,7 @@ mod tests {
         c: f64,
         half_gap_m: f64,
         noise_m: f64,
+        delay_s: f64,
         chi_in_m: f64,
         play_m: f64,
         pending: Vec<Shape>,
@@ -256,6 +290,7 @@ mod tests {
                 c,
                 half_gap_m,
                 noise_m,
+                delay_s: ADS_DELAY_S,
                 chi_in_m: 0.0,
                 play_m: 0.0,
                 pending: Vec::new(),
@@ -287,7 +322,7 @@ mod tests {
             let due = self
                 .pending
                 .iter()
-                .position(|s| s.sample_time_s + ADS_DELAY_S <= time_s);
+                .position(|s| s.sample_time_s + self.delay_s <= time_s);
             Measurements {
                 time_s,
                 proximal: [Proximal {
@@ -379,6 +414,25 @@ mod tests {
             "phi {start_phi} -> {}, the slope's inverse is {}",
             scheme.dofs[0].phi,
             1.0 / 0.6
+        );
+    }
+
+    #[test]
+    fn a_late_ads_slows_the_error_loop_instead_of_destabilising_it() {
+        // Gains like the shipped ones, which are tuned on a faster path.
+        let fast = AdaptiveGains {
+            k_per_s: 13.0,
+            ..gains()
+        };
+        let mut scheme = Adaptive::new(&test_calibration(), fast, DT_S);
+        let mut rig = ToyRig::new(0.9, 0.0, 0.02e-3);
+        rig.delay_s = 0.1;
+        run(&mut scheme, &mut rig, 0.0, 10.0, sine);
+        let error_mm = run(&mut scheme, &mut rig, 10.0, 20.0, sine);
+        assert!(scheme.dofs[0].feedback_scale() < 1.0);
+        assert!(
+            error_mm < 0.2,
+            "mean error {error_mm} mm behind a 100 ms ADS"
         );
     }
 
