@@ -112,7 +112,11 @@ pub fn tune(out: &Path, evaluation: Option<&Path>, schemes: &[Scheme]) -> Result
     } else {
         schemes
     };
-    eprintln!("tuning {schemes:?} on the tuning scenario (this takes minutes)...");
+    let names: Vec<&str> = schemes.iter().map(|s| s.name()).collect();
+    eprintln!(
+        "tuning {} on the tuning scenario (this takes minutes)...",
+        names.join(", ")
+    );
     // The gains the schemes ran with before: the file being replaced, if any.
     let previous = load_gains(out.exists().then_some(out))?;
     let (gains, tuned) = eval::tune::tune(&scenario, &cal, &previous, schemes);
