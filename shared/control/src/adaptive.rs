@@ -12,7 +12,7 @@
 //! stopping approach at rest (below).
 
 use crate::calibration::{Calibration, DofCalibration};
-use crate::distal::DistalTracker;
+use crate::distal::{DistalTracker, ADS_NOISE_M};
 use crate::gains::AdaptiveGains;
 use crate::position_loop::PositionLoop;
 use crate::{inputs_finite, AxisSetpoint, Command, Controller, Measurements, Reference, Scheme};
@@ -31,13 +31,12 @@ const MAX_D_MM_PER_S: f64 = 5.0;
 /// diverged; with the band and no leak, `long_run.rs`'s last cycle scored
 /// six times its first. 0.1 and 0.2 1/s held 600 s on two seeds.
 const LEAK_PER_S: f64 = 0.1;
-/// The ADS's noise in displacement (about three standard deviations). Both
-/// adaptation laws grow on noise alone (`s*tanh(s/eps)` and, at rest,
-/// `-s*v` are never negative), so over a long hold `D` and `phi` would climb
-/// to their bounds and the tip chatter: they adapt only while the reference
-/// moves, on a sliding variable beyond this band; at rest the tendon stops
-/// once the tip is inside it.
-const NOISE_BAND_MM: f64 = 0.1;
+/// The ADS's noise band. Both adaptation laws grow on noise alone
+/// (`s*tanh(s/eps)` and, at rest, `-s*v` are never negative), so over a
+/// long hold `D` and `phi` would climb to their bounds and the tip chatter:
+/// they adapt only while the reference moves, on a sliding variable beyond
+/// this band; at rest the tendon stops once the tip is inside it.
+const NOISE_BAND_MM: f64 = ADS_NOISE_M * 1e3;
 /// Reference speed below which a sample says nothing of the slope or the
 /// backlash.
 const MIN_EXCITATION_M_PER_S: f64 = 0.5e-3;

@@ -11,10 +11,10 @@ const HISTORY: usize = 512;
 const TRACK_LIMIT_M: f64 = 2e-3;
 /// Longest gap between ADS samples that still counts as continuous.
 const MAX_ADS_GAP_S: f64 = 0.1;
-/// A distal error beyond this shows which side of the dead zone the tendon
-/// lies on (about three standard deviations of the ADS's angle noise, in
-/// displacement).
-const OFF_REFERENCE_M: f64 = 0.1e-3;
+/// The ADS's noise in distal displacement (about three standard deviations
+/// of its angle noise): an error within it says nothing, one beyond it
+/// shows which side of the dead zone the tendon lies on.
+pub const ADS_NOISE_M: f64 = 0.1e-3;
 
 /// One cycle's record; `R` is the scheme's own regressor.
 #[derive(Debug, Clone, Copy, Default)]
@@ -43,9 +43,9 @@ impl<R> Observation<R> {
     /// on the release branch, one below on the pull branch.
     pub fn slide_toward_reference(&self) -> Option<Direction> {
         let error_m = self.chi_ref_m - self.chi_out_m;
-        if error_m > OFF_REFERENCE_M {
+        if error_m > ADS_NOISE_M {
             Some(Direction::Pull)
-        } else if error_m < -OFF_REFERENCE_M {
+        } else if error_m < -ADS_NOISE_M {
             Some(Direction::Release)
         } else {
             None
