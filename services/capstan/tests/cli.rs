@@ -116,7 +116,17 @@ fn small_study_writes_every_cell_and_the_anova() {
     );
     let v: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
-    assert_eq!(v["cells"].as_array().unwrap().len(), 4 * 3 * 4);
+    let cells = v["cells"].as_array().unwrap();
+    assert_eq!(cells.len(), 4 * 3 * 4);
+    assert!(cells
+        .iter()
+        .all(|c| c["recovery_s"].as_array().unwrap().len() == 3));
+    // One summary per scheme and change, its median never above its p90.
+    let recoveries = v["recoveries"].as_array().unwrap();
+    assert_eq!(recoveries.len(), 4 * 3);
+    for r in recoveries {
+        assert!(r["median_s"].as_f64().unwrap() <= r["p90_s"].as_f64().unwrap());
+    }
     let anova = v["anova"].as_array().unwrap();
     assert_eq!(anova.len(), 3);
     for a in anova {

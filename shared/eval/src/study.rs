@@ -40,6 +40,8 @@ pub struct Cell {
     pub scheme: Scheme,
     pub trial: u32,
     pub mse_mm2: f64,
+    /// One per configuration change, as in the experiment's metrics.
+    pub recovery_s: Vec<f64>,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -56,6 +58,24 @@ pub struct GroupMean {
     pub mean_mse_mm2: f64,
 }
 
+/// How long one scheme takes to recover after one change, over every run of
+/// the study: the paper's claim (adaptive needs seconds, mixed much less)
+/// judged on the whole cohort rather than one trial.
+#[derive(Debug, Clone, Serialize)]
+pub struct RecoverySummary {
+    pub scheme: Scheme,
+    /// Index of the change in the schedule (0 = the first).
+    pub change: usize,
+    pub median_s: f64,
+    /// 90th percentile.
+    pub p90_s: f64,
+    /// Share of runs that took longer than [`MULTI_SECOND_S`].
+    pub share_multi_second: f64,
+}
+
+/// What counts as a multi-second recovery.
+pub const MULTI_SECOND_S: f64 = 2.0;
+
 #[derive(Debug, Clone, Serialize)]
 pub struct StudyReport {
     pub subjects: u32,
@@ -63,6 +83,7 @@ pub struct StudyReport {
     pub cells: Vec<Cell>,
     pub anova: Vec<ToolAnova>,
     pub means: Vec<GroupMean>,
+    pub recoveries: Vec<RecoverySummary>,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -133,13 +154,15 @@ pub fn run_study(
                 trial_seed(&subject, tool, trial),
             );
             progress();
+            let m = metrics(&trace, &scenario.change_onsets_s());
             Cell {
                 subject: subject.id,
                 endoscope: subject.kind,
                 tool,
                 scheme,
                 trial,
-                mse_mm2: metrics(&trace, &scenario.change_onsets_s()).mse_mm2,
+                mse_mm2: m.mse_mm2,
+                recovery_s: m.recovery_s,
             }
         })
         .collect();
@@ -154,12 +177,14 @@ pub fn run_study(
         })
         .collect::<Result<_, AnovaError>>()?;
     let means = group_means(&cells);
+    let recoveries = recovery_summaries(&cells);
     Ok(StudyReport {
         subjects: plan.subjects,
         trials: plan.trials,
         cells,
         anova,
         means,
+        recoveries,
     })
 }
 
@@ -208,6 +233,39 @@ fn group_means(cells: &[Cell]) -> Vec<GroupMean> {
         .collect()
 }
 
+/// The value below which a share `q` of the sorted `v` lies (nearest rank).
+fn quantile(sorted: &[f64], q: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    let rank = (q * sorted.len() as f64).ceil() as usize;
+    sorted[rank.clamp(1, sorted.len()) - 1]
+}
+
+fn recovery_summaries(cells: &[Cell]) -> Vec<RecoverySummary> {
+    let changes = cells.iter().map(|c| c.recovery_s.len()).max().unwrap_or(0);
+    Scheme::ALL
+        .iter()
+        .flat_map(|&scheme| (0..changes).map(move |change| (scheme, change)))
+        .map(|(scheme, change)| {
+            let mut v: Vec<f64> = cells
+                .iter()
+                .filter(|c| c.scheme == scheme)
+                .filter_map(|c| c.recovery_s.get(change).copied())
+                .collect();
+            v.sort_by(f64::total_cmp);
+            let long = v.iter().filter(|&&r| r > MULTI_SECOND_S).count();
+            RecoverySummary {
+                scheme,
+                change,
+                median_s: quantile(&v, 0.5),
+                p90_s: quantile(&v, 0.9),
+                share_multi_second: long as f64 / v.len().max(1) as f64,
+            }
+        })
+        .collect()
+}
+
 /// The study as text: mean MSE per tool, endoscope and scheme, then ANOVA.
 pub fn table(report: &StudyReport) -> String {
     let mut out = format!("{:<16} {:<12}", "tool", "endoscope");
@@ -233,6 +291,7 @@ pub fn table(report: &StudyReport) -> String {
             out.push('\n');
         }
     }
+    out.push_str(&recovery_table(report));
     out.push_str("\ntwo-way mixed ANOVA (controller within, endoscope between), per tool\n");
     for a in &report.anova {
         for e in &a.effects {
@@ -246,6 +305,37 @@ pub fn table(report: &StudyReport) -> String {
                 e.p
             ));
         }
+    }
+    out
+}
+
+fn recovery_table(report: &StudyReport) -> String {
+    let changes = report
+        .recoveries
+        .iter()
+        .map(|r| r.change + 1)
+        .max()
+        .unwrap_or(0);
+    let mut out = format!(
+        "\nrecovery after each change over every run: median / 90th percentile (s), share over {MULTI_SECOND_S} s\n{:<16}",
+        "scheme"
+    );
+    for change in 1..=changes {
+        out.push_str(&format!(" {:>22}", format!("change {change}")));
+    }
+    out.push('\n');
+    for scheme in Scheme::ALL {
+        out.push_str(&format!("{:<16}", scheme.name()));
+        for r in report.recoveries.iter().filter(|r| r.scheme == scheme) {
+            let cell = format!(
+                "{:.2} / {:.2}  {:>3.0} %",
+                r.median_s,
+                r.p90_s,
+                100.0 * r.share_multi_second
+            );
+            out.push_str(&format!(" {cell:>22}"));
+        }
+        out.push('\n');
     }
     out
 }
@@ -283,4 +373,54 @@ pub fn box_plots(
         &groups,
     )?;
     Ok(path)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cell(scheme: Scheme, recovery_s: Vec<f64>) -> Cell {
+        Cell {
+            subject: 0,
+            endoscope: EndoscopeKind::Gastroscope,
+            tool: Tool::BiopsyForceps,
+            scheme,
+            trial: 0,
+            mse_mm2: 0.0,
+            recovery_s,
+        }
+    }
+
+    #[test]
+    fn quantile_is_the_nearest_rank() {
+        let v: Vec<f64> = (1..=10).map(f64::from).collect();
+        assert_eq!(quantile(&v, 0.5), 5.0);
+        assert_eq!(quantile(&v, 0.9), 9.0);
+        assert_eq!(quantile(&v, 0.0), 1.0);
+        assert_eq!(quantile(&v, 1.0), 10.0);
+        assert!(quantile(&[], 0.5).is_nan());
+    }
+
+    #[test]
+    fn recoveries_are_summarised_per_scheme_and_change() {
+        let cells: Vec<Cell> = (0..10)
+            .map(|k| cell(Scheme::Adaptive, vec![f64::from(k), 0.5]))
+            .chain((0..10).map(|_| cell(Scheme::Mixed, vec![0.0, 0.0])))
+            .collect();
+        let r = recovery_summaries(&cells);
+        assert_eq!(r.len(), Scheme::ALL.len() * 2);
+        let of = |scheme, change| {
+            r.iter()
+                .find(|x| x.scheme == scheme && x.change == change)
+                .unwrap()
+        };
+        let first = of(Scheme::Adaptive, 0);
+        assert_eq!((first.median_s, first.p90_s), (4.0, 8.0));
+        // 3, 4, ..., 9 s are over MULTI_SECOND_S = 2 s.
+        assert!((first.share_multi_second - 0.7).abs() < 1e-12);
+        assert_eq!(of(Scheme::Adaptive, 1).share_multi_second, 0.0);
+        assert_eq!(of(Scheme::Mixed, 0).median_s, 0.0);
+        // A scheme without runs has no numbers rather than zeros.
+        assert!(of(Scheme::Feedback, 0).median_s.is_nan());
+    }
 }
