@@ -4,6 +4,7 @@
 //! board and ADS readings.
 
 use crate::scenario::Scenario;
+use crate::sensing::SensedRig;
 use control::reference::RandomSmoothReference;
 use control::{
     Calibration, Command, Controller, Gains, Measurements, Proximal, Reference, Scheme, Shape,
@@ -126,24 +127,26 @@ impl Default for OfflineGuard {
     }
 }
 
-/// The plant (with the ADS measurement model) behind the offline command
-/// guard, one control cycle at a time, for runs that switch schemes.
+/// The rig, sensed as the scenario says, behind the offline command guard,
+/// one control cycle at a time: what every offline run steps, and what the
+/// tests that switch schemes mid-run drive.
 pub struct GuardedRig {
-    rig: plant::Rig,
+    rig: SensedRig,
     guard: OfflineGuard,
     command: Command,
     dt_s: f64,
 }
 
 impl GuardedRig {
-    pub fn new(scenario: &Scenario, seed: u64) -> Self {
+    /// The rig's clock starts `schedule_delay_s` before scenario time 0.
+    pub fn new(
+        scenario: &Scenario,
+        endoscope: Endoscope,
+        seed: u64,
+        schedule_delay_s: f64,
+    ) -> Self {
         Self {
-            rig: plant::Rig::new(
-                endoscope_of(scenario),
-                scenario.schedule(),
-                scenario.ads_params(),
-                seed,
-            ),
+            rig: SensedRig::new(scenario, endoscope, seed, schedule_delay_s),
             guard: OfflineGuard::new(),
             command: Command::default(),
             dt_s: scenario.control_period_s,
@@ -151,30 +154,29 @@ impl GuardedRig {
     }
 
     /// One cycle: the last command through the guard to the board, then
-    /// `controller`'s next from what that step measured.
+    /// `controller`'s next from what that step measured, toward the
+    /// reference at the rig's time. Returns the step and that reference.
     pub fn step(
         &mut self,
         controller: &mut dyn Controller,
-        reference_at: impl Fn(f64) -> Reference,
-    ) -> RigOutput {
+        reference_at: impl FnOnce(f64) -> Reference,
+    ) -> (RigOutput, Reference) {
         let dt = self.dt_s;
         let board = self.guard.apply(self.rig.time_s(), &self.command, dt);
         let out = self.rig.step(board, dt);
-        self.command = controller.step(&measurements(&out), &reference_at(out.truth.time_s), dt);
-        out
+        let reference = reference_at(out.truth.time_s);
+        let m = Measurements {
+            configuration: self.rig.take_configuration(),
+            ..measurements(&out)
+        };
+        self.command = controller.step(&m, &reference, dt);
+        (out, reference)
     }
 
     /// The controller's last command: what a scheme switched in takes over.
     pub fn command(&self) -> &Command {
         &self.command
     }
-}
-
-pub fn to_board(cmd: &Command) -> [AxisCommand; 2] {
-    cmd.axes.map(|a| AxisCommand {
-        position_m: a.position_m,
-        tension_ff_n: a.tension_ff_n,
-    })
 }
 
 /// Runs `controller` on `endoscope` through the scenario.
@@ -213,7 +215,7 @@ pub fn run_with_reference(
     let dt = scenario.control_period_s;
     let steps = (scenario.duration_s / dt).round() as usize;
     let pre_steps = (PRE_ROLL_S / dt).round() as usize;
-    let mut rig = crate::sensing::SensedRig::new(scenario, endoscope, seed, PRE_ROLL_S);
+    let mut rig = GuardedRig::new(scenario, endoscope, seed, PRE_ROLL_S);
     let mut trace = Trace {
         time_s: Vec::with_capacity(steps),
         chi_ref_m: Vec::with_capacity(steps),
@@ -226,25 +228,19 @@ pub fn run_with_reference(
         chi_ref_rate_m_per_s: [0.0; 2],
         ..start
     };
-    let mut guard = OfflineGuard::new();
-    let mut cmd = Command::default();
     for k in 0..pre_steps + steps {
-        let out = rig.step(guard.apply(rig.time_s(), &cmd, dt), dt);
-        let time_s = out.truth.time_s - PRE_ROLL_S;
-        let reference = if k < pre_steps {
-            held
-        } else {
-            reference_at(time_s)
-        };
-        let m = Measurements {
-            configuration: rig.take_configuration(),
-            ..measurements(&out)
-        };
-        cmd = controller.step(&m, &reference, dt);
-        if k >= pre_steps {
+        let rolling = k < pre_steps;
+        let (out, reference) = rig.step(controller, |t| {
+            if rolling {
+                held
+            } else {
+                reference_at(t - PRE_ROLL_S)
+            }
+        });
+        if !rolling {
             let t = &out.truth;
             trace.push(
-                time_s,
+                t.time_s - PRE_ROLL_S,
                 reference.chi_ref_m,
                 t.chi_out_m,
                 t.chi_in_m,

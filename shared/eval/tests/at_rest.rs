@@ -82,7 +82,7 @@ fn a_scheme_switched_in_at_rest_brings_the_tip_to_the_reference() {
         (Scheme::Feedback, Scheme::Adaptive),
         (Scheme::Feedforward, Scheme::Mixed),
     ] {
-        let mut rig = GuardedRig::new(&scenario, 4);
+        let mut rig = GuardedRig::new(&scenario, endoscope_of(&scenario), 4, 0.0);
         let mut active = control::build(from, &cal, &gains, dt);
         let mut tip_at_switch_mm = 0.0;
         let mut worst_late_mm = 0.0f64;
@@ -92,7 +92,7 @@ fn a_scheme_switched_in_at_rest_brings_the_tip_to_the_reference() {
                 next.take_over(rig.command());
                 active = next;
             }
-            let out = rig.step(active.as_mut(), reference);
+            let (out, _) = rig.step(active.as_mut(), reference);
             let tip_mm = out.truth.chi_out_m[0]
                 .abs()
                 .max(out.truth.chi_out_m[1].abs())

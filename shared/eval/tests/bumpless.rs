@@ -1,18 +1,28 @@
 //! Hot swap: any scheme takes over from any other at a cycle boundary
-//! without a jump in the command, and then tracks as it should.
+//! without a jump in the command, and then tracks as it should, with the
+//! fused modules and behind the slower measurement model (60 ms delay).
 
 use control::{Reference, Scheme};
 use eval::experiment::calibration_for;
-use eval::run::{references, GuardedRig};
+use eval::run::{endoscope_of, references, GuardedRig};
+use eval::scenario::Sensing;
 use eval::Scenario;
 
 #[test]
 fn every_switch_is_bumpless() {
-    let scenario = Scenario::paper();
-    let cal = calibration_for(&scenario).unwrap();
+    for sensing in [Sensing::Imu, Sensing::Model] {
+        let mut scenario = Scenario::paper();
+        scenario.ads.sensing = sensing;
+        switches_are_bumpless(&scenario);
+    }
+}
+
+fn switches_are_bumpless(scenario: &Scenario) {
+    let sensing = scenario.ads.sensing;
+    let cal = calibration_for(scenario).unwrap();
     let gains = eval::tune::shipped_gains().unwrap();
     let dt = scenario.control_period_s;
-    let refs = references(&scenario, 5);
+    let refs = references(scenario, 5);
     let reference = |t: f64| {
         let r = refs.each_ref().map(|r| r.at(t));
         Reference {
@@ -22,7 +32,7 @@ fn every_switch_is_bumpless() {
     };
     for from in Scheme::ALL {
         for to in Scheme::ALL.into_iter().filter(|&s| s != from) {
-            let mut rig = GuardedRig::new(&scenario, 5);
+            let mut rig = GuardedRig::new(scenario, endoscope_of(scenario), 5, 0.0);
             let mut active = control::build(from, &cal, &gains, dt);
             for _ in 0..3000 {
                 rig.step(active.as_mut(), reference);
@@ -34,19 +44,18 @@ fn every_switch_is_bumpless() {
             let mut errors = vec![];
             let mut positions = vec![last.axes.map(|a| a.position_m)];
             for k in 0..3000 {
-                let out = rig.step(active.as_mut(), reference);
-                let r = reference(out.truth.time_s);
+                let (out, r) = rig.step(active.as_mut(), reference);
                 let cmd = *rig.command();
                 positions.push(cmd.axes.map(|a| a.position_m));
                 if k == 0 {
                     for (a, b) in cmd.axes.iter().zip(&last.axes) {
                         assert!(
                             (a.position_m - b.position_m).abs() < 1e-9,
-                            "{from} -> {to}: position jumped {a:?} vs {b:?}"
+                            "{sensing:?}: {from} -> {to}: position jumped {a:?} vs {b:?}"
                         );
                         assert!(
                             (a.tension_ff_n - b.tension_ff_n).abs() < 0.2,
-                            "{from} -> {to}: tension jumped {a:?} vs {b:?}"
+                            "{sensing:?}: {from} -> {to}: tension jumped {a:?} vs {b:?}"
                         );
                     }
                 }
@@ -65,7 +74,7 @@ fn every_switch_is_bumpless() {
                     let (step, next) = (b - a, c - b);
                     assert!(
                         !(step.abs() > bound_m && (step + next).abs() < 0.5 * step.abs()),
-                        "{from} -> {to}: a kick of {step} m and back at cycle {k}, DOF {d}"
+                        "{sensing:?}: {from} -> {to}: a kick of {step} m and back at cycle {k}, DOF {d}"
                     );
                 }
             }
@@ -74,7 +83,7 @@ fn every_switch_is_bumpless() {
             let bound = if to == Scheme::Feedback { 3.0 } else { 0.6 };
             assert!(
                 rms_mm < bound,
-                "{from} -> {to}: distal RMS {rms_mm} mm after the switch"
+                "{sensing:?}: {from} -> {to}: distal RMS {rms_mm} mm after the switch"
             );
         }
     }
