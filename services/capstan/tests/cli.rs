@@ -118,14 +118,22 @@ fn small_study_writes_every_cell_and_the_anova() {
         serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     let cells = v["cells"].as_array().unwrap();
     assert_eq!(cells.len(), 4 * 3 * 4);
-    assert!(cells
-        .iter()
-        .all(|c| c["recovery_s"].as_array().unwrap().len() == 3));
-    // One summary per scheme and change, its median never above its p90.
-    let recoveries = v["recoveries"].as_array().unwrap();
-    assert_eq!(recoveries.len(), 4 * 3);
-    for r in recoveries {
-        assert!(r["median_s"].as_f64().unwrap() <= r["p90_s"].as_f64().unwrap());
+    assert!(cells.iter().all(|c| {
+        c["period_mse_mm2"].as_array().unwrap().len() == 4
+            && c["recovery_s"].as_array().unwrap().len() == 3
+    }));
+    // One summary per scheme and period; a recovery for each period a
+    // change opens, its median never above its 90th percentile.
+    let periods = v["periods"].as_array().unwrap();
+    assert_eq!(periods.len(), 4 * 4);
+    for p in periods {
+        assert!(p["mean_mse_mm2"].as_f64().unwrap() >= 0.0);
+        let r = &p["recovery"];
+        if p["period"] == 0 {
+            assert!(r.is_null());
+        } else {
+            assert!(r["median_s"].as_f64().unwrap() <= r["p90_s"].as_f64().unwrap());
+        }
     }
     let anova = v["anova"].as_array().unwrap();
     assert_eq!(anova.len(), 3);

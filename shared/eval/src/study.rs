@@ -40,6 +40,8 @@ pub struct Cell {
     pub scheme: Scheme,
     pub trial: u32,
     pub mse_mm2: f64,
+    /// One per period between changes, as in the experiment's metrics.
+    pub period_mse_mm2: Vec<f64>,
     /// One per configuration change, as in the experiment's metrics.
     pub recovery_s: Vec<f64>,
 }
@@ -58,14 +60,25 @@ pub struct GroupMean {
     pub mean_mse_mm2: f64,
 }
 
-/// How long one scheme takes to recover after one change, over every run of
-/// the study: the paper's claim (adaptive needs seconds, mixed much less)
-/// judged on the whole cohort rather than one trial.
+/// One scheme in one period between changes, over every run of the study:
+/// the paper's claims on periods (feedforward best before the first change)
+/// and recoveries (adaptive needs seconds, mixed much less) judged on the
+/// whole cohort rather than one trial.
+#[derive(Debug, Clone, Serialize)]
+pub struct PeriodSummary {
+    pub scheme: Scheme,
+    /// Index of the period (0 = before the first change).
+    pub period: usize,
+    pub mean_mse_mm2: f64,
+    /// Less swayed than the mean by the few subjects far from the
+    /// calibrated endoscope.
+    pub median_mse_mm2: f64,
+    /// After the change that opens the period; none for the first.
+    pub recovery: Option<RecoverySummary>,
+}
+
 #[derive(Debug, Clone, Serialize)]
 pub struct RecoverySummary {
-    pub scheme: Scheme,
-    /// Index of the change in the schedule (0 = the first).
-    pub change: usize,
     pub median_s: f64,
     /// 90th percentile.
     pub p90_s: f64,
@@ -83,7 +96,7 @@ pub struct StudyReport {
     pub cells: Vec<Cell>,
     pub anova: Vec<ToolAnova>,
     pub means: Vec<GroupMean>,
-    pub recoveries: Vec<RecoverySummary>,
+    pub periods: Vec<PeriodSummary>,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -162,6 +175,7 @@ pub fn run_study(
                 scheme,
                 trial,
                 mse_mm2: m.mse_mm2,
+                period_mse_mm2: m.period_mse_mm2,
                 recovery_s: m.recovery_s,
             }
         })
@@ -177,14 +191,14 @@ pub fn run_study(
         })
         .collect::<Result<_, AnovaError>>()?;
     let means = group_means(&cells);
-    let recoveries = recovery_summaries(&cells);
+    let periods = period_summaries(&cells);
     Ok(StudyReport {
         subjects: plan.subjects,
         trials: plan.trials,
         cells,
         anova,
         means,
-        recoveries,
+        periods,
     })
 }
 
@@ -242,25 +256,45 @@ fn quantile(sorted: &[f64], q: f64) -> f64 {
     sorted[rank.clamp(1, sorted.len()) - 1]
 }
 
-fn recovery_summaries(cells: &[Cell]) -> Vec<RecoverySummary> {
-    let changes = cells.iter().map(|c| c.recovery_s.len()).max().unwrap_or(0);
+fn recovery_summary(mut recovery_s: Vec<f64>) -> RecoverySummary {
+    recovery_s.sort_by(f64::total_cmp);
+    let long = recovery_s.iter().filter(|&&r| r > MULTI_SECOND_S).count();
+    RecoverySummary {
+        median_s: quantile(&recovery_s, 0.5),
+        p90_s: quantile(&recovery_s, 0.9),
+        share_multi_second: long as f64 / recovery_s.len().max(1) as f64,
+    }
+}
+
+fn period_summaries(cells: &[Cell]) -> Vec<PeriodSummary> {
+    let periods = cells
+        .iter()
+        .map(|c| c.period_mse_mm2.len())
+        .max()
+        .unwrap_or(0);
     Scheme::ALL
         .iter()
-        .flat_map(|&scheme| (0..changes).map(move |change| (scheme, change)))
-        .map(|(scheme, change)| {
-            let mut v: Vec<f64> = cells
+        .flat_map(|&scheme| (0..periods).map(move |period| (scheme, period)))
+        .map(|(scheme, period)| {
+            let runs: Vec<&Cell> = cells.iter().filter(|c| c.scheme == scheme).collect();
+            let mut mse: Vec<f64> = runs
                 .iter()
-                .filter(|c| c.scheme == scheme)
-                .filter_map(|c| c.recovery_s.get(change).copied())
+                .filter_map(|c| c.period_mse_mm2.get(period).copied())
                 .collect();
-            v.sort_by(f64::total_cmp);
-            let long = v.iter().filter(|&&r| r > MULTI_SECOND_S).count();
-            RecoverySummary {
+            mse.sort_by(f64::total_cmp);
+            let recovery = period.checked_sub(1).map(|change| {
+                recovery_summary(
+                    runs.iter()
+                        .filter_map(|c| c.recovery_s.get(change).copied())
+                        .collect(),
+                )
+            });
+            PeriodSummary {
                 scheme,
-                change,
-                median_s: quantile(&v, 0.5),
-                p90_s: quantile(&v, 0.9),
-                share_multi_second: long as f64 / v.len().max(1) as f64,
+                period,
+                mean_mse_mm2: mse.iter().sum::<f64>() / mse.len().max(1) as f64,
+                median_mse_mm2: quantile(&mse, 0.5),
+                recovery,
             }
         })
         .collect()
@@ -291,7 +325,7 @@ pub fn table(report: &StudyReport) -> String {
             out.push('\n');
         }
     }
-    out.push_str(&recovery_table(report));
+    out.push_str(&period_tables(report));
     out.push_str("\ntwo-way mixed ANOVA (controller within, endoscope between), per tool\n");
     for a in &report.anova {
         for e in &a.effects {
@@ -309,34 +343,59 @@ pub fn table(report: &StudyReport) -> String {
     out
 }
 
-fn recovery_table(report: &StudyReport) -> String {
-    let changes = report
-        .recoveries
+/// Two tables over every run: MSE per period (mean / median), and the
+/// recovery after each change (median / 90th percentile, share over
+/// [`MULTI_SECOND_S`]).
+fn period_tables(report: &StudyReport) -> String {
+    let periods = report
+        .periods
         .iter()
-        .map(|r| r.change + 1)
+        .map(|p| p.period + 1)
         .max()
         .unwrap_or(0);
-    let mut out = format!(
-        "\nrecovery after each change over every run: median / 90th percentile (s), share over {MULTI_SECOND_S} s\n{:<16}",
-        "scheme"
+    let header = |title: &str, from: usize, label: &str| {
+        let mut h = format!("\n{title}\n{:<16}", "scheme");
+        for k in from..=periods {
+            h.push_str(&format!(" {:>20}", format!("{label}{}", k - from + 1)));
+        }
+        h + "\n"
+    };
+    let rows = |cell: &dyn Fn(&PeriodSummary) -> Option<String>| {
+        let mut out = String::new();
+        for scheme in Scheme::ALL {
+            out.push_str(&format!("{:<16}", scheme.name()));
+            for p in report.periods.iter().filter(|p| p.scheme == scheme) {
+                if let Some(c) = cell(p) {
+                    out.push_str(&format!(" {c:>20}"));
+                }
+            }
+            out.push('\n');
+        }
+        out
+    };
+    let mut out = header(
+        "MSE per period over every run: mean / median (mm^2)",
+        1,
+        "P",
     );
-    for change in 1..=changes {
-        out.push_str(&format!(" {:>22}", format!("change {change}")));
-    }
-    out.push('\n');
-    for scheme in Scheme::ALL {
-        out.push_str(&format!("{:<16}", scheme.name()));
-        for r in report.recoveries.iter().filter(|r| r.scheme == scheme) {
-            let cell = format!(
-                "{:.2} / {:.2}  {:>3.0} %",
+    out += &rows(&|p| Some(format!("{:.4} / {:.4}", p.mean_mse_mm2, p.median_mse_mm2)));
+    out += &header(
+        &format!(
+            "recovery after each change over every run: median / 90th percentile (s), share over {MULTI_SECOND_S} s"
+        ),
+        2,
+        "change ",
+    );
+    out += &rows(&|p| {
+        p.recovery.as_ref().map(|r| {
+            format!(
+                "{:.2} / {:.2} {:>3.0} %",
                 r.median_s,
                 r.p90_s,
                 100.0 * r.share_multi_second
-            );
-            out.push_str(&format!(" {cell:>22}"));
-        }
-        out.push('\n');
-    }
+            )
+        })
+    });
     out
 }
 
@@ -379,7 +438,7 @@ pub fn box_plots(
 mod tests {
     use super::*;
 
-    fn cell(scheme: Scheme, recovery_s: Vec<f64>) -> Cell {
+    fn cell(scheme: Scheme, period_mse_mm2: Vec<f64>, recovery_s: Vec<f64>) -> Cell {
         Cell {
             subject: 0,
             endoscope: EndoscopeKind::Gastroscope,
@@ -387,6 +446,7 @@ mod tests {
             scheme,
             trial: 0,
             mse_mm2: 0.0,
+            period_mse_mm2,
             recovery_s,
         }
     }
@@ -402,25 +462,39 @@ mod tests {
     }
 
     #[test]
-    fn recoveries_are_summarised_per_scheme_and_change() {
+    fn periods_are_summarised_per_scheme() {
         let cells: Vec<Cell> = (0..10)
-            .map(|k| cell(Scheme::Adaptive, vec![f64::from(k), 0.5]))
-            .chain((0..10).map(|_| cell(Scheme::Mixed, vec![0.0, 0.0])))
+            .map(|k| {
+                let k = f64::from(k);
+                cell(Scheme::Adaptive, vec![k, 1.0, 2.0], vec![k, 0.5])
+            })
+            .chain((0..10).map(|_| cell(Scheme::Mixed, vec![0.0; 3], vec![0.0; 2])))
             .collect();
-        let r = recovery_summaries(&cells);
-        assert_eq!(r.len(), Scheme::ALL.len() * 2);
-        let of = |scheme, change| {
-            r.iter()
-                .find(|x| x.scheme == scheme && x.change == change)
+        let p = period_summaries(&cells);
+        assert_eq!(p.len(), Scheme::ALL.len() * 3);
+        let of = |scheme, period| {
+            p.iter()
+                .find(|x| x.scheme == scheme && x.period == period)
                 .unwrap()
         };
         let first = of(Scheme::Adaptive, 0);
-        assert_eq!((first.median_s, first.p90_s), (4.0, 8.0));
+        assert_eq!(first.mean_mse_mm2, 4.5);
+        assert_eq!(first.median_mse_mm2, 4.0);
+        assert!(first.recovery.is_none(), "no change opens the first period");
+        let after_first = of(Scheme::Adaptive, 1);
+        assert_eq!(after_first.mean_mse_mm2, 1.0);
+        let r = after_first.recovery.as_ref().unwrap();
+        assert_eq!((r.median_s, r.p90_s), (4.0, 8.0));
         // 3, 4, ..., 9 s are over MULTI_SECOND_S = 2 s.
-        assert!((first.share_multi_second - 0.7).abs() < 1e-12);
-        assert_eq!(of(Scheme::Adaptive, 1).share_multi_second, 0.0);
-        assert_eq!(of(Scheme::Mixed, 0).median_s, 0.0);
+        assert!((r.share_multi_second - 0.7).abs() < 1e-12);
+        let after_second = of(Scheme::Adaptive, 2).recovery.as_ref().unwrap();
+        assert_eq!(after_second.share_multi_second, 0.0);
+        assert_eq!(
+            of(Scheme::Mixed, 1).recovery.as_ref().unwrap().median_s,
+            0.0
+        );
         // A scheme without runs has no numbers rather than zeros.
-        assert!(of(Scheme::Feedback, 0).median_s.is_nan());
+        let none = of(Scheme::Feedback, 1).recovery.as_ref().unwrap();
+        assert!(none.median_s.is_nan());
     }
 }
