@@ -191,6 +191,12 @@ impl Scenario {
             }
         };
         check("duration_s", self.duration_s, 1.0, 3600.0)?;
+        if let Some(b) = self.batch_seed.filter(|&b| b > plant::MAX_BATCH_SEED) {
+            return Err(format!(
+                "scenario: batch_seed = {b} is above {} (a TOML integer)",
+                plant::MAX_BATCH_SEED
+            ));
+        }
         check("control_period_s", self.control_period_s, 1e-4, 1e-2)?;
         let c = &self.configuration;
         check(
@@ -285,7 +291,7 @@ impl Scenario {
                 b.to_string(),
             ),
             None => field(
-                "manufacturing batch of the endoscope, an integer (omitted: the batch-mean endoscope the calibration was made on)",
+                "manufacturing batch of the endoscope, an integer from 0 to 2^63 - 1 (omitted: the batch-mean endoscope the calibration was made on; the study's JSON gives each subject's)",
                 "# batch_seed",
                 "1".into(),
             ),

@@ -36,6 +36,11 @@ impl Default for StudyPlan {
 pub struct Cell {
     pub subject: u32,
     pub endoscope: EndoscopeKind,
+    /// The subject's batch and the run's seed: with the endoscope and the
+    /// tool in a scenario (`batch_seed`), `capstan experiment --seed`
+    /// reruns this cell alone.
+    pub batch_seed: u64,
+    pub seed: u64,
     pub tool: Tool,
     pub scheme: Scheme,
     pub trial: u32,
@@ -109,7 +114,7 @@ pub enum StudyError {
 
 /// The study's scenario for one subject, tool and trial: the paper's
 /// protocol on that subject's endoscope.
-fn scenario_for(subject: &Subject, tool: Tool) -> Scenario {
+pub fn scenario_for(subject: &Subject, tool: Tool) -> Scenario {
     let mut s = Scenario::paper();
     s.endoscope = subject.kind;
     s.tool = tool;
@@ -158,19 +163,22 @@ pub fn run_study(
         .map(|&(subject, tool, scheme, trial)| {
             let scenario = scenario_for(&subject, tool);
             let endoscope = subject.endoscope(tool);
+            let seed = trial_seed(&subject, tool, trial);
             let trace = run_scheme(
                 &scenario,
                 endoscope,
                 cal_of(subject.kind, tool),
                 gains,
                 scheme,
-                trial_seed(&subject, tool, trial),
+                seed,
             );
             progress();
             let m = metrics(&trace, &scenario.change_onsets_s());
             Cell {
                 subject: subject.id,
                 endoscope: subject.kind,
+                batch_seed: subject.batch_seed,
+                seed,
                 tool,
                 scheme,
                 trial,
@@ -442,6 +450,8 @@ mod tests {
         Cell {
             subject: 0,
             endoscope: EndoscopeKind::Gastroscope,
+            batch_seed: 0,
+            seed: 0,
             tool: Tool::BiopsyForceps,
             scheme,
             trial: 0,

@@ -182,6 +182,10 @@ fn with_tool(chain: ChainParams, tool: Tool) -> ChainParams {
     }
 }
 
+/// The largest batch seed: TOML integers are signed 64-bit, and every
+/// subject must be writable into a scenario file to be rerun alone.
+pub const MAX_BATCH_SEED: u64 = i64::MAX as u64;
+
 /// One subject of the study: an endoscope from its own batch.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Subject {
@@ -203,7 +207,7 @@ impl Subject {
                 } else {
                     EndoscopeKind::Colonoscope
                 },
-                batch_seed: rng.gen(),
+                batch_seed: rng.gen_range(0..=MAX_BATCH_SEED),
             })
             .collect()
     }

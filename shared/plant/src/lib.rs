@@ -13,6 +13,6 @@ pub mod schedule;
 pub mod sensors;
 
 pub use ads::{AdsParams, AdsSample};
-pub use endoscope::{Endoscope, EndoscopeKind, Subject, Tool};
+pub use endoscope::{Endoscope, EndoscopeKind, Subject, Tool, MAX_BATCH_SEED};
 pub use rig::{AxisCommand, BenchReading, BoardReading, Rig, RigOutput, Truth};
 pub use schedule::{ConfigChange, ConfigSchedule};
