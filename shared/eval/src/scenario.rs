@@ -513,5 +513,14 @@ mod tests {
         assert!(Scenario::from_toml(&kind)
             .unwrap_err()
             .contains("bronchoscope"));
+        // A batch no scenario file could hold.
+        let mut unwritable = Scenario::paper();
+        unwritable.batch_seed = Some(plant::MAX_BATCH_SEED + 1);
+        assert!(unwritable.validate().unwrap_err().contains("batch_seed"));
+        unwritable.batch_seed = Some(plant::MAX_BATCH_SEED);
+        assert_eq!(
+            Scenario::from_toml(&unwritable.to_commented_toml()).unwrap(),
+            unwritable
+        );
     }
 }

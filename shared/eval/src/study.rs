@@ -114,7 +114,7 @@ pub enum StudyError {
 
 /// The study's scenario for one subject, tool and trial: the paper's
 /// protocol on that subject's endoscope.
-pub fn scenario_for(subject: &Subject, tool: Tool) -> Scenario {
+fn scenario_for(subject: &Subject, tool: Tool) -> Scenario {
     let mut s = Scenario::paper();
     s.endoscope = subject.kind;
     s.tool = tool;

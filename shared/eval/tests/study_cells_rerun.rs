@@ -22,7 +22,7 @@ fn a_study_cell_reruns_as_an_experiment() {
         .rev()
         .find(|c| c.scheme == Scheme::Mixed)
         .unwrap();
-    let text = eval::Scenario::paper().to_commented_toml();
+    let text = Scenario::paper().to_commented_toml();
     let text = text
         .replace(
             "\nendoscope = \"gastroscope\"",
