@@ -3,8 +3,8 @@
 //! the plant's truth; the controller gets [`Measurements`] built from the
 //! board and ADS readings.
 
-use crate::scenario::Scenario;
-use crate::sensing::SensedRig;
+use crate::scenario::{Scenario, Sensing};
+use crate::sensing::ImuSensing;
 use control::reference::RandomSmoothReference;
 use control::{
     Calibration, Command, Controller, Gains, Measurements, Proximal, Reference, Scheme, Shape,
@@ -131,7 +131,10 @@ impl Default for OfflineGuard {
 /// one control cycle at a time: what every offline run steps, and what the
 /// tests that switch schemes mid-run drive.
 pub struct GuardedRig {
-    rig: SensedRig,
+    rig: plant::Rig,
+    /// The emulated modules when the scenario senses through them; else
+    /// the rig's own ADS measurement model.
+    imu: Option<ImuSensing>,
     guard: OfflineGuard,
     command: Command,
     dt_s: f64,
@@ -145,8 +148,10 @@ impl GuardedRig {
         seed: u64,
         schedule_delay_s: f64,
     ) -> Self {
+        let schedule = scenario.schedule().delayed(schedule_delay_s);
         Self {
-            rig: SensedRig::new(scenario, endoscope, seed, schedule_delay_s),
+            rig: plant::Rig::new(endoscope, schedule, scenario.ads_params(), seed),
+            imu: (scenario.ads.sensing == Sensing::Imu).then(|| ImuSensing::new(scenario, seed)),
             guard: OfflineGuard::new(),
             command: Command::default(),
             dt_s: scenario.control_period_s,
@@ -163,10 +168,13 @@ impl GuardedRig {
     ) -> (RigOutput, Reference) {
         let dt = self.dt_s;
         let board = self.guard.apply(self.rig.time_s(), &self.command, dt);
-        let out = self.rig.step(board, dt);
+        let mut out = self.rig.step(board, dt);
+        if let Some(imu) = &mut self.imu {
+            out.ads = imu.sense(&out.truth);
+        }
         let reference = reference_at(out.truth.time_s);
         let m = Measurements {
-            configuration: self.rig.take_configuration(),
+            configuration: self.imu.as_mut().and_then(ImuSensing::take_configuration),
             ..measurements(&out)
         };
         self.command = controller.step(&m, &reference, dt);

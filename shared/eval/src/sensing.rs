@@ -6,14 +6,13 @@
 //! ([`control::shape_rate::ShapeRate`]). The measurement model stays
 //! available (`[ads] sensing = "model"`).
 
-use crate::scenario::{Scenario, Sensing};
+use crate::scenario::Scenario;
 use ads::pipeline::{Pipeline, PipelineConfig};
 use embedded_hal::delay::DelayNs;
 use imu::registers::ADDRESS_AD0_LOW;
 use imu::{Config, GyroRange, Mpu9250, MuxChannel};
 use imu_sim::emulator::{EmulatorParams, ImuEmulator};
 use imu_sim::{SharedSimBus, SimBus};
-use plant::{AxisCommand, Endoscope, Rig, RigOutput};
 
 /// The `ads` service's rate.
 pub const FUSION_RATE_HZ: f64 = 200.0;
@@ -22,53 +21,15 @@ pub const FUSION_RATE_HZ: f64 = 200.0;
 /// samples before the run starts; the modules need 0.7 s to warm up.
 const RUNNING_BEFORE_S: f64 = 1.0;
 
-/// The rig with the scenario's way of sensing.
-pub struct SensedRig {
-    rig: Rig,
-    imu: Option<ImuSensing>,
-}
-
-impl SensedRig {
-    /// The rig's clock starts `schedule_delay_s` before scenario time 0.
-    pub fn new(
-        scenario: &Scenario,
-        endoscope: Endoscope,
-        seed: u64,
-        schedule_delay_s: f64,
-    ) -> Self {
-        let schedule = scenario.schedule().delayed(schedule_delay_s);
-        let rig = Rig::new(endoscope, schedule, scenario.ads_params(), seed);
-        let imu = (scenario.ads.sensing == Sensing::Imu).then(|| ImuSensing::new(scenario, seed));
-        Self { rig, imu }
-    }
-
-    pub fn time_s(&self) -> f64 {
-        self.rig.time_s()
-    }
-
-    /// The change detector's newest view since the last call (IMU sensing
-    /// only), what `config/state` carries live.
-    pub fn take_configuration(&mut self) -> Option<control::Configuration> {
-        self.imu.as_mut().and_then(|i| i.configuration.take())
-    }
-
-    /// One plant step; `ads` holds the sample the schemes are handed now.
-    pub fn step(&mut self, commands: [AxisCommand; 2], dt_s: f64) -> RigOutput {
-        let mut out = self.rig.step(commands, dt_s);
-        if let Some(imu) = &mut self.imu {
-            out.ads = imu.sense(&out.truth);
-        }
-        out
-    }
-}
-
 struct NoDelay;
 
 impl DelayNs for NoDelay {
     fn delay_ns(&mut self, _ns: u32) {}
 }
 
-struct ImuSensing {
+/// The emulated modules, the driver, the fusion and the change detector
+/// behind one rig, for the runs that sense as live.
+pub(crate) struct ImuSensing {
     emulator: ImuEmulator,
     bus: SharedSimBus,
     pipeline: Pipeline<SharedSimBus>,
@@ -82,7 +43,7 @@ struct ImuSensing {
 }
 
 impl ImuSensing {
-    fn new(scenario: &Scenario, seed: u64) -> Self {
+    pub(crate) fn new(scenario: &Scenario, seed: u64) -> Self {
         let bus = SharedSimBus::new(SimBus::ads_modules(seed));
         // As the `ads` service configures them: a hand turns the tube at
         // up to about 1000 deg/s.
@@ -115,7 +76,7 @@ impl ImuSensing {
 
     /// A fused sample when one is due and handed on, as live: healthy
     /// samples only.
-    fn sense(&mut self, truth: &plant::Truth) -> Option<plant::AdsSample> {
+    pub(crate) fn sense(&mut self, truth: &plant::Truth) -> Option<plant::AdsSample> {
         let t = truth.time_s;
         if t + 1e-9 < self.next_sample_s {
             return None;
@@ -142,6 +103,12 @@ impl ImuSensing {
             theta_rad: s.theta_rad,
             phi_l_rad: s.phi_l_rad,
         })
+    }
+
+    /// The change detector's newest view since the last call, what
+    /// `config/state` carries live.
+    pub(crate) fn take_configuration(&mut self) -> Option<control::Configuration> {
+        self.configuration.take()
     }
 
     /// One fusion period ending at `t` with the modules in `truth`'s shape.
