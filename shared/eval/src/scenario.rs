@@ -5,6 +5,11 @@ use control::reference::ReferenceShape;
 use plant::{AdsParams, ConfigChange, ConfigSchedule, EndoscopeKind, Tool};
 use serde::{Deserialize, Serialize};
 
+/// The endoscopes gains are tuned on: four batches, none of them the
+/// batch-mean endoscope that the calibration and the evaluation use. On one
+/// alone the search fitted each scheme's adaptation to that endoscope.
+pub const TUNING_BATCH_SEEDS: [u64; 4] = [7, 8, 9, 10];
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Scenario {
@@ -138,11 +143,12 @@ impl Scenario {
     }
 
     /// The tuning scenario for an evaluation scenario: its endoscope type,
-    /// tool, ADS and calibration, with the tuning schedule and batch.
+    /// tool, ADS and calibration, with the tuning schedule, on the first of
+    /// the tuning batches (the tuner runs it on each of them).
     pub fn tuning_for(evaluation: &Scenario) -> Self {
         let mut s = evaluation.clone();
         s.duration_s = 30.0;
-        s.batch_seed = Some(0x7u64);
+        s.batch_seed = Some(TUNING_BATCH_SEEDS[0]);
         s.configuration = Configuration {
             initial_phi_l_deg: 120.0,
             transition_s: 0.3,

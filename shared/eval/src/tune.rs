@@ -1,7 +1,7 @@
 //! The one automatic gain-tuning procedure every scheme goes through:
-//! Nelder-Mead (with restarts) minimising the tracking MSE over a few seeds
-//! of the *tuning* scenario, which differs from the evaluation scenario in
-//! schedule, seed and endoscope batch. No scheme is tuned by hand. Each
+//! Nelder-Mead (with restarts) minimising the tracking MSE over runs of the
+//! *tuning* scenario on several endoscope batches, which differs from the
+//! evaluation scenario in schedule, seeds and endoscopes. No scheme is tuned by hand. Each
 //! scheme starts from the common untuned point, restarts from where that
 //! ended, and starts once more from the gains it ran with before, so a
 //! re-tune after a code change never ends worse than those.
@@ -12,15 +12,17 @@
 //! user would never accept.
 
 use crate::metrics::{effort_ratio, metrics};
-use crate::run::{endoscope_of, run_scheme};
-use crate::scenario::Scenario;
+use crate::run::run_scheme;
+use crate::scenario::{Scenario, TUNING_BATCH_SEEDS};
 use control::gains::Bound;
 use control::{Calibration, Gains, Scheme};
 use models::optimize::{nelder_mead, NelderMeadOptions};
+use plant::Endoscope;
 use rayon::prelude::*;
 
-/// Seeds of the tuning runs (the evaluation uses others).
-pub const TUNING_SEEDS: [u64; 2] = [1001, 1002];
+/// Seeds of the tuning runs, one per tuning batch (the evaluation uses
+/// others).
+pub const TUNING_SEEDS: [u64; TUNING_BATCH_SEEDS.len()] = [1001, 1002, 1003, 1004];
 /// Evaluations per Nelder-Mead start.
 const EVALS_PER_START: usize = 220;
 const STARTS: usize = 2;
@@ -35,8 +37,8 @@ pub struct Tuned {
     pub evals: usize,
 }
 
-/// Tuning cost of `scheme` with gains `x`: the mean over the tuning seeds
-/// of `MSE * sqrt(effort ratio)`.
+/// Tuning cost of `scheme` with gains `x`: the mean over the tuning runs
+/// (each batch with its seed) of `MSE * sqrt(effort ratio)`.
 fn cost(
     scenario: &Scenario,
     cal: &Calibration,
@@ -53,11 +55,12 @@ fn cost(
         return f64::INFINITY;
     }
     let gains = base.with_vector(scheme, x);
-    let endoscope = endoscope_of(scenario);
     let onsets = scenario.change_onsets_s();
-    TUNING_SEEDS
+    TUNING_BATCH_SEEDS
         .iter()
-        .map(|&seed| {
+        .zip(TUNING_SEEDS)
+        .map(|(&batch_seed, seed)| {
+            let endoscope = Endoscope::from_batch(scenario.endoscope, scenario.tool, batch_seed);
             let trace = run_scheme(scenario, endoscope, cal, &gains, scheme, seed);
             metrics(&trace, &onsets).mse_mm2 * effort_ratio(&trace).sqrt()
         })
