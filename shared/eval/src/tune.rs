@@ -1,10 +1,11 @@
 //! The one automatic gain-tuning procedure every scheme goes through:
 //! Nelder-Mead (with restarts) minimising the tracking MSE over runs of the
-//! *tuning* scenario on several endoscope batches, which differs from the
-//! evaluation scenario in schedule, seeds and endoscopes. No scheme is tuned by hand. Each
-//! scheme starts from the common untuned point, restarts from where that
-//! ended, and starts once more from the gains it ran with before, so a
-//! re-tune after a code change never ends worse than those.
+//! *tuning* scenario, which differs from the evaluation scenario in
+//! schedule and seeds, on endoscopes from several batches. No scheme is
+//! tuned by hand. Each scheme starts from the common untuned point,
+//! restarts from where that ended, and starts once more from the gains it
+//! ran with before, so a re-tune after a code change never ends worse than
+//! those.
 //!
 //! The cost is `MSE * sqrt(effort ratio)`: where the MSE is flat in the
 //! gains (feedback, whose error is the sheath's, not the loop's), the
