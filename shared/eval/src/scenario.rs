@@ -5,10 +5,11 @@ use control::reference::ReferenceShape;
 use plant::{AdsParams, ConfigChange, ConfigSchedule, EndoscopeKind, Tool};
 use serde::{Deserialize, Serialize};
 
-/// The endoscopes gains are tuned on: four batches, none of them the
+/// The endoscopes gains are tuned on: eight batches, none of them the
 /// batch-mean endoscope that the calibration and the evaluation use. On one
-/// alone the search fitted each scheme's adaptation to that endoscope.
-pub const TUNING_BATCH_SEEDS: [u64; 4] = [7, 8, 9, 10];
+/// alone the search fitted each scheme's adaptation to that endoscope; on
+/// four, feedforward's loop gains still swung with the draw.
+pub const TUNING_BATCH_SEEDS: [u64; 8] = [7, 8, 9, 10, 11, 12, 13, 14];
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

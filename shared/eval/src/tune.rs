@@ -23,7 +23,8 @@ use rayon::prelude::*;
 
 /// Seeds of the tuning runs, one per tuning batch (the evaluation uses
 /// others).
-pub const TUNING_SEEDS: [u64; TUNING_BATCH_SEEDS.len()] = [1001, 1002, 1003, 1004];
+pub const TUNING_SEEDS: [u64; TUNING_BATCH_SEEDS.len()] =
+    [1001, 1002, 1003, 1004, 1005, 1006, 1007, 1008];
 /// Evaluations per Nelder-Mead start.
 const EVALS_PER_START: usize = 220;
 const STARTS: usize = 2;
