@@ -20,8 +20,9 @@ use crate::{inputs_finite, AxisSetpoint, Command, Controller, Measurements, Refe
 /// Bounds of the adapted inverse gain.
 const PHI_RANGE: (f64, f64) = (0.3, 3.0);
 /// Bound of the adapted disturbance bound: a backstop, since the lag hold
-/// below already scales the loop down as `D/eps` grows (with the first
-/// tuned gains `D` peaked at 1.06 mm/s over ten minutes).
+/// below already scales the loop down as `D/eps` grows. With the shipped
+/// gains `D` stays below 4 mm/s in the paper's 40 s and settles at 4.3-5.0
+/// mm/s over `long_run.rs`'s four minutes, touching this bound.
 const MAX_D_MM_PER_S: f64 = 5.0;
 /// Leakage of both estimates toward where they started (`sigma`
 /// modification). The law reads the backlash as a low slope and a growing
