@@ -64,6 +64,21 @@ fn time_axes<'a, 'b>(
     Ok(chart)
 }
 
+/// The series' labels at `position`, framed on a half-transparent white.
+fn legend<'a, 'b: 'a>(
+    chart: &mut TimeChart<'a, 'b>,
+    path: &Path,
+    position: SeriesLabelPosition,
+) -> Result<(), PlotError> {
+    chart
+        .configure_series_labels()
+        .position(position)
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
+        .map_err(|e| plot_err(path, e))
+}
+
 /// Reference and real distal displacement of DOF-1, with `Phi_L` below
 /// (the paper's figures 11-14).
 pub fn tracking(path: &Path, scheme: Scheme, trace: &Trace) -> Result<(), PlotError> {
@@ -90,12 +105,7 @@ pub fn tracking(path: &Path, scheme: Scheme, trace: &Trace) -> Result<(), PlotEr
         .map_err(|e| plot_err(path, e))?
         .label("distal output")
         .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour(scheme)));
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .draw()
-        .map_err(|e| plot_err(path, e))?;
+    legend(&mut chart, path, SeriesLabelPosition::MiddleRight)?;
     let mut phi = time_axes(&bottom, path, "", end, 0.0..250.0, "Phi_L (deg)")?;
     phi.draw_series(LineSeries::new(
         rows().map(|i| (trace.time_s[i], trace.phi_l_rad[i].to_degrees())),
@@ -132,12 +142,7 @@ pub fn errors(path: &Path, traces: &[(Scheme, &Trace)]) -> Result<(), PlotError>
             .label(scheme.name())
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour(scheme)));
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .draw()
-        .map_err(|e| plot_err(path, e))?;
+    legend(&mut chart, path, SeriesLabelPosition::MiddleRight)?;
     root.present().map_err(|e| plot_err(path, e))
 }
 
@@ -225,13 +230,7 @@ pub fn boxes(path: &Path, title: &str, groups: &[BoxGroup]) -> Result<(), PlotEr
             }
         }
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::LowerRight)
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .draw()
-        .map_err(|e| plot_err(path, e))?;
+    legend(&mut chart, path, SeriesLabelPosition::LowerRight)?;
     root.present().map_err(|e| plot_err(path, e))
 }
 
