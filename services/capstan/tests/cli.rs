@@ -1,5 +1,5 @@
 //! The `capstan` binary end to end: scenario printing and parsing, the
-//! offline experiment's JSON and its determinism, clear errors.
+//! offline experiment's JSON and its determinism, its figures, clear errors.
 
 use std::process::Command;
 
@@ -8,6 +8,34 @@ fn capstan(args: &[&str]) -> std::process::Output {
         .args(args)
         .output()
         .expect("capstan runs")
+}
+
+/// Pixels of each scheme's colour in the PNG at `path`, after checking it
+/// is a figure of the size the plots are drawn at.
+fn scheme_pixels(path: &std::path::Path) -> Vec<(control::Scheme, usize)> {
+    let file = std::fs::File::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let mut reader = png::Decoder::new(file).read_info().unwrap();
+    let mut buf = vec![0; reader.output_buffer_size()];
+    let info = reader.next_frame(&mut buf).unwrap();
+    assert_eq!((info.width, info.height), (1200, 700), "{}", path.display());
+    assert_eq!(info.color_type, png::ColorType::Rgb, "{}", path.display());
+    let rgb: Vec<&[u8]> = buf[..info.buffer_size()].chunks_exact(3).collect();
+    control::Scheme::ALL
+        .iter()
+        .map(|&s| {
+            let c = eval::plots::colour(s);
+            let n = rgb.iter().filter(|p| **p == [c.0, c.1, c.2]).count();
+            (s, n)
+        })
+        .collect()
+}
+
+/// Asserts every scheme is drawn in `path` with more pixels than its legend
+/// entry alone (at most a 16 x 12 swatch) would give.
+fn assert_every_scheme_drawn(path: &std::path::Path) {
+    for (scheme, n) in scheme_pixels(path) {
+        assert!(n > 500, "{}: {scheme} has {n} pixels", path.display());
+    }
 }
 
 /// A file `name` in a scratch folder of its own, removed with the folder.
@@ -61,15 +89,12 @@ fn bad_scenario_field_is_named() {
 #[test]
 fn experiment_json_has_every_scheme_and_is_bit_identical_across_runs() {
     let ((_dir_a, a), (_dir_b, b)) = (temp("a.json"), temp("b.json"));
-    for p in [&a, &b] {
-        let out = capstan(&[
-            "experiment",
-            "--offline",
-            "--seed",
-            "7",
-            "--json",
-            p.to_str().unwrap(),
-        ]);
+    let plots = a.with_file_name("plots");
+    for (p, plot_args) in [(&a, vec!["--plots", plots.to_str().unwrap()]), (&b, vec![])] {
+        let mut args = vec!["experiment", "--offline", "--seed", "7", "--json"];
+        args.push(p.to_str().unwrap());
+        args.extend(plot_args);
+        let out = capstan(&args);
         assert!(
             out.status.success(),
             "{}",
@@ -95,6 +120,17 @@ fn experiment_json_has_every_scheme_and_is_bit_identical_across_runs() {
         assert!(s["mse_mm2"].as_f64().unwrap() >= 0.0);
         assert!(s["max_abs_error_mm"].as_f64().unwrap() >= 0.0);
     }
+    // Figures 11-14 draw one scheme each, figure 15 all four.
+    for (n, name) in names.iter().enumerate() {
+        let fig = plots.join(format!("fig{}_{name}.png", 11 + n));
+        let drawn: Vec<_> = scheme_pixels(&fig)
+            .into_iter()
+            .filter(|p| p.1 > 500)
+            .collect();
+        assert_eq!(drawn.len(), 1, "{}: {drawn:?}", fig.display());
+        assert_eq!(drawn[0].0.name(), *name, "{}", fig.display());
+    }
+    assert_every_scheme_drawn(&plots.join("fig15_errors.png"));
 }
 
 #[test]
@@ -108,11 +144,18 @@ fn small_study_writes_every_cell_and_the_anova() {
         "1",
         "--json",
         json.to_str().unwrap(),
+        "--plots",
+        json.with_file_name("plots").to_str().unwrap(),
     ]);
     assert!(
         out.status.success(),
         "{}",
         String::from_utf8_lossy(&out.stderr)
+    );
+    assert_every_scheme_drawn(
+        &json
+            .with_file_name("plots")
+            .join("fig16_study_boxplots.png"),
     );
     let v: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();

@@ -5,6 +5,7 @@ use control::Scheme;
 use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
 use std::path::Path;
 
 const SIZE: (u32, u32) = (1200, 700);
@@ -18,7 +19,7 @@ pub struct PlotError {
     message: String,
 }
 
-fn plot_err(path: &Path, e: impl std::fmt::Display) -> PlotError {
+pub(crate) fn plot_err(path: &Path, e: impl std::fmt::Display) -> PlotError {
     PlotError {
         path: path.display().to_string(),
         message: e.to_string(),
@@ -32,7 +33,8 @@ const COLOURS: [RGBColor; 4] = [
     RGBColor(30, 150, 60),
 ];
 
-fn colour(s: Scheme) -> RGBColor {
+/// The colour `s` is drawn in, in every figure.
+pub fn colour(s: Scheme) -> RGBColor {
     COLOURS[Scheme::ALL.iter().position(|&x| x == s).unwrap_or(0)]
 }
 
@@ -64,15 +66,10 @@ fn time_axes<'a, 'b>(
     Ok(chart)
 }
 
-/// The series' labels at `position`, framed on a half-transparent white.
-fn legend<'a, 'b: 'a>(
-    chart: &mut TimeChart<'a, 'b>,
-    path: &Path,
-    position: SeriesLabelPosition,
-) -> Result<(), PlotError> {
+/// The series' labels, framed on a half-transparent white.
+fn legend<'a, 'b: 'a>(chart: &mut TimeChart<'a, 'b>, path: &Path) -> Result<(), PlotError> {
     chart
         .configure_series_labels()
-        .position(position)
         .background_style(WHITE.mix(0.8))
         .border_style(BLACK)
         .draw()
@@ -105,7 +102,7 @@ pub fn tracking(path: &Path, scheme: Scheme, trace: &Trace) -> Result<(), PlotEr
         .map_err(|e| plot_err(path, e))?
         .label("distal output")
         .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour(scheme)));
-    legend(&mut chart, path, SeriesLabelPosition::MiddleRight)?;
+    legend(&mut chart, path)?;
     let mut phi = time_axes(&bottom, path, "", end, 0.0..250.0, "Phi_L (deg)")?;
     phi.draw_series(LineSeries::new(
         rows().map(|i| (trace.time_s[i], trace.phi_l_rad[i].to_degrees())),
@@ -142,7 +139,7 @@ pub fn errors(path: &Path, traces: &[(Scheme, &Trace)]) -> Result<(), PlotError>
             .label(scheme.name())
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour(scheme)));
     }
-    legend(&mut chart, path, SeriesLabelPosition::MiddleRight)?;
+    legend(&mut chart, path)?;
     root.present().map_err(|e| plot_err(path, e))
 }
 
@@ -153,6 +150,7 @@ pub struct BoxGroup {
 }
 
 /// Box plots of MSE per group and scheme (the paper's figure 16), log scale.
+/// Group names and the scheme key sit under the axis, clear of the data.
 pub fn boxes(path: &Path, title: &str, groups: &[BoxGroup]) -> Result<(), PlotError> {
     let root = BitMapBackend::new(path, SIZE).into_drawing_area();
     root.fill(&WHITE).map_err(|e| plot_err(path, e))?;
@@ -161,11 +159,12 @@ pub fn boxes(path: &Path, title: &str, groups: &[BoxGroup]) -> Result<(), PlotEr
         .flat_map(|g| g.values.iter().flat_map(|v| v.1.iter().copied()));
     let (lo, hi) = all.fold((f64::MAX, f64::MIN), |(a, b), v| (a.min(v), b.max(v)));
     let (lo, hi) = (lo.max(1e-6).log10().floor(), hi.max(1e-5).log10().ceil());
-    let slots = groups.len() * (Scheme::ALL.len() + 1);
+    let per_group = Scheme::ALL.len() + 1;
+    let slots = groups.len() * per_group;
     let mut chart = ChartBuilder::on(&root)
         .caption(title, ("sans-serif", 26))
         .margin(10)
-        .x_label_area_size(40)
+        .x_label_area_size(70)
         .y_label_area_size(70)
         .build_cartesian_2d(0.0..slots as f64, lo..hi)
         .map_err(|e| plot_err(path, e))?;
@@ -176,62 +175,78 @@ pub fn boxes(path: &Path, title: &str, groups: &[BoxGroup]) -> Result<(), PlotEr
         .y_desc("log10 MSE (mm^2)")
         .draw()
         .map_err(|e| plot_err(path, e))?;
-    let per_group = (Scheme::ALL.len() + 1) as f64;
-    for (gi, g) in groups.iter().enumerate() {
-        let centre = gi as f64 * per_group + 0.5 * Scheme::ALL.len() as f64;
-        chart
-            .draw_series(std::iter::once(Text::new(
-                g.label.clone(),
-                (centre - 1.4, lo + 0.04 * (hi - lo)),
-                ("sans-serif", 15),
-            )))
-            .map_err(|e| plot_err(path, e))?;
-    }
     for (gi, g) in groups.iter().enumerate() {
         for (si, (scheme, values)) in g.values.iter().enumerate() {
-            let mut v: Vec<f64> = values.iter().map(|x| x.max(1e-6).log10()).collect();
-            if v.is_empty() {
-                continue;
-            }
-            v.sort_by(f64::total_cmp);
-            let q = |p: f64| v[((v.len() - 1) as f64 * p).round() as usize];
-            let x = (gi * (Scheme::ALL.len() + 1) + si) as f64 + 0.5;
-            let c = colour(*scheme);
-            chart
-                .draw_series([
-                    Rectangle::new(
-                        [(x - 0.35, q(0.25)), (x + 0.35, q(0.75))],
-                        c.mix(0.5).filled(),
-                    ),
-                    Rectangle::new(
-                        [(x - 0.35, q(0.25)), (x + 0.35, q(0.75))],
-                        c.stroke_width(2),
-                    ),
-                ])
-                .map_err(|e| plot_err(path, e))?;
-            chart
-                .draw_series([
-                    PathElement::new(
-                        vec![(x - 0.35, q(0.5)), (x + 0.35, q(0.5))],
-                        BLACK.stroke_width(2),
-                    ),
-                    PathElement::new(vec![(x, q(0.0)), (x, q(0.25))], c),
-                    PathElement::new(vec![(x, q(0.75)), (x, q(1.0))], c),
-                ])
-                .map_err(|e| plot_err(path, e))?;
-            if gi == 0 {
-                chart
-                    .draw_series(std::iter::once(Circle::new((x, q(0.5)), 0, c)))
-                    .map_err(|e| plot_err(path, e))?
-                    .label(scheme.name())
-                    .legend(move |(x, y)| {
-                        Rectangle::new([(x, y - 5), (x + 15, y + 5)], c.filled())
-                    });
-            }
+            let x = (gi * per_group + si) as f64 + 0.5;
+            draw_box(&mut chart, path, x, values, colour(*scheme))?;
         }
+        let centre = (gi * per_group) as f64 + 0.5 * Scheme::ALL.len() as f64;
+        let (px, py) = chart.backend_coord(&(centre, lo));
+        let style = TextStyle::from(("sans-serif", 15)).pos(Pos::new(HPos::Center, VPos::Top));
+        root.draw_text(&g.label, &style, (px, py + 8))
+            .map_err(|e| plot_err(path, e))?;
     }
-    legend(&mut chart, path, SeriesLabelPosition::LowerRight)?;
+    let (_, py) = chart.backend_coord(&(0.0, lo));
+    scheme_key(&root, path, py + 40)?;
     root.present().map_err(|e| plot_err(path, e))
+}
+
+/// One box: quartiles of `values` in log10, the median in black, whiskers
+/// to the extremes.
+fn draw_box(
+    chart: &mut TimeChart<'_, '_>,
+    path: &Path,
+    x: f64,
+    values: &[f64],
+    c: RGBColor,
+) -> Result<(), PlotError> {
+    let mut v: Vec<f64> = values.iter().map(|x| x.max(1e-6).log10()).collect();
+    if v.is_empty() {
+        return Ok(());
+    }
+    v.sort_by(f64::total_cmp);
+    let q = |p: f64| v[((v.len() - 1) as f64 * p).round() as usize];
+    let corners = [(x - 0.35, q(0.25)), (x + 0.35, q(0.75))];
+    chart
+        .draw_series([
+            Rectangle::new(corners, c.mix(0.5).filled()),
+            Rectangle::new(corners, c.stroke_width(2)),
+        ])
+        .map_err(|e| plot_err(path, e))?;
+    chart
+        .draw_series([
+            PathElement::new(
+                vec![(x - 0.35, q(0.5)), (x + 0.35, q(0.5))],
+                BLACK.stroke_width(2),
+            ),
+            PathElement::new(vec![(x, q(0.0)), (x, q(0.25))], c),
+            PathElement::new(vec![(x, q(0.75)), (x, q(1.0))], c),
+        ])
+        .map_err(|e| plot_err(path, e))?;
+    Ok(())
+}
+
+/// A row of colour swatches with the schemes' names, centred at pixel row `y`.
+fn scheme_key(
+    root: &DrawingArea<BitMapBackend<'_>, Shift>,
+    path: &Path,
+    y: i32,
+) -> Result<(), PlotError> {
+    const ENTRY_PX: i32 = 150;
+    let style = TextStyle::from(("sans-serif", 15)).pos(Pos::new(HPos::Left, VPos::Center));
+    let width = ENTRY_PX * Scheme::ALL.len() as i32;
+    let left = (SIZE.0 as i32 - width) / 2;
+    for (i, &scheme) in Scheme::ALL.iter().enumerate() {
+        let x = left + ENTRY_PX * i as i32;
+        root.draw(&Rectangle::new(
+            [(x, y - 6), (x + 16, y + 6)],
+            colour(scheme).filled(),
+        ))
+        .map_err(|e| plot_err(path, e))?;
+        root.draw_text(scheme.name(), &style, (x + 24, y))
+            .map_err(|e| plot_err(path, e))?;
+    }
+    Ok(())
 }
 
 /// Writes figures 11-15 of an experiment into `dir`.

@@ -412,13 +412,13 @@ pub fn box_plots(
     dir: &std::path::Path,
     report: &StudyReport,
 ) -> Result<std::path::PathBuf, crate::plots::PlotError> {
-    std::fs::create_dir_all(dir).ok();
+    std::fs::create_dir_all(dir).map_err(|e| crate::plots::plot_err(dir, e))?;
     let path = dir.join("fig16_study_boxplots.png");
     let mut groups = vec![];
     for tool in Tool::ALL {
         for kind in EndoscopeKind::ALL {
             groups.push(crate::plots::BoxGroup {
-                label: format!("{tool} / {}", &kind.to_string()[..5]),
+                label: format!("{tool} / {kind}"),
                 values: Scheme::ALL
                     .iter()
                     .map(|&s| {
