@@ -66,10 +66,21 @@ fn time_axes<'a, 'b>(
     Ok(chart)
 }
 
-/// The series' labels, framed on a half-transparent white.
+/// Head room above the data, as a share of its span, that keeps the legend
+/// clear of it.
+const LEGEND_ROOM: f64 = 0.4;
+
+/// The largest finite value of `values`, or `floor` if none is larger.
+fn max_or(values: impl Iterator<Item = f64>, floor: f64) -> f64 {
+    values.filter(|v| v.is_finite()).fold(floor, f64::max)
+}
+
+/// The series' labels, framed on a half-transparent white, top right, in
+/// the head room the axes leave ([`LEGEND_ROOM`]).
 fn legend<'a, 'b: 'a>(chart: &mut TimeChart<'a, 'b>, path: &Path) -> Result<(), PlotError> {
     chart
         .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
         .background_style(WHITE.mix(0.8))
         .border_style(BLACK)
         .draw()
@@ -85,7 +96,13 @@ pub fn tracking(path: &Path, scheme: Scheme, trace: &Trace) -> Result<(), PlotEr
     let end = trace.time_s.last().copied().unwrap_or(1.0);
     let rows = || (0..trace.time_s.len()).step_by(DECIMATE);
     let caption = format!("{scheme}: reference and distal displacement (DOF-1)");
-    let mut chart = time_axes(&top, path, &caption, end, -1.0..10.0, "displacement (mm)")?;
+    let mm = || {
+        let rows = trace.chi_ref_m.iter().zip(&trace.chi_out_m);
+        rows.flat_map(|(r, o)| [r[0] * 1e3, o[0] * 1e3])
+    };
+    let (lo_mm, hi_mm) = (-max_or(mm().map(|v| -v), 0.0), max_or(mm(), 7.0));
+    let y_mm = lo_mm - 1.0..hi_mm + LEGEND_ROOM * (hi_mm - lo_mm);
+    let mut chart = time_axes(&top, path, &caption, end, y_mm, "displacement (mm)")?;
     chart
         .draw_series(LineSeries::new(
             rows().map(|i| (trace.time_s[i], trace.chi_ref_m[i][0] * 1e3)),
@@ -103,7 +120,8 @@ pub fn tracking(path: &Path, scheme: Scheme, trace: &Trace) -> Result<(), PlotEr
         .label("distal output")
         .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour(scheme)));
     legend(&mut chart, path)?;
-    let mut phi = time_axes(&bottom, path, "", end, 0.0..250.0, "Phi_L (deg)")?;
+    let phi_deg = max_or(trace.phi_l_rad.iter().map(|p| p.to_degrees()), 200.0);
+    let mut phi = time_axes(&bottom, path, "", end, 0.0..1.25 * phi_deg, "Phi_L (deg)")?;
     phi.draw_series(LineSeries::new(
         rows().map(|i| (trace.time_s[i], trace.phi_l_rad[i].to_degrees())),
         BLUE,
@@ -121,18 +139,17 @@ pub fn errors(path: &Path, traces: &[(Scheme, &Trace)]) -> Result<(), PlotError>
         .and_then(|t| t.1.time_s.last().copied())
         .unwrap_or(1.0);
     let caption = "Displacement error of DOF-1, all schemes";
-    let mut chart = time_axes(
-        &root,
-        path,
-        caption,
-        end,
-        -4.0..4.0,
-        "reference - output (mm)",
-    )?;
+    let error_mm = |t: &Trace, i: usize| (t.chi_ref_m[i][0] - t.chi_out_m[i][0]) * 1e3;
+    let all = traces
+        .iter()
+        .flat_map(|&(_, t)| (0..t.time_s.len()).map(move |i| error_mm(t, i).abs()));
+    let bound_mm = max_or(all, 2.0) * (1.0 + 2.0 * LEGEND_ROOM);
+    let y_mm = -bound_mm..bound_mm;
+    let mut chart = time_axes(&root, path, caption, end, y_mm, "reference - output (mm)")?;
     for &(scheme, t) in traces {
         let pts = (0..t.time_s.len())
             .step_by(DECIMATE)
-            .map(|i| (t.time_s[i], (t.chi_ref_m[i][0] - t.chi_out_m[i][0]) * 1e3));
+            .map(|i| (t.time_s[i], error_mm(t, i)));
         chart
             .draw_series(LineSeries::new(pts, colour(scheme)))
             .map_err(|e| plot_err(path, e))?
