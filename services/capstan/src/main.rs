@@ -7,6 +7,7 @@ mod inspect;
 mod live;
 mod offline;
 mod real_time;
+mod report;
 mod system;
 mod target;
 
@@ -72,6 +73,25 @@ enum Command {
         calibration: Option<PathBuf>,
         #[command(flatten)]
         outputs: Outputs,
+    },
+    /// Score the runs an MCAP log holds (a live experiment's, or a session
+    /// of the deployed system) as the live experiment does: a line per run,
+    /// the metrics of each whole one, the figures of each scheme's last.
+    Report {
+        log: PathBuf,
+        /// The scenario the runs ran (default: the paper's): their length
+        /// and the onsets of the configuration changes.
+        #[arg(long)]
+        scenario: Option<PathBuf>,
+        /// Seconds of each run to score (default: the scenario's length).
+        #[arg(long)]
+        duration: Option<f64>,
+        /// Write the runs and their metrics as JSON here.
+        #[arg(long)]
+        json: Option<PathBuf>,
+        /// Write figures 11-15 of each scheme's last whole run here.
+        #[arg(long)]
+        plots: Option<PathBuf>,
     },
     /// Start rig-sim and every service as a local development system; Ctrl-C stops it.
     Up {
@@ -263,6 +283,19 @@ fn main() -> Result<()> {
             instance,
             target,
         } => live::switch(scheme, instance.as_deref(), &target.domain()?),
+        Command::Report {
+            log,
+            scenario,
+            duration,
+            json,
+            plots,
+        } => report::report(
+            &log,
+            scenario.as_deref(),
+            duration,
+            json.as_deref(),
+            plots.as_deref(),
+        ),
         Command::Up { domain, live } => live::up(&domain, &live),
         Command::Status { target, json } => inspect::status(&target.domain()?, json),
         Command::Fault { command, target } => fault::run(command, &target.domain()?),

@@ -246,3 +246,94 @@ fn offline_calibration_file_runs_the_experiment_and_a_corrupt_one_is_named() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("--live"));
 }
+
+/// A log of one 2 s run of the mixed scheme at 1 kHz, its output 0.1 mm
+/// below the reference, written by the logger's own writer; chunks closed
+/// every 100 messages as the logger closes them every second.
+fn synthetic_log() -> Vec<u8> {
+    use mcap_log::{Channel, McapLog};
+    const EPOCH_NS: u64 = 7_000_000_000;
+    let topics = [
+        msgs::service::TRUTH,
+        msgs::service::REFERENCE,
+        msgs::service::CONTROLLER_STATUS,
+    ];
+    let channels: Vec<Channel> = topics
+        .iter()
+        .map(|t| Channel {
+            topic: (*t).into(),
+            type_name: format!("{t}.v1"),
+            schema_json: br#"{"type":"object"}"#.to_vec(),
+        })
+        .collect();
+    let mut log = McapLog::create(std::io::Cursor::new(Vec::new()), &channels).unwrap();
+    for k in 0..2000u64 {
+        let (t_ns, m) = (EPOCH_NS + k * 1_000_000, k as f64 * 1e-6);
+        let header = format!(r#""header":{{"seq":{k},"sample_time_ns":{t_ns}}}"#);
+        let truth = format!(
+            r#"{{{header},"run_epoch_ns":{EPOCH_NS},"phi_l_rad":1.0,"chi_in_m":[0,0],"chi_out_m":[{o},{o}]}}"#,
+            o = m - 1e-4
+        );
+        let reference = format!(r#"{{{header},"run_epoch_ns":{EPOCH_NS},"chi_ref_m":[{m},{m}]}}"#);
+        let status = format!(r#"{{{header},"scheme":3,"active":1}}"#);
+        for (c, json) in [truth, reference, status].iter().enumerate() {
+            log.write(c, k, t_ns, t_ns, json.as_bytes()).unwrap();
+        }
+        if k % 100 == 99 {
+            log.flush().unwrap();
+        }
+    }
+    log.finish().unwrap().into_inner()
+}
+
+#[test]
+fn report_scores_a_log_says_when_it_is_cut_short_and_names_a_bad_one() {
+    let (dir, path) = temp("run.mcap");
+    let json = dir.join("report.json");
+    let report = |path: &std::path::Path| {
+        let (log, json) = (path.to_str().unwrap(), json.to_str().unwrap());
+        capstan(&["report", log, "--duration", "2", "--json", json])
+    };
+    let bytes = synthetic_log();
+    std::fs::write(&path, &bytes).unwrap();
+    let out = report(&path);
+    let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        stdout.contains("run 1 (mixed): 2000 truth samples, 100 % of 1 kHz, scored"),
+        "{stdout}"
+    );
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    assert_eq!(v["complete"], true);
+    let m = &v["runs"][0]["metrics"];
+    assert!((m["mse_mm2"].as_f64().unwrap() - 0.01).abs() < 1e-9, "{m}");
+    assert!(
+        (m["max_abs_error_mm"].as_f64().unwrap() - 0.1).abs() < 1e-9,
+        "{m}"
+    );
+
+    // A logger killed mid-run: the chunks before the cut still count.
+    std::fs::write(&path, &bytes[..bytes.len() / 2]).unwrap();
+    let out = report(&path);
+    let (stdout, stderr) = (
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr),
+    );
+    assert!(out.status.success(), "{stderr}");
+    assert!(stderr.contains("cut short"), "{stderr}");
+    assert!(stdout.contains("not scored: logged to"), "{stdout}");
+
+    std::fs::write(&path, b"not a log").unwrap();
+    let out = report(&path);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(
+        stderr.contains("run.mcap: not a readable MCAP log"),
+        "{stderr}"
+    );
+    assert!(!stderr.contains("panicked"), "{stderr}");
+}

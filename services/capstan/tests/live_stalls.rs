@@ -131,7 +131,7 @@ fn stalls_of_every_process_do_not_stop_the_run_or_spoil_the_mixed_scheme() {
         gap_s >= 0.02,
         "the stalls fell inside the run: gap {gap_s} s"
     );
-    let log = logger::read(&std::fs::read(dir.join("run.mcap")).unwrap()).unwrap();
+    let log = mcap_log::read(&std::fs::read(dir.join("run.mcap")).unwrap()).unwrap();
     let timed_out = log
         .messages
         .iter()

@@ -82,7 +82,7 @@ fn up_brings_every_service_up_and_the_log_holds_every_topic_without_gaps() {
     assert!(up.terminate().success(), "capstan up did not stop cleanly");
 
     let bytes = std::fs::read(&log).unwrap();
-    let contents = logger::read(&bytes).unwrap();
+    let contents = mcap_log::read(&bytes).unwrap();
     assert!(contents.complete, "a stopped logger finishes its file");
     let mut seqs: HashMap<&str, Vec<u64>> = HashMap::new();
     for m in &contents.messages {
@@ -185,7 +185,7 @@ fn live_experiment_orders_the_schemes_as_offline_and_each_tracks_within_30_perce
     assert!(max_mm < 1.0, "mixed max error {max_mm} mm");
     // One system ran them all: its log is whole and holds each later run's
     // announcement.
-    let log = logger::read(&std::fs::read(report["log"].as_str().unwrap()).unwrap()).unwrap();
+    let log = mcap_log::read(&std::fs::read(report["log"].as_str().unwrap()).unwrap()).unwrap();
     assert!(log.complete, "the log is whole");
     let runs: u64 = (0..4)
         .map(|k| report["truth"][k]["attempts"].as_u64().unwrap())
@@ -200,4 +200,36 @@ fn live_experiment_orders_the_schemes_as_offline_and_each_tracks_within_30_perce
         runs - 1,
         "one announcement per run after the first"
     );
+    // `capstan report` scores the log as the experiment scored the runs:
+    // it finds every run, names each one's scheme, and each scheme's last
+    // run agrees with the experiment's (the logger and the experiment's
+    // recorder may each miss a few samples; a reference off by 1 ms would
+    // move mixed's MSE by a quarter).
+    let scored = dir.join("report.json");
+    testkit::succeed(Command::new(CAPSTAN).args([
+        "report",
+        report["log"].as_str().unwrap(),
+        "--json",
+        &scored.to_string_lossy(),
+    ]));
+    let scored: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&scored).unwrap()).unwrap();
+    let logged = scored["runs"].as_array().unwrap();
+    assert_eq!(logged.len() as u64, runs, "{logged:?}");
+    for (k, name) in names.iter().enumerate() {
+        let last = logged
+            .iter()
+            .rev()
+            .find(|r| r["scheme"] == *name)
+            .unwrap_or_else(|| panic!("no {name} run in the report"));
+        assert_eq!(last["switched"], false, "{last}");
+        let m = &last["metrics"];
+        for key in ["mse_mm2", "max_abs_error_mm"] {
+            let (from_log, from_run) = (m[key].as_f64().unwrap(), live[k][key].as_f64().unwrap());
+            assert!(
+                (from_log - from_run).abs() <= 0.05 * from_run,
+                "{name} {key}: {from_log} from the log, {from_run} from the run"
+            );
+        }
+    }
 }

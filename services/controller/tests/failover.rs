@@ -65,7 +65,7 @@ impl Rig {
             assert!(p.terminate().success(), "{name} did not stop cleanly");
         }
         let bytes = std::fs::read(&self.log).unwrap();
-        logger::read(&bytes)
+        mcap_log::read(&bytes)
             .unwrap()
             .messages
             .into_iter()

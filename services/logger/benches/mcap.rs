@@ -3,7 +3,7 @@
 //! the logger closes one every second at 1 kHz.
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
-use logger::{Channel, McapLog};
+use mcap_log::{Channel, McapLog};
 use std::io::Cursor;
 
 fn mcap_write(c: &mut Criterion) {

@@ -6,7 +6,7 @@
 
 use anyhow::{Context, Result};
 use clap::Parser;
-use logger::{Channel, McapLog};
+use mcap_log::{Channel, McapLog};
 use serde::Deserialize;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};

@@ -71,11 +71,20 @@ pub fn run_experiment(
 
 /// The report as an aligned text table.
 pub fn table(report: &ExperimentReport) -> String {
-    let periods = report
+    let rows: Vec<_> = report
         .schemes
-        .first()
-        .map_or(0, |s| s.metrics.period_mse_mm2.len());
-    let mut out = format!("{:<12} {:>10} {:>9}", "scheme", "MSE mm^2", "max mm");
+        .iter()
+        .map(|s| (s.name.name(), &s.metrics))
+        .collect();
+    metrics_table(&rows)
+}
+
+/// Labelled rows of metrics as an aligned text table, a column per period
+/// and per change (as many as the first row has).
+pub fn metrics_table(rows: &[(&str, &Metrics)]) -> String {
+    let periods = rows.first().map_or(0, |r| r.1.period_mse_mm2.len());
+    let width = rows.iter().map(|r| r.0.len()).fold(12, usize::max);
+    let mut out = format!("{:<width$} {:>10} {:>9}", "scheme", "MSE mm^2", "max mm");
     for p in 0..periods {
         out.push_str(&format!(" {:>9}", format!("P{} mm^2", p + 1)));
     }
@@ -83,13 +92,10 @@ pub fn table(report: &ExperimentReport) -> String {
         out.push_str(&format!(" {:>8}", format!("rec{} s", c + 1)));
     }
     out.push('\n');
-    for s in &report.schemes {
-        let m = &s.metrics;
+    for (label, m) in rows {
         out.push_str(&format!(
-            "{:<12} {:>10.4} {:>9.3}",
-            s.name.name(),
-            m.mse_mm2,
-            m.max_abs_error_mm
+            "{label:<width$} {:>10.4} {:>9.3}",
+            m.mse_mm2, m.max_abs_error_mm
         ));
         for p in &m.period_mse_mm2 {
             out.push_str(&format!(" {p:>9.4}"));

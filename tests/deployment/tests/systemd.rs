@@ -331,7 +331,7 @@ fn survives_bad_commands_and_samples(c: &Container) {
 fn hold_times_ms(logs: &std::path::Path) -> Vec<f64> {
     let (mut commands, mut states) = (vec![], vec![]);
     for entry in std::fs::read_dir(logs).unwrap().flatten() {
-        let log = logger::read(&std::fs::read(entry.path()).unwrap()).unwrap();
+        let log = mcap_log::read(&std::fs::read(entry.path()).unwrap()).unwrap();
         for m in &log.messages {
             let json = || serde_json::from_slice::<serde_json::Value>(&m.json).unwrap();
             if m.topic == msgs::service::MOTOR_COMMAND {

@@ -97,17 +97,49 @@ pub struct LogContents {
     pub complete: bool,
 }
 
+/// A message as read, borrowed from the file's bytes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LoggedRef<'a> {
+    pub topic: &'a str,
+    pub schema_name: &'a str,
+    pub log_time_ns: u64,
+    pub publish_time_ns: u64,
+    pub json: &'a [u8],
+}
+
+impl LoggedRef<'_> {
+    fn to_owned(self) -> Logged {
+        Logged {
+            topic: self.topic.to_owned(),
+            schema_name: self.schema_name.to_owned(),
+            log_time_ns: self.log_time_ns,
+            publish_time_ns: self.publish_time_ns,
+            json: self.json.to_vec(),
+        }
+    }
+}
+
 /// Reads every message of an MCAP file, also one cut short.
 pub fn read(bytes: &[u8]) -> Result<LogContents, McapError> {
+    let mut messages = Vec::new();
+    let complete = visit(bytes, |m| messages.push(m.to_owned()))?;
+    Ok(LogContents { messages, complete })
+}
+
+/// Hands every message of an MCAP file, also one cut short, to `f` in
+/// file order without copying it (a live run's log is tens of MB a
+/// minute). Returns whether the file ended cleanly.
+pub fn visit(bytes: &[u8], mut f: impl FnMut(LoggedRef<'_>)) -> Result<bool, McapError> {
+    // Checked here: a torn tail's errors are ignored below, and a file
+    // that is not MCAP at all would read as one torn from the start.
+    if !bytes.starts_with(mcap::MAGIC) {
+        return Err(McapError::BadMagic);
+    }
     let complete = bytes.ends_with(mcap::MAGIC);
     let options = if complete {
         enumset::EnumSet::empty()
     } else {
         enumset::EnumSet::only(mcap::read::Options::IgnoreEndMagic)
-    };
-    let mut contents = LogContents {
-        messages: Vec::new(),
-        complete,
     };
     for message in mcap::MessageStream::new_with_options(bytes, options)? {
         let message = match message {
@@ -116,20 +148,16 @@ pub fn read(bytes: &[u8]) -> Result<LogContents, McapError> {
             Err(_) if !complete => break,
             Err(e) => return Err(e),
         };
-        contents.messages.push(Logged {
-            topic: message.channel.topic.clone(),
-            schema_name: message
-                .channel
-                .schema
-                .as_ref()
-                .map(|s| s.name.clone())
-                .unwrap_or_default(),
+        let schema_name = message.channel.schema.as_ref().map(|s| s.name.as_str());
+        f(LoggedRef {
+            topic: &message.channel.topic,
+            schema_name: schema_name.unwrap_or_default(),
             log_time_ns: message.log_time,
             publish_time_ns: message.publish_time,
-            json: message.data.into_owned(),
+            json: &message.data,
         });
     }
-    Ok(contents)
+    Ok(complete)
 }
 
 #[cfg(test)]
@@ -211,5 +239,12 @@ mod tests {
         assert!(!contents.complete);
         assert_eq!(contents.messages.len(), 20);
         assert_eq!(contents.messages[19].json, br#"{"seq":20}"#);
+    }
+
+    #[test]
+    fn a_file_that_is_not_mcap_is_an_error() {
+        for bytes in [&b""[..], b"not a log", b"\x89MCA"] {
+            assert!(matches!(read(bytes), Err(McapError::BadMagic)), "{bytes:?}");
+        }
     }
 }

@@ -1,0 +1,430 @@
+//! `capstan report`: scores the runs an MCAP log holds as the live
+//! experiment scores them, from the logged `truth/state` and `reference`,
+//! so a session recorded on the deployed system (or a live experiment's
+//! log) can be scored and plotted afterwards. The scheme of each run is the
+//! one the active controller reported on `controller/status`.
+
+use crate::offline::{load_scenario, write_json};
+use anyhow::{Context, Result};
+use control::Scheme;
+use eval::metrics::{metrics, Metrics};
+use eval::run::Trace;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// A run counts as whole if its samples reach this close to its length.
+const END_SLACK_S: f64 = 0.1;
+/// The rate `truth/state` is published at, for the share of samples logged.
+const TRUTH_RATE_HZ: f64 = 1000.0;
+
+/// The fields of the logged messages the report reads.
+#[derive(Deserialize)]
+struct Header {
+    sample_time_ns: u64,
+}
+
+#[derive(Deserialize)]
+struct TruthRow {
+    header: Header,
+    run_epoch_ns: u64,
+    phi_l_rad: f64,
+    chi_in_m: [f64; 2],
+    chi_out_m: [f64; 2],
+}
+
+#[derive(Deserialize)]
+struct ReferenceRow {
+    header: Header,
+    run_epoch_ns: u64,
+    chi_ref_m: [f64; 2],
+}
+
+#[derive(Deserialize)]
+struct StatusRow {
+    header: Header,
+    scheme: u8,
+    active: u8,
+}
+
+/// One run's samples, in scenario time.
+#[derive(Default)]
+struct RunSamples {
+    truth: Vec<(f64, TruthRow)>,
+    reference: Vec<(f64, [f64; 2])>,
+}
+
+/// What the log holds, gathered message by message.
+#[derive(Default)]
+struct Gathered {
+    runs: BTreeMap<u64, RunSamples>,
+    /// Active controllers' reports: monotonic time, scheme code.
+    active: Vec<(u64, u8)>,
+    /// Messages of the read topics whose JSON did not parse, per topic.
+    unreadable: BTreeMap<String, u64>,
+}
+
+impl Gathered {
+    fn add(&mut self, topic: &str, json: &[u8]) {
+        let ok = match topic {
+            msgs::service::TRUTH => serde_json::from_slice::<TruthRow>(json)
+                .map(|t| self.truth(t))
+                .is_ok(),
+            msgs::service::REFERENCE => serde_json::from_slice::<ReferenceRow>(json)
+                .map(|r| self.reference(r))
+                .is_ok(),
+            msgs::service::CONTROLLER_STATUS => serde_json::from_slice::<StatusRow>(json)
+                .map(|s| self.status(s))
+                .is_ok(),
+            _ => true,
+        };
+        if !ok {
+            *self.unreadable.entry(topic.to_owned()).or_default() += 1;
+        }
+    }
+
+    fn truth(&mut self, t: TruthRow) {
+        if t.run_epoch_ns == 0 {
+            return;
+        }
+        let time_s = node::scenario_time_s(t.run_epoch_ns, t.header.sample_time_ns);
+        if time_s >= 0.0 {
+            let run = self.runs.entry(t.run_epoch_ns).or_default();
+            run.truth.push((time_s, t));
+        }
+    }
+
+    fn reference(&mut self, r: ReferenceRow) {
+        if r.run_epoch_ns == 0 {
+            return;
+        }
+        let time_s = node::scenario_time_s(r.run_epoch_ns, r.header.sample_time_ns);
+        let run = self.runs.entry(r.run_epoch_ns).or_default();
+        run.reference.push((time_s, r.chi_ref_m));
+    }
+
+    fn status(&mut self, s: StatusRow) {
+        if s.active == 1 {
+            self.active.push((s.header.sample_time_ns, s.scheme));
+        }
+    }
+
+    /// The scheme the active controller reported most often within
+    /// `[from_ns, to_ns)`, and whether another one was reported too.
+    fn scheme_between(&self, from_ns: u64, to_ns: u64) -> (Option<Scheme>, bool) {
+        let mut counts = [0u64; 4];
+        for &(t, code) in &self.active {
+            if (from_ns..to_ns).contains(&t) {
+                if let Some(c) = counts.get_mut(usize::from(code)) {
+                    *c += 1;
+                }
+            }
+        }
+        let reported = counts.iter().filter(|&&c| c > 0).count();
+        let most = (0..4).filter(|&k| counts[k] > 0).max_by_key(|&k| counts[k]);
+        (most.map(|k| Scheme::ALL[k]), reported > 1)
+    }
+}
+
+/// One run of the log and its score.
+#[derive(Debug, Clone, Serialize)]
+pub struct RunReport {
+    /// 1 for the log's first run.
+    pub run: usize,
+    pub epoch_ns: u64,
+    /// `None` if no active controller reported during the run.
+    pub scheme: Option<Scheme>,
+    /// Another scheme was active for part of the run too.
+    pub switched: bool,
+    pub truth_samples: usize,
+    /// Share of `truth/state`'s 1 kHz the log holds over the scored span.
+    pub truth_share: f64,
+    /// Scenario time of the last logged sample, s.
+    pub logged_to_s: f64,
+    /// `None` if the run was cut short or had no reference logged.
+    pub metrics: Option<Metrics>,
+    #[serde(skip)]
+    trace: Trace,
+}
+
+/// Scores every run of `g` over `duration_s`, changes at `onsets_s`.
+fn score(g: &Gathered, duration_s: f64, onsets_s: &[f64]) -> Vec<RunReport> {
+    let to_ns = |epoch: u64, t_s: f64| epoch.saturating_add((t_s * 1e9) as u64);
+    g.runs
+        .iter()
+        .enumerate()
+        .map(|(k, (&epoch_ns, samples))| {
+            let trace = trace_of(samples, duration_s);
+            let logged_to_s = samples.truth.last().map_or(0.0, |t| t.0);
+            let whole = logged_to_s >= duration_s - END_SLACK_S && !trace.time_s.is_empty();
+            let (scheme, switched) = g.scheme_between(epoch_ns, to_ns(epoch_ns, duration_s));
+            let span_s = logged_to_s.min(duration_s).max(1e-3);
+            RunReport {
+                run: k + 1,
+                epoch_ns,
+                scheme,
+                switched,
+                truth_samples: trace.time_s.len(),
+                truth_share: trace.time_s.len() as f64 / (span_s * TRUTH_RATE_HZ),
+                logged_to_s,
+                metrics: whole.then(|| metrics(&trace, onsets_s)),
+                trace,
+            }
+        })
+        .collect()
+}
+
+/// The run's truth before `duration_s`, each sample with the logged
+/// reference interpolated to its time (none where no reference brackets it).
+fn trace_of(samples: &RunSamples, duration_s: f64) -> Trace {
+    let mut reference = samples.reference.clone();
+    reference.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let mut trace = Trace::default();
+    for (time_s, t) in samples.truth.iter().filter(|t| t.0 < duration_s) {
+        if let Some(chi_ref) = interpolate(&reference, *time_s) {
+            trace.push(*time_s, chi_ref, t.chi_out_m, t.chi_in_m, t.phi_l_rad);
+        }
+    }
+    trace
+}
+
+/// Linear interpolation in time-sorted samples; `None` outside them.
+fn interpolate(rows: &[(f64, [f64; 2])], time_s: f64) -> Option<[f64; 2]> {
+    let i = rows.partition_point(|r| r.0 <= time_s);
+    let (a, b) = (rows.get(i.checked_sub(1)?)?, rows.get(i));
+    match b {
+        None if a.0 == time_s => Some(a.1),
+        None => None,
+        Some(b) => {
+            let w = (time_s - a.0) / (b.0 - a.0);
+            Some([0, 1].map(|d| a.1[d] + w * (b.1[d] - a.1[d])))
+        }
+    }
+}
+
+/// `capstan report LOG`: prints a table of every run, writes JSON and the
+/// figures of each scheme's last whole run.
+pub fn report(
+    log: &Path,
+    scenario: Option<&Path>,
+    duration_s: Option<f64>,
+    json: Option<&Path>,
+    plots: Option<&Path>,
+) -> Result<()> {
+    let scenario = load_scenario(scenario)?;
+    let duration_s = duration_s.unwrap_or(scenario.duration_s);
+    if !(duration_s > 0.0 && duration_s <= scenario.duration_s) {
+        anyhow::bail!(
+            "--duration {duration_s}: expected above 0 and at most {} s (the scenario's length)",
+            scenario.duration_s
+        );
+    }
+    let bytes = std::fs::read(log).with_context(|| format!("reading {}", log.display()))?;
+    let mut gathered = Gathered::default();
+    let complete = mcap_log::visit(&bytes, |m| gathered.add(m.topic, m.json))
+        .map_err(|e| anyhow::anyhow!("{}: not a readable MCAP log: {e}", log.display()))?;
+    drop(bytes);
+    if !complete {
+        eprintln!(
+            "{}: cut short (no footer); reading what it holds",
+            log.display()
+        );
+    }
+    for (topic, n) in &gathered.unreadable {
+        eprintln!(
+            "{}: {n} {topic} messages did not parse; skipped",
+            log.display()
+        );
+    }
+    let onsets: Vec<f64> = scenario
+        .change_onsets_s()
+        .into_iter()
+        .filter(|&t| t < duration_s)
+        .collect();
+    let runs = score(&gathered, duration_s, &onsets);
+    if runs.is_empty() {
+        anyhow::bail!("{}: no run's truth/state in the log", log.display());
+    }
+    print!("{}", runs_text(&runs, duration_s));
+    if let Some(p) = json {
+        let value = serde_json::json!({
+            "log": log,
+            "complete": complete,
+            "duration_s": duration_s,
+            "scenario": scenario,
+            "runs": runs,
+        });
+        write_json(p, &value)?;
+    }
+    if let Some(dir) = plots {
+        for p in eval::plots::experiment_figures(dir, &last_whole_per_scheme(&runs))? {
+            eprintln!("wrote {}", p.display());
+        }
+    }
+    Ok(())
+}
+
+/// A line per run, then the table of the whole ones.
+fn runs_text(runs: &[RunReport], duration_s: f64) -> String {
+    let mut out = String::new();
+    for r in runs {
+        let scheme = r.scheme.map_or("no active controller", Scheme::name);
+        let switched = if r.switched {
+            ", switched during it"
+        } else {
+            ""
+        };
+        let state = if r.metrics.is_some() {
+            "scored".to_owned()
+        } else if r.truth_samples == 0 {
+            "not scored: no reference logged with it".to_owned()
+        } else {
+            format!(
+                "not scored: logged to {:.1} s of {duration_s} s",
+                r.logged_to_s
+            )
+        };
+        out.push_str(&format!(
+            "run {} ({scheme}{switched}): {} truth samples, {:.0} % of 1 kHz, {state}\n",
+            r.run,
+            r.truth_samples,
+            100.0 * r.truth_share
+        ));
+    }
+    let labels: Vec<String> = runs
+        .iter()
+        .map(|r| format!("{} {}", r.run, r.scheme.map_or("?", Scheme::name)))
+        .collect();
+    let rows: Vec<(&str, &Metrics)> = runs
+        .iter()
+        .zip(&labels)
+        .filter_map(|(r, l)| Some((l.as_str(), r.metrics.as_ref()?)))
+        .collect();
+    if !rows.is_empty() {
+        out.push_str(&eval::experiment::metrics_table(&rows));
+    }
+    out
+}
+
+/// Each scheme's last whole run, in the schemes' order (a live experiment
+/// repeats a run that fell behind real time; the last one is kept).
+fn last_whole_per_scheme(runs: &[RunReport]) -> Vec<(Scheme, &Trace)> {
+    Scheme::ALL
+        .iter()
+        .filter_map(|&s| {
+            let run = runs
+                .iter()
+                .rev()
+                .find(|r| r.scheme == Some(s) && r.metrics.is_some())?;
+            Some((s, &run.trace))
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const EPOCH_NS: u64 = 5_000_000_000;
+
+    fn at_ns(t_s: f64) -> u64 {
+        (EPOCH_NS as f64 + t_s * 1e9) as u64
+    }
+
+    fn truth(t_s: f64, out_m: f64) -> String {
+        format!(
+            r#"{{"header":{{"seq":1,"sample_time_ns":{}}},"run_epoch_ns":{EPOCH_NS},
+            "phi_l_rad":1.0,"chi_in_m":[0.0,0.0],"chi_out_m":[{out_m},{out_m}],
+            "t_out_n":[0.0,0.0],"theta_rad":[0.0,0.0]}}"#,
+            at_ns(t_s)
+        )
+    }
+
+    fn reference(t_s: f64, m: f64) -> String {
+        format!(
+            r#"{{"header":{{"seq":1,"sample_time_ns":{}}},"chi_ref_m":[{m},{m}],
+            "chi_ref_rate_m_per_s":[0.0,0.0],"run_epoch_ns":{EPOCH_NS}}}"#,
+            at_ns(t_s)
+        )
+    }
+
+    fn status(t_s: f64, scheme: u8) -> String {
+        format!(
+            r#"{{"header":{{"seq":1,"sample_time_ns":{}}},"scheme":{scheme},"active":1}}"#,
+            at_ns(t_s)
+        )
+    }
+
+    /// A run of `len_s` at 1 kHz: reference a ramp of 1 mm/s, sampled at
+    /// 10 Hz; output 0.1 mm below it; the mixed scheme active.
+    fn run(len_s: f64) -> Gathered {
+        let mut g = Gathered::default();
+        for k in 0..=(len_s * 10.0) as usize + 1 {
+            let t = k as f64 * 0.1;
+            g.add(msgs::service::REFERENCE, reference(t, t * 1e-3).as_bytes());
+            g.add(msgs::service::CONTROLLER_STATUS, status(t, 3).as_bytes());
+        }
+        for k in 0..(len_s * 1000.0) as usize {
+            let t = k as f64 * 1e-3;
+            g.add(msgs::service::TRUTH, truth(t, t * 1e-3 - 1e-4).as_bytes());
+        }
+        g
+    }
+
+    #[test]
+    fn a_whole_run_is_scored_against_the_interpolated_reference() {
+        let runs = score(&run(2.0), 2.0, &[1.0]);
+        assert_eq!(runs.len(), 1);
+        let r = &runs[0];
+        assert_eq!((r.scheme, r.switched), (Some(Scheme::Mixed), false));
+        let m = r.metrics.as_ref().expect("scored");
+        // 0.1 mm off everywhere: the reference between its 10 Hz samples
+        // is interpolated, not held.
+        assert!((m.mse_mm2 - 0.01).abs() < 1e-9, "{m:?}");
+        assert!((m.max_abs_error_mm - 0.1).abs() < 1e-9);
+        assert_eq!(m.period_mse_mm2.len(), 2);
+        assert!((r.truth_share - 1.0).abs() < 0.01, "{}", r.truth_share);
+    }
+
+    #[test]
+    fn a_run_cut_short_is_listed_not_scored() {
+        let runs = score(&run(1.5), 2.0, &[]);
+        assert!(runs[0].metrics.is_none());
+        let text = runs_text(&runs, 2.0);
+        assert!(
+            text.contains("not scored: logged to 1.5 s of 2 s"),
+            "{text}"
+        );
+    }
+
+    #[test]
+    fn a_switch_during_the_run_is_reported() {
+        let mut g = run(2.0);
+        g.add(msgs::service::CONTROLLER_STATUS, status(0.55, 0).as_bytes());
+        let r = &score(&g, 2.0, &[])[0];
+        assert_eq!((r.scheme, r.switched), (Some(Scheme::Mixed), true));
+    }
+
+    #[test]
+    fn unparsable_messages_are_counted_per_topic_and_skipped() {
+        let mut g = run(2.0);
+        g.add(msgs::service::TRUTH, b"{\"header\":");
+        g.add(
+            msgs::service::TRUTH,
+            truth(0.5, f64::NAN).replace("NaN", "x").as_bytes(),
+        );
+        g.add("capstan/motor/state", b"not json, not read");
+        assert_eq!(g.unreadable.get(msgs::service::TRUTH), Some(&2));
+        assert_eq!(g.unreadable.len(), 1);
+        assert!(score(&g, 2.0, &[])[0].metrics.is_some());
+    }
+
+    #[test]
+    fn interpolation_is_none_outside_the_samples() {
+        let rows = [(0.0, [0.0, 0.0]), (1.0, [2.0, 4.0])];
+        assert_eq!(interpolate(&rows, 0.5), Some([1.0, 2.0]));
+        assert_eq!(interpolate(&rows, 1.0), Some([2.0, 4.0]));
+        assert_eq!(interpolate(&rows, -0.1), None);
+        assert_eq!(interpolate(&rows, 1.1), None);
+    }
+}
