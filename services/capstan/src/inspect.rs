@@ -61,6 +61,14 @@ pub fn status(domain: &node::Domain, json: bool) -> Result<()> {
     Ok(())
 }
 
+/// The Capstan services alive in `own`'s domain, by name.
+pub(crate) fn alive_services(own: &Node<ipc::Service>) -> Result<Vec<String>> {
+    let alive = nodes(own)?
+        .into_iter()
+        .filter(|n| n.state == "alive" && SERVICES.contains(&n.name.as_str()));
+    Ok(alive.map(|n| n.name).collect())
+}
+
 fn nodes(own: &Node<ipc::Service>) -> Result<Vec<NodeReport>> {
     let mut found = vec![];
     Node::<ipc::Service>::list(own.config(), |state| {

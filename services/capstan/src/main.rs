@@ -7,6 +7,7 @@ mod inspect;
 mod live;
 mod offline;
 mod real_time;
+mod replay;
 mod report;
 mod system;
 mod target;
@@ -92,6 +93,24 @@ enum Command {
         /// Write figures 11-15 of each scheme's last whole run here.
         #[arg(long)]
         plots: Option<PathBuf>,
+    },
+    /// Publish a log's samples again at the pace they were logged, their
+    /// clock stamps moved to now, in a domain of their own (refused where a
+    /// service other than a logger runs), for `echo`, `status`, a logger or
+    /// a viewer to watch a recorded session; Ctrl-C stops it.
+    Replay {
+        log: PathBuf,
+        #[arg(long, default_value = "replay")]
+        domain: String,
+        /// The folder of the domain's iceoryx2 files (default: iceoryx2's own).
+        #[arg(long)]
+        ipc_root: Option<PathBuf>,
+        /// Times as fast as logged.
+        #[arg(long, default_value_t = 1.0)]
+        speed: f64,
+        /// Only these topics (comma-separated, e.g. `ads/shape,config/state`).
+        #[arg(long, value_delimiter = ',')]
+        topic: Vec<String>,
     },
     /// Start rig-sim and every service as a local development system; Ctrl-C stops it.
     Up {
@@ -296,6 +315,20 @@ fn main() -> Result<()> {
             json.as_deref(),
             plots.as_deref(),
         ),
+        Command::Replay {
+            log,
+            domain,
+            ipc_root,
+            speed,
+            topic,
+        } => {
+            let domain = node::Domain::new(&domain)?;
+            let domain = match ipc_root {
+                Some(root) => domain.with_root(root)?,
+                None => domain,
+            };
+            replay::replay(&log, &domain, speed, &topic)
+        }
         Command::Up { domain, live } => live::up(&domain, &live),
         Command::Status { target, json } => inspect::status(&target.domain()?, json),
         Command::Fault { command, target } => fault::run(command, &target.domain()?),

@@ -269,15 +269,36 @@ fn synthetic_log() -> Vec<u8> {
     let mut log = McapLog::create(std::io::Cursor::new(Vec::new()), &channels).unwrap();
     for k in 0..2000u64 {
         let (t_ns, m) = (EPOCH_NS + k * 1_000_000, k as f64 * 1e-6);
-        let header = format!(r#""header":{{"seq":{k},"sample_time_ns":{t_ns}}}"#);
-        let truth = format!(
-            r#"{{{header},"run_epoch_ns":{EPOCH_NS},"phi_l_rad":1.0,"chi_in_m":[0,0],"chi_out_m":[{o},{o}]}}"#,
-            o = m - 1e-4
-        );
-        let reference = format!(r#"{{{header},"run_epoch_ns":{EPOCH_NS},"chi_ref_m":[{m},{m}]}}"#);
-        let status = format!(r#"{{{header},"scheme":3,"active":1}}"#);
-        for (c, json) in [truth, reference, status].iter().enumerate() {
-            log.write(c, k, t_ns, t_ns, json.as_bytes()).unwrap();
+        let header = msgs::Header {
+            seq: k,
+            sample_time_ns: t_ns,
+        };
+        let truth = msgs::Truth {
+            header,
+            run_epoch_ns: EPOCH_NS,
+            phi_l_rad: 1.0,
+            chi_out_m: [m - 1e-4; 2],
+            ..Default::default()
+        };
+        let reference = msgs::Reference {
+            header,
+            chi_ref_m: [m; 2],
+            run_epoch_ns: EPOCH_NS,
+            ..Default::default()
+        };
+        let status = msgs::ControllerStatus {
+            header,
+            scheme: 3,
+            active: 1,
+            ..Default::default()
+        };
+        let jsons = [
+            serde_json::to_vec(&truth).unwrap(),
+            serde_json::to_vec(&reference).unwrap(),
+            serde_json::to_vec(&status).unwrap(),
+        ];
+        for (c, json) in jsons.iter().enumerate() {
+            log.write(c, k, t_ns, t_ns, json).unwrap();
         }
         if k % 100 == 99 {
             log.flush().unwrap();
@@ -336,4 +357,78 @@ fn report_scores_a_log_says_when_it_is_cut_short_and_names_a_bad_one() {
         "{stderr}"
     );
     assert!(!stderr.contains("panicked"), "{stderr}");
+}
+
+#[test]
+fn replay_publishes_a_log_again_with_its_stamps_moved_to_now_and_not_beside_live_services() {
+    let (_dir, path) = temp("replay.mcap");
+    std::fs::write(&path, synthetic_log()).unwrap();
+    let log = path.to_str().unwrap();
+    let name = format!("replay{}", std::process::id());
+    let domain = node::Domain::new(&name).unwrap();
+    let node = node::open_node(&domain, "test-replay").unwrap();
+    let mut truth = tap::open(&node, "truth/state", tap::Open::OrCreate).unwrap();
+    let before_ns = node::monotonic_ns();
+    // Received while the replay runs: its samples leave with it.
+    let child = Command::new(env!("CARGO_BIN_EXE_capstan"))
+        .args(["replay", log, "--domain", &name, "--speed", "4"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut got = vec![];
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
+    let mut receive = |got: &mut Vec<msgs::Truth>| {
+        truth
+            .drain(&mut |r| got.push(serde_json::from_slice::<msgs::Truth>(r.json).unwrap()))
+            .unwrap()
+    };
+    while got.len() < 2000 && std::time::Instant::now() < deadline {
+        if receive(&mut got) == 0 {
+            std::thread::sleep(std::time::Duration::from_micros(200));
+        }
+    }
+    let out = child.wait_with_output().unwrap();
+    let after_ns = node::monotonic_ns();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        stdout.contains("capstan/truth/state: 2000 sent\n"),
+        "{stdout}"
+    );
+    // Each moved by the same offset, which put the log's first stamp at
+    // the replay's start (the subscriber may miss some on a busy machine).
+    assert!(got.len() > 1000, "{} of 2000 received", got.len());
+    let logged_ns = |t: &msgs::Truth| 7_000_000_000 + t.header.seq * 1_000_000;
+    let shift = got[0].header.sample_time_ns - logged_ns(&got[0]);
+    assert!((before_ns - 7_000_000_000..after_ns - 7_000_000_000).contains(&shift));
+    for t in &got {
+        assert_eq!(t.header.sample_time_ns - logged_ns(t), shift, "{t:?}");
+        assert_eq!(t.run_epoch_ns, 7_000_000_000 + shift, "{t:?}");
+        let m = t.header.seq as f64 * 1e-6 - 1e-4;
+        assert_eq!(t.chi_out_m, [m, m]);
+    }
+
+    // Beside a live service, refused.
+    let busy = format!("replaybusy{}", std::process::id());
+    let _motor_io = node::open_node(&node::Domain::new(&busy).unwrap(), "motor-io").unwrap();
+    let out = capstan(&["replay", log, "--domain", &busy]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(stderr.contains("motor-io is running there"), "{stderr}");
+    for (flag, value, expected) in [
+        ("--speed", "0", "--speed 0: expected above 0"),
+        ("--topic", "motor/states", "unknown topic \"motor/states\""),
+    ] {
+        let out = capstan(&["replay", log, "--domain", &name, flag, value]);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            !out.status.success() && stderr.contains(expected),
+            "{stderr}"
+        );
+    }
 }

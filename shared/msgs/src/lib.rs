@@ -9,7 +9,7 @@
 
 use iceoryx2::prelude::ZeroCopySend;
 use schemars::JsonSchema;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 pub mod commanding;
 pub mod fault;
@@ -22,7 +22,9 @@ pub const DOFS: usize = 2;
 pub const IMU_MODULES: usize = 4;
 
 /// Starts every sample.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Serialize, JsonSchema)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
+)]
 #[repr(C)]
 pub struct Header {
     /// Per publisher, +1 per sample.
@@ -32,7 +34,9 @@ pub struct Header {
 }
 
 /// One motor axis as `motor-io` reports it.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, JsonSchema)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
+)]
 #[repr(C)]
 pub struct MotorAxisState {
     pub chi_in_m: f64,
@@ -49,7 +53,9 @@ pub struct MotorAxisState {
 }
 
 /// `motor/state`: the board's sample, converted to SI, at the board rate.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, JsonSchema)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
+)]
 #[type_name("capstan.MotorState.v4")]
 #[repr(C)]
 pub struct MotorState {
@@ -96,7 +102,9 @@ impl MotorState {
 /// the two never disagree on a value.
 pub use board::AxisMode;
 
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, JsonSchema)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
+)]
 #[repr(C)]
 pub struct MotorAxisCommand {
     pub position_m: f64,
@@ -107,7 +115,9 @@ pub struct MotorAxisCommand {
 }
 
 /// `motor/command`: from the controller instance that holds the lease.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, JsonSchema)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
+)]
 #[type_name("capstan.MotorCommand.v1")]
 #[repr(C)]
 pub struct MotorCommand {
@@ -122,7 +132,9 @@ pub struct MotorCommand {
 }
 
 /// `motor/lease` request: a controller instance asks to command.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Serialize, JsonSchema)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
+)]
 #[type_name("capstan.LeaseRequest.v1")]
 #[repr(C)]
 pub struct LeaseRequest {
@@ -131,7 +143,9 @@ pub struct LeaseRequest {
 
 /// `motor/lease` response: the lease (and its epoch) now belongs to
 /// `instance_id`; commands carrying any other pair are ignored.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Serialize, JsonSchema)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
+)]
 #[type_name("capstan.LeaseGrant.v1")]
 #[repr(C)]
 pub struct LeaseGrant {
@@ -141,7 +155,9 @@ pub struct LeaseGrant {
 
 /// `controller/switch` request, heard by every controller instance and
 /// answered by the one it names.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Serialize, JsonSchema)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
+)]
 #[type_name("capstan.SwitchRequest.v2")]
 #[repr(C)]
 pub struct SwitchRequest {
@@ -159,7 +175,9 @@ impl SwitchRequest {
 }
 
 /// `controller/switch` response.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Serialize, JsonSchema)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
+)]
 #[type_name("capstan.SwitchReply.v1")]
 #[repr(C)]
 pub struct SwitchReply {
@@ -233,6 +251,17 @@ impl Serialize for InstanceName {
     }
 }
 
+impl<'de> Deserialize<'de> for InstanceName {
+    /// The name as [`Serialize`] writes it; "" is nobody (the default).
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let name = String::deserialize(d)?;
+        if name.is_empty() {
+            return Ok(Self::default());
+        }
+        Self::parse(&name).map_err(serde::de::Error::custom)
+    }
+}
+
 impl JsonSchema for InstanceName {
     fn schema_name() -> String {
         "InstanceName".into()
@@ -248,7 +277,7 @@ pub const I2C_MAX_BYTES: usize = 32;
 
 /// `sim/i2c` request: one I2C transaction on the simulated bus (a write,
 /// a read, or a write then a read with a repeated start).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend, Serialize, JsonSchema)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend, Serialize, Deserialize, JsonSchema)]
 #[type_name("capstan.I2cRequest.v1")]
 #[repr(C)]
 pub struct I2cRequest {
@@ -270,7 +299,7 @@ impl Default for I2cRequest {
 }
 
 /// `sim/i2c` response.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend, Serialize, JsonSchema)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend, Serialize, Deserialize, JsonSchema)]
 #[type_name("capstan.I2cResponse.v1")]
 #[repr(C)]
 pub struct I2cResponse {
@@ -297,7 +326,9 @@ impl Default for I2cResponse {
 }
 
 /// `reference`: the desired distal displacement per DOF.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, JsonSchema)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
+)]
 #[type_name("capstan.Reference.v2")]
 #[repr(C)]
 pub struct Reference {
@@ -310,7 +341,9 @@ pub struct Reference {
 }
 
 /// `ads/shape`: bending angles and the accumulated angle of the tube.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, JsonSchema)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
+)]
 #[type_name("capstan.AdsShape.v1")]
 #[repr(C)]
 pub struct AdsShape {
@@ -331,7 +364,9 @@ impl AdsShape {
     }
 }
 
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, JsonSchema)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
+)]
 #[repr(C)]
 pub struct ImuSample {
     pub accel_m_per_s2: [f32; 3],
@@ -350,7 +385,9 @@ impl ImuSample {
 }
 
 /// `ads/imu`: the raw samples, for logs.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, JsonSchema)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
+)]
 #[type_name("capstan.AdsImu.v1")]
 #[repr(C)]
 pub struct AdsImu {
@@ -359,7 +396,9 @@ pub struct AdsImu {
 }
 
 /// `config/state`: the change detector's view of the configuration.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, JsonSchema)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
+)]
 #[type_name("capstan.ConfigState.v1")]
 #[repr(C)]
 pub struct ConfigState {
@@ -373,7 +412,9 @@ pub struct ConfigState {
 }
 
 /// `controller/status`: what an instance runs and whether it commands.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, JsonSchema)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
+)]
 #[type_name("capstan.ControllerStatus.v3")]
 #[repr(C)]
 pub struct ControllerStatus {
@@ -392,7 +433,9 @@ pub struct ControllerStatus {
 }
 
 /// `truth/*`: the simulator's ground truth, for evaluation only.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, JsonSchema)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
+)]
 #[type_name("capstan.Truth.v2")]
 #[repr(C)]
 pub struct Truth {
@@ -410,7 +453,9 @@ pub struct Truth {
 /// `bench/reading`: the calibration bench's instruments on the detached
 /// bending section (a displacement sensor and a load cell where the tendon
 /// enters it). Only a rig laid out as a bench publishes it.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, JsonSchema)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
+)]
 #[type_name("capstan.BenchReading.v1")]
 #[repr(C)]
 pub struct BenchReading {
@@ -424,7 +469,9 @@ pub struct BenchReading {
 /// the same system without a restart. Until then the reference returns
 /// to its start and holds, and the simulated rig returns the tube to the
 /// initial configuration; `header.seq` numbers the runs.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Serialize, JsonSchema)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
+)]
 #[type_name("capstan.RunStart.v1")]
 #[repr(C)]
 pub struct RunStart {
@@ -648,9 +695,20 @@ where
 
 /// A message that starts with a [`Header`].
 pub trait Stamped:
-    Copy + std::fmt::Debug + ZeroCopySend + Serialize + JsonSchema + 'static
+    Copy
+    + std::fmt::Debug
+    + ZeroCopySend
+    + Serialize
+    + serde::de::DeserializeOwned
+    + JsonSchema
+    + 'static
 {
     fn header(&self) -> &Header;
+
+    /// Moves every CLOCK_MONOTONIC stamp the message carries by `by_ns`
+    /// (a stamp of 0, "none", stays 0): a replayed log, re-timed onto this
+    /// boot's clock, keeps its samples' ages and run epochs consistent.
+    fn shift_clock(&mut self, by_ns: i64);
 
     /// The versioned type name (`capstan.X.vN`), as iceoryx2 and the logs
     /// know it.
@@ -661,27 +719,39 @@ pub trait Stamped:
     }
 }
 
+fn shift_stamp(stamp_ns: &mut u64, by_ns: i64) {
+    if *stamp_ns != 0 {
+        *stamp_ns = stamp_ns.saturating_add_signed(by_ns);
+    }
+}
+
+/// `Stamped` for each type, naming its stamps besides the header's.
 macro_rules! stamped {
-    ($($t:ty),* $(,)?) => {$(
+    ($($t:ty $(: $($stamp:ident),+)?);* $(;)?) => {$(
         impl Stamped for $t {
             fn header(&self) -> &Header {
                 &self.header
+            }
+
+            fn shift_clock(&mut self, by_ns: i64) {
+                shift_stamp(&mut self.header.sample_time_ns, by_ns);
+                $($(shift_stamp(&mut self.$stamp, by_ns);)+)?
             }
         }
     )*};
 }
 
 stamped!(
-    MotorState,
-    MotorCommand,
-    Reference,
-    AdsShape,
-    AdsImu,
-    ConfigState,
-    ControllerStatus,
-    Truth,
-    BenchReading,
-    RunStart
+    MotorState;
+    MotorCommand;
+    Reference: run_epoch_ns;
+    AdsShape;
+    AdsImu;
+    ConfigState: onset_time_ns;
+    ControllerStatus;
+    Truth: run_epoch_ns;
+    BenchReading;
+    RunStart: epoch_ns;
 );
 
 /// Quality of service, all in one place.

@@ -106,3 +106,72 @@ fn instance_names_are_validated_and_hash_to_stable_nonzero_ids() {
     }
     assert_eq!(serde_json::to_string(&a).unwrap(), "\"main\"");
 }
+
+/// What the logger writes reads back as the same message (a replay
+/// publishes it again), the instance name too; a bad name is refused.
+#[test]
+fn logged_json_reads_back_as_the_message() {
+    fn round_trip<T: Stamped + serde::de::DeserializeOwned + PartialEq>(m: T) {
+        let json = serde_json::to_vec(&m).unwrap();
+        assert_eq!(
+            serde_json::from_slice::<T>(&json).unwrap(),
+            m,
+            "{}",
+            T::versioned_name()
+        );
+    }
+    let mut state = MotorState::default();
+    state.axes[0].chi_in_m = 1.5e-3;
+    state.axes[1].encoder_count = -7;
+    round_trip(state);
+    round_trip(ControllerStatus {
+        instance_name: InstanceName::parse("standby").unwrap(),
+        scheme: 3,
+        ..Default::default()
+    });
+    round_trip(ControllerStatus::default());
+    round_trip(AdsImu::default());
+    round_trip(Truth {
+        chi_out_m: [1e-3, 2e-3],
+        ..Default::default()
+    });
+    let bad = r#"{"header":{"seq":1,"sample_time_ns":2},"instance_id":0,"instance_name":"Bad Name","lease_epoch":0,"scheme":0,"active":0,"sensing":0}"#;
+    let err = serde_json::from_str::<ControllerStatus>(bad)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("instance name"), "{err}");
+}
+
+#[test]
+fn shifting_the_clock_moves_every_stamp_but_none() {
+    let mut config = ConfigState {
+        header: Header {
+            seq: 3,
+            sample_time_ns: 5_000,
+        },
+        onset_time_ns: 4_000,
+        ..Default::default()
+    };
+    config.shift_clock(-1_000);
+    assert_eq!(
+        (config.header.sample_time_ns, config.onset_time_ns),
+        (4_000, 3_000)
+    );
+    assert_eq!(config.header.seq, 3);
+    let mut truth = Truth {
+        header: Header {
+            seq: 1,
+            sample_time_ns: 10,
+        },
+        run_epoch_ns: 0,
+        ..Default::default()
+    };
+    truth.shift_clock(100);
+    assert_eq!((truth.header.sample_time_ns, truth.run_epoch_ns), (110, 0));
+    let mut run = RunStart {
+        epoch_ns: 7,
+        ..Default::default()
+    };
+    run.shift_clock(-100);
+    assert_eq!(run.epoch_ns, 0, "saturates at the clock's start");
+}

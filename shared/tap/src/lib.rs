@@ -2,11 +2,14 @@
 //! echo` and `capstan status` read every topic through one [`Tap`] without
 //! knowing its type. Each received sample comes with its header, its
 //! publisher and its JSON; [`SeqTracker`] turns the headers into gap counts.
+//! The other way, a [`Sink`] publishes a topic's messages from their JSON
+//! (what `capstan replay` does with a log).
 
 mod seq;
 
 pub use seq::SeqTracker;
 
+use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use msgs::{service, Header, Stamped};
@@ -19,6 +22,10 @@ pub enum TapError {
     Open { topic: String, message: String },
     #[error("topic {topic}: receiving: {message}")]
     Receive { topic: String, message: String },
+    #[error("topic {topic}: not a message of its type: {message}")]
+    Decode { topic: String, message: String },
+    #[error("topic {topic}: sending: {message}")]
+    Send { topic: String, message: String },
 }
 
 /// One received sample, type-erased.
@@ -127,25 +134,106 @@ fn typed<T: Stamped>(
     }))
 }
 
-/// A tap on `topic`, one of [`service::TOPICS`].
-pub fn open(node: &Node<ipc::Service>, topic: &str, open: Open) -> Result<Box<dyn Tap>, TapError> {
-    use msgs::*;
-    let name = service::TOPICS
+/// What to do with a topic's message type, for [`by_type`].
+trait PerType {
+    type Out;
+    fn with<T: Stamped>(self, topic: &'static str) -> Self::Out;
+}
+
+/// The full name of `topic`, one of [`service::TOPICS`] (the `capstan/`
+/// prefix may be left off).
+pub fn topic_name(topic: &str) -> Result<&'static str, TapError> {
+    service::TOPICS
         .iter()
         .copied()
         .find(|t| *t == topic || t.strip_prefix("capstan/") == Some(topic))
-        .ok_or_else(|| TapError::UnknownTopic(topic.into()))?;
-    match name {
-        service::MOTOR_STATE => typed::<MotorState>(node, name, open),
-        service::MOTOR_COMMAND => typed::<MotorCommand>(node, name, open),
-        service::REFERENCE => typed::<Reference>(node, name, open),
-        service::ADS_SHAPE => typed::<AdsShape>(node, name, open),
-        service::ADS_IMU => typed::<AdsImu>(node, name, open),
-        service::CONFIG_STATE => typed::<ConfigState>(node, name, open),
-        service::CONTROLLER_STATUS => typed::<ControllerStatus>(node, name, open),
-        service::TRUTH => typed::<Truth>(node, name, open),
-        service::BENCH_READING => typed::<BenchReading>(node, name, open),
-        service::EXPERIMENT_RUN => typed::<RunStart>(node, name, open),
-        other => Err(TapError::UnknownTopic(other.into())),
+        .ok_or_else(|| TapError::UnknownTopic(topic.into()))
+}
+
+/// Runs `f` with the message type of `topic` ([`topic_name`]).
+fn by_type<F: PerType>(topic: &str, f: F) -> Result<F::Out, TapError> {
+    use msgs::*;
+    let name = topic_name(topic)?;
+    Ok(match name {
+        service::MOTOR_STATE => f.with::<MotorState>(name),
+        service::MOTOR_COMMAND => f.with::<MotorCommand>(name),
+        service::REFERENCE => f.with::<Reference>(name),
+        service::ADS_SHAPE => f.with::<AdsShape>(name),
+        service::ADS_IMU => f.with::<AdsImu>(name),
+        service::CONFIG_STATE => f.with::<ConfigState>(name),
+        service::CONTROLLER_STATUS => f.with::<ControllerStatus>(name),
+        service::TRUTH => f.with::<Truth>(name),
+        service::BENCH_READING => f.with::<BenchReading>(name),
+        service::EXPERIMENT_RUN => f.with::<RunStart>(name),
+        other => return Err(TapError::UnknownTopic(other.into())),
+    })
+}
+
+/// A tap on `topic`, one of [`service::TOPICS`].
+pub fn open(node: &Node<ipc::Service>, topic: &str, open: Open) -> Result<Box<dyn Tap>, TapError> {
+    struct OpenTap<'a>(&'a Node<ipc::Service>, Open);
+    impl PerType for OpenTap<'_> {
+        type Out = Result<Box<dyn Tap>, TapError>;
+        fn with<T: Stamped>(self, topic: &'static str) -> Self::Out {
+            typed::<T>(self.0, topic, self.1)
+        }
     }
+    by_type(topic, OpenTap(node, open))?
+}
+
+/// A publisher on one topic that takes its messages as JSON.
+pub trait Sink {
+    fn topic(&self) -> &'static str;
+    /// Publishes the message `json` holds (as a [`Tap`] hands it out), its
+    /// CLOCK_MONOTONIC stamps moved by `shift_ns` ([`Stamped::shift_clock`]).
+    fn send_json(&mut self, json: &[u8], shift_ns: i64) -> Result<(), TapError>;
+}
+
+struct TypedSink<T: Stamped> {
+    topic: &'static str,
+    publisher: Publisher<ipc::Service, T, ()>,
+}
+
+impl<T: Stamped> Sink for TypedSink<T> {
+    fn topic(&self) -> &'static str {
+        self.topic
+    }
+
+    fn send_json(&mut self, json: &[u8], shift_ns: i64) -> Result<(), TapError> {
+        let mut message: T = serde_json::from_slice(json).map_err(|e| TapError::Decode {
+            topic: self.topic.into(),
+            message: e.to_string(),
+        })?;
+        message.shift_clock(shift_ns);
+        let send_error = |message: String| TapError::Send {
+            topic: self.topic.into(),
+            message,
+        };
+        let sample = self
+            .publisher
+            .loan_uninit()
+            .map_err(|e| send_error(format!("{e:?}")))?;
+        sample
+            .write_payload(message)
+            .send()
+            .map_err(|e| send_error(format!("{e:?}")))?;
+        Ok(())
+    }
+}
+
+/// A sink on `topic`, one of [`service::TOPICS`].
+pub fn sink(node: &Node<ipc::Service>, topic: &str) -> Result<Box<dyn Sink>, TapError> {
+    struct OpenSink<'a>(&'a Node<ipc::Service>);
+    impl PerType for OpenSink<'_> {
+        type Out = Result<Box<dyn Sink>, TapError>;
+        fn with<T: Stamped>(self, topic: &'static str) -> Self::Out {
+            let publisher =
+                msgs::publisher::<T>(self.0, topic).map_err(|message| TapError::Open {
+                    topic: topic.into(),
+                    message,
+                })?;
+            Ok(Box::new(TypedSink { topic, publisher }))
+        }
+    }
+    by_type(topic, OpenSink(node))?
 }

@@ -1,0 +1,184 @@
+//! `capstan replay`: publishes a log's samples again, at the pace they were
+//! logged, in a domain of their own, so what watches a live system
+//! (`capstan echo`, `status`, `report` through a logger, a viewer) can be
+//! pointed at a recorded session. Every CLOCK_MONOTONIC stamp is moved by
+//! one offset, so the first message reads as sampled now and run epochs
+//! stay consistent with the samples; at `--speed 1` ages read as they did
+//! live. It refuses a domain where a service runs besides a logger: recorded
+//! `motor/state` next to a live `motor-io` would feed a controller that
+//! commands motors.
+
+use anyhow::{bail, Context, Result};
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+/// Fastest replay: beyond it the sleeps between messages are below the
+/// scheduler's resolution and the pace is not kept anyway.
+const MAX_SPEED: f64 = 100.0;
+
+/// When each message is due, and the one clock offset of all stamps.
+#[derive(Debug, Clone, Copy)]
+struct Pace {
+    first_stamp_ns: u64,
+    start: Instant,
+    speed: f64,
+    shift_ns: i64,
+}
+
+impl Pace {
+    /// The log's first stamp maps to `now_ns` on this boot's clock.
+    fn starting(first_stamp_ns: u64, now_ns: u64, speed: f64) -> Self {
+        Self {
+            first_stamp_ns,
+            start: Instant::now(),
+            speed,
+            shift_ns: now_ns as i64 - first_stamp_ns as i64,
+        }
+    }
+
+    /// A message stamped `stamp_ns` is due this long after the start (at
+    /// once if it was logged before the first).
+    fn due_after(&self, stamp_ns: u64) -> Duration {
+        let logged_ns = stamp_ns.saturating_sub(self.first_stamp_ns);
+        Duration::from_secs_f64(logged_ns as f64 * 1e-9 / self.speed)
+    }
+}
+
+/// Per topic: messages sent, and those not, with the first reason.
+#[derive(Debug, Default)]
+struct Tally {
+    sent: u64,
+    failed: u64,
+    first_error: Option<String>,
+}
+
+pub fn replay(log: &Path, domain: &node::Domain, speed: f64, topics: &[String]) -> Result<()> {
+    if !(speed.is_finite() && speed > 0.0 && speed <= MAX_SPEED) {
+        bail!("--speed {speed}: expected above 0 and at most {MAX_SPEED} (1 is as logged)");
+    }
+    let node = node::open_node(domain, "capstan-replay")?;
+    let live = crate::inspect::alive_services(&node)?;
+    if let Some(s) = live.iter().find(|s| s.as_str() != "logger") {
+        bail!(
+            "domain {domain}: {s} is running there; a replay beside live services would feed them recorded samples: replay into a domain of its own (--domain)"
+        );
+    }
+    let wanted = wanted_topics(topics)?;
+    let bytes = std::fs::read(log).with_context(|| format!("reading {}", log.display()))?;
+    eprintln!(
+        "replaying {} into domain {domain} at {speed}x",
+        log.display()
+    );
+    let mut sinks: BTreeMap<String, Option<Box<dyn tap::Sink>>> = BTreeMap::new();
+    let mut tallies: BTreeMap<String, Tally> = BTreeMap::new();
+    let (mut pace, mut stopped) = (None, false);
+    let complete = mcap_log::visit(&bytes, |m| {
+        if stopped || wanted.as_ref().is_some_and(|w| !w.contains(&m.topic)) {
+            return;
+        }
+        let pace = *pace
+            .get_or_insert_with(|| Pace::starting(m.publish_time_ns, node::monotonic_ns(), speed));
+        let wait = (pace.start + pace.due_after(m.publish_time_ns))
+            .saturating_duration_since(Instant::now());
+        if !wait.is_zero() && !node::keep_running(&node, wait) {
+            stopped = true;
+            return;
+        }
+        let tally = tallies.entry(m.topic.to_owned()).or_default();
+        let sink =
+            sinks
+                .entry(m.topic.to_owned())
+                .or_insert_with(|| match tap::sink(&node, m.topic) {
+                    Ok(s) => Some(s),
+                    Err(e) => {
+                        tally.first_error = Some(e.to_string());
+                        None
+                    }
+                });
+        match sink.as_mut().map(|s| s.send_json(m.json, pace.shift_ns)) {
+            Some(Ok(())) => tally.sent += 1,
+            Some(Err(e)) => {
+                tally.failed += 1;
+                tally.first_error.get_or_insert_with(|| e.to_string());
+            }
+            None => tally.failed += 1,
+        }
+    })
+    .map_err(|e| anyhow::anyhow!("{}: not a readable MCAP log: {e}", log.display()))?;
+    print!("{}", summary(&tallies, complete, stopped));
+    Ok(())
+}
+
+/// The topics named by `--topic` (all the log holds when none is),
+/// checked by name before anything is read.
+fn wanted_topics(topics: &[String]) -> Result<Option<Vec<&'static str>>> {
+    if topics.is_empty() {
+        return Ok(None);
+    }
+    let names = topics.iter().map(|t| tap::topic_name(t));
+    Ok(Some(names.collect::<Result<_, _>>()?))
+}
+
+/// A line per topic: messages sent, those not and why.
+fn summary(tallies: &BTreeMap<String, Tally>, complete: bool, stopped: bool) -> String {
+    let mut out = String::new();
+    for (topic, t) in tallies {
+        out.push_str(&format!("{topic}: {} sent", t.sent));
+        if t.failed > 0 {
+            let why = t.first_error.as_deref().unwrap_or("?");
+            out.push_str(&format!(", {} not ({why})", t.failed));
+        }
+        out.push('\n');
+    }
+    if !complete {
+        out.push_str("the log was cut short: replayed up to its last whole chunk\n");
+    }
+    if stopped {
+        out.push_str("stopped before the log's end\n");
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn messages_are_due_at_their_logged_spacing_over_the_speed() {
+        let pace = Pace::starting(1_000_000_000, 5_000_000_000, 2.0);
+        assert_eq!(pace.shift_ns, 4_000_000_000);
+        assert_eq!(pace.due_after(1_000_000_000), Duration::ZERO);
+        assert_eq!(pace.due_after(3_000_000_000), Duration::from_secs(1));
+        assert_eq!(
+            pace.due_after(999_000_000),
+            Duration::ZERO,
+            "logged before the first"
+        );
+    }
+
+    #[test]
+    fn a_log_from_later_on_another_boot_moves_back() {
+        let pace = Pace::starting(9_000_000_000, 2_000_000_000, 1.0);
+        assert_eq!(pace.shift_ns, -7_000_000_000);
+    }
+
+    #[test]
+    fn the_summary_names_what_was_not_sent_and_why() {
+        let mut tallies = BTreeMap::new();
+        tallies.insert(
+            "capstan/ads/shape".to_owned(),
+            Tally {
+                sent: 10,
+                failed: 2,
+                first_error: Some("not a message of its type".into()),
+            },
+        );
+        let text = summary(&tallies, false, false);
+        assert!(
+            text.contains("capstan/ads/shape: 10 sent, 2 not (not a message of its type)"),
+            "{text}"
+        );
+        assert!(text.contains("cut short"), "{text}");
+    }
+}
