@@ -79,7 +79,9 @@ enum Command {
     /// of the deployed system) as the live experiment does: a line per run,
     /// the metrics of each whole one, the figures of each scheme's last.
     Report {
-        log: PathBuf,
+        /// One or more MCAP files, read as one.
+        #[arg(required = true)]
+        logs: Vec<PathBuf>,
         /// The scenario the runs ran (default: the paper's): their length
         /// and the onsets of the configuration changes.
         #[arg(long)]
@@ -303,13 +305,13 @@ fn main() -> Result<()> {
             target,
         } => live::switch(scheme, instance.as_deref(), &target.domain()?),
         Command::Report {
-            log,
+            logs,
             scenario,
             duration,
             json,
             plots,
         } => report::report(
-            &log,
+            &logs,
             scenario.as_deref(),
             duration,
             json.as_deref(),

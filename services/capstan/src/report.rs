@@ -11,7 +11,7 @@ use eval::metrics::{metrics, Metrics};
 use eval::run::Trace;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// A run counts as whole if its samples reach this close to its length.
 const END_SLACK_S: f64 = 0.1;
@@ -155,7 +155,7 @@ fn score(g: &Gathered, duration_s: f64, onsets_s: &[f64]) -> Vec<RunReport> {
         .enumerate()
         .map(|(k, (&epoch_ns, samples))| {
             let trace = trace_of(samples, duration_s);
-            let logged_to_s = samples.truth.last().map_or(0.0, |t| t.0);
+            let logged_to_s = samples.truth.iter().map(|t| t.0).fold(0.0, f64::max);
             let whole = logged_to_s >= duration_s - END_SLACK_S && !trace.time_s.is_empty();
             let (scheme, switched) = g.scheme_between(epoch_ns, to_ns(epoch_ns, duration_s));
             let span_s = logged_to_s.min(duration_s).max(1e-3);
@@ -174,13 +174,16 @@ fn score(g: &Gathered, duration_s: f64, onsets_s: &[f64]) -> Vec<RunReport> {
         .collect()
 }
 
-/// The run's truth before `duration_s`, each sample with the logged
-/// reference interpolated to its time (none where no reference brackets it).
+/// The run's truth before `duration_s` in time order (several logs may
+/// hold it), each sample with the logged reference interpolated to its
+/// time (none where no reference brackets it).
 fn trace_of(samples: &RunSamples, duration_s: f64) -> Trace {
     let mut reference = samples.reference.clone();
     reference.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let mut truth: Vec<_> = samples.truth.iter().filter(|t| t.0 < duration_s).collect();
+    truth.sort_by(|a, b| a.0.total_cmp(&b.0));
     let mut trace = Trace::default();
-    for (time_s, t) in samples.truth.iter().filter(|t| t.0 < duration_s) {
+    for (time_s, t) in truth {
         if let Some(chi_ref) = interpolate(&reference, *time_s) {
             trace.push(*time_s, chi_ref, t.chi_out_m, t.chi_in_m, t.phi_l_rad);
         }
@@ -202,10 +205,11 @@ fn interpolate(rows: &[(f64, [f64; 2])], time_s: f64) -> Option<[f64; 2]> {
     }
 }
 
-/// `capstan report LOG`: prints a table of every run, writes JSON and the
-/// figures of each scheme's last whole run.
+/// `capstan report LOG..`: prints a table of every run, writes JSON and
+/// the figures of each scheme's last whole run. Several logs are read as
+/// one (a logger restarted mid-session opens a new file).
 pub fn report(
-    log: &Path,
+    logs: &[PathBuf],
     scenario: Option<&Path>,
     duration_s: Option<f64>,
     json: Option<&Path>,
@@ -219,22 +223,11 @@ pub fn report(
             scenario.duration_s
         );
     }
-    let bytes = std::fs::read(log).with_context(|| format!("reading {}", log.display()))?;
     let mut gathered = Gathered::default();
-    let complete = mcap_log::visit(&bytes, |m| gathered.add(m.topic, m.json))
-        .map_err(|e| anyhow::anyhow!("{}: not a readable MCAP log: {e}", log.display()))?;
-    drop(bytes);
-    if !complete {
-        eprintln!(
-            "{}: cut short (no footer); reading what it holds",
-            log.display()
-        );
-    }
-    for (topic, n) in &gathered.unreadable {
-        eprintln!(
-            "{}: {n} {topic} messages did not parse; skipped",
-            log.display()
-        );
+    let mut files = vec![];
+    for log in logs {
+        let complete = gather(log, &mut gathered)?;
+        files.push(serde_json::json!({ "path": log, "complete": complete }));
     }
     let onsets: Vec<f64> = scenario
         .change_onsets_s()
@@ -243,13 +236,12 @@ pub fn report(
         .collect();
     let runs = score(&gathered, duration_s, &onsets);
     if runs.is_empty() {
-        anyhow::bail!("{}: no run's truth/state in the log", log.display());
+        anyhow::bail!("{}: no run's truth/state in the log", names(logs));
     }
     print!("{}", runs_text(&runs, duration_s));
     if let Some(p) = json {
         let value = serde_json::json!({
-            "log": log,
-            "complete": complete,
+            "logs": files,
             "duration_s": duration_s,
             "scenario": scenario,
             "runs": runs,
@@ -262,6 +254,32 @@ pub fn report(
         }
     }
     Ok(())
+}
+
+/// Reads `log` into `g`; returns whether it ended cleanly. Says what it
+/// could not read.
+fn gather(log: &Path, g: &mut Gathered) -> Result<bool> {
+    let bytes = std::fs::read(log).with_context(|| format!("reading {}", log.display()))?;
+    let complete = mcap_log::visit(&bytes, |m| g.add(m.topic, m.json))
+        .map_err(|e| anyhow::anyhow!("{}: not a readable MCAP log: {e}", log.display()))?;
+    if !complete {
+        eprintln!(
+            "{}: cut short (no footer); reading what it holds",
+            log.display()
+        );
+    }
+    for (topic, n) in std::mem::take(&mut g.unreadable) {
+        eprintln!(
+            "{}: {n} {topic} messages did not parse; skipped",
+            log.display()
+        );
+    }
+    Ok(complete)
+}
+
+fn names(logs: &[PathBuf]) -> String {
+    let names: Vec<_> = logs.iter().map(|l| l.display().to_string()).collect();
+    names.join(", ")
 }
 
 /// A line per run, then the table of the whole ones.

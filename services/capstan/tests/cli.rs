@@ -251,6 +251,11 @@ fn offline_calibration_file_runs_the_experiment_and_a_corrupt_one_is_named() {
 /// below the reference, written by the logger's own writer; chunks closed
 /// every 100 messages as the logger closes them every second.
 fn synthetic_log() -> Vec<u8> {
+    synthetic_log_of(0..2000)
+}
+
+/// The milliseconds `ms` of [`synthetic_log`]'s run.
+fn synthetic_log_of(ms: std::ops::Range<u64>) -> Vec<u8> {
     use mcap_log::{Channel, McapLog};
     const EPOCH_NS: u64 = 7_000_000_000;
     let topics = [
@@ -267,7 +272,7 @@ fn synthetic_log() -> Vec<u8> {
         })
         .collect();
     let mut log = McapLog::create(std::io::Cursor::new(Vec::new()), &channels).unwrap();
-    for k in 0..2000u64 {
+    for k in ms {
         let (t_ns, m) = (EPOCH_NS + k * 1_000_000, k as f64 * 1e-6);
         let header = msgs::Header {
             seq: k,
@@ -329,7 +334,7 @@ fn report_scores_a_log_says_when_it_is_cut_short_and_names_a_bad_one() {
         "{stdout}"
     );
     let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
-    assert_eq!(v["complete"], true);
+    assert_eq!(v["logs"][0]["complete"], true);
     let m = &v["runs"][0]["metrics"];
     assert!((m["mse_mm2"].as_f64().unwrap() - 0.01).abs() < 1e-9, "{m}");
     assert!(
@@ -347,6 +352,18 @@ fn report_scores_a_log_says_when_it_is_cut_short_and_names_a_bad_one() {
     assert!(out.status.success(), "{stderr}");
     assert!(stderr.contains("cut short"), "{stderr}");
     assert!(stdout.contains("not scored: logged to"), "{stdout}");
+
+    // A logger restarted mid-run: its two files are read as one.
+    let (first, second) = (dir.join("first.mcap"), dir.join("second.mcap"));
+    std::fs::write(&first, synthetic_log_of(0..1000)).unwrap();
+    std::fs::write(&second, synthetic_log_of(1000..2000)).unwrap();
+    let both = [second.to_str().unwrap(), first.to_str().unwrap()];
+    let out = capstan(&["report", both[0], both[1], "--duration", "2"]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        stdout.contains("run 1 (mixed): 2000 truth samples, 100 % of 1 kHz, scored"),
+        "{stdout}"
+    );
 
     std::fs::write(&path, b"not a log").unwrap();
     let out = report(&path);
