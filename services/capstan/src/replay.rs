@@ -70,32 +70,63 @@ pub fn replay(log: &Path, domain: &node::Domain, speed: f64, topics: &[String]) 
         "replaying {} into domain {domain} at {speed}x",
         log.display()
     );
-    let mut sinks: BTreeMap<String, Option<Box<dyn tap::Sink>>> = BTreeMap::new();
-    let mut tallies: BTreeMap<String, Tally> = BTreeMap::new();
-    let (mut pace, mut stopped) = (None, false);
-    let complete = mcap_log::visit(&bytes, |m| {
-        if stopped || wanted.as_ref().is_some_and(|w| !w.contains(&m.topic)) {
+    let mut replayer = Replayer {
+        node: &node,
+        wanted,
+        speed,
+        pace: None,
+        sinks: BTreeMap::new(),
+        tallies: BTreeMap::new(),
+        stopped: false,
+    };
+    let complete = mcap_log::visit(&bytes, |m| replayer.message(m))
+        .map_err(|e| anyhow::anyhow!("{}: not a readable MCAP log: {e}", log.display()))?;
+    print!("{}", summary(&replayer.tallies, complete, replayer.stopped));
+    Ok(())
+}
+
+/// The replay under way: a sink per topic, opened at its first message.
+struct Replayer<'a> {
+    node: &'a iceoryx2::node::Node<iceoryx2::service::ipc::Service>,
+    /// `None`: every topic.
+    wanted: Option<Vec<&'static str>>,
+    speed: f64,
+    /// Set at the first message replayed.
+    pace: Option<Pace>,
+    /// `None` for a topic no sink could be opened on.
+    sinks: BTreeMap<String, Option<Box<dyn tap::Sink>>>,
+    tallies: BTreeMap<String, Tally>,
+    /// Ctrl-C or SIGTERM arrived.
+    stopped: bool,
+}
+
+impl Replayer<'_> {
+    /// Waits until `m` is due, then publishes it.
+    fn message(&mut self, m: mcap_log::LoggedRef<'_>) {
+        if self.stopped || self.wanted.as_ref().is_some_and(|w| !w.contains(&m.topic)) {
             return;
         }
-        let pace = *pace
+        let speed = self.speed;
+        let pace = *self
+            .pace
             .get_or_insert_with(|| Pace::starting(m.publish_time_ns, node::monotonic_ns(), speed));
         let wait = (pace.start + pace.due_after(m.publish_time_ns))
             .saturating_duration_since(Instant::now());
-        if !wait.is_zero() && !node::keep_running(&node, wait) {
-            stopped = true;
+        if !wait.is_zero() && !node::keep_running(self.node, wait) {
+            self.stopped = true;
             return;
         }
-        let tally = tallies.entry(m.topic.to_owned()).or_default();
-        let sink =
-            sinks
-                .entry(m.topic.to_owned())
-                .or_insert_with(|| match tap::sink(&node, m.topic) {
-                    Ok(s) => Some(s),
-                    Err(e) => {
-                        tally.first_error = Some(e.to_string());
-                        None
-                    }
-                });
+        let tally = self.tallies.entry(m.topic.to_owned()).or_default();
+        let node = self.node;
+        let sink = self.sinks.entry(m.topic.to_owned()).or_insert_with(|| {
+            match tap::sink(node, m.topic) {
+                Ok(s) => Some(s),
+                Err(e) => {
+                    tally.first_error = Some(e.to_string());
+                    None
+                }
+            }
+        });
         match sink.as_mut().map(|s| s.send_json(m.json, pace.shift_ns)) {
             Some(Ok(())) => tally.sent += 1,
             Some(Err(e)) => {
@@ -104,10 +135,7 @@ pub fn replay(log: &Path, domain: &node::Domain, speed: f64, topics: &[String]) 
             }
             None => tally.failed += 1,
         }
-    })
-    .map_err(|e| anyhow::anyhow!("{}: not a readable MCAP log: {e}", log.display()))?;
-    print!("{}", summary(&tallies, complete, stopped));
-    Ok(())
+    }
 }
 
 /// The topics named by `--topic` (all the log holds when none is),
