@@ -9,7 +9,7 @@ use anyhow::{Context, Result};
 use control::Scheme;
 use eval::metrics::{metrics, Metrics};
 use eval::run::Trace;
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
@@ -18,39 +18,10 @@ const END_SLACK_S: f64 = 0.1;
 /// The rate `truth/state` is published at, for the share of samples logged.
 const TRUTH_RATE_HZ: f64 = 1000.0;
 
-/// The fields of the logged messages the report reads.
-#[derive(Deserialize)]
-struct Header {
-    sample_time_ns: u64,
-}
-
-#[derive(Deserialize)]
-struct TruthRow {
-    header: Header,
-    run_epoch_ns: u64,
-    phi_l_rad: f64,
-    chi_in_m: [f64; 2],
-    chi_out_m: [f64; 2],
-}
-
-#[derive(Deserialize)]
-struct ReferenceRow {
-    header: Header,
-    run_epoch_ns: u64,
-    chi_ref_m: [f64; 2],
-}
-
-#[derive(Deserialize)]
-struct StatusRow {
-    header: Header,
-    scheme: u8,
-    active: u8,
-}
-
 /// One run's samples, in scenario time.
 #[derive(Default)]
 struct RunSamples {
-    truth: Vec<(f64, TruthRow)>,
+    truth: Vec<(f64, msgs::Truth)>,
     reference: Vec<(f64, [f64; 2])>,
 }
 
@@ -67,15 +38,17 @@ struct Gathered {
 impl Gathered {
     fn add(&mut self, topic: &str, json: &[u8]) {
         let ok = match topic {
-            msgs::service::TRUTH => serde_json::from_slice::<TruthRow>(json)
+            msgs::service::TRUTH => serde_json::from_slice::<msgs::Truth>(json)
                 .map(|t| self.truth(t))
                 .is_ok(),
-            msgs::service::REFERENCE => serde_json::from_slice::<ReferenceRow>(json)
+            msgs::service::REFERENCE => serde_json::from_slice::<msgs::Reference>(json)
                 .map(|r| self.reference(r))
                 .is_ok(),
-            msgs::service::CONTROLLER_STATUS => serde_json::from_slice::<StatusRow>(json)
-                .map(|s| self.status(s))
-                .is_ok(),
+            msgs::service::CONTROLLER_STATUS => {
+                serde_json::from_slice::<msgs::ControllerStatus>(json)
+                    .map(|s| self.status(s))
+                    .is_ok()
+            }
             _ => true,
         };
         if !ok {
@@ -83,7 +56,7 @@ impl Gathered {
         }
     }
 
-    fn truth(&mut self, t: TruthRow) {
+    fn truth(&mut self, t: msgs::Truth) {
         if t.run_epoch_ns == 0 {
             return;
         }
@@ -94,7 +67,7 @@ impl Gathered {
         }
     }
 
-    fn reference(&mut self, r: ReferenceRow) {
+    fn reference(&mut self, r: msgs::Reference) {
         if r.run_epoch_ns == 0 {
             return;
         }
@@ -103,7 +76,7 @@ impl Gathered {
         run.reference.push((time_s, r.chi_ref_m));
     }
 
-    fn status(&mut self, s: StatusRow) {
+    fn status(&mut self, s: msgs::ControllerStatus) {
         if s.active == 1 {
             self.active.push((s.header.sample_time_ns, s.scheme));
         }
@@ -349,28 +322,42 @@ mod tests {
         (EPOCH_NS as f64 + t_s * 1e9) as u64
     }
 
+    fn header(t_s: f64) -> msgs::Header {
+        msgs::Header {
+            seq: 1,
+            sample_time_ns: at_ns(t_s),
+        }
+    }
+
     fn truth(t_s: f64, out_m: f64) -> String {
-        format!(
-            r#"{{"header":{{"seq":1,"sample_time_ns":{}}},"run_epoch_ns":{EPOCH_NS},
-            "phi_l_rad":1.0,"chi_in_m":[0.0,0.0],"chi_out_m":[{out_m},{out_m}],
-            "t_out_n":[0.0,0.0],"theta_rad":[0.0,0.0]}}"#,
-            at_ns(t_s)
-        )
+        let t = msgs::Truth {
+            header: header(t_s),
+            run_epoch_ns: EPOCH_NS,
+            phi_l_rad: 1.0,
+            chi_out_m: [out_m; 2],
+            ..Default::default()
+        };
+        serde_json::to_string(&t).unwrap()
     }
 
     fn reference(t_s: f64, m: f64) -> String {
-        format!(
-            r#"{{"header":{{"seq":1,"sample_time_ns":{}}},"chi_ref_m":[{m},{m}],
-            "chi_ref_rate_m_per_s":[0.0,0.0],"run_epoch_ns":{EPOCH_NS}}}"#,
-            at_ns(t_s)
-        )
+        let r = msgs::Reference {
+            header: header(t_s),
+            chi_ref_m: [m; 2],
+            run_epoch_ns: EPOCH_NS,
+            ..Default::default()
+        };
+        serde_json::to_string(&r).unwrap()
     }
 
     fn status(t_s: f64, scheme: u8) -> String {
-        format!(
-            r#"{{"header":{{"seq":1,"sample_time_ns":{}}},"scheme":{scheme},"active":1}}"#,
-            at_ns(t_s)
-        )
+        let s = msgs::ControllerStatus {
+            header: header(t_s),
+            scheme,
+            active: 1,
+            ..Default::default()
+        };
+        serde_json::to_string(&s).unwrap()
     }
 
     /// A run of `len_s` at 1 kHz: reference a ramp of 1 mm/s, sampled at
