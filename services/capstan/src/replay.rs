@@ -53,6 +53,31 @@ struct Tally {
     first_error: Option<String>,
 }
 
+impl Tally {
+    fn fail(&mut self, why: impl FnOnce() -> String) {
+        self.failed += 1;
+        self.first_error.get_or_insert_with(why);
+    }
+}
+
+/// One topic of the log: its sink (or why none opened) and its tally.
+struct Topic {
+    sink: Result<Box<dyn tap::Sink>, String>,
+    tally: Tally,
+}
+
+impl Topic {
+    fn send(&mut self, json: &[u8], shift_ns: i64) {
+        match &mut self.sink {
+            Ok(sink) => match sink.send_json(json, shift_ns) {
+                Ok(()) => self.tally.sent += 1,
+                Err(e) => self.tally.fail(|| e.to_string()),
+            },
+            Err(why) => self.tally.fail(|| why.clone()),
+        }
+    }
+}
+
 pub fn replay(log: &Path, domain: &node::Domain, speed: f64, topics: &[String]) -> Result<()> {
     if !(speed.is_finite() && speed > 0.0 && speed <= MAX_SPEED) {
         bail!("--speed {speed}: expected above 0 and at most {MAX_SPEED} (1 is as logged)");
@@ -75,13 +100,13 @@ pub fn replay(log: &Path, domain: &node::Domain, speed: f64, topics: &[String]) 
         wanted,
         speed,
         pace: None,
-        sinks: BTreeMap::new(),
-        tallies: BTreeMap::new(),
+        topics: BTreeMap::new(),
         stopped: false,
     };
     let complete = mcap_log::visit(&bytes, |m| replayer.message(m))
         .map_err(|e| anyhow::anyhow!("{}: not a readable MCAP log: {e}", log.display()))?;
-    print!("{}", summary(&replayer.tallies, complete, replayer.stopped));
+    let tallies = replayer.topics.iter().map(|(k, t)| (k.as_str(), &t.tally));
+    print!("{}", summary(tallies, complete, replayer.stopped));
     Ok(())
 }
 
@@ -93,9 +118,8 @@ struct Replayer<'a> {
     speed: f64,
     /// Set at the first message replayed.
     pace: Option<Pace>,
-    /// `None` for a topic no sink could be opened on.
-    sinks: BTreeMap<String, Option<Box<dyn tap::Sink>>>,
-    tallies: BTreeMap<String, Tally>,
+    /// Each topic met so far, its sink opened at its first message.
+    topics: BTreeMap<String, Topic>,
     /// Ctrl-C or SIGTERM arrived.
     stopped: bool,
 }
@@ -116,24 +140,14 @@ impl Replayer<'_> {
             self.stopped = true;
             return;
         }
-        let tally = self.tallies.entry(m.topic.to_owned()).or_default();
-        let node = self.node;
-        let sink = self.sinks.entry(m.topic.to_owned()).or_insert_with(|| {
-            match tap::sink(node, m.topic) {
-                Ok(s) => Some(s),
-                Err(e) => {
-                    tally.first_error = Some(e.to_string());
-                    None
-                }
-            }
-        });
-        match sink.as_mut().map(|s| s.send_json(m.json, pace.shift_ns)) {
-            Some(Ok(())) => tally.sent += 1,
-            Some(Err(e)) => {
-                tally.failed += 1;
-                tally.first_error.get_or_insert_with(|| e.to_string());
-            }
-            None => tally.failed += 1,
+        if !self.topics.contains_key(m.topic) {
+            let sink = tap::sink(self.node, m.topic).map_err(|e| e.to_string());
+            let tally = Tally::default();
+            self.topics
+                .insert(m.topic.to_owned(), Topic { sink, tally });
+        }
+        if let Some(topic) = self.topics.get_mut(m.topic) {
+            topic.send(m.json, pace.shift_ns);
         }
     }
 }
@@ -149,7 +163,11 @@ fn wanted_topics(topics: &[String]) -> Result<Option<Vec<&'static str>>> {
 }
 
 /// A line per topic: messages sent, those not and why.
-fn summary(tallies: &BTreeMap<String, Tally>, complete: bool, stopped: bool) -> String {
+fn summary<'a>(
+    tallies: impl IntoIterator<Item = (&'a str, &'a Tally)>,
+    complete: bool,
+    stopped: bool,
+) -> String {
     let mut out = String::new();
     for (topic, t) in tallies {
         out.push_str(&format!("{topic}: {} sent", t.sent));
@@ -193,16 +211,12 @@ mod tests {
 
     #[test]
     fn the_summary_names_what_was_not_sent_and_why() {
-        let mut tallies = BTreeMap::new();
-        tallies.insert(
-            "capstan/ads/shape".to_owned(),
-            Tally {
-                sent: 10,
-                failed: 2,
-                first_error: Some("not a message of its type".into()),
-            },
-        );
-        let text = summary(&tallies, false, false);
+        let tally = Tally {
+            sent: 10,
+            failed: 2,
+            first_error: Some("not a message of its type".into()),
+        };
+        let text = summary([("capstan/ads/shape", &tally)], false, false);
         assert!(
             text.contains("capstan/ads/shape: 10 sent, 2 not (not a message of its type)"),
             "{text}"
