@@ -2,13 +2,32 @@
 //! maps on `sim/i2c`, the `ads` service reads them through the real driver
 //! and publishes `ads/shape`; the feedback loop moves the tip meanwhile,
 //! and the tube is reconfigured through 450 deg. Against `truth/state`:
-//! the rate, and the RMS error of `theta` and `Phi_L`.
+//! the rate, and the RMS error of `theta` and `Phi_L`. A recording during
+//! which the rig itself fell behind real time is made again (the rig
+//! stands for the physical world, which does not stall): under load here
+//! the rig froze for 136 ms, its bus stopped answering and every module
+//! was reset.
 
+use eval::pace::{self, Pace};
+use std::convert::Infallible;
 use std::time::{Duration, Instant};
 use testkit::LiveRig;
 
-#[test]
-fn ads_runs_at_200_hz_within_1_deg_of_theta_and_3_deg_of_phi_l() {
+/// A rig stall longer than this froze the register maps while the modules'
+/// gyros were integrated on: the recording shows the host, not the ADS.
+const MAX_RIG_GAP_S: f64 = 0.025;
+
+/// What one live run leaves: `truth/state` (stamp, `theta`, `Phi_L`),
+/// `ads/shape` and `ads/imu`, in arrival order.
+struct Recording {
+    truths: Vec<(u64, [f64; 2], f64)>,
+    samples: Vec<msgs::AdsShape>,
+    imu: Vec<msgs::AdsImu>,
+}
+
+/// 15 s of the sensing path on a fresh rig, and how the rig kept pace
+/// after the modules' start.
+fn record() -> (Recording, Pace) {
     let mut scenario = eval::Scenario::paper();
     scenario.configuration.changes = [(3.0, 90.0), (6.0, 45.0), (9.0, 180.0), (12.0, 450.0)]
         .map(|(at_s, to_phi_l_deg)| eval::scenario::Change { at_s, to_phi_l_deg })
@@ -26,22 +45,52 @@ fn ads_runs_at_200_hz_within_1_deg_of_theta_and_3_deg_of_phi_l() {
     let truth = msgs::subscriber::<msgs::Truth>(&node, msgs::service::TRUTH).unwrap();
     let shapes = msgs::subscriber::<msgs::AdsShape>(&node, msgs::service::ADS_SHAPE).unwrap();
     let raw = msgs::subscriber::<msgs::AdsImu>(&node, msgs::service::ADS_IMU).unwrap();
-    let (mut truths, mut samples, mut imu) = (vec![], vec![], vec![]);
+    let mut r = Recording {
+        truths: vec![],
+        samples: vec![],
+        imu: vec![],
+    };
     let start = Instant::now();
     while start.elapsed() < Duration::from_secs(15) {
         while let Ok(Some(t)) = truth.receive() {
-            truths.push((t.header.sample_time_ns, t.theta_rad, t.phi_l_rad));
+            r.truths
+                .push((t.header.sample_time_ns, t.theta_rad, t.phi_l_rad));
         }
         while let Ok(Some(s)) = shapes.receive() {
-            samples.push(*s);
+            r.samples.push(*s);
         }
         while let Ok(Some(s)) = raw.receive() {
-            imu.push(*s);
+            r.imu.push(*s);
         }
         std::thread::sleep(Duration::from_millis(2));
     }
     rig.stop();
+    let from_ns = r.samples.first().map_or(0, |s| s.header.sample_time_ns) + 2_000_000_000;
+    let steady: Vec<f64> = r
+        .truths
+        .iter()
+        .filter(|t| t.0 > from_ns)
+        .map(|t| t.0 as f64 * 1e-9)
+        .collect();
+    let span_s = steady
+        .last()
+        .zip(steady.first())
+        .map_or(0.0, |(l, f)| l - f);
+    (r, Pace::of(steady.iter().copied(), span_s.max(1e-3)))
+}
 
+#[test]
+fn ads_runs_at_200_hz_within_1_deg_of_theta_and_3_deg_of_phi_l() {
+    let kept = pace::repeat_until_kept(&"the ADS recording", MAX_RIG_GAP_S, |_| {
+        Ok::<_, Infallible>(record())
+    })
+    .unwrap();
+    eprintln!("the rig kept {}", kept.pace);
+    let Recording {
+        truths,
+        samples,
+        imu,
+    } = kept.recording;
     let first = samples
         .first()
         .expect("ads/shape flows")

@@ -14,13 +14,13 @@
 //! (`ads/shape`). The recordings are aligned on their sample times into the
 //! same [`Sweep`] the offline bench produces, so one protocol serves both.
 
-use crate::real_time::{self, Pace};
 use crate::system::{self, Spec, System};
 use anyhow::{anyhow, bail, Context, Result};
 use eval::calibrate::{
     Bench, CalibrationError, OfflineBench, Protocol, Sweep, SweepSetup, SweepStep,
 };
 use eval::calibration_file::{BenchKind, CalibrationFile, MadeFor};
+use eval::pace::{self, Pace};
 use iceoryx2::prelude::*;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -269,11 +269,12 @@ impl LiveBench {
         duration_s: f64,
     ) -> Result<Sweep> {
         let what = format!("the sweep at {} m, {} deg", setup.length_m, setup.phi_l_deg);
-        let (recording, _, _) = real_time::repeat_until_kept(&what, MAX_CYCLE_GAP_S, |attempt| {
+        let recording = pace::repeat_until_kept(&what, MAX_CYCLE_GAP_S, |attempt| {
             let recording = self.record(setup, setpoints_m, duration_s, attempt)?;
             let pace = Pace::of(recording.states.iter().map(|s| s.0), duration_s);
-            Ok((recording, pace))
-        })?;
+            Ok::<_, anyhow::Error>((recording, pace))
+        })?
+        .recording;
         match self.phase {
             Phase::HardIron => {
                 for (m, field) in &recording.fields {

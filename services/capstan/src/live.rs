@@ -2,13 +2,13 @@
 //! --live` and `switch`.
 
 use crate::offline::{load_gains, load_scenario, write_json};
-use crate::real_time::{self, Pace};
 use crate::system::{self, Spec, System};
 use anyhow::{bail, Context, Result};
 use control::Scheme;
 use eval::calibration_file::CalibrationFile;
 use eval::experiment::{table, ExperimentReport, SchemeResult};
 use eval::metrics::metrics;
+use eval::pace::{self, Pace};
 use eval::run::Trace;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::service::ipc::Service as Ipc;
@@ -258,7 +258,7 @@ pub fn experiment(
 /// as it must when the PC falls silent; that shows the host, not the
 /// system. (Gaps over 50 ms: one in 175 s of a loaded run here, none in
 /// two others.) Shorter stalls the schemes ride through.
-const MAX_RUN_GAP_S: f64 = board::emulator::HEARTBEAT_TIMEOUT_US as f64 * 1e-6;
+pub(crate) const MAX_RUN_GAP_S: f64 = board::emulator::HEARTBEAT_TIMEOUT_US as f64 * 1e-6;
 /// From one run's end to the next one's time 0: the reference returns to
 /// its start (1.5 s) and the rig's tube to the initial configuration
 /// (0.4 s), then everything holds.
@@ -305,7 +305,7 @@ struct Runs<'a> {
 
 impl Runs<'_> {
     /// One scheme's run, repeated while the rig fell behind real time (see
-    /// [`real_time`]), as a bench operator discards a disturbed run.
+    /// [`pace`]), as a bench operator discards a disturbed run.
     fn in_real_time(
         &mut self,
         scheme: Scheme,
@@ -314,15 +314,16 @@ impl Runs<'_> {
         duration_s: f64,
     ) -> Result<(Trace, TruthTally)> {
         let what = format!("the {scheme} run");
-        let ((trace, mut tally), pace, attempts) =
-            real_time::repeat_until_kept(&what, MAX_RUN_GAP_S, |_| {
-                let (trace, tally) = self.run(scheme, scenario, seed, duration_s)?;
-                let pace = Pace::of(trace.time_s.iter().copied(), duration_s)
-                    .with_board_timeouts(tally.pace.board_timeouts);
-                Ok(((trace, tally), pace))
-            })?;
-        tally.attempts = attempts;
-        tally.pace = pace;
+        let kept = pace::repeat_until_kept(&what, MAX_RUN_GAP_S, |_| {
+            let (trace, tally) = self.run(scheme, scenario, seed, duration_s)?;
+            let pace = Pace::of(trace.time_s.iter().copied(), duration_s)
+                .with_board_timeouts(tally.pace.board_timeouts);
+            Ok::<_, anyhow::Error>(((trace, tally), pace))
+        })?;
+        let (trace, mut tally) = kept.recording;
+        tally.attempts = kept.attempts;
+        tally.kept_attempt = kept.kept_attempt;
+        tally.pace = kept.pace;
         Ok((trace, tally))
     }
 
@@ -424,8 +425,10 @@ impl Runs<'_> {
 pub struct TruthTally {
     pub published: u64,
     pub received: u64,
-    /// The runs it took to get one in real time (see [`real_time`]).
+    /// The runs it took to get one in real time (see [`pace`]), and which
+    /// of them this is (from 1; the least disturbed when none kept it).
     pub attempts: u32,
+    pub kept_attempt: u32,
     /// The kept run's samples per sample expected, its longest gap and its
     /// board cycles timed out (`record` counts those).
     pub pace: Pace,

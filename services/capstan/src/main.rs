@@ -6,7 +6,6 @@ mod fault;
 mod inspect;
 mod live;
 mod offline;
-mod real_time;
 mod replay;
 mod report;
 mod system;
@@ -77,7 +76,7 @@ enum Command {
     },
     /// Score the runs an MCAP log holds (a live experiment's, or a session
     /// of the deployed system) as the live experiment does: a line per run,
-    /// the metrics of each whole one, the figures of each scheme's last.
+    /// the metrics of each whole one, the figures of each scheme's kept run.
     Report {
         /// One or more MCAP files, read as one.
         #[arg(required = true)]
@@ -92,7 +91,8 @@ enum Command {
         /// Write the runs and their metrics as JSON here.
         #[arg(long)]
         json: Option<PathBuf>,
-        /// Write figures 11-15 of each scheme's last whole run here.
+        /// Write figures 11-15 of each scheme's kept run here (the last that
+        /// kept real time, else the least disturbed).
         #[arg(long)]
         plots: Option<PathBuf>,
     },

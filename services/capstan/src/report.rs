@@ -4,10 +4,12 @@
 //! log) can be scored and plotted afterwards. The scheme of each run is the
 //! one the active controller reported on `controller/status`.
 
+use crate::live::MAX_RUN_GAP_S;
 use crate::offline::{load_scenario, write_json};
 use anyhow::{Context, Result};
 use control::Scheme;
 use eval::metrics::{metrics, Metrics};
+use eval::pace::Pace;
 use eval::run::Trace;
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -179,7 +181,7 @@ fn interpolate(rows: &[(f64, [f64; 2])], time_s: f64) -> Option<[f64; 2]> {
 }
 
 /// `capstan report LOG..`: prints a table of every run, writes JSON and
-/// the figures of each scheme's last whole run. Several logs are read as
+/// the figures of each scheme's kept run. Several logs are read as
 /// one (a logger restarted mid-session opens a new file).
 pub fn report(
     logs: &[PathBuf],
@@ -222,7 +224,7 @@ pub fn report(
         write_json(p, &value)?;
     }
     if let Some(dir) = plots {
-        for p in eval::plots::experiment_figures(dir, &last_whole_per_scheme(&runs))? {
+        for p in eval::plots::experiment_figures(dir, &kept_per_scheme(&runs, duration_s))? {
             eprintln!("wrote {}", p.display());
         }
     }
@@ -297,16 +299,27 @@ fn runs_text(runs: &[RunReport], duration_s: f64) -> String {
     out
 }
 
-/// Each scheme's last whole run, in the schemes' order (a live experiment
-/// repeats a run that fell behind real time; the last one is kept).
-fn last_whole_per_scheme(runs: &[RunReport]) -> Vec<(Scheme, &Trace)> {
+/// Each scheme's whole run the live experiment would keep, in the schemes'
+/// order: the last that kept real time, else the least disturbed (the
+/// experiment repeats a run that fell behind, see [`eval::pace`]).
+fn kept_per_scheme(runs: &[RunReport], duration_s: f64) -> Vec<(Scheme, &Trace)> {
+    let pace = |r: &RunReport| Pace::of(r.trace.time_s.iter().copied(), duration_s);
     Scheme::ALL
         .iter()
         .filter_map(|&s| {
-            let run = runs
+            let whole = runs
                 .iter()
-                .rev()
-                .find(|r| r.scheme == Some(s) && r.metrics.is_some())?;
+                .filter(|r| r.scheme == Some(s) && r.metrics.is_some());
+            let kept = whole.clone().rev().find(|r| pace(r).kept(MAX_RUN_GAP_S));
+            let run = kept.or_else(|| {
+                whole.reduce(|best, r| {
+                    if pace(r).less_disturbed(&pace(best)) {
+                        r
+                    } else {
+                        best
+                    }
+                })
+            })?;
             Some((s, &run.trace))
         })
         .collect()
@@ -389,6 +402,46 @@ mod tests {
         assert!((m.max_abs_error_mm - 0.1).abs() < 1e-9);
         assert_eq!(m.period_mse_mm2.len(), 2);
         assert!((r.truth_share - 1.0).abs() < 0.01, "{}", r.truth_share);
+    }
+
+    /// A whole mixed run whose trace holds `times_s`.
+    fn whole_run(number: usize, times_s: Vec<f64>) -> RunReport {
+        let mut r = score(&run(2.0), 2.0, &[]).remove(0);
+        r.run = number;
+        r.trace.time_s = times_s;
+        r
+    }
+
+    #[test]
+    fn the_kept_run_is_the_last_in_real_time_else_the_least_disturbed() {
+        // Every `every`-th of 2 s of 1 kHz samples lost (`usize::MAX`: none).
+        let thinned = |every: usize| {
+            (1..=2000)
+                .filter(|k| k % every != 0)
+                .map(|k| k as f64 * 1e-3)
+                .collect::<Vec<_>>()
+        };
+        let steady = || thinned(usize::MAX);
+        let kept_run = |runs: &[RunReport]| {
+            let kept = kept_per_scheme(runs, 2.0);
+            assert_eq!(kept.len(), 1);
+            let trace = kept[0].1 as *const Trace;
+            runs.iter()
+                .find(|r| std::ptr::eq(&r.trace, trace))
+                .unwrap()
+                .run
+        };
+        // Two in real time: the later (a repeat that kept it).
+        let runs = [whole_run(1, steady()), whole_run(2, steady())];
+        assert_eq!(kept_run(&runs), 2);
+        // None in real time (every 5th, every 10th, every 4th sample
+        // lost): the most samples.
+        let runs = [
+            whole_run(1, thinned(5)),
+            whole_run(2, thinned(10)),
+            whole_run(3, thinned(4)),
+        ];
+        assert_eq!(kept_run(&runs), 2);
     }
 
     #[test]

@@ -201,8 +201,8 @@ fn live_experiment_orders_the_schemes_as_offline_and_each_tracks_within_30_perce
         "one announcement per run after the first"
     );
     // `capstan report` scores the log as the experiment scored the runs:
-    // it finds every run, names each one's scheme, and each scheme's last
-    // run agrees with the experiment's (the logger and the experiment's
+    // it finds every run, names each one's scheme, and the run each scheme
+    // kept agrees with the experiment's (the logger and the experiment's
     // recorder may each miss a few samples; a reference off by 1 ms would
     // move mixed's MSE by a quarter).
     let scored = dir.join("report.json");
@@ -216,14 +216,18 @@ fn live_experiment_orders_the_schemes_as_offline_and_each_tracks_within_30_perce
         serde_json::from_slice(&std::fs::read(&scored).unwrap()).unwrap();
     let logged = scored["runs"].as_array().unwrap();
     assert_eq!(logged.len() as u64, runs, "{logged:?}");
+    let mut first_of_scheme = 0;
     for (k, name) in names.iter().enumerate() {
-        let last = logged
-            .iter()
-            .rev()
-            .find(|r| r["scheme"] == *name)
-            .unwrap_or_else(|| panic!("no {name} run in the report"));
-        assert_eq!(last["switched"], false, "{last}");
-        let m = &last["metrics"];
+        let tally = &report["truth"][k];
+        let kept = first_of_scheme + tally["kept_attempt"].as_u64().unwrap() as usize - 1;
+        first_of_scheme += tally["attempts"].as_u64().unwrap() as usize;
+        let run = &logged[kept];
+        assert_eq!(
+            (&run["scheme"], &run["switched"]),
+            (&serde_json::json!(name), &serde_json::json!(false)),
+            "{run}"
+        );
+        let m = &run["metrics"];
         for key in ["mse_mm2", "max_abs_error_mm"] {
             let (from_log, from_run) = (m[key].as_f64().unwrap(), live[k][key].as_f64().unwrap());
             assert!(

@@ -4,6 +4,7 @@
 pub mod calibrate;
 pub mod calibration_file;
 pub mod metrics;
+pub mod pace;
 pub mod run;
 pub mod scenario;
 pub mod sensing;

@@ -5,7 +5,7 @@
 //! processes there stop, the rig on the other goes on and its board relaxes
 //! the tendons); such a recording shows the host, not the system.
 
-use anyhow::Result;
+use std::cmp::Ordering;
 use std::fmt::Display;
 
 /// Recordings made before one that fell behind real time is kept anyway.
@@ -59,6 +59,19 @@ impl Pace {
     }
 }
 
+impl Pace {
+    /// Closer to real time than `other`: the board relaxed the tendons
+    /// fewer times, else more of the samples came, else a shorter gap.
+    pub fn less_disturbed(&self, other: &Pace) -> bool {
+        let order = other
+            .board_timeouts
+            .cmp(&self.board_timeouts)
+            .then(self.share.total_cmp(&other.share))
+            .then(other.largest_gap_s.total_cmp(&self.largest_gap_s));
+        order == Ordering::Greater
+    }
+}
+
 impl Display for Pace {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(
@@ -78,27 +91,53 @@ impl Display for Pace {
     }
 }
 
+/// A recording repeated until it kept real time.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Repeated<T> {
+    pub recording: T,
+    pub pace: Pace,
+    /// Which attempt was kept (from 1).
+    pub kept_attempt: u32,
+    /// The attempts made.
+    pub attempts: u32,
+}
+
 /// Records (`record(attempt)`) until a recording kept real time, at most
-/// [`ATTEMPTS`] times; the last is kept either way, with a warning. `what`
-/// names the recording in the messages. Returns it and the attempts taken.
-pub fn repeat_until_kept<T>(
+/// [`ATTEMPTS`] times. When none did, the least disturbed is kept, with a
+/// warning: keeping the last kept a feedback run at 76 % of 1 kHz (MSE
+/// +129 %) over one at 92 % (+8 %) in a CI run. `what` names the recording
+/// in the messages.
+pub fn repeat_until_kept<T, E>(
     what: &dyn Display,
     max_gap_s: f64,
-    mut record: impl FnMut(u32) -> Result<(T, Pace)>,
-) -> Result<(T, Pace, u32)> {
-    let mut attempt = 1;
-    loop {
+    mut record: impl FnMut(u32) -> Result<(T, Pace), E>,
+) -> Result<Repeated<T>, E> {
+    let mut best: Option<Repeated<T>> = None;
+    for attempt in 1..=ATTEMPTS {
         let (recording, pace) = record(attempt)?;
+        let this = Repeated {
+            recording,
+            pace,
+            kept_attempt: attempt,
+            attempts: attempt,
+        };
         if pace.kept(max_gap_s) {
-            return Ok((recording, pace, attempt));
+            return Ok(this);
         }
-        if attempt == ATTEMPTS {
-            eprintln!("warning: kept {what} with {pace}: the machine did not keep real time");
-            return Ok((recording, pace, attempt));
+        eprintln!("{what}: {pace} (the machine did not keep real time)");
+        if best.as_ref().is_none_or(|b| pace.less_disturbed(&b.pace)) {
+            best = Some(this);
         }
-        eprintln!("{what}: {pace} (the machine did not keep real time); recording it again");
-        attempt += 1;
     }
+    let kept = Repeated {
+        attempts: ATTEMPTS,
+        ..best.expect("ATTEMPTS > 0")
+    };
+    eprintln!(
+        "warning: kept {what} with {}, the least disturbed of {ATTEMPTS} (attempt {})",
+        kept.pace, kept.kept_attempt
+    );
+    Ok(kept)
 }
 
 #[cfg(test)]
@@ -124,9 +163,9 @@ mod tests {
     #[test]
     fn a_recording_is_repeated_until_it_kept_real_time() {
         let paces = [0.5, 0.99];
-        let (value, pace, attempts) = repeat_until_kept(&"a test", 1.0, |attempt| {
+        let kept = repeat_until_kept(&"a test", 1.0, |attempt| {
             let share = paces[attempt as usize - 1];
-            Ok((
+            Ok::<_, ()>((
                 attempt * 10,
                 Pace {
                     share,
@@ -135,18 +174,38 @@ mod tests {
             ))
         })
         .unwrap();
-        assert_eq!((value, attempts), (20, 2));
-        assert_eq!(pace.share, 0.99);
-        let (_, _, attempts) = repeat_until_kept(&"a slow test", 1.0, |_| {
-            Ok((
-                (),
+        assert_eq!(
+            (kept.recording, kept.kept_attempt, kept.attempts),
+            (20, 2, 2)
+        );
+        assert_eq!(kept.pace.share, 0.99);
+        let paces = [0.92, 0.86, 0.76];
+        let kept = repeat_until_kept(&"a slow test", 1.0, |attempt| {
+            let share = paces[attempt as usize - 1];
+            Ok::<_, ()>((
+                attempt,
                 Pace {
-                    share: 0.5,
+                    share,
                     ..Pace::default()
                 },
             ))
         })
         .unwrap();
-        assert_eq!(attempts, ATTEMPTS, "the last one is kept");
+        assert_eq!(kept.attempts, ATTEMPTS, "every attempt was made");
+        assert_eq!(kept.kept_attempt, 1, "the least disturbed is kept");
+        assert_eq!((kept.recording, kept.pace.share), (1, 0.92));
+    }
+
+    #[test]
+    fn fewer_board_timeouts_then_more_samples_then_a_shorter_gap_is_less_disturbed() {
+        let pace = |share, largest_gap_s, board_timeouts| Pace {
+            share,
+            largest_gap_s,
+            board_timeouts,
+        };
+        assert!(pace(0.80, 0.1, 0).less_disturbed(&pace(0.99, 0.01, 1)));
+        assert!(pace(0.93, 0.1, 0).less_disturbed(&pace(0.92, 0.01, 0)));
+        assert!(pace(0.93, 0.02, 0).less_disturbed(&pace(0.93, 0.03, 0)));
+        assert!(!pace(0.93, 0.02, 0).less_disturbed(&pace(0.93, 0.02, 0)));
     }
 }
