@@ -52,7 +52,7 @@ impl Cycle {
             name,
             role: LeaseRole::new(name.id(), primary),
             kind,
-            scheme: control::build(kind, &cal, &gains, dt_s),
+            scheme: control::build(kind, &cal, &gains),
             cal,
             gains,
             dt_s,
@@ -120,7 +120,7 @@ impl Cycle {
         if let Some(target) = self.pending_switch.take() {
             // At the cycle boundary: the new scheme continues from the last
             // command (bumpless) and initialises its models from this sample.
-            self.scheme = control::build(target, &self.cal, &self.gains, self.dt_s);
+            self.scheme = control::build(target, &self.cal, &self.gains);
             self.scheme.take_over(&last);
             self.kind = target;
             tracing::info!(instance = %self.name, scheme = %target, "switched");

@@ -91,13 +91,13 @@ struct AdaptiveDof {
 }
 
 impl AdaptiveDof {
-    fn new(cal: &DofCalibration, gains: AdaptiveGains, dt_s: f64) -> Self {
+    fn new(cal: &DofCalibration, gains: AdaptiveGains) -> Self {
         let phi_start = (1.0 / cal.adaptive_start.c).clamp(PHI_RANGE.0, PHI_RANGE.1);
         Self {
             gains,
             // The tracker's integral is `-lambda * int(e)`.
             distal: DistalTracker::new(cal.lookup.clone(), gains.lambda_per_s),
-            position: PositionLoop::new(gains.position, dt_s),
+            position: PositionLoop::new(gains.position),
             phi: phi_start,
             phi_start,
             d_mm_per_s: 0.0,
@@ -197,9 +197,9 @@ pub struct Adaptive {
 }
 
 impl Adaptive {
-    pub fn new(cal: &Calibration, gains: AdaptiveGains, dt_s: f64) -> Self {
+    pub fn new(cal: &Calibration, gains: AdaptiveGains) -> Self {
         Self {
-            dofs: [0, 1].map(|d| AdaptiveDof::new(&cal.dofs[d], gains, dt_s)),
+            dofs: [0, 1].map(|d| AdaptiveDof::new(&cal.dofs[d], gains)),
             last: None,
         }
     }
@@ -377,7 +377,7 @@ mod tests {
 
     #[test]
     fn noise_at_rest_leaves_the_law_where_it_was() {
-        let mut scheme = Adaptive::new(&test_calibration(), gains(), DT_S);
+        let mut scheme = Adaptive::new(&test_calibration(), gains());
         let mut rig = ToyRig::new(0.9, 0.0, 0.05e-3);
         let rest = |_| (2e-3, 0.0);
         run(&mut scheme, &mut rig, 0.0, 10.0, rest);
@@ -391,7 +391,7 @@ mod tests {
 
     #[test]
     fn learns_the_backlash_and_tracks_better_for_it() {
-        let mut scheme = Adaptive::new(&test_calibration(), gains(), DT_S);
+        let mut scheme = Adaptive::new(&test_calibration(), gains());
         let mut rig = ToyRig::new(0.9, 0.6e-3, 0.02e-3);
         let first_mm = run(&mut scheme, &mut rig, 0.0, 5.0, sine);
         run(&mut scheme, &mut rig, 5.0, 30.0, sine);
@@ -405,7 +405,7 @@ mod tests {
 
     #[test]
     fn adapts_the_inverse_gain_toward_the_tendon_slope() {
-        let mut scheme = Adaptive::new(&test_calibration(), gains(), DT_S);
+        let mut scheme = Adaptive::new(&test_calibration(), gains());
         let start_phi = scheme.dofs[0].phi;
         let mut rig = ToyRig::new(0.6, 0.0, 0.02e-3);
         run(&mut scheme, &mut rig, 0.0, 60.0, sine);
@@ -425,7 +425,7 @@ mod tests {
             k_per_s: 13.0,
             ..gains()
         };
-        let mut scheme = Adaptive::new(&test_calibration(), fast, DT_S);
+        let mut scheme = Adaptive::new(&test_calibration(), fast);
         let mut rig = ToyRig::new(0.9, 0.0, 0.02e-3);
         rig.delay_s = 0.1;
         run(&mut scheme, &mut rig, 0.0, 10.0, sine);
@@ -439,7 +439,7 @@ mod tests {
 
     #[test]
     fn a_held_servo_does_not_wind_the_target_up() {
-        let mut scheme = Adaptive::new(&test_calibration(), gains(), DT_S);
+        let mut scheme = Adaptive::new(&test_calibration(), gains());
         // The tendon is stuck at 0 (a stalled motor) while the tip should
         // be at 4 mm: the set-point runs ahead by a bounded lead, then stops.
         let mut rig = ToyRig::new(0.9, 0.0, 0.0);

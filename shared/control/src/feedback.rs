@@ -12,9 +12,9 @@ pub struct Feedback {
 }
 
 impl Feedback {
-    pub fn new(gains: LoopGains, dt_s: f64) -> Self {
+    pub fn new(gains: LoopGains) -> Self {
         Self {
-            loops: [PositionLoop::new(gains, dt_s); 2],
+            loops: [PositionLoop::new(gains); 2],
             last: None,
         }
     }

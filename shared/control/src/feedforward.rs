@@ -17,11 +17,11 @@ pub struct Feedforward {
 }
 
 impl Feedforward {
-    pub fn new(cal: &Calibration, gains: LoopGains, dt_s: f64) -> Self {
+    pub fn new(cal: &Calibration, gains: LoopGains) -> Self {
         Self {
             params: [cal.dofs[0].feedforward, cal.dofs[1].feedforward],
             inverse: None,
-            loops: [PositionLoop::new(gains, dt_s); 2],
+            loops: [PositionLoop::new(gains); 2],
             previous_m: [0.0; 2],
             last: None,
         }

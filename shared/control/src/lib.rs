@@ -159,14 +159,12 @@ pub trait Controller: Send {
 }
 
 /// Builds a scheme from its calibration and tuned gains.
-pub fn build(scheme: Scheme, cal: &Calibration, gains: &Gains, dt_s: f64) -> Box<dyn Controller> {
+pub fn build(scheme: Scheme, cal: &Calibration, gains: &Gains) -> Box<dyn Controller> {
     match scheme {
-        Scheme::Feedback => Box::new(feedback::Feedback::new(gains.feedback, dt_s)),
-        Scheme::Feedforward => {
-            Box::new(feedforward::Feedforward::new(cal, gains.feedforward, dt_s))
-        }
-        Scheme::Adaptive => Box::new(adaptive::Adaptive::new(cal, gains.adaptive, dt_s)),
-        Scheme::Mixed => Box::new(mixed::Mixed::new(cal, gains.mixed, dt_s)),
+        Scheme::Feedback => Box::new(feedback::Feedback::new(gains.feedback)),
+        Scheme::Feedforward => Box::new(feedforward::Feedforward::new(cal, gains.feedforward)),
+        Scheme::Adaptive => Box::new(adaptive::Adaptive::new(cal, gains.adaptive)),
+        Scheme::Mixed => Box::new(mixed::Mixed::new(cal, gains.mixed)),
     }
 }
 

@@ -120,7 +120,7 @@ struct MixedDof {
 }
 
 impl MixedDof {
-    fn new(cal: &DofCalibration, gains: MixedGains, dt_s: f64) -> Self {
+    fn new(cal: &DofCalibration, gains: MixedGains) -> Self {
         Self {
             gains,
             capstan: cal.capstan,
@@ -128,8 +128,8 @@ impl MixedDof {
             compliance_scale: 1.0,
             offset_m: 0.0,
             dahl: Dahl::new(1.0, 1.0),
-            position: PositionLoop::new(gains.position, dt_s),
-            load_filter: SecondOrderFilter::new(gains.load_filter_s, dt_s),
+            position: PositionLoop::new(gains.position),
+            load_filter: SecondOrderFilter::new(gains.load_filter_s),
             branch: Branch::Unseen,
             last_reversal_s: f64::NEG_INFINITY,
             previous_target_m: None,
@@ -181,7 +181,7 @@ impl MixedDof {
             self.input_for_m(y, phi_l_rad, dir)
         };
         self.previous_target_m = Some(target);
-        let load = self.tension_signal_n(y, target - before, phi_l_rad);
+        let load = self.tension_signal_n(y, target - before, phi_l_rad, dt_s);
         AxisSetpoint {
             position_m: self
                 .position
@@ -193,7 +193,13 @@ impl MixedDof {
     /// `T_in_ctrl - T0`, filtered by `Fd`: the distal demand plus the Dahl
     /// friction, whose Coulomb level and transition stiffness come from the
     /// capstan model, advanced by the commanded input increment.
-    fn tension_signal_n(&mut self, y_m: f64, input_increment_m: f64, phi_l_rad: f64) -> f64 {
+    fn tension_signal_n(
+        &mut self,
+        y_m: f64,
+        input_increment_m: f64,
+        phi_l_rad: f64,
+        dt_s: f64,
+    ) -> f64 {
         let t_out = self.distal.lookup().t_out_for_chi_n(y_m);
         let t_in_pull = self
             .capstan
@@ -203,7 +209,8 @@ impl MixedDof {
         self.dahl.sigma0_n_per_m = 3.0 * fc / width;
         self.dahl.set_coulomb(fc);
         let friction = self.dahl.step(input_increment_m);
-        self.load_filter.step(t_out + friction - self.capstan.t0_n)
+        self.load_filter
+            .step(t_out + friction - self.capstan.t0_n, dt_s)
     }
 
     /// Learns from one ADS sample: the distal integral always, the static
@@ -243,9 +250,9 @@ pub struct Mixed {
 }
 
 impl Mixed {
-    pub fn new(cal: &Calibration, gains: MixedGains, dt_s: f64) -> Self {
+    pub fn new(cal: &Calibration, gains: MixedGains) -> Self {
         Self {
-            dofs: [0, 1].map(|d| MixedDof::new(&cal.dofs[d], gains, dt_s)),
+            dofs: [0, 1].map(|d| MixedDof::new(&cal.dofs[d], gains)),
             monitor: PhiMonitor::new(CHANGE_THRESHOLD_DEG.to_radians()),
             phi_l_rad: cal.adaptive_phi_l_rad,
             window: [0.0; 4],

@@ -40,10 +40,10 @@ pub struct PositionLoop {
 }
 
 impl PositionLoop {
-    pub fn new(gains: LoopGains, dt_s: f64) -> Self {
+    pub fn new(gains: LoopGains) -> Self {
         Self {
             gains,
-            fp: SecondOrderFilter::new(gains.output_filter_s, dt_s),
+            fp: SecondOrderFilter::new(gains.output_filter_s),
             integral_m: 0.0,
             started: false,
             take_over: TakeOver::Done,
@@ -106,7 +106,7 @@ impl PositionLoop {
             self.last_setpoint_m.get_or_insert(chi_in_m);
             self.started = true;
         }
-        let filtered = self.fp.step(chi_in_m);
+        let filtered = self.fp.step(chi_in_m, dt_s);
         let error = target_m - filtered;
         let integral_before_m = self.integral_m;
         self.integral_m = (self.integral_m + self.gains.ki_per_s * error * dt_s)
@@ -224,7 +224,7 @@ mod tests {
 
     #[test]
     fn take_over_continues_from_the_last_set_point() {
-        let mut l = PositionLoop::new(gains(), 1e-3);
+        let mut l = PositionLoop::new(gains());
         for _ in 0..100 {
             l.step(4e-3, 0.0, 4e-3, 1e-3);
         }
@@ -239,7 +239,7 @@ mod tests {
         assert!((first - 4.7e-3).abs() < 1e-12, "{first}");
         let second = l.step(4e-3, 0.0, 4e-3, 1e-3);
         assert!((second - first).abs() < 2e-5, "no jump after: {second}");
-        let mut own = PositionLoop::new(gains(), 1e-3);
+        let mut own = PositionLoop::new(gains());
         for _ in 0..100 {
             own.step(4e-3, 0.0, 4e-3, 1e-3);
         }
@@ -272,7 +272,7 @@ mod tests {
     #[test]
     fn a_take_over_fades_no_faster_than_its_speed_bound() {
         let dt = 1e-3;
-        let mut l = PositionLoop::new(pass_through(), dt);
+        let mut l = PositionLoop::new(pass_through());
         // The replaced scheme commanded 5 mm more than this loop wants.
         l.take_over(&AxisSetpoint {
             position_m: 6e-3,
@@ -307,7 +307,7 @@ mod tests {
     #[test]
     fn the_set_point_moves_no_faster_than_the_guard_allows() {
         let dt = 1e-3;
-        let mut l = PositionLoop::new(pass_through(), dt);
+        let mut l = PositionLoop::new(pass_through());
         assert_eq!(l.step(1e-3, 0.0, 1e-3, dt), 1e-3);
         // A 2 mm jump of the target (a gap crossed by a model's inverse).
         let out: Vec<f64> = (0..40).map(|_| l.step(3e-3, 0.0, 1e-3, dt)).collect();
@@ -327,7 +327,7 @@ mod tests {
             ki_per_s: 20.0,
             ..pass_through()
         };
-        let mut l = PositionLoop::new(integrating, dt);
+        let mut l = PositionLoop::new(integrating);
         l.step(0.0, 0.0, 0.0, dt);
         // A 6 mm jump, the tendon not moving at all while the set-point
         // slews toward it (60 ms): the integral stays where it was.
@@ -345,7 +345,7 @@ mod tests {
     #[test]
     fn a_take_over_starts_from_the_replaced_command_not_the_shadow() {
         let dt = 1e-3;
-        let mut l = PositionLoop::new(pass_through(), dt);
+        let mut l = PositionLoop::new(pass_through());
         // Shadowing, this loop computed 1 mm; the holder commanded 6 mm.
         for _ in 0..10 {
             l.step(1e-3, 0.0, 1e-3, dt);

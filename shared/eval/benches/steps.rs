@@ -13,7 +13,7 @@ fn controller_steps(c: &mut Criterion) {
     let gains = eval::tune::shipped_gains().expect("gains");
     let dt = scenario.control_period_s;
     for scheme in Scheme::ALL {
-        let mut ctl = control::build(scheme, &cal, &gains, dt);
+        let mut ctl = control::build(scheme, &cal, &gains);
         let mut k = 0u64;
         c.bench_function(&format!("controller_step/{scheme}"), |b| {
             b.iter(|| {

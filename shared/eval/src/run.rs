@@ -268,7 +268,7 @@ pub fn run_scheme(
     scheme: Scheme,
     seed: u64,
 ) -> Trace {
-    let mut controller = control::build(scheme, cal, gains, scenario.control_period_s);
+    let mut controller = control::build(scheme, cal, gains);
     run_controller(scenario, endoscope, controller.as_mut(), seed)
 }
 

@@ -19,7 +19,7 @@ fn every_scheme_holds_a_resting_reference_without_winding_up() {
     let gains = eval::tune::shipped_gains().unwrap();
     for rest_mm in [0.0, 4.0] {
         for scheme in Scheme::ALL {
-            let mut c = control::build(scheme, &cal, &gains, scenario.control_period_s);
+            let mut c = control::build(scheme, &cal, &gains);
             let rest = Reference {
                 chi_ref_m: [rest_mm * 1e-3; 2],
                 chi_ref_rate_m_per_s: [0.0; 2],
@@ -63,7 +63,6 @@ fn a_scheme_switched_in_at_rest_brings_the_tip_to_the_reference() {
     let scenario = Scenario::paper();
     let cal = calibration_for(&scenario).unwrap();
     let gains = eval::tune::shipped_gains().unwrap();
-    let dt = scenario.control_period_s;
     // Up to 5 mm and back to rest at 0 mm by 3 s.
     let reference = |t: f64| {
         let (x, rate) = if t < 3.0 {
@@ -83,12 +82,12 @@ fn a_scheme_switched_in_at_rest_brings_the_tip_to_the_reference() {
         (Scheme::Feedforward, Scheme::Mixed),
     ] {
         let mut rig = GuardedRig::new(&scenario, endoscope_of(&scenario), 4, 0.0);
-        let mut active = control::build(from, &cal, &gains, dt);
+        let mut active = control::build(from, &cal, &gains);
         let mut tip_at_switch_mm = 0.0;
         let mut worst_late_mm = 0.0f64;
         for k in 0..8000 {
             if k == 5000 {
-                let mut next = control::build(to, &cal, &gains, dt);
+                let mut next = control::build(to, &cal, &gains);
                 next.take_over(rig.command());
                 active = next;
             }

@@ -33,12 +33,12 @@ fn switches_are_bumpless(scenario: &Scenario) {
     for from in Scheme::ALL {
         for to in Scheme::ALL.into_iter().filter(|&s| s != from) {
             let mut rig = GuardedRig::new(scenario, endoscope_of(scenario), 5, 0.0);
-            let mut active = control::build(from, &cal, &gains, dt);
+            let mut active = control::build(from, &cal, &gains);
             for _ in 0..3000 {
                 rig.step(active.as_mut(), reference);
             }
             let last = *rig.command();
-            let mut next = control::build(to, &cal, &gains, dt);
+            let mut next = control::build(to, &cal, &gains);
             next.take_over(&last);
             active = next;
             let mut errors = vec![];

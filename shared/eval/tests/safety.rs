@@ -32,7 +32,7 @@ fn every_scheme_holds_on_non_finite_input() {
         chi_ref_rate_m_per_s: [1e-3; 2],
     };
     for scheme in Scheme::ALL {
-        let mut c = control::build(scheme, &cal, &gains, 1e-3);
+        let mut c = control::build(scheme, &cal, &gains);
         let mut last = c.step(&good(0.001), &r, 1e-3);
         for k in 2..200 {
             last = c.step(&good(k as f64 * 1e-3), &r, 1e-3);

@@ -29,7 +29,7 @@ fn track(scheme: Scheme, phi_l_deg: f64) -> (f64, f64) {
     let s = fixed(phi_l_deg);
     let cal = calibration_for(&s).unwrap();
     let gains = eval::tune::shipped_gains().unwrap();
-    let mut c = control::build(scheme, &cal, &gains, s.control_period_s);
+    let mut c = control::build(scheme, &cal, &gains);
     let t = run_with_reference(&s, endoscope_of(&s), c.as_mut(), 3, sine);
     let rows: Vec<usize> = (0..t.time_s.len()).filter(|&i| t.time_s[i] > 5.0).collect();
     let rms = |f: &dyn Fn(usize) -> f64| {
