@@ -425,9 +425,10 @@ impl Runs<'_> {
 pub struct TruthTally {
     pub published: u64,
     pub received: u64,
-    /// The runs it took to get one in real time (see [`pace`]), and which
-    /// of them this is (from 1; the least disturbed when none kept it).
+    /// The runs it took to get one in real time (see [`pace`]).
     pub attempts: u32,
+    /// Which of them this is (from 1; the least disturbed when none kept
+    /// real time).
     pub kept_attempt: u32,
     /// The kept run's samples per sample expected, its longest gap and its
     /// board cycles timed out (`record` counts those).
