@@ -9,7 +9,7 @@ use crate::offline::{load_scenario, write_json};
 use anyhow::{Context, Result};
 use control::Scheme;
 use eval::metrics::{metrics, Metrics};
-use eval::pace::Pace;
+use eval::pace::{self, Pace};
 use eval::run::Trace;
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -299,28 +299,21 @@ fn runs_text(runs: &[RunReport], duration_s: f64) -> String {
     out
 }
 
-/// Each scheme's whole run the live experiment would keep, in the schemes'
-/// order: the last that kept real time, else the least disturbed (the
-/// experiment repeats a run that fell behind, see [`eval::pace`]).
+/// Each scheme's whole run the live experiment kept, in the schemes' order
+/// (it repeats a run that fell behind; [`pace::kept_index`] picks).
 fn kept_per_scheme(runs: &[RunReport], duration_s: f64) -> Vec<(Scheme, &Trace)> {
-    let pace = |r: &RunReport| Pace::of(r.trace.time_s.iter().copied(), duration_s);
     Scheme::ALL
         .iter()
         .filter_map(|&s| {
-            let whole = runs
+            let whole: Vec<_> = runs
                 .iter()
-                .filter(|r| r.scheme == Some(s) && r.metrics.is_some());
-            let kept = whole.clone().rev().find(|r| pace(r).kept(MAX_RUN_GAP_S));
-            let run = kept.or_else(|| {
-                whole.reduce(|best, r| {
-                    if pace(r).less_disturbed(&pace(best)) {
-                        r
-                    } else {
-                        best
-                    }
-                })
-            })?;
-            Some((s, &run.trace))
+                .filter(|r| r.scheme == Some(s) && r.metrics.is_some())
+                .collect();
+            let paces = whole
+                .iter()
+                .map(|r| Pace::of(r.trace.time_s.iter().copied(), duration_s));
+            let kept = pace::kept_index(paces, MAX_RUN_GAP_S)?;
+            Some((s, &whole[kept].trace))
         })
         .collect()
 }

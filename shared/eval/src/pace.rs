@@ -102,6 +102,24 @@ pub struct Repeated<T> {
     pub attempts: u32,
 }
 
+/// Which of a run's recordings, in the order made, stands for it: the
+/// last that kept real time (a repeat stops there), else the least
+/// disturbed (the first of equals). `None` for no recordings.
+pub fn kept_index(paces: impl IntoIterator<Item = Pace>, max_gap_s: f64) -> Option<usize> {
+    let mut kept: Option<(usize, Pace)> = None;
+    for (i, pace) in paces.into_iter().enumerate() {
+        let better = match kept {
+            None => true,
+            Some((_, k)) if k.kept(max_gap_s) => pace.kept(max_gap_s),
+            Some((_, k)) => pace.kept(max_gap_s) || pace.less_disturbed(&k),
+        };
+        if better {
+            kept = Some((i, pace));
+        }
+    }
+    kept.map(|(i, _)| i)
+}
+
 /// Records (`record(attempt)`) until a recording kept real time, at most
 /// [`ATTEMPTS`] times. When none did, the least disturbed is kept, with a
 /// warning: keeping the last kept a feedback run at 76 % of 1 kHz (MSE
@@ -112,32 +130,30 @@ pub fn repeat_until_kept<T, E>(
     max_gap_s: f64,
     mut record: impl FnMut(u32) -> Result<(T, Pace), E>,
 ) -> Result<Repeated<T>, E> {
-    let mut best: Option<Repeated<T>> = None;
+    let mut made: Vec<(T, Pace)> = Vec::new();
     for attempt in 1..=ATTEMPTS {
         let (recording, pace) = record(attempt)?;
-        let this = Repeated {
-            recording,
-            pace,
-            kept_attempt: attempt,
-            attempts: attempt,
-        };
+        made.push((recording, pace));
         if pace.kept(max_gap_s) {
-            return Ok(this);
+            break;
         }
         eprintln!("{what}: {pace} (the machine did not keep real time)");
-        if best.as_ref().is_none_or(|b| pace.less_disturbed(&b.pace)) {
-            best = Some(this);
-        }
     }
-    let kept = Repeated {
-        attempts: ATTEMPTS,
-        ..best.expect("ATTEMPTS > 0")
-    };
-    eprintln!(
-        "warning: kept {what} with {}, the least disturbed of {ATTEMPTS} (attempt {})",
-        kept.pace, kept.kept_attempt
-    );
-    Ok(kept)
+    let attempts = made.len() as u32;
+    let i = kept_index(made.iter().map(|(_, p)| *p), max_gap_s).expect("ATTEMPTS > 0");
+    let (recording, pace) = made.swap_remove(i);
+    if !pace.kept(max_gap_s) {
+        eprintln!(
+            "warning: kept {what} with {pace}, the least disturbed of {attempts} (attempt {})",
+            i + 1
+        );
+    }
+    Ok(Repeated {
+        recording,
+        pace,
+        kept_attempt: i as u32 + 1,
+        attempts,
+    })
 }
 
 #[cfg(test)]
@@ -207,5 +223,22 @@ mod tests {
         assert!(pace(0.93, 0.1, 0).less_disturbed(&pace(0.92, 0.01, 0)));
         assert!(pace(0.93, 0.02, 0).less_disturbed(&pace(0.93, 0.03, 0)));
         assert!(!pace(0.93, 0.02, 0).less_disturbed(&pace(0.93, 0.02, 0)));
+    }
+
+    #[test]
+    fn the_last_kept_recording_stands_else_the_least_disturbed() {
+        let share = |share| Pace {
+            share,
+            ..Pace::default()
+        };
+        let of = |shares: &[f64]| kept_index(shares.iter().map(|&s| share(s)), 1.0);
+        assert_eq!(
+            of(&[0.99, 0.5, 0.98]),
+            Some(2),
+            "the last that kept real time"
+        );
+        assert_eq!(of(&[0.9, 0.99, 0.5]), Some(1));
+        assert_eq!(of(&[0.9, 0.92, 0.92]), Some(1), "the first of equals");
+        assert_eq!(of(&[]), None);
     }
 }
