@@ -161,8 +161,7 @@ impl ModuleFusion {
         if !(dt_s.is_finite() && dt_s > 0.0) {
             return self.fused();
         }
-        let corrected = gyro - self.bias.bias;
-        let predicted = self.orientation() * UnitQuaternion::from_scaled_axis(corrected * dt_s);
+        let (corrected, predicted) = self.predicted(gyro, dt_s);
         self.set(predicted, dt_s);
         let still = Vector3::zeros();
         let ok = match (&mut self.kind, mag) {
@@ -179,6 +178,24 @@ impl ModuleFusion {
             self.set(predicted, dt_s);
         }
         self.fused()
+    }
+
+    /// Turns by the bias-corrected rates only, without correcting toward
+    /// gravity and the field: what measuring the estimate's error against
+    /// them needs.
+    pub fn propagate(&mut self, gyro: &Vector3<f64>, dt_s: f64) -> UnitQuaternion<f64> {
+        if dt_s.is_finite() && dt_s > 0.0 {
+            let (_, predicted) = self.predicted(gyro, dt_s);
+            self.set(predicted, dt_s);
+        }
+        self.orientation()
+    }
+
+    /// The bias-corrected rates and the orientation they turn to.
+    fn predicted(&self, gyro: &Vector3<f64>, dt_s: f64) -> (Vector3<f64>, UnitQuaternion<f64>) {
+        let corrected = gyro - self.bias.bias;
+        let predicted = self.orientation() * UnitQuaternion::from_scaled_axis(corrected * dt_s);
+        (corrected, predicted)
     }
 
     /// Starts again from an orientation fixed by gravity and the field

@@ -10,7 +10,7 @@ use crate::shape::{bending_angles_rad, PhiUnwrapper};
 use embedded_hal::delay::DelayNs;
 use embedded_hal::i2c::I2c;
 use imu::{Magnetic, Mpu9250, Supervisor};
-use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
+use nalgebra::{Matrix3, Quaternion, Rotation3, UnitQuaternion, Vector3, Vector4};
 
 /// Module indices: the tip, the base of the bending section, the proximal
 /// end of the insertion section.
@@ -30,7 +30,8 @@ pub struct PipelineConfig {
     /// whole turns of `Phi_L`.
     pub initial_phi_l_rad: f64,
     /// Readings (with a fresh field) averaged for a module's first
-    /// orientation: one noisy reading would start it a degree off.
+    /// orientation, and again for the rotation it missed while reset: one
+    /// noisy reading would start it a degree off.
     pub warm_up_readings: u32,
     /// After its first orientation a module still counts as failed for
     /// this long, while the filter and the bias estimate settle.
@@ -93,6 +94,19 @@ enum Fusion {
         field_sum: Vector3<f64>,
         readings: u32,
     },
+    /// Reset after failed reads, the fusion and its gyro bias estimate
+    /// kept: the gyro missed the module's motion while it was away, so from
+    /// its first readings on gravity and the field differ from the
+    /// propagated orientation by one rotation (fixed in the world frame),
+    /// averaged here. Starting over instead took 0.7 s: the warm-up, and
+    /// the settling of a bias learnt again from zero.
+    Rejoining {
+        fusion: ModuleFusion,
+        age_s: f64,
+        /// Sum of the world-frame offsets' quaternions, signs aligned.
+        offset_sum: Vector4<f64>,
+        readings: u32,
+    },
     Running {
         fusion: ModuleFusion,
         age_s: f64,
@@ -108,6 +122,21 @@ impl Fusion {
             readings: 0,
         }
     }
+
+    /// What a reset module starts from.
+    fn reset(self) -> Self {
+        match self {
+            Self::Running { fusion, age_s, .. } | Self::Rejoining { fusion, age_s, .. } => {
+                Self::Rejoining {
+                    fusion,
+                    age_s,
+                    offset_sum: Vector4::zeros(),
+                    readings: 0,
+                }
+            }
+            Self::WarmingUp { .. } => Self::new(),
+        }
+    }
 }
 
 struct Slot<D> {
@@ -117,6 +146,9 @@ struct Slot<D> {
     supervisor: Supervisor,
     ready: bool,
     fault: Option<&'static str>,
+    /// Time since the last fused reading: after a failed read the gyro's
+    /// next step covers the gap (one sample's time lost 10 ms of motion).
+    unfused_s: f64,
 }
 
 pub struct Pipeline<D> {
@@ -140,6 +172,7 @@ impl<D: I2c> Pipeline<D> {
                     supervisor: Supervisor::new(config.failures_before_reset),
                     ready: false,
                     fault: None,
+                    unfused_s: 0.0,
                 }
             }),
             // The unwrapper sees the modules' turn, offset included.
@@ -207,7 +240,7 @@ impl<D: I2c> Slot<D> {
     fn orientation(&self) -> Option<UnitQuaternion<f64>> {
         match &self.fusion {
             Fusion::Running { fusion, .. } => Some(fusion.orientation()),
-            Fusion::WarmingUp { .. } => None,
+            Fusion::WarmingUp { .. } | Fusion::Rejoining { .. } => None,
         }
     }
 
@@ -222,6 +255,7 @@ impl<D: I2c> Slot<D> {
         config: &PipelineConfig,
         dt_s: f64,
     ) -> Option<Reading> {
+        self.unfused_s += dt_s;
         if !self.ready {
             if let Err(e) = self.driver.init(delay) {
                 self.fault = Some(fault_name(&e));
@@ -235,9 +269,8 @@ impl<D: I2c> Slot<D> {
             Err(e) => {
                 self.fault = Some(fault_name(&e));
                 if self.supervisor.failure() {
-                    // A reset module starts over: its filter has missed motion.
                     self.ready = false;
-                    self.fusion = Fusion::new();
+                    self.fusion = std::mem::replace(&mut self.fusion, Fusion::new()).reset();
                 }
                 return None;
             }
@@ -254,69 +287,126 @@ impl<D: I2c> Slot<D> {
             },
             temperature_c: f64::from(inertial.temp_c),
         };
-        self.fuse(&reading, config, dt_s);
+        let covered_s = std::mem::take(&mut self.unfused_s);
+        self.fuse(&reading, config, covered_s);
         Some(reading)
     }
 
     fn fuse(&mut self, raw: &Reading, config: &PipelineConfig, dt_s: f64) {
-        let r = &Reading {
+        let r = Reading {
             field_ut: raw.field_ut.map(|f| f - self.hard_iron_ut),
             ..*raw
         };
-        match &mut self.fusion {
-            Fusion::WarmingUp {
-                accel_sum,
-                field_sum,
+        let fusion = std::mem::replace(&mut self.fusion, Fusion::new());
+        self.fusion = fusion.fused(&r, config, dt_s);
+    }
+}
+
+impl Fusion {
+    /// The next state after one reading (field hard-iron corrected).
+    fn fused(self, r: &Reading, config: &PipelineConfig, dt_s: f64) -> Self {
+        let absolute = r
+            .field_ut
+            .and_then(|field| initial_orientation(&r.accel_m_per_s2, &field));
+        let enough = |readings: u32| readings >= config.warm_up_readings.max(1);
+        match self {
+            Self::WarmingUp {
+                mut accel_sum,
+                mut field_sum,
                 readings,
             } => {
-                let Some(field) = r.field_ut else { return };
-                *accel_sum += r.accel_m_per_s2;
-                *field_sum += field;
-                *readings += 1;
-                if *readings < config.warm_up_readings.max(1) {
-                    return;
+                let Some(field) = r.field_ut else {
+                    return self;
+                };
+                accel_sum += r.accel_m_per_s2;
+                field_sum += field;
+                if !enough(readings + 1) {
+                    return Self::WarmingUp {
+                        accel_sum,
+                        field_sum,
+                        readings: readings + 1,
+                    };
                 }
-                if let Some(q) = initial_orientation(accel_sum, field_sum) {
-                    let fusion = ModuleFusion::new(config.filter, config.bias, dt_s, q);
-                    self.fusion = Fusion::Running {
-                        fusion,
+                match initial_orientation(&accel_sum, &field_sum) {
+                    Some(q) => Self::Running {
+                        fusion: ModuleFusion::new(config.filter, config.bias, dt_s, q),
                         age_s: 0.0,
                         disagreeing: 0,
-                    };
-                } else {
-                    self.fusion = Fusion::new();
+                    },
+                    None => Self::new(),
                 }
             }
-            Fusion::Running {
-                fusion,
+            Self::Rejoining {
+                mut fusion,
+                age_s,
+                mut offset_sum,
+                mut readings,
+            } => {
+                let q = fusion.propagate(&r.gyro_rad_per_s, dt_s);
+                if let Some(absolute) = absolute {
+                    let offset = (absolute * q.inverse()).into_inner().coords;
+                    let aligned = if offset.dot(&offset_sum) < 0.0 {
+                        -offset
+                    } else {
+                        offset
+                    };
+                    offset_sum += aligned;
+                    readings += 1;
+                }
+                if !enough(readings) {
+                    return Self::Rejoining {
+                        fusion,
+                        age_s,
+                        offset_sum,
+                        readings,
+                    };
+                }
+                let offset = UnitQuaternion::from_quaternion(Quaternion::from(offset_sum));
+                fusion.reseed(offset * fusion.orientation());
+                Self::Running {
+                    fusion,
+                    age_s: age_s + dt_s,
+                    disagreeing: 0,
+                }
+            }
+            Self::Running {
+                mut fusion,
                 age_s,
                 disagreeing,
             } => {
-                let q = fusion
-                    .update(
-                        &r.gyro_rad_per_s,
-                        &r.accel_m_per_s2,
-                        r.field_ut.as_ref(),
-                        dt_s,
-                    )
-                    .orientation;
-                *age_s += dt_s;
-                let Some(field) = r.field_ut else { return };
-                let Some(absolute) = initial_orientation(&r.accel_m_per_s2, &field) else {
-                    return;
+                let q = propagate(&mut fusion, r, dt_s);
+                let disagreeing = match absolute {
+                    None => disagreeing,
+                    Some(a) if a.angle_to(&q) > config.reseed_above_rad => disagreeing + 1,
+                    Some(_) => 0,
                 };
-                if absolute.angle_to(&q) > config.reseed_above_rad {
-                    *disagreeing += 1;
-                } else {
-                    *disagreeing = 0;
-                }
-                if *disagreeing >= config.reseed_after {
-                    fusion.reseed(absolute);
-                    *disagreeing = 0;
+                let disagreeing = match absolute {
+                    Some(a) if disagreeing >= config.reseed_after => {
+                        fusion.reseed(a);
+                        0
+                    }
+                    _ => disagreeing,
+                };
+                Self::Running {
+                    fusion,
+                    age_s: age_s + dt_s,
+                    disagreeing,
                 }
             }
         }
     }
+}
+
+/// One fusion step with a reading; the new orientation.
+fn propagate(fusion: &mut ModuleFusion, r: &Reading, dt_s: f64) -> UnitQuaternion<f64> {
+    fusion
+        .update(
+            &r.gyro_rad_per_s,
+            &r.accel_m_per_s2,
+            r.field_ut.as_ref(),
+            dt_s,
+        )
+        .orientation
 }
 
 /// What a failed read says, for the logs.

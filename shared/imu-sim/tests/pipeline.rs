@@ -215,9 +215,61 @@ fn a_lost_module_is_flagged_and_rejoins_when_it_returns() {
         flags[210..390].iter().all(|&f| f == 1 << 2),
         "module 3 flagged while gone"
     );
-    // Reset, it warms up again (0.2 s of readings, 0.5 s to settle).
+    // Reset, it measures the rotation it missed (0.2 s of readings).
     assert!(
-        flags[480..].iter().all(|&f| f == 0),
+        flags[425..].iter().all(|&f| f == 0),
         "and back after it returns"
     );
+}
+
+/// Every module away for `away_s` from 3 s while the tip bends: how long
+/// after the bus returns until no module is flagged, and the worst `theta`
+/// error (deg) over the 2 s after that.
+fn after_a_stall(away_s: f64) -> (f64, f64) {
+    let bus = bus(4);
+    let mut s = Sensed::new(&bus, calibrate_modules(), 160.0);
+    let (mut back_s, mut worst_deg) = (None, 0.0_f64);
+    for k in 0..(8.0 * RATE_HZ) as usize {
+        let t = k as f64 / RATE_HZ;
+        let stalled = (3.0..3.0 + away_s).contains(&t);
+        for m in &mut bus.borrow_mut().modules {
+            m.faults.absent = stalled;
+        }
+        let theta = theta_rad(t);
+        let sample = s.sample(t, theta, 160f64.to_radians());
+        if t < 3.0 + away_s {
+            continue;
+        }
+        if back_s.is_none() && sample.failed_modules == 0 {
+            back_s = Some(t);
+        }
+        if let Some(back) = back_s.filter(|b| t < b + 2.0) {
+            assert_eq!(
+                sample.failed_modules, 0,
+                "flagged again at {t} s, back at {back}"
+            );
+            for (got, want) in sample.theta_rad.iter().zip(theta) {
+                worst_deg = worst_deg.max((got - want).to_degrees().abs());
+            }
+        }
+    }
+    let back = back_s.expect("the modules rejoin");
+    (back - (3.0 + away_s), worst_deg)
+}
+
+#[test]
+fn after_a_bus_stall_the_modules_rejoin_at_once_and_measure_the_shape() {
+    for away_s in [0.0, 0.03, 0.15, 1.0] {
+        let (rejoin_s, worst_deg) = after_a_stall(away_s);
+        eprintln!("away {away_s} s: back after {rejoin_s:.2} s, theta within {worst_deg:.2} deg");
+        // Measured: 0.2 s (the 20 readings that measure the missed
+        // rotation) after the stalls long enough for a reset, none after
+        // 30 ms; within 0.52-0.63 deg, as without a stall. Starting over
+        // took 0.7 s.
+        assert!(rejoin_s <= 0.25, "away {away_s} s: back after {rejoin_s} s");
+        assert!(
+            worst_deg < 1.0,
+            "away {away_s} s: theta off by {worst_deg} deg"
+        );
+    }
 }
