@@ -82,3 +82,25 @@ fn mahony_follows_the_module_too() {
     );
     assert!(worst_deg < 2.0, "orientation error {worst_deg} deg");
 }
+
+#[test]
+fn propagating_turns_by_the_gyro_alone() {
+    let mut fusion = ModuleFusion::new(
+        Filter::default(),
+        BiasKalmanParams::default(),
+        DT,
+        UnitQuaternion::identity(),
+    );
+    let rate = Vector3::new(0.0, 0.0, 1.0);
+    for _ in 0..50 {
+        fusion.propagate(&rate, DT);
+    }
+    let want = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 0.5);
+    assert!(fusion.orientation().angle_to(&want) < 1e-12);
+    // An update with gravity along x pulls the estimate toward it.
+    let tilted = fusion.update(&Vector3::zeros(), &Vector3::x(), None, DT);
+    assert!(tilted.orientation.angle_to(&want) > 1e-4);
+    let held = fusion.orientation();
+    fusion.propagate(&rate, f64::NAN);
+    assert_eq!(fusion.orientation(), held, "a non-finite time turns nothing");
+}
