@@ -372,21 +372,27 @@ impl Fusion {
             Self::Running {
                 mut fusion,
                 age_s,
-                disagreeing,
+                mut disagreeing,
             } => {
-                let q = propagate(&mut fusion, r, dt_s);
-                let disagreeing = match absolute {
-                    None => disagreeing,
-                    Some(a) if a.angle_to(&q) > config.reseed_above_rad => disagreeing + 1,
-                    Some(_) => 0,
-                };
-                let disagreeing = match absolute {
-                    Some(a) if disagreeing >= config.reseed_after => {
-                        fusion.reseed(a);
+                let q = fusion
+                    .update(
+                        &r.gyro_rad_per_s,
+                        &r.accel_m_per_s2,
+                        r.field_ut.as_ref(),
+                        dt_s,
+                    )
+                    .orientation;
+                if let Some(a) = absolute {
+                    disagreeing = if a.angle_to(&q) > config.reseed_above_rad {
+                        disagreeing + 1
+                    } else {
                         0
+                    };
+                    if disagreeing >= config.reseed_after {
+                        fusion.reseed(a);
+                        disagreeing = 0;
                     }
-                    _ => disagreeing,
-                };
+                }
                 Self::Running {
                     fusion,
                     age_s: age_s + dt_s,
@@ -395,18 +401,6 @@ impl Fusion {
             }
         }
     }
-}
-
-/// One fusion step with a reading; the new orientation.
-fn propagate(fusion: &mut ModuleFusion, r: &Reading, dt_s: f64) -> UnitQuaternion<f64> {
-    fusion
-        .update(
-            &r.gyro_rad_per_s,
-            &r.accel_m_per_s2,
-            r.field_ut.as_ref(),
-            dt_s,
-        )
-        .orientation
 }
 
 /// What a failed read says, for the logs.

@@ -102,5 +102,9 @@ fn propagating_turns_by_the_gyro_alone() {
     assert!(tilted.orientation.angle_to(&want) > 1e-4);
     let held = fusion.orientation();
     fusion.propagate(&rate, f64::NAN);
-    assert_eq!(fusion.orientation(), held, "a non-finite time turns nothing");
+    assert_eq!(
+        fusion.orientation(),
+        held,
+        "a non-finite time turns nothing"
+    );
 }
