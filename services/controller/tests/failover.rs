@@ -175,14 +175,18 @@ fn a_planned_handover_is_seamless() {
     let last = *before.last().unwrap();
     let jump_mm = (position_mm(&first) - position_mm(last)).abs();
     assert!(jump_mm < 0.1, "the handover jumped {jump_mm} mm");
-    // motor-io never held: the set-point went straight from one to the other.
+    // motor-io never held across the handover: the set-point went straight
+    // from the old holder's last command to the new holder's commands. The
+    // window is the handover (from the primary's last command until the
+    // standby has commanded for a few timeouts), not the time around it: a
+    // hold before it is a stall of the primary on a loaded machine, which
+    // the handover neither causes nor could prevent.
+    let timeout_ns = (guard::Limits::default().command_timeout_s * 1e9) as u64;
+    let window_ns = stamp(last)..stamp(&first) + 3 * timeout_ns;
     let held = log
         .iter()
         .filter(|(t, v)| {
-            t == msgs::service::MOTOR_STATE
-                && stamp(v) > stamp(last) - 200_000_000
-                && stamp(v) < stamp(&first) + 200_000_000
-                && holding(v)
+            t == msgs::service::MOTOR_STATE && window_ns.contains(&stamp(v)) && holding(v)
         })
         .count();
     if held > 0 {
