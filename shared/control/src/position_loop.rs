@@ -4,7 +4,9 @@
 //! the servo's lag. The set-point moves no faster than the guard's slew
 //! limit: a scheme asks only for what the servo can follow (the
 //! feedforward's lead term crossing a backlash gap asked for more), and the
-//! guard in `motor-io` stays a backstop.
+//! guard in `motor-io` stays a backstop. While the servo traverses to a
+//! target that jumped, the proportional action rests: its distance is the
+//! traverse's, not lag to correct.
 
 use crate::filter::SecondOrderFilter;
 use crate::gains::LoopGains;
@@ -37,6 +39,46 @@ pub struct PositionLoop {
     inherited_tension: Fade,
     /// The last set-point, for the slew limit.
     last_setpoint_m: Option<f64>,
+    /// The servo crossing to a target that jumped.
+    traverse: Option<Traverse>,
+}
+
+/// The servo on its way to a target that jumped (a dead zone crossed by a
+/// model's inverse): its distance to the target is the traverse's, not lag
+/// to correct. Proportional action on it drove the set-point past the
+/// target (1.1 mm at 250 Hz, 1.7 mm live after an 18 ms stall) and the
+/// servo past it, the tip landing beyond the reference on the far branch.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Traverse {
+    /// The direction the target jumped in.
+    toward: f64,
+    /// How long the servo may still take to get there.
+    left_s: f64,
+}
+
+/// A traverse takes the servo as long as the set-point's move at the slew
+/// limit plus this: its lag behind that move (17 ms for a 15 Hz servo
+/// damped at 0.8) and most of its settling. A servo not there by then is
+/// held back by the load, which is the loop's to correct. Offline, 20, 30
+/// and 45 ms scored alike without stalls; 20 ms let a 25 ms stall in the
+/// traverse through (mixed +50 %).
+const SETTLE_S: f64 = 0.030;
+
+impl Traverse {
+    /// The target jumped by `jump_m` from the last set-point.
+    fn new(jump_m: f64) -> Self {
+        Self {
+            toward: jump_m.signum(),
+            left_s: jump_m.abs() / guard::MAX_SPEED_M_PER_S + SETTLE_S,
+        }
+    }
+
+    /// Whether the servo is still on its way: neither at or past the
+    /// target nor out of time.
+    fn goes_on(&mut self, error_m: f64, dt_s: f64) -> bool {
+        self.left_s -= dt_s;
+        self.toward * error_m > 0.0 && self.left_s > 0.0
+    }
 }
 
 impl PositionLoop {
@@ -58,6 +100,7 @@ impl PositionLoop {
                 max_rate: FADE_MAX_TENSION_RATE_N_PER_S,
             },
             last_setpoint_m: None,
+            traverse: None,
         }
     }
 
@@ -108,6 +151,18 @@ impl PositionLoop {
         }
         let filtered = self.fp.step(chi_in_m, dt_s);
         let error = target_m - filtered;
+        let jumped = target_rate_m_per_s.abs() > MAX_RATE_M_PER_S;
+        if jumped {
+            let from_m = self.last_setpoint_m.unwrap_or(filtered);
+            self.traverse = Some(Traverse::new(target_m - from_m));
+        }
+        let traversing = self
+            .traverse
+            .as_mut()
+            .is_some_and(|t| t.goes_on(error, dt_s));
+        if !traversing {
+            self.traverse = None;
+        }
         let integral_before_m = self.integral_m;
         self.integral_m = (self.integral_m + self.gains.ki_per_s * error * dt_s)
             .clamp(-INTEGRAL_LIMIT_M, INTEGRAL_LIMIT_M);
@@ -115,11 +170,16 @@ impl PositionLoop {
         // how fast the tendon should move: keep the last valid rate (zero
         // would drop the lead term for a cycle, a kick of its own).
         let re_estimated = std::mem::take(&mut self.model_updated);
-        if !re_estimated && target_rate_m_per_s.abs() <= MAX_RATE_M_PER_S {
+        if !re_estimated && !jumped {
             self.rate_m_per_s = target_rate_m_per_s;
         }
         let rate = self.rate_m_per_s;
-        let own = target_m + self.gains.lead_s * rate + self.gains.kp * error + self.integral_m;
+        let correction_m = if traversing {
+            0.0
+        } else {
+            self.gains.kp * error
+        };
+        let own = target_m + self.gains.lead_s * rate + correction_m + self.integral_m;
         let setpoint = match self.take_over {
             // The first target rate after a switch is an artefact of the
             // switch (the new scheme has no previous target): hold.
@@ -138,11 +198,11 @@ impl PositionLoop {
         };
         let limited = self.slew_limited(setpoint, dt_s);
         let handing_over = self.take_over != TakeOver::Done || self.transfer.value.abs() > FADED_M;
-        if limited != setpoint || handing_over {
+        if limited != setpoint || handing_over || traversing {
             // Anti-windup: while the slew limit holds the set-point back
             // (a target that jumped across a dead zone, a start far from
-            // the tendon) or a take-over fades from the replaced command,
-            // the lag is theirs, not the servo's; integrating it overshot
+            // the tendon), the servo traverses or a take-over fades from
+            // the replaced command, the lag is theirs, not the servo's; integrating it overshot
             // by up to 2 mm and left the tendon on the other branch (a
             // live mixed run switched in at rest: max 0.25 mm instead of
             // 0.09).
@@ -340,6 +400,97 @@ mod tests {
             l.step(6e-3, 0.0, 5.9e-3, dt);
         }
         assert!(l.integral_m > 0.0, "{}", l.integral_m);
+    }
+
+    /// The board's servo as the rig has it: second order, 15 Hz, damped at
+    /// 0.8.
+    #[derive(Default)]
+    struct Servo {
+        position_m: f64,
+        velocity_m_per_s: f64,
+    }
+
+    impl Servo {
+        fn at(position_m: f64) -> Self {
+            Self {
+                position_m,
+                ..Self::default()
+            }
+        }
+
+        fn step(&mut self, setpoint_m: f64, dt_s: f64) -> f64 {
+            let wn = std::f64::consts::TAU * 15.0;
+            let accel = wn * wn * (setpoint_m - self.position_m) - 1.6 * wn * self.velocity_m_per_s;
+            self.velocity_m_per_s += accel * dt_s;
+            self.position_m += self.velocity_m_per_s * dt_s;
+            self.position_m
+        }
+    }
+
+    #[test]
+    fn a_jumped_target_is_traversed_without_proportional_overshoot() {
+        let dt = 1e-3;
+        let stiff = LoopGains {
+            kp: 1.4,
+            ..pass_through()
+        };
+        let lowest = |traverses: bool| {
+            let mut l = PositionLoop::new(stiff);
+            let mut servo = Servo::at(7e-3);
+            for _ in 0..10 {
+                let sp = l.step(7e-3, 0.0, servo.position_m, dt);
+                servo.step(sp, dt);
+            }
+            // The target jumps 2 mm down: a dead zone crossed.
+            let jump_rate = -2e-3 / dt;
+            let mut lowest = (f64::INFINITY, f64::INFINITY);
+            for k in 0..200 {
+                let rate = if k == 0 { jump_rate } else { 0.0 };
+                let sp = l.step(5e-3, rate, servo.position_m, dt);
+                if !traverses {
+                    l.traverse = None;
+                }
+                lowest = (lowest.0.min(sp), lowest.1.min(servo.step(sp, dt)));
+            }
+            lowest
+        };
+        // The set-point goes to the target, and 0.1 mm past it once the
+        // proportional action is back on what is left of the servo's lag
+        // after the traverse (0.2 mm); the servo passes the target by 23 um.
+        let (setpoint, servo) = lowest(true);
+        assert!(
+            setpoint >= 5e-3 - 0.1e-3 - 1e-9,
+            "set-point went to {setpoint}"
+        );
+        assert!(servo >= 5e-3 - 0.05e-3, "servo went to {servo}");
+        // With the proportional action on the traverse: the set-point 0.5
+        // mm past and the servo 0.16 mm.
+        let (setpoint, servo) = lowest(false);
+        assert!(setpoint < 4.5e-3, "{setpoint}");
+        assert!(servo < 4.9e-3, "{servo}");
+    }
+
+    #[test]
+    fn a_servo_held_short_of_a_jumped_target_is_corrected_after_the_traverse() {
+        let dt = 1e-3;
+        let mut l = PositionLoop::new(LoopGains {
+            kp: 1.0,
+            ..pass_through()
+        });
+        l.step(0.0, 0.0, 0.0, dt);
+        // A 1 mm jump; the load holds the servo 0.3 mm short of it.
+        let out: Vec<f64> = (0..100)
+            .map(|k| l.step(1e-3, if k == 0 { 1e-3 / dt } else { 0.0 }, 0.7e-3, dt))
+            .collect();
+        let traverse_cycles = ((1e-3 / guard::MAX_SPEED_M_PER_S + SETTLE_S) / dt) as usize;
+        assert!(out[..traverse_cycles - 1]
+            .iter()
+            .all(|&sp| sp <= 1e-3 + 1e-12));
+        assert!(
+            (out[traverse_cycles + 5] - 1.3e-3).abs() < 1e-9,
+            "the proportional action is back: {}",
+            out[traverse_cycles + 5]
+        );
     }
 
     #[test]

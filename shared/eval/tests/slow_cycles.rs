@@ -1,31 +1,31 @@
 //! A live controller runs when the board's state arrives, and on a loaded
 //! host that can be every 4-5 ms for seconds (the rig's cycles then run
-//! late and long). Each scheme must then track as at 1 kHz: the plant
-//! still runs at 1 kHz and holds each command until the next, and the
-//! controller gets the cycle's real length and the newest ADS sample, as
-//! the `controller` service gives them. With its filter discretised once
-//! at 1 ms, the feedback scheme's 30 ms output filter acted as 120 ms at
-//! 250 Hz and the loop oscillated by +-5 mm (MSE 6.5 mm^2 instead of 0.88,
-//! seen live on a loaded CI host).
+//! late and long), or not for tens of milliseconds when the whole machine
+//! stalls. Each scheme must then track as at 1 kHz: the plant still runs at
+//! 1 kHz and holds each command until the next, and the controller gets
+//! the cycle's real length and the newest ADS sample, as the `controller`
+//! service gives them. With its filter discretised once at 1 ms, the
+//! feedback scheme's 30 ms output filter acted as 120 ms at 250 Hz and the
+//! loop oscillated by +-5 mm (MSE 6.5 mm^2 instead of 0.88, seen live on a
+//! loaded CI host).
 
 use control::{Command, Configuration, Controller, Measurements, Reference, Scheme, Shape};
 use eval::experiment::calibration_for;
 use eval::metrics::metrics;
 use eval::Scenario;
 
-/// Runs `inner` once every `every` plant cycles, holding its command in
-/// between.
-struct EveryNth {
+/// Runs `inner` on the plant cycles `runs` picks (given the cycle's
+/// reference), holding its command in between.
+struct Paced<F> {
     inner: Box<dyn Controller>,
-    every: usize,
-    cycle: usize,
+    runs: F,
     held_s: f64,
     shape: Option<Shape>,
     configuration: Option<Configuration>,
     last: Command,
 }
 
-impl Controller for EveryNth {
+impl<F: FnMut(&Reference) -> bool + Send> Controller for Paced<F> {
     fn scheme(&self) -> Scheme {
         self.inner.scheme()
     }
@@ -34,8 +34,7 @@ impl Controller for EveryNth {
         self.shape = m.shape.or(self.shape);
         self.configuration = m.configuration.or(self.configuration);
         self.held_s += dt_s;
-        self.cycle += 1;
-        if self.cycle.is_multiple_of(self.every) {
+        if (self.runs)(r) {
             let m = Measurements {
                 shape: self.shape.take(),
                 configuration: self.configuration.take(),
@@ -51,34 +50,88 @@ impl Controller for EveryNth {
     }
 }
 
-#[test]
-fn every_scheme_tracks_at_250_hz_as_at_1_khz() {
+/// Each scheme's MSE on the paper's scenario, paced by `pace()`.
+fn mse_paced<F: FnMut(&Reference) -> bool + Send>(pace: impl Fn() -> F) -> Vec<(Scheme, f64)> {
     let scenario = Scenario::paper();
     let cal = calibration_for(&scenario).unwrap();
     let gains = eval::tune::shipped_gains().unwrap();
     let endoscope = eval::run::endoscope_of(&scenario);
     let onsets = scenario.change_onsets_s();
-    for scheme in Scheme::ALL {
-        let mse_at = |every: usize| {
-            let mut c = EveryNth {
+    Scheme::ALL
+        .into_iter()
+        .map(|scheme| {
+            let mut c = Paced {
                 inner: control::build(scheme, &cal, &gains),
-                every,
-                cycle: 0,
+                runs: pace(),
                 held_s: 0.0,
                 shape: None,
                 configuration: None,
                 last: Command::default(),
             };
             let trace = eval::run::run_controller(&scenario, endoscope, &mut c, 1);
-            metrics(&trace, &onsets).mse_mm2
+            (scheme, metrics(&trace, &onsets).mse_mm2)
+        })
+        .collect()
+}
+
+fn every_nth(n: usize) -> impl FnMut(&Reference) -> bool + Send {
+    let mut cycle = 0;
+    move |_| {
+        cycle += 1;
+        cycle % n == 0
+    }
+}
+
+/// Skips `stall` cycles from `after` cycles past each reversal of the first
+/// DOF's reference: a host stall in the middle of a dead-zone traverse.
+fn stalling_at_reversals(after: usize, stall: usize) -> impl FnMut(&Reference) -> bool + Send {
+    let mut last_rate = 0.0;
+    let mut since_reversal: Option<usize> = None;
+    move |r| {
+        let rate = r.chi_ref_rate_m_per_s[0];
+        if rate * last_rate < 0.0 {
+            since_reversal = Some(0);
+        }
+        if rate != 0.0 {
+            last_rate = rate;
+        }
+        let Some(k) = since_reversal.as_mut() else {
+            return true;
         };
-        let (fast, slow) = (mse_at(1), mse_at(4));
+        *k += 1;
+        !(after < *k && *k <= after + stall)
+    }
+}
+
+#[test]
+fn every_scheme_tracks_at_250_hz_as_at_1_khz() {
+    let fast = mse_paced(|| every_nth(1));
+    let slow = mse_paced(|| every_nth(4));
+    for ((scheme, fast), (_, slow)) in fast.into_iter().zip(slow) {
         eprintln!("{scheme}: {fast:.5} mm^2 at 1 kHz, {slow:.5} at 250 Hz");
-        // Measured: feedback -0.2 %, feedforward 0 %, adaptive +1 %, mixed
-        // +20 % (its target moves fast at reversals).
+        // Measured: feedback -0.2 %, feedforward -0.1 %, adaptive +1 %,
+        // mixed 0 % (+20 % while the position loop's proportional action
+        // worked on a dead-zone traverse).
         assert!(
             slow <= 1.3 * fast,
             "{scheme}: {slow} mm^2 at 250 Hz vs {fast} at 1 kHz"
+        );
+    }
+}
+
+#[test]
+fn a_stall_in_a_dead_zone_traverse_does_not_throw_the_tip_past() {
+    let steady = mse_paced(|| every_nth(1));
+    let stalled = mse_paced(|| stalling_at_reversals(16, 25));
+    for ((scheme, steady), (_, stalled)) in steady.into_iter().zip(stalled) {
+        eprintln!("{scheme}: {steady:.5} mm^2, {stalled:.5} with a 25 ms stall at each reversal");
+        // Measured: feedback -0.2 %, feedforward +1 %, adaptive +1 %, mixed
+        // 0 % (3.5 times the MSE while the proportional action on the
+        // traverse drove the set-point up to 2 mm past the target when the
+        // late cycle came: the live run that scored 46 % over offline).
+        assert!(
+            stalled <= 1.3 * steady,
+            "{scheme}: {stalled} mm^2 with stalls vs {steady} without"
         );
     }
 }
