@@ -160,6 +160,8 @@ impl MixedDof {
         let dir = branch.direction();
         if dir != self.branch.direction() {
             self.last_reversal_s = time_s;
+            // The inverse crosses the dead zone to the other branch.
+            self.position.target_jumped();
         }
         self.branch = branch;
         let sliding = time_s - self.last_reversal_s > SLIDING_AFTER_S

@@ -31,6 +31,8 @@ pub struct PositionLoop {
     /// The scheme's model changed this cycle: its target moved by a
     /// re-estimate, not by motion to anticipate.
     model_updated: bool,
+    /// The scheme said its target jumps this cycle.
+    jump_announced: bool,
     /// The target's last valid rate, for the lead term.
     rate_m_per_s: f64,
     /// What the replaced loop's command differed by, fading out.
@@ -52,32 +54,37 @@ pub struct PositionLoop {
 struct Traverse {
     /// The direction the target jumped in.
     toward: f64,
-    /// How long the servo may still take to get there.
-    left_s: f64,
+    /// How long the servo may still take to settle; counted from the cycle
+    /// the set-point reached the target, as a stall before that delays the
+    /// servo as much.
+    settle_left_s: f64,
+    set_point_arrived: bool,
 }
 
-/// A traverse takes the servo as long as the set-point's move at the slew
-/// limit plus this: its lag behind that move (17 ms for a 15 Hz servo
-/// damped at 0.8) and most of its settling. A servo not there by then is
-/// held back by the load, which is the loop's to correct. Offline, 20, 30
-/// and 45 ms scored alike without stalls; 20 ms let a 25 ms stall in the
-/// traverse through (mixed +50 %).
-const SETTLE_S: f64 = 0.030;
+/// The servo's time to arrive once its set-point has: the rig's board
+/// servo (15 Hz, damped at 0.8) settles within 1 % of a step in 45 ms, and
+/// its lag behind a move at the slew limit (1.7 mm) decays as fast. A servo
+/// not there by then is held back by the load, which is the loop's to
+/// correct. With 30 ms the servo was still 0.3 mm short after a late cycle
+/// had stepped the set-point, and the proportional action pushed it past.
+const SETTLE_S: f64 = 0.045;
 
 impl Traverse {
-    /// The target jumped by `jump_m` from the last set-point.
-    fn new(jump_m: f64) -> Self {
+    fn toward(jump_m: f64) -> Self {
         Self {
             toward: jump_m.signum(),
-            left_s: jump_m.abs() / guard::MAX_SPEED_M_PER_S + SETTLE_S,
+            settle_left_s: SETTLE_S,
+            set_point_arrived: false,
         }
     }
 
     /// Whether the servo is still on its way: neither at or past the
     /// target nor out of time.
     fn goes_on(&mut self, error_m: f64, dt_s: f64) -> bool {
-        self.left_s -= dt_s;
-        self.toward * error_m > 0.0 && self.left_s > 0.0
+        if self.set_point_arrived {
+            self.settle_left_s -= dt_s;
+        }
+        self.toward * error_m > 0.0 && self.settle_left_s > 0.0
     }
 }
 
@@ -90,6 +97,7 @@ impl PositionLoop {
             started: false,
             take_over: TakeOver::Done,
             model_updated: false,
+            jump_announced: false,
             rate_m_per_s: 0.0,
             transfer: Fade {
                 value: 0.0,
@@ -131,6 +139,15 @@ impl PositionLoop {
         self.model_updated = true;
     }
 
+    /// Tells the loop that this cycle's target jumps (the scheme's inverse
+    /// crossed a dead zone): the servo traverses. A jump also shows as a
+    /// target rate beyond the slew limit, except after a late cycle: 2.3 mm
+    /// after a 26 ms stall is 0.09 m/s, and the proportional action on the
+    /// traverse sent the set-point 3 mm past the target.
+    pub fn target_jumped(&mut self) {
+        self.jump_announced = true;
+    }
+
     /// Servo set-point that drives the proximal position toward `target_m`.
     pub fn step(
         &mut self,
@@ -151,10 +168,11 @@ impl PositionLoop {
         }
         let filtered = self.fp.step(chi_in_m, dt_s);
         let error = target_m - filtered;
-        let jumped = target_rate_m_per_s.abs() > MAX_RATE_M_PER_S;
+        let announced = std::mem::take(&mut self.jump_announced);
+        let jumped = announced || target_rate_m_per_s.abs() > MAX_RATE_M_PER_S;
         if jumped {
             let from_m = self.last_setpoint_m.unwrap_or(filtered);
-            self.traverse = Some(Traverse::new(target_m - from_m));
+            self.traverse = Some(Traverse::toward(target_m - from_m));
         }
         let traversing = self
             .traverse
@@ -197,15 +215,18 @@ impl PositionLoop {
             TakeOver::Done => own + self.transfer.step(dt_s),
         };
         let limited = self.slew_limited(setpoint, dt_s);
+        if let Some(t) = self.traverse.as_mut() {
+            t.set_point_arrived |= limited == setpoint;
+        }
         let handing_over = self.take_over != TakeOver::Done || self.transfer.value.abs() > FADED_M;
         if limited != setpoint || handing_over || traversing {
             // Anti-windup: while the slew limit holds the set-point back
             // (a target that jumped across a dead zone, a start far from
             // the tendon), the servo traverses or a take-over fades from
-            // the replaced command, the lag is theirs, not the servo's; integrating it overshot
-            // by up to 2 mm and left the tendon on the other branch (a
-            // live mixed run switched in at rest: max 0.25 mm instead of
-            // 0.09).
+            // the replaced command, the lag is theirs, not the servo's;
+            // integrating it overshot by up to 2 mm and left the tendon on
+            // the other branch (a live mixed run switched in at rest: max
+            // 0.25 mm instead of 0.09).
             self.integral_m = integral_before_m;
         }
         limited
@@ -427,20 +448,27 @@ mod tests {
         }
     }
 
+    /// A loop with proportional gain `kp` alone and the servo, at rest on
+    /// `target_m` for 10 ms.
+    fn at_rest_on(target_m: f64, kp: f64) -> (PositionLoop, Servo) {
+        let mut l = PositionLoop::new(LoopGains {
+            kp,
+            ..pass_through()
+        });
+        let mut servo = Servo::at(target_m);
+        for _ in 0..10 {
+            let sp = l.step(target_m, 0.0, servo.position_m, 1e-3);
+            servo.step(sp, 1e-3);
+        }
+        (l, servo)
+    }
+
     #[test]
     fn a_jumped_target_is_traversed_without_proportional_overshoot() {
         let dt = 1e-3;
-        let stiff = LoopGains {
-            kp: 1.4,
-            ..pass_through()
-        };
+        let kp = 1.4;
         let lowest = |traverses: bool| {
-            let mut l = PositionLoop::new(stiff);
-            let mut servo = Servo::at(7e-3);
-            for _ in 0..10 {
-                let sp = l.step(7e-3, 0.0, servo.position_m, dt);
-                servo.step(sp, dt);
-            }
+            let (mut l, mut servo) = at_rest_on(7e-3, kp);
             // The target jumps 2 mm down: a dead zone crossed.
             let jump_rate = -2e-3 / dt;
             let mut lowest = (f64::INFINITY, f64::INFINITY);
@@ -454,16 +482,13 @@ mod tests {
             }
             lowest
         };
-        // The set-point goes to the target, and 0.1 mm past it once the
-        // proportional action is back on what is left of the servo's lag
-        // after the traverse (0.2 mm); the servo passes the target by 23 um.
+        // The set-point goes to the target (2 um past it once the
+        // proportional action is back after the traverse), the servo 13 um
+        // past it (its own damping).
         let (setpoint, servo) = lowest(true);
-        assert!(
-            setpoint >= 5e-3 - 0.1e-3 - 1e-9,
-            "set-point went to {setpoint}"
-        );
+        assert!(setpoint >= 5e-3 - 0.05e-3, "set-point went to {setpoint}");
         assert!(servo >= 5e-3 - 0.05e-3, "servo went to {servo}");
-        // With the proportional action on the traverse: the set-point 0.5
+        // With the proportional action on the traverse: the set-point 0.9
         // mm past and the servo 0.16 mm.
         let (setpoint, servo) = lowest(false);
         assert!(setpoint < 4.5e-3, "{setpoint}");
@@ -491,6 +516,31 @@ mod tests {
             "the proportional action is back: {}",
             out[traverse_cycles + 5]
         );
+    }
+
+    #[test]
+    fn an_announced_jump_is_traversed_after_a_late_cycle_too() {
+        let dt = 1e-3;
+        let kp = 2.3;
+        let lowest = |announced: bool| {
+            let (mut l, mut servo) = at_rest_on(7e-3, kp);
+            // The cycle that crosses the dead zone comes 26 ms late: its
+            // 2.3 mm are 0.09 m/s, under the slew limit.
+            if announced {
+                l.target_jumped();
+            }
+            let mut sp = l.step(4.7e-3, -2.3e-3 / 0.026, servo.position_m, 0.026);
+            let mut lowest = sp;
+            for _ in 0..200 {
+                servo.step(sp, dt);
+                sp = l.step(4.7e-3, 0.0, servo.position_m, dt);
+                lowest = lowest.min(sp);
+            }
+            lowest
+        };
+        // Measured: 19 um past announced, 1.7 mm past unannounced.
+        assert!(lowest(true) >= 4.7e-3 - 0.1e-3, "{}", lowest(true));
+        assert!(lowest(false) < 3.5e-3, "unannounced: {}", lowest(false));
     }
 
     #[test]
