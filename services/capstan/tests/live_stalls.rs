@@ -1,7 +1,8 @@
 //! The live system through whole-machine stalls: every process of a live
 //! mixed run is stopped (SIGSTOP) for 25 ms and continued (SIGCONT), three
 //! times, as this shared host freezes them now and then. The run goes on,
-//! and the mixed scheme still tracks within 30 % of the offline run.
+//! and the mixed scheme still tracks within 30 % of the offline run, its
+//! largest error within 1.5 times offline's.
 //!
 //! The stalls stay under the board's 50 ms heartbeat timeout: a longer one
 //! makes the board relax the tendons, by design (the firmware does the
@@ -147,10 +148,25 @@ fn stalls_of_every_process_do_not_stop_the_run_or_spoil_the_mixed_scheme() {
         timed_out, 0,
         "the board's heartbeat timed out during the run"
     );
-    let mse = |section: &serde_json::Value| section[0]["mse_mm2"].as_f64().unwrap();
-    let (live, offline) = (mse(&report["schemes"]), mse(&report["offline"]["schemes"]));
+    let of = |section: &serde_json::Value, key: &str| section[0][key].as_f64().unwrap();
+    let (live, offline) = (&report["schemes"], &report["offline"]["schemes"]);
+    let (live_mse, offline_mse) = (of(live, "mse_mm2"), of(offline, "mse_mm2"));
     assert!(
-        (live - offline).abs() <= 0.3 * offline,
-        "mixed through three stalls: live MSE {live} vs offline {offline} mm^2"
+        (live_mse - offline_mse).abs() <= 0.3 * offline_mse,
+        "mixed through three stalls: live MSE {live_mse} vs offline {offline_mse} mm^2"
+    );
+    // A stall that throws the tip shows in the largest error, which live
+    // noise hardly moves (the MSE moved -5..+21 % over six live runs with
+    // and without stalls, the largest error +4..+8 %): offline, a 25 ms
+    // stall held the set-point the position loop had driven past the
+    // target just after a dead-zone traverse, and the tip went 0.24 mm off
+    // (the re-tuned gains of c6d1838; the largest error is 0.085 mm).
+    let (live_max, offline_max) = (
+        of(live, "max_abs_error_mm"),
+        of(offline, "max_abs_error_mm"),
+    );
+    assert!(
+        live_max <= 1.5 * offline_max,
+        "mixed through three stalls: largest error {live_max} mm live vs {offline_max} offline"
     );
 }
