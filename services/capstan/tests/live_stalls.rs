@@ -160,7 +160,8 @@ fn stalls_of_every_process_do_not_stop_the_run_or_spoil_the_mixed_scheme() {
     // and without stalls, the largest error +4..+8 %): offline, a 25 ms
     // stall held the set-point the position loop had driven past the
     // target just after a dead-zone traverse, and the tip went 0.24 mm off
-    // (the re-tuned gains of c6d1838; the largest error is 0.085 mm).
+    // (the re-tuned gains of c6d1838). With the shipped gains the largest
+    // error is 0.080 mm offline, 0.083 live through the stalls.
     let (live_max, offline_max) = (
         of(live, "max_abs_error_mm"),
         of(offline, "max_abs_error_mm"),

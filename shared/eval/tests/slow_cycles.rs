@@ -110,8 +110,8 @@ fn every_scheme_tracks_at_250_hz_as_at_1_khz() {
     let slow = mse_paced(|| every_nth(4));
     for ((scheme, fast), (_, slow)) in fast.into_iter().zip(slow) {
         eprintln!("{scheme}: {fast:.5} mm^2 at 1 kHz, {slow:.5} at 250 Hz");
-        // Measured: feedback -0.2 %, feedforward -0.1 %, adaptive +1 %,
-        // mixed +2 % (+20 % while the position loop's proportional action
+        // Measured: feedback -0.2 %, feedforward -0.5 %, adaptive -0.2 %,
+        // mixed -4 % (+20 % while the position loop's proportional action
         // worked on a dead-zone traverse).
         assert!(
             slow <= 1.3 * fast,
@@ -127,7 +127,7 @@ fn a_stall_in_a_dead_zone_traverse_does_not_throw_the_tip_past() {
     for ((scheme, steady), (_, stalled)) in steady.into_iter().zip(stalled) {
         eprintln!("{scheme}: {steady:.5} mm^2, {stalled:.5} with a 25 ms stall at each reversal");
         // Measured: feedback -0.2 %, feedforward +1 %, adaptive +1 %, mixed
-        // +4 % (3.5 times the MSE while the proportional action on the
+        // +2 % (3.5 times the MSE while the proportional action on the
         // traverse drove the set-point up to 2 mm past the target when the
         // late cycle came: the live run that scored 46 % over offline).
         assert!(
