@@ -104,6 +104,20 @@ fn stalling_at_reversals(after: usize, stall: usize) -> impl FnMut(&Reference) -
     }
 }
 
+/// Skips `stall` cycles out of every `every`, the first of them at `phase`:
+/// the host's stalls at moments that have nothing to do with the motion.
+fn stalling_every(
+    every: usize,
+    phase: usize,
+    stall: usize,
+) -> impl FnMut(&Reference) -> bool + Send {
+    let mut cycle = 0;
+    move |_| {
+        cycle += 1;
+        (cycle + every - phase % every) % every >= stall
+    }
+}
+
 #[test]
 fn every_scheme_tracks_at_250_hz_as_at_1_khz() {
     let fast = mse_paced(|| every_nth(1));
@@ -133,6 +147,32 @@ fn a_stall_in_a_dead_zone_traverse_does_not_throw_the_tip_past() {
         assert!(
             stalled <= 1.3 * steady,
             "{scheme}: {stalled} mm^2 with stalls vs {steady} without"
+        );
+    }
+}
+
+#[test]
+fn a_stall_at_any_moment_costs_little() {
+    // A 25 ms stall every 1.733 s (23 in a run) at 20 phases: 460 moments,
+    // some just after a traverse ended with the servo short of its target,
+    // where the proportional action had driven the set-point past it and
+    // the stall held it there.
+    const EVERY: usize = 1733;
+    let steady = mse_paced(|| every_nth(1));
+    let mut worst = vec![0.0_f64; steady.len()];
+    for phase in (0..EVERY).step_by(EVERY / 20 + 1) {
+        let stalled = mse_paced(|| stalling_every(EVERY, phase, 25));
+        for (w, ((_, steady), (_, stalled))) in worst.iter_mut().zip(steady.iter().zip(stalled)) {
+            *w = w.max(stalled / steady);
+        }
+    }
+    for ((scheme, steady), worst) in steady.iter().zip(worst) {
+        eprintln!("{scheme}: {steady:.5} mm^2, worst phase of the stalls x{worst:.3}");
+        // Measured, worst of the 20 phases: feedback +0 %, feedforward
+        // +1 %, adaptive +4 %, mixed +4 %.
+        assert!(
+            worst <= 1.3,
+            "{scheme}: {worst} times its MSE at the worst phase of the stalls"
         );
     }
 }
