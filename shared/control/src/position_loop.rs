@@ -12,6 +12,13 @@ use crate::filter::SecondOrderFilter;
 use crate::gains::LoopGains;
 use crate::AxisSetpoint;
 
+/// The longest cycle the integral integrates over. A late cycle's error
+/// was measured once, after the servo had followed the held set-point for
+/// the whole stall: integrated over a 25 ms stall at 30 1/s it moved the
+/// set-point 0.3 mm in one cycle, the tip 0.08 mm off (+10 % MSE from one
+/// stall just after a dead-zone traverse). 5 ms still covers a loaded
+/// host's 4-5 ms cycles in full.
+const MAX_INTEGRATED_CYCLE_S: f64 = 0.005;
 /// Bound on the integral correction: more than this is a fault, not lag.
 const INTEGRAL_LIMIT_M: f64 = 3e-3;
 /// A target moving faster than this jumped (a re-seeded model, a branch
@@ -182,7 +189,8 @@ impl PositionLoop {
             self.traverse = None;
         }
         let integral_before_m = self.integral_m;
-        self.integral_m = (self.integral_m + self.gains.ki_per_s * error * dt_s)
+        let integrated_s = dt_s.min(MAX_INTEGRATED_CYCLE_S);
+        self.integral_m = (self.integral_m + self.gains.ki_per_s * error * integrated_s)
             .clamp(-INTEGRAL_LIMIT_M, INTEGRAL_LIMIT_M);
         // A target that moved by a re-estimate or jumped says nothing about
         // how fast the tendon should move: keep the last valid rate (zero
@@ -541,6 +549,25 @@ mod tests {
         // Measured: 19 um past announced, 1.7 mm past unannounced.
         assert!(lowest(true) >= 4.7e-3 - 0.1e-3, "{}", lowest(true));
         assert!(lowest(false) < 3.5e-3, "unannounced: {}", lowest(false));
+    }
+
+    #[test]
+    fn a_late_cycle_integrates_no_more_than_a_slow_one() {
+        let integral_after = |late_s: f64| {
+            let mut l = PositionLoop::new(LoopGains {
+                ki_per_s: 30.0,
+                ..pass_through()
+            });
+            l.step(1e-3, 0.0, 1e-3, 1e-3);
+            // The servo 0.3 mm short, seen once after the cycle.
+            l.step(1e-3, 0.0, 0.7e-3, late_s);
+            l.integral_m
+        };
+        assert!((integral_after(0.004) - 30.0 * 0.3e-3 * 0.004).abs() < 1e-12);
+        assert_eq!(
+            integral_after(0.025),
+            integral_after(MAX_INTEGRATED_CYCLE_S)
+        );
     }
 
     #[test]
