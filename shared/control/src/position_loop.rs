@@ -50,6 +50,11 @@ pub struct PositionLoop {
     last_setpoint_m: Option<f64>,
     /// The servo crossing to a target that jumped.
     traverse: Option<Traverse>,
+    /// The proportional action coming back after a traverse that ended
+    /// with the servo short of the target.
+    p_ramp: Option<Ramp>,
+    /// How long that ramp lasts: [`P_RAMP_S`].
+    p_ramp_s: f64,
 }
 
 /// The servo on its way to a target that jumped (a dead zone crossed by a
@@ -75,6 +80,30 @@ struct Traverse {
 /// correct. With 30 ms the servo was still 0.3 mm short after a late cycle
 /// had stepped the set-point, and the proportional action pushed it past.
 const SETTLE_S: f64 = 0.045;
+
+/// How long the proportional action takes to come back in full after a
+/// traverse the load ended short: the servo's settling time again. Back
+/// in one step, kp times the shortfall (0.3 mm at a reversal, where the
+/// tension feed-forward lags the load) kicked the set-point past the
+/// target; a stall during the kick held it there and the tip left the
+/// dead zone (worst of 40 stall phases +15 % MSE with kp 2.3, +4 % with
+/// the ramp).
+const P_RAMP_S: f64 = SETTLE_S;
+
+/// The share of the proportional action let through, rising linearly.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Ramp {
+    elapsed_s: f64,
+    duration_s: f64,
+}
+
+impl Ramp {
+    /// The share for this cycle; `None` once the ramp is over.
+    fn advance(mut self, dt_s: f64) -> Option<(f64, Self)> {
+        self.elapsed_s += dt_s.max(0.0);
+        (self.elapsed_s < self.duration_s).then(|| (self.elapsed_s / self.duration_s, self))
+    }
+}
 
 impl Traverse {
     fn toward(jump_m: f64) -> Self {
@@ -116,6 +145,8 @@ impl PositionLoop {
             },
             last_setpoint_m: None,
             traverse: None,
+            p_ramp: None,
+            p_ramp_s: P_RAMP_S,
         }
     }
 
@@ -180,14 +211,9 @@ impl PositionLoop {
         if jumped {
             let from_m = self.last_setpoint_m.unwrap_or(filtered);
             self.traverse = Some(Traverse::toward(target_m - from_m));
+            self.p_ramp = None;
         }
-        let traversing = self
-            .traverse
-            .as_mut()
-            .is_some_and(|t| t.goes_on(error, dt_s));
-        if !traversing {
-            self.traverse = None;
-        }
+        let traversing = self.traversing(error, dt_s);
         let integral_before_m = self.integral_m;
         let integrated_s = dt_s.min(MAX_INTEGRATED_CYCLE_S);
         self.integral_m = (self.integral_m + self.gains.ki_per_s * error * integrated_s)
@@ -200,11 +226,7 @@ impl PositionLoop {
             self.rate_m_per_s = target_rate_m_per_s;
         }
         let rate = self.rate_m_per_s;
-        let correction_m = if traversing {
-            0.0
-        } else {
-            self.gains.kp * error
-        };
+        let correction_m = self.gains.kp * error * self.p_share(traversing, dt_s);
         let own = target_m + self.gains.lead_s * rate + correction_m + self.integral_m;
         let setpoint = match self.take_over {
             // The first target rate after a switch is an artefact of the
@@ -238,6 +260,40 @@ impl PositionLoop {
             self.integral_m = integral_before_m;
         }
         limited
+    }
+
+    /// Whether the servo still traverses; a traverse the load ended short
+    /// of the target starts the proportional ramp.
+    fn traversing(&mut self, error_m: f64, dt_s: f64) -> bool {
+        let Some(t) = self.traverse.as_mut() else {
+            return false;
+        };
+        if t.goes_on(error_m, dt_s) {
+            return true;
+        }
+        if t.toward * error_m > 0.0 {
+            self.p_ramp = Some(Ramp {
+                elapsed_s: 0.0,
+                duration_s: self.p_ramp_s,
+            });
+        }
+        self.traverse = None;
+        false
+    }
+
+    /// The share of the proportional action this cycle: none while the
+    /// servo traverses, rising after a traverse that ended short, else all.
+    fn p_share(&mut self, traversing: bool, dt_s: f64) -> f64 {
+        if traversing {
+            return 0.0;
+        }
+        match self.p_ramp.take().and_then(|r| r.advance(dt_s)) {
+            Some((share, ramp)) => {
+                self.p_ramp = Some(ramp);
+                share
+            }
+            None => 1.0,
+        }
     }
 
     /// `setpoint_m`, moved at most [`guard::MAX_SPEED_M_PER_S`] from the last.
@@ -506,23 +562,83 @@ mod tests {
     #[test]
     fn a_servo_held_short_of_a_jumped_target_is_corrected_after_the_traverse() {
         let dt = 1e-3;
+        let kp = 1.0;
         let mut l = PositionLoop::new(LoopGains {
-            kp: 1.0,
+            kp,
             ..pass_through()
         });
         l.step(0.0, 0.0, 0.0, dt);
         // A 1 mm jump; the load holds the servo 0.3 mm short of it.
-        let out: Vec<f64> = (0..100)
+        let out: Vec<f64> = (0..200)
             .map(|k| l.step(1e-3, if k == 0 { 1e-3 / dt } else { 0.0 }, 0.7e-3, dt))
             .collect();
         let traverse_cycles = ((1e-3 / guard::MAX_SPEED_M_PER_S + SETTLE_S) / dt) as usize;
+        let ramp_cycles = (P_RAMP_S / dt) as usize;
         assert!(out[..traverse_cycles - 1]
             .iter()
             .all(|&sp| sp <= 1e-3 + 1e-12));
+        // The proportional action comes back over the ramp, not in one step.
+        let fastest = out[traverse_cycles - 1..]
+            .windows(2)
+            .map(|w| w[1] - w[0])
+            .fold(0.0, f64::max);
+        let ramp_step_m = kp * 0.3e-3 * dt / P_RAMP_S;
+        assert!(fastest <= ramp_step_m + 1e-12, "{fastest} m in one cycle");
+        let back = traverse_cycles + ramp_cycles + 5;
         assert!(
-            (out[traverse_cycles + 5] - 1.3e-3).abs() < 1e-9,
+            (out[back] - 1.3e-3).abs() < 1e-9,
             "the proportional action is back: {}",
-            out[traverse_cycles + 5]
+            out[back]
+        );
+    }
+
+    #[test]
+    fn a_stall_after_a_short_traverse_holds_no_proportional_kick() {
+        let dt = 1e-3;
+        // The tendon's furthest past a 2 mm jump. The load holds the servo
+        // 0.3 mm short of its set-point, fading as the tension feed-forward
+        // catches up (0.14 s). One cycle, `delay` cycles after the traverse
+        // ended, comes 25 ms late: the servo follows the set-point it had.
+        let furthest = |p_ramp_s: f64, delay: usize| {
+            let (mut l, mut servo) = at_rest_on(0.0, 2.3);
+            l.p_ramp_s = p_ramp_s;
+            let mut t_s = 0.0;
+            let tendon = |servo: &mut Servo, sp: f64, t_s: &mut f64| {
+                *t_s += dt;
+                servo.step(sp, dt) - 0.3e-3 * (-*t_s / 0.14).exp()
+            };
+            let mut sp = l.step(2e-3, 2e-3 / dt, 0.0, dt);
+            let (mut furthest, mut since_end) = (0.0_f64, None);
+            for _ in 0..400 {
+                let mut chi_m = tendon(&mut servo, sp, &mut t_s);
+                if l.traverse.is_none() {
+                    since_end = since_end.map(|n| n + 1).or(Some(0));
+                }
+                let mut cycle_s = dt;
+                if since_end == Some(delay) {
+                    for _ in 0..24 {
+                        furthest = furthest.max(chi_m);
+                        chi_m = tendon(&mut servo, sp, &mut t_s);
+                    }
+                    cycle_s = 0.025;
+                }
+                furthest = furthest.max(chi_m);
+                sp = l.step(2e-3, 0.0, chi_m, cycle_s);
+            }
+            furthest - 2e-3
+        };
+        let worst = |p_ramp_s: f64| {
+            (0..45)
+                .map(|delay| furthest(p_ramp_s, delay))
+                .fold(f64::NEG_INFINITY, f64::max)
+        };
+        // Measured: the tendon stays 4 um short with the ramp; 0.16 mm past
+        // with the proportional action back in one step.
+        assert!(worst(P_RAMP_S) < 0.01e-3, "{} m past", worst(P_RAMP_S));
+        assert!(
+            worst(0.0) > 0.1e-3,
+            "without the ramp: {} m past",
+            worst(0.0)
         );
     }
 
