@@ -161,7 +161,7 @@ fn stalls_of_every_process_do_not_stop_the_run_or_spoil_the_mixed_scheme() {
     // stall held the set-point the position loop had driven past the
     // target just after a dead-zone traverse, and the tip went 0.24 mm off
     // (the re-tuned gains of c6d1838). With the shipped gains the largest
-    // error is 0.080 mm offline, 0.083 live through the stalls.
+    // error is 0.069 mm offline, 0.066-0.095 live through the stalls.
     let (live_max, offline_max) = (
         of(live, "max_abs_error_mm"),
         of(offline, "max_abs_error_mm"),

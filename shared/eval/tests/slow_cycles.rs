@@ -123,9 +123,9 @@ fn every_scheme_tracks_at_250_hz_as_at_1_khz() {
     let fast = mse_paced(|| every_nth(1));
     let slow = mse_paced(|| every_nth(4));
     for ((scheme, fast), (_, slow)) in fast.into_iter().zip(slow) {
-        eprintln!("{scheme}: {fast:.5} mm^2 at 1 kHz, {slow:.5} at 250 Hz");
-        // Measured: feedback -0.2 %, feedforward -0.5 %, adaptive -0.2 %,
-        // mixed -4 % (+20 % while the position loop's proportional action
+        eprintln!("{scheme}: {fast:.6} mm^2 at 1 kHz, {slow:.6} at 250 Hz");
+        // Measured: feedback -0.2 %, feedforward -0.5 %, adaptive +1.3 %,
+        // mixed -0.5 % (+20 % while the position loop's proportional action
         // worked on a dead-zone traverse).
         assert!(
             slow <= 1.3 * fast,
@@ -139,9 +139,9 @@ fn a_stall_in_a_dead_zone_traverse_does_not_throw_the_tip_past() {
     let steady = mse_paced(|| every_nth(1));
     let stalled = mse_paced(|| stalling_at_reversals(16, 25));
     for ((scheme, steady), (_, stalled)) in steady.into_iter().zip(stalled) {
-        eprintln!("{scheme}: {steady:.5} mm^2, {stalled:.5} with a 25 ms stall at each reversal");
-        // Measured: feedback -0.2 %, feedforward +1 %, adaptive +1 %, mixed
-        // +2 % (3.5 times the MSE while the proportional action on the
+        eprintln!("{scheme}: {steady:.6} mm^2, {stalled:.6} with a 25 ms stall at each reversal");
+        // Measured: feedback -0.2 %, feedforward +0.4 %, adaptive +0.9 %,
+        // mixed +3.6 % (3.5 times the MSE while the proportional action on the
         // traverse drove the set-point up to 2 mm past the target when the
         // late cycle came: the live run that scored 46 % over offline).
         assert!(
@@ -167,9 +167,11 @@ fn a_stall_at_any_moment_costs_little() {
         }
     }
     for ((scheme, steady), worst) in steady.iter().zip(worst) {
-        eprintln!("{scheme}: {steady:.5} mm^2, worst phase of the stalls x{worst:.3}");
+        eprintln!("{scheme}: {steady:.6} mm^2, worst phase of the stalls x{worst:.3}");
         // Measured, worst of the 20 phases: feedback +0 %, feedforward
-        // +1 %, adaptive +4 %, mixed +4 %.
+        // +0.5 %, adaptive +4.6 %, mixed +2.9 % (mixed +4 % with the
+        // gains before the proportional ramp and the integral's bound on a
+        // late cycle).
         assert!(
             worst <= 1.3,
             "{scheme}: {worst} times its MSE at the worst phase of the stalls"
