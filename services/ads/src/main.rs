@@ -136,15 +136,18 @@ fn run<D: I2c>(
     tracing::info!(rate_hz, "ads ready");
     let (mut seq, mut last_failed) = (0u64, 0u8);
     let mut last_ns = None;
+    let age_ns = (pipeline.motion_age_s() * 1e9) as u64;
     while node::keep_running(node, Duration::ZERO) {
-        let sample_time_ns = node::monotonic_ns();
+        let read_ns = node::monotonic_ns();
         // The gyro is integrated over the time that really passed: a late
         // cycle must not shrink the motion it saw.
         let elapsed_s = last_ns.map_or(1.0 / rate_hz, |l: u64| {
-            sample_time_ns.saturating_sub(l) as f64 * 1e-9
+            read_ns.saturating_sub(l) as f64 * 1e-9
         });
-        last_ns = Some(sample_time_ns);
+        last_ns = Some(read_ns);
         let s = pipeline.sample(&mut StdDelay, elapsed_s);
+        // Stamped with when the modules moved so, not when they were read.
+        let sample_time_ns = read_ns.saturating_sub(age_ns);
         if s.failed_modules != last_failed {
             log_health(&s);
             last_failed = s.failed_modules;

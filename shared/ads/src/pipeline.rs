@@ -190,6 +190,16 @@ impl<D: I2c> Pipeline<D> {
         self.slots.get_mut(module).map(|s| &mut s.driver)
     }
 
+    /// How long before a read the modules moved as it shows: their
+    /// filters' delay (the gyro's, which the fused motion follows). A
+    /// sample's stamp is its read's time less this.
+    pub fn motion_age_s(&self) -> f64 {
+        self.slots
+            .iter()
+            .map(|s| s.driver.config().dlpf.gyro_delay_s())
+            .fold(0.0, f64::max)
+    }
+
     /// Reads, fuses and measures once; `elapsed_s` is the time since the
     /// previous sample, as the caller's clock measured it.
     pub fn sample(&mut self, delay: &mut impl DelayNs, elapsed_s: f64) -> ShapeSample {

@@ -93,13 +93,15 @@ impl ImuSensing {
         if s.failed_modules != 0 {
             return None;
         }
-        self.detector.update(t, s.phi_l_rad);
+        // Stamped, as live, with when the modules moved so.
+        let stamp_s = t - self.pipeline.motion_age_s();
+        self.detector.update(stamp_s, s.phi_l_rad);
         self.configuration = Some(control::Configuration {
             phi_l_rad: self.detector.current_rad(s.phi_l_rad),
             changing: self.detector.phase() == detect::Phase::Changing,
         });
-        self.handed.admit(t).then_some(plant::AdsSample {
-            sample_time_s: t,
+        self.handed.admit(stamp_s).then_some(plant::AdsSample {
+            sample_time_s: stamp_s,
             theta_rad: s.theta_rad,
             phi_l_rad: s.phi_l_rad,
         })

@@ -75,9 +75,9 @@ impl Module {
         }
         if self.faults.saturated {
             // Beyond every range: each word clips at full scale.
-            self.mpu.set_sample([1e6; 3], [1e6; 3], temp_c);
+            self.mpu.set_pegged(temp_c);
         } else {
-            self.mpu.set_sample(accel, gyro, temp_c);
+            self.mpu.set_sample(time_s, accel, gyro, temp_c);
         }
         self.ak.set_field(time_s, field_ut);
     }

@@ -1,14 +1,26 @@
 //! Register-level models of the two parts, per their datasheets.
 
 use imu::registers::*;
+use std::collections::VecDeque;
+
+/// How much of the truth's past the DLPF model keeps: beyond the longest
+/// delay (33.5 ms at 5 Hz).
+const HISTORY_S: f64 = 0.04;
+
+/// One truth sample: time (s), specific force, rate.
+type Felt = (f64, [f64; 3], [f64; 3]);
 
 /// The MPU-9250's register file: configuration as written, data registers
-/// encoding the truth with the configured ranges.
+/// encoding the truth with the configured ranges, as late as the
+/// configured low-pass filters make a real part (each its group delay):
+/// a real module's 41 Hz filter shows the motion of 5.9 ms before.
 #[derive(Debug, Clone)]
 pub struct Mpu9250Model {
     regs: [u8; 128],
     who_am_i: u8,
     truth: ([f64; 3], [f64; 3], f64),
+    /// The truth's recent samples, oldest first.
+    history: VecDeque<Felt>,
 }
 
 impl Default for Mpu9250Model {
@@ -23,6 +35,7 @@ impl Mpu9250Model {
             regs: [0; 128],
             who_am_i: WHO_AM_I_MPU9250,
             truth: ([0.0; 3], [0.0; 3], 25.0),
+            history: VecDeque::new(),
         };
         m.reset();
         m
@@ -64,10 +77,47 @@ impl Mpu9250Model {
         self.regs[usize::from(register & 0x7f)]
     }
 
-    /// Specific force (m/s^2), rate (rad/s) and temperature (C).
-    pub fn set_sample(&mut self, accel: [f64; 3], gyro: [f64; 3], temp_c: f64) {
-        self.truth = (accel, gyro, temp_c);
+    /// Specific force (m/s^2), rate (rad/s) and temperature (C) at
+    /// `time_s`; the data registers show them once the filters' delay has
+    /// passed. Time going back starts the history again.
+    pub fn set_sample(&mut self, time_s: f64, accel: [f64; 3], gyro: [f64; 3], temp_c: f64) {
+        if self.history.back().is_some_and(|&(t, _, _)| !(time_s > t)) {
+            self.history.clear();
+        }
+        self.history.push_back((time_s, accel, gyro));
+        while self.history.len() > 2 && self.history[1].0 < time_s - HISTORY_S {
+            self.history.pop_front();
+        }
+        let gyro_at = time_s - imu::gyro_delay_s(self.regs[usize::from(CONFIG)]);
+        let accel_at = time_s - imu::accel_delay_s(self.regs[usize::from(ACCEL_CONFIG_2)]);
+        self.truth = (self.felt_at(accel_at).1, self.felt_at(gyro_at).2, temp_c);
         self.encode();
+    }
+
+    /// Every data word at full scale, as a pegged part reads, whatever
+    /// the filters held.
+    pub fn set_pegged(&mut self, temp_c: f64) {
+        self.truth = ([1e6; 3], [1e6; 3], temp_c);
+        self.encode();
+    }
+
+    /// The truth at `time_s`, interpolated in the history (the oldest kept
+    /// before it starts).
+    fn felt_at(&self, time_s: f64) -> Felt {
+        let k = self.history.partition_point(|&(t, _, _)| t <= time_s);
+        match (
+            k.checked_sub(1).map(|i| self.history[i]),
+            self.history.get(k),
+        ) {
+            (Some(a), Some(b)) => {
+                let w = (time_s - a.0) / (b.0 - a.0);
+                let mix = |x: [f64; 3], y: [f64; 3]| [0, 1, 2].map(|i| x[i] + w * (y[i] - x[i]));
+                (time_s, mix(a.1, b.1), mix(a.2, b.2))
+            }
+            (Some(a), None) => a,
+            (None, Some(&b)) => b,
+            (None, None) => (time_s, self.truth.0, self.truth.1),
+        }
     }
 
     fn encode(&mut self) {

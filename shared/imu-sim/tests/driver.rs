@@ -225,3 +225,38 @@ fn a_module_pegged_at_full_scale_is_refused_as_saturated() {
     imu.bus_mut().modules[0].set_truth(0.001, ACCEL, GYRO, 25.0, FIELD_UT);
     imu.read_inertial().unwrap();
 }
+
+#[test]
+fn the_data_registers_lag_the_motion_by_the_configured_filters_delay() {
+    // The default 41 Hz filter: the gyro 5.9 ms behind, the accelerometer
+    // 4.88 ms (the register map's tables), at the 1 kHz the rig sets.
+    let mut imu = started(bus(), 2, Config::default());
+    let (still, moving) = ([0.0, 0.0, 9.8], [0.0, 0.0, 1.0]);
+    let gyro_z_and_accel_z_at = |imu: &mut Mpu9250<SimBus>, ms: u32| {
+        let t = f64::from(ms) * 1e-3;
+        let (a, g) = if ms >= 10 {
+            (moving, [0.0, 0.0, 2.0])
+        } else {
+            (still, [0.0; 3])
+        };
+        imu.bus_mut().modules[0].set_truth(t, a, g, 25.0, FIELD_UT);
+        let s = imu.read_inertial().unwrap();
+        (
+            f64::from(s.gyro_rad_per_s[2]),
+            f64::from(s.accel_m_per_s2[2]),
+        )
+    };
+    let seen: Vec<(f64, f64)> = (0..30)
+        .map(|ms| gyro_z_and_accel_z_at(&mut imu, ms))
+        .collect();
+    // The truth steps between 9 and 10 ms; it is through in full once
+    // 10 ms lies a delay back: the gyro at 16 ms (10 + 5.9), the
+    // accelerometer at 15 (10 + 4.88), after a part of it a cycle before.
+    let first = |f: &dyn Fn(&(f64, f64)) -> bool| seen.iter().position(f).unwrap();
+    assert_eq!(first(&|s| s.0 > 1e-3), 15, "gyro {seen:?}");
+    assert_eq!(first(&|s| s.0 > 1.999), 16, "gyro {seen:?}");
+    assert_eq!(first(&|s| s.1 < 9.7), 14, "accelerometer {seen:?}");
+    assert_eq!(first(&|s| s.1 < 1.01), 15, "accelerometer {seen:?}");
+    assert!((seen[29].0 - 2.0).abs() < 1e-3 && (seen[29].1 - 1.0).abs() < 3e-3);
+    assert_eq!(imu.config().dlpf.gyro_delay_s(), 5.9e-3);
+}

@@ -59,6 +59,35 @@ pub enum Dlpf {
     Hz5 = 6,
 }
 
+/// The gyro's delay behind the motion at each `DLPF_CFG` (0-7), s: the
+/// register map's table (250, 184, 92, 41, 20, 10, 5 and 3600 Hz).
+const GYRO_DELAY_S: [f64; 8] = [
+    0.97e-3, 2.9e-3, 3.9e-3, 5.9e-3, 9.9e-3, 17.85e-3, 33.48e-3, 0.17e-3,
+];
+/// The accelerometer's at each `A_DLPFCFG` (0-7), s (218.1, 218.1, 99,
+/// 44.8, 21.2, 10.2, 5.05 and 420 Hz).
+const ACCEL_DELAY_S: [f64; 8] = [
+    1.88e-3, 1.88e-3, 2.88e-3, 4.88e-3, 8.87e-3, 16.83e-3, 32.48e-3, 1.38e-3,
+];
+
+/// The gyro's delay at `DLPF_CFG` `bits` (its low three are used).
+pub fn gyro_delay_s(bits: u8) -> f64 {
+    GYRO_DELAY_S[usize::from(bits & 7)]
+}
+
+/// The accelerometer's delay at `A_DLPFCFG` `bits` (its low three).
+pub fn accel_delay_s(bits: u8) -> f64 {
+    ACCEL_DELAY_S[usize::from(bits & 7)]
+}
+
+impl Dlpf {
+    /// How far the gyro's readings lag the motion: what a sample's stamp
+    /// must take off to say when the module moved so.
+    pub fn gyro_delay_s(self) -> f64 {
+        gyro_delay_s(self as u8)
+    }
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Config {
     pub gyro_range: GyroRange,
@@ -191,6 +220,13 @@ pub struct Mpu9250<I2C> {
 }
 
 type Result<T, E> = core::result::Result<T, Error<E>>;
+
+impl<I2C> Mpu9250<I2C> {
+    /// The configuration `init` writes.
+    pub fn config(&self) -> &Config {
+        &self.config
+    }
+}
 
 impl<I2C: I2c> Mpu9250<I2C> {
     pub fn new(bus: I2C, address: u8, mux: Option<MuxChannel>, config: Config) -> Self {
