@@ -81,7 +81,11 @@ impl Mpu9250Model {
     /// `time_s`; the data registers show them once the filters' delay has
     /// passed. Time going back starts the history again.
     pub fn set_sample(&mut self, time_s: f64, accel: [f64; 3], gyro: [f64; 3], temp_c: f64) {
-        if self.history.back().is_some_and(|&(t, _, _)| !(time_s > t)) {
+        if self
+            .history
+            .back()
+            .is_some_and(|&(t, _, _)| time_s.partial_cmp(&t) != Some(std::cmp::Ordering::Greater))
+        {
             self.history.clear();
         }
         self.history.push_back((time_s, accel, gyro));
