@@ -5,6 +5,8 @@
 //! flagged in the sample and logged; it is reset and rejoins when it
 //! answers again.
 
+use ads::fusion::BiasKalmanParams;
+use ads::learnt::LearntState;
 use ads::pipeline::{Pipeline, PipelineConfig};
 use anyhow::{Context, Result};
 use clap::Parser;
@@ -12,7 +14,7 @@ use embedded_hal::delay::DelayNs;
 use embedded_hal::i2c::I2c;
 use imu::registers::ADDRESS_AD0_LOW;
 use imu::{Config, GyroRange, Mpu9250, MuxChannel};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 #[derive(Parser)]
@@ -37,6 +39,11 @@ struct Args {
     /// default: the simulated rig's, shipped in `data/calibration-sim.toml`.
     #[arg(long)]
     calibration: Option<PathBuf>,
+    /// Where the modules' learnt gyro biases are kept (written every
+    /// second, resumed at start, e.g. after a crash); without it, each
+    /// start learns them from zero.
+    #[arg(long)]
+    state: Option<PathBuf>,
 }
 
 fn module_calibration(path: Option<&std::path::Path>) -> Result<ads::ModuleCalibration> {
@@ -110,14 +117,92 @@ fn main() -> Result<()> {
                 linux_embedded_hal::I2cdev::new(path)
                     .with_context(|| format!("opening the I2C bus {}", path.display()))
             })?;
-            run(&node, Pipeline::new(drivers, config), args.rate_hz)
+            let (pipeline, learnt) = resumed(Pipeline::new(drivers, config), args.state.as_deref());
+            run(
+                &node,
+                pipeline,
+                args.rate_hz,
+                state_file(args.state.as_deref(), learnt),
+            )
         }
         None => {
             let drivers = drivers(|| {
                 ipc_i2c::IpcI2c::open(&node, Duration::from_millis(20)).map_err(anyhow::Error::msg)
             })?;
-            run(&node, Pipeline::new(drivers, config), args.rate_hz)
+            let (pipeline, learnt) = resumed(Pipeline::new(drivers, config), args.state.as_deref());
+            run(
+                &node,
+                pipeline,
+                args.rate_hz,
+                state_file(args.state.as_deref(), learnt),
+            )
         }
+    }
+}
+
+fn state_file(path: Option<&Path>, learnt: LearntState) -> Option<StateFile<'_>> {
+    path.map(|path| StateFile {
+        path,
+        learnt,
+        failing: false,
+    })
+}
+
+/// The pipeline, its modules starting from the gyro biases the state file
+/// holds, if it holds usable ones (a missing or bad file starts afresh),
+/// and that state, for the run to carry on.
+fn resumed<D: I2c>(mut pipeline: Pipeline<D>, state: Option<&Path>) -> (Pipeline<D>, LearntState) {
+    let Some(path) = state else {
+        return (pipeline, LearntState::default());
+    };
+    let loaded = match std::fs::read_to_string(path) {
+        Ok(text) => LearntState::from_toml(&text),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(LearntState::default()),
+        Err(e) => Err(e.to_string()),
+    };
+    let learnt = match loaded {
+        Ok(learnt) => learnt,
+        Err(e) => {
+            tracing::warn!("ignoring the state file {}: {e}", path.display());
+            return (pipeline, LearntState::default());
+        }
+    };
+    let (biases, refused) = learnt.resumable(node::monotonic_ns(), &BiasKalmanParams::default());
+    for why in refused {
+        tracing::warn!("not resuming from {}: {why}", path.display());
+    }
+    let modules = biases.iter().flatten().count();
+    if modules > 0 {
+        tracing::info!(file = %path.display(), modules, "resuming the modules' learnt gyro biases");
+    }
+    pipeline.resume(biases);
+    (pipeline, learnt)
+}
+
+/// Keeps what the modules learnt in the state file, once a second.
+struct StateFile<'a> {
+    path: &'a Path,
+    learnt: LearntState,
+    failing: bool,
+}
+
+impl StateFile<'_> {
+    fn save(&mut self, now_ns: u64, learnt: [Option<ads::fusion::LearntBias>; 3]) {
+        self.learnt = self.learnt.updated(now_ns, learnt);
+        // Atomically: a crash mid-write leaves the last whole file.
+        let tmp = self.path.with_extension("tmp");
+        let written = std::fs::write(&tmp, self.learnt.to_toml())
+            .and_then(|()| std::fs::rename(&tmp, self.path));
+        match (&written, self.failing) {
+            (Err(e), false) => {
+                tracing::warn!("writing the state file {}: {e}", self.path.display())
+            }
+            (Ok(()), true) => {
+                tracing::info!("the state file {} is written again", self.path.display())
+            }
+            _ => {}
+        }
+        self.failing = written.is_err();
     }
 }
 
@@ -125,6 +210,7 @@ fn run<D: I2c>(
     node: &iceoryx2::node::Node<iceoryx2::service::ipc::Service>,
     mut pipeline: Pipeline<D>,
     rate_hz: f64,
+    mut state: Option<StateFile>,
 ) -> Result<()> {
     let shapes = msgs::publisher::<msgs::AdsShape>(node, msgs::service::ADS_SHAPE)
         .map_err(anyhow::Error::msg)?;
@@ -137,6 +223,7 @@ fn run<D: I2c>(
     let (mut seq, mut last_failed) = (0u64, 0u8);
     let mut last_ns = None;
     let age_ns = (pipeline.motion_age_s() * 1e9) as u64;
+    let save_every = (rate_hz.round() as u64).max(1);
     while node::keep_running(node, Duration::ZERO) {
         let read_ns = node::monotonic_ns();
         // The gyro is integrated over the time that really passed: a late
@@ -164,6 +251,9 @@ fn run<D: I2c>(
             phi_l_rad: s.phi_l_rad,
             failed_modules: s.failed_modules,
         });
+        if let Some(file) = state.as_mut().filter(|_| seq % save_every == 0) {
+            file.save(read_ns, pipeline.learnt_biases());
+        }
         watchdog.tick();
         ticker.wait();
     }

@@ -94,6 +94,19 @@ impl System {
         if let Some(p) = &calibration {
             ads.extend(["--calibration", p]);
         }
+        // What the modules learn outlives a crash of `ads`, not the rig: a
+        // new rig has new modules.
+        let ads_state = spec.run_dir.join("ads-state.toml");
+        match std::fs::remove_file(&ads_state) {
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                bail!("removing the last rig's {}: {e}", ads_state.display())
+            }
+            _ => {}
+        }
+        let ads_state = ads_state.to_string_lossy().into_owned();
+        if bench.is_none() {
+            ads.extend(["--state", &ads_state]);
+        }
         system.spawn(spec, "ads", &[&domain[..], &ads].concat())?;
         if bench.is_some() {
             return Ok(system);

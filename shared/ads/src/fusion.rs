@@ -48,6 +48,36 @@ impl Default for BiasKalmanParams {
     }
 }
 
+/// A gyro bias learnt earlier (by the service's previous run, on the same
+/// powered modules): where a restarted module's bias estimate starts, and
+/// how sure it is of it, per axis.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LearntBias {
+    pub bias_rad_per_s: Vector3<f64>,
+    pub sigma_rad_per_s: Vector3<f64>,
+}
+
+impl LearntBias {
+    /// The same estimate `age_s` later: the bias walked meanwhile, so its
+    /// uncertainty grew by the walk, never beyond a fresh start's.
+    pub fn aged(&self, p: &BiasKalmanParams, age_s: f64) -> Self {
+        let walked = p.bias_walk * p.bias_walk * age_s.max(0.0);
+        Self {
+            bias_rad_per_s: self.bias_rad_per_s,
+            sigma_rad_per_s: self
+                .sigma_rad_per_s
+                .map(|s| (s * s + walked).sqrt().min(p.initial_sigma)),
+        }
+    }
+
+    fn is_finite(&self) -> bool {
+        self.bias_rad_per_s
+            .iter()
+            .chain(self.sigma_rad_per_s.iter())
+            .all(|v| v.is_finite())
+    }
+}
+
 /// A scalar Kalman filter per axis on the gyro bias (a random walk).
 #[derive(Debug, Clone, Copy)]
 struct BiasKalman {
@@ -62,6 +92,13 @@ impl BiasKalman {
             p,
             bias: Vector3::zeros(),
             variance: Vector3::repeat(p.initial_sigma * p.initial_sigma),
+        }
+    }
+
+    fn learnt(&self) -> LearntBias {
+        LearntBias {
+            bias_rad_per_s: self.bias,
+            sigma_rad_per_s: self.variance.map(f64::sqrt),
         }
     }
 
@@ -118,6 +155,21 @@ impl ModuleFusion {
             kind,
             bias: BiasKalman::new(bias),
         }
+    }
+
+    /// Starts the bias estimate from one learnt before instead of zero (a
+    /// non-finite one is ignored).
+    pub fn starting_from(mut self, learnt: &LearntBias) -> Self {
+        if learnt.is_finite() {
+            self.bias.bias = learnt.bias_rad_per_s;
+            self.bias.variance = learnt.sigma_rad_per_s.map(|s| s * s);
+        }
+        self
+    }
+
+    /// The bias estimate and its uncertainty.
+    pub fn learnt_bias(&self) -> LearntBias {
+        self.bias.learnt()
     }
 
     /// The current estimate: body to world.

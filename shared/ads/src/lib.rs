@@ -10,6 +10,7 @@
 
 pub mod calibration;
 pub mod fusion;
+pub mod learnt;
 pub mod pipeline;
 pub mod shape;
 

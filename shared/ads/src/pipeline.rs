@@ -5,7 +5,7 @@
 //! and it rejoins when it answers again.
 
 use crate::calibration::ModuleCalibration;
-use crate::fusion::{BiasKalmanParams, Filter, ModuleFusion};
+use crate::fusion::{BiasKalmanParams, Filter, LearntBias, ModuleFusion};
 use crate::shape::{bending_angles_rad, PhiUnwrapper};
 use embedded_hal::delay::DelayNs;
 use embedded_hal::i2c::I2c;
@@ -93,6 +93,9 @@ enum Fusion {
         accel_sum: Vector3<f64>,
         field_sum: Vector3<f64>,
         readings: u32,
+        /// Where the gyro bias estimate starts: learnt by the service's
+        /// previous run, or none (zero, with the full initial uncertainty).
+        prior: Option<LearntBias>,
     },
     /// Reset after failed reads, the fusion and its gyro bias estimate
     /// kept: the gyro missed the module's motion while it was away, so from
@@ -116,10 +119,15 @@ enum Fusion {
 
 impl Fusion {
     fn new() -> Self {
+        Self::warming_up(None)
+    }
+
+    fn warming_up(prior: Option<LearntBias>) -> Self {
         Self::WarmingUp {
             accel_sum: Vector3::zeros(),
             field_sum: Vector3::zeros(),
             readings: 0,
+            prior,
         }
     }
 
@@ -134,7 +142,7 @@ impl Fusion {
                     readings: 0,
                 }
             }
-            Self::WarmingUp { .. } => Self::new(),
+            Self::WarmingUp { prior, .. } => Self::warming_up(prior),
         }
     }
 }
@@ -198,6 +206,32 @@ impl<D: I2c> Pipeline<D> {
             .iter()
             .map(|s| s.driver.config().dlpf.gyro_delay_s())
             .fold(0.0, f64::max)
+    }
+
+    /// What each settled module's gyro bias estimate has learnt (`None`
+    /// for a module still warming up, settling or away), for a restarted
+    /// service to [`resume`](Self::resume) from.
+    pub fn learnt_biases(&self) -> [Option<LearntBias>; 3] {
+        let config = &self.config;
+        [0, 1, 2].map(|i| match &self.slots[i].fusion {
+            Fusion::Running { fusion, age_s, .. } if *age_s >= config.settle_s => {
+                Some(fusion.learnt_bias())
+            }
+            _ => None,
+        })
+    }
+
+    /// Starts each module still warming up from the gyro bias learnt before
+    /// (the caller ages it for the time between), instead of from zero: a
+    /// fresh estimate learns only while its module turns slowly, and a tip
+    /// that keeps moving left the bending angles off by up to a degree for
+    /// tens of seconds after a restart.
+    pub fn resume(&mut self, learnt: [Option<LearntBias>; 3]) {
+        for (slot, learnt) in self.slots.iter_mut().zip(learnt) {
+            if let Fusion::WarmingUp { prior, .. } = &mut slot.fusion {
+                *prior = learnt;
+            }
+        }
     }
 
     /// Reads, fuses and measures once; `elapsed_s` is the time since the
@@ -324,6 +358,7 @@ impl Fusion {
                 mut accel_sum,
                 mut field_sum,
                 readings,
+                prior,
             } => {
                 let Some(field) = r.field_ut else {
                     return self;
@@ -335,15 +370,22 @@ impl Fusion {
                         accel_sum,
                         field_sum,
                         readings: readings + 1,
+                        prior,
                     };
                 }
                 match initial_orientation(&accel_sum, &field_sum) {
-                    Some(q) => Self::Running {
-                        fusion: ModuleFusion::new(config.filter, config.bias, dt_s, q),
-                        age_s: 0.0,
-                        disagreeing: 0,
-                    },
-                    None => Self::new(),
+                    Some(q) => {
+                        let fusion = ModuleFusion::new(config.filter, config.bias, dt_s, q);
+                        Self::Running {
+                            fusion: match &prior {
+                                Some(learnt) => fusion.starting_from(learnt),
+                                None => fusion,
+                            },
+                            age_s: 0.0,
+                            disagreeing: 0,
+                        }
+                    }
+                    None => Self::warming_up(prior),
                 }
             }
             Self::Rejoining {

@@ -13,6 +13,7 @@ use imu::registers::ADDRESS_AD0_LOW;
 use imu::{Config, GyroRange, Mpu9250, MuxChannel};
 use imu_sim::emulator::{EmulatorParams, ImuEmulator, MODULES};
 use imu_sim::{Module, SimBus};
+use nalgebra::Vector3;
 use std::cell::RefCell;
 
 struct NoDelay;
@@ -48,6 +49,16 @@ struct Sensed<'a> {
 
 impl<'a> Sensed<'a> {
     fn new(bus: &'a RefCell<SimBus>, modules: ModuleCalibration, initial_phi_deg: f64) -> Self {
+        Self::with_modules_seeded(bus, modules, initial_phi_deg, 5)
+    }
+
+    /// The modules' sensor errors drawn from `seed`.
+    fn with_modules_seeded(
+        bus: &'a RefCell<SimBus>,
+        modules: ModuleCalibration,
+        initial_phi_deg: f64,
+        seed: u64,
+    ) -> Self {
         let drivers = [0u8, 1, 2].map(|c| {
             // A hand reconfigures the tube at up to about 1000 deg/s.
             let config = Config {
@@ -68,7 +79,7 @@ impl<'a> Sensed<'a> {
         };
         Self {
             bus,
-            emulator: ImuEmulator::new(EmulatorParams::default(), 5),
+            emulator: ImuEmulator::new(EmulatorParams::default(), seed),
             pipeline: Pipeline::new(drivers, config),
         }
     }
@@ -270,6 +281,68 @@ fn after_a_bus_stall_the_modules_rejoin_at_once_and_measure_the_shape() {
         assert!(
             worst_deg < 1.0,
             "away {away_s} s: theta off by {worst_deg} deg"
+        );
+    }
+}
+
+/// `ads` restarted (a new pipeline on the same modules) after 30 s of the
+/// tip bending: each module's gyro bias estimate once the new pipeline is
+/// healthy again, started from what the old one learnt or from zero, and
+/// what the old one had learnt.
+fn biases_after_a_restart(resume: bool) -> ([Vector3<f64>; 3], [Vector3<f64>; 3]) {
+    let bus = bus(11);
+    let modules = calibrate_modules();
+    let mut s = Sensed::new(&bus, modules, 160.0);
+    for k in 0..(30.0 * RATE_HZ) as usize {
+        let t = k as f64 / RATE_HZ;
+        s.sample(t, theta_rad(t), 160f64.to_radians());
+    }
+    let learnt = s.pipeline.learnt_biases();
+    let mut restarted = Sensed::new(&bus, modules, 160.0);
+    if resume {
+        restarted.pipeline.resume(learnt);
+    }
+    restarted.emulator = s.emulator;
+    for k in (30.0 * RATE_HZ) as usize.. {
+        let t = k as f64 / RATE_HZ;
+        let sample = restarted.sample(t, theta_rad(t), 160f64.to_radians());
+        if sample.failed_modules == 0 {
+            break;
+        }
+        assert!(t < 32.0, "the restarted modules warm up");
+    }
+    let now = restarted.pipeline.learnt_biases();
+    let bias = |b: [Option<ads::fusion::LearntBias>; 3]| {
+        b.map(|b| {
+            b.expect("a settled module has a bias estimate")
+                .bias_rad_per_s
+        })
+    };
+    (bias(now), bias(learnt))
+}
+
+#[test]
+fn a_restarted_pipeline_resumes_the_gyro_biases_its_predecessor_learnt() {
+    let (resumed, learnt) = biases_after_a_restart(true);
+    let (fresh, _) = biases_after_a_restart(false);
+    for m in 0..3 {
+        let (off_resumed, off_fresh) = (
+            (resumed[m] - learnt[m]).norm(),
+            (fresh[m] - learnt[m]).norm(),
+        );
+        eprintln!(
+            "module {m}: learnt {:.4} rad/s; after the restart {off_resumed:.5} off it resumed, {off_fresh:.4} started afresh",
+            learnt[m].norm()
+        );
+        // The estimate moves by its own learning only (a few 1e-4 rad/s in
+        // the warm-up); started afresh it is back near zero.
+        assert!(
+            off_resumed < 1e-3,
+            "module {m}: resumed {off_resumed} rad/s off"
+        );
+        assert!(
+            off_fresh > 0.5 * learnt[m].norm(),
+            "module {m}: afresh {off_fresh} rad/s off"
         );
     }
 }

@@ -138,6 +138,14 @@ fn deployed_under_systemd_it_comes_up_tracks_and_survives_every_service_failing(
             || restarts(&c, s) > before && active(&c, s),
         );
         assert_tracks(&c, &format!("after {s} was killed"));
+        if s == "ads" {
+            // It carried on from the gyro biases its predecessor learnt.
+            let journal = c.must(&["journalctl", "--no-pager", "-u", &unit("ads")]);
+            assert!(
+                journal.contains("resuming the modules' learnt gyro biases"),
+                "the restarted ads resumed its state file:\n{journal}"
+            );
+        }
     }
 
     // A hung controller (SIGSTOP): its loop stops pinging the watchdog, and
