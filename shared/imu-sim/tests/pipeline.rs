@@ -49,16 +49,6 @@ struct Sensed<'a> {
 
 impl<'a> Sensed<'a> {
     fn new(bus: &'a RefCell<SimBus>, modules: ModuleCalibration, initial_phi_deg: f64) -> Self {
-        Self::with_modules_seeded(bus, modules, initial_phi_deg, 5)
-    }
-
-    /// The modules' sensor errors drawn from `seed`.
-    fn with_modules_seeded(
-        bus: &'a RefCell<SimBus>,
-        modules: ModuleCalibration,
-        initial_phi_deg: f64,
-        seed: u64,
-    ) -> Self {
         let drivers = [0u8, 1, 2].map(|c| {
             // A hand reconfigures the tube at up to about 1000 deg/s.
             let config = Config {
@@ -79,7 +69,7 @@ impl<'a> Sensed<'a> {
         };
         Self {
             bus,
-            emulator: ImuEmulator::new(EmulatorParams::default(), seed),
+            emulator: ImuEmulator::new(EmulatorParams::default(), 5),
             pipeline: Pipeline::new(drivers, config),
         }
     }
