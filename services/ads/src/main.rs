@@ -117,25 +117,13 @@ fn main() -> Result<()> {
                 linux_embedded_hal::I2cdev::new(path)
                     .with_context(|| format!("opening the I2C bus {}", path.display()))
             })?;
-            let (pipeline, learnt) = resumed(Pipeline::new(drivers, config), args.state.as_deref());
-            run(
-                &node,
-                pipeline,
-                args.rate_hz,
-                state_file(args.state.as_deref(), learnt),
-            )
+            run(&node, Pipeline::new(drivers, config), &args)
         }
         None => {
             let drivers = drivers(|| {
                 ipc_i2c::IpcI2c::open(&node, Duration::from_millis(20)).map_err(anyhow::Error::msg)
             })?;
-            let (pipeline, learnt) = resumed(Pipeline::new(drivers, config), args.state.as_deref());
-            run(
-                &node,
-                pipeline,
-                args.rate_hz,
-                state_file(args.state.as_deref(), learnt),
-            )
+            run(&node, Pipeline::new(drivers, config), &args)
         }
     }
 }
@@ -208,10 +196,12 @@ impl StateFile<'_> {
 
 fn run<D: I2c>(
     node: &iceoryx2::node::Node<iceoryx2::service::ipc::Service>,
-    mut pipeline: Pipeline<D>,
-    rate_hz: f64,
-    mut state: Option<StateFile>,
+    pipeline: Pipeline<D>,
+    args: &Args,
 ) -> Result<()> {
+    let rate_hz = args.rate_hz;
+    let (mut pipeline, learnt) = resumed(pipeline, args.state.as_deref());
+    let mut state = state_file(args.state.as_deref(), learnt);
     let shapes = msgs::publisher::<msgs::AdsShape>(node, msgs::service::ADS_SHAPE)
         .map_err(anyhow::Error::msg)?;
     let raw = msgs::publisher::<msgs::AdsImu>(node, msgs::service::ADS_IMU)

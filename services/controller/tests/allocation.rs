@@ -7,7 +7,7 @@
 //! This test runs the loop and reads those lines.
 
 use std::path::Path;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 use testkit::Proc;
 
 fn binary(name: &str) -> std::path::PathBuf {
@@ -38,6 +38,28 @@ fn audit(log: &Path) -> (u64, u64, u64, u64) {
     )
 }
 
+/// The cycle both services' audits start counting from (their warm-up).
+const STEADY_FROM: u64 = 2000;
+
+/// Waits until `motor-io` has published `cycles` states: a slow host's
+/// start-up must not eat the steady cycles the audit needs.
+fn until_cycles(domain: &str, cycles: u64, limit: Duration) {
+    let node = node::open_node(&node::Domain::new(domain).unwrap(), "test-observer").unwrap();
+    let states = msgs::subscriber::<msgs::MotorState>(&node, msgs::service::MOTOR_STATE).unwrap();
+    let start = Instant::now();
+    let mut seq = 0;
+    while seq < cycles {
+        assert!(
+            start.elapsed() < limit,
+            "motor-io published {seq} states in {limit:?}"
+        );
+        while let Ok(Some(s)) = states.receive() {
+            seq = seq.max(s.header.seq);
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
 #[test]
 fn motor_io_and_controller_loops_allocate_nothing_after_start_up() {
     let tag = format!("al{}", std::process::id());
@@ -56,7 +78,7 @@ fn motor_io_and_controller_loops_allocate_nothing_after_start_up() {
     let reference = Proc::spawn(&binary("reference"), &d);
     let controller_log = dir.join("controller.log");
     let controller = Proc::spawn_logged(&binary("controller"), &d, &controller_log);
-    std::thread::sleep(Duration::from_secs(6));
+    until_cycles(&tag, STEADY_FROM + 2000, Duration::from_secs(60));
     for p in [controller, io, reference, rig] {
         assert!(p.terminate().success());
     }
