@@ -5,8 +5,8 @@
 //! flagged in the sample and logged; it is reset and rejoins when it
 //! answers again.
 
-use ads::fusion::BiasKalmanParams;
-use ads::learnt::LearntState;
+mod state_file;
+
 use ads::pipeline::{Pipeline, PipelineConfig};
 use anyhow::{Context, Result};
 use clap::Parser;
@@ -14,7 +14,8 @@ use embedded_hal::delay::DelayNs;
 use embedded_hal::i2c::I2c;
 use imu::registers::ADDRESS_AD0_LOW;
 use imu::{Config, GyroRange, Mpu9250, MuxChannel};
-use std::path::{Path, PathBuf};
+use state_file::StateFile;
+use std::path::PathBuf;
 use std::time::Duration;
 
 #[derive(Parser)]
@@ -128,80 +129,16 @@ fn main() -> Result<()> {
     }
 }
 
-fn state_file(path: Option<&Path>, learnt: LearntState) -> Option<StateFile<'_>> {
-    path.map(|path| StateFile {
-        path,
-        learnt,
-        failing: false,
-    })
-}
-
-/// The pipeline, its modules starting from the gyro biases the state file
-/// holds, if it holds usable ones (a missing or bad file starts afresh),
-/// and that state, for the run to carry on.
-fn resumed<D: I2c>(mut pipeline: Pipeline<D>, state: Option<&Path>) -> (Pipeline<D>, LearntState) {
-    let Some(path) = state else {
-        return (pipeline, LearntState::default());
-    };
-    let loaded = match std::fs::read_to_string(path) {
-        Ok(text) => LearntState::from_toml(&text),
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(LearntState::default()),
-        Err(e) => Err(e.to_string()),
-    };
-    let learnt = match loaded {
-        Ok(learnt) => learnt,
-        Err(e) => {
-            tracing::warn!("ignoring the state file {}: {e}", path.display());
-            return (pipeline, LearntState::default());
-        }
-    };
-    let (biases, refused) = learnt.resumable(node::monotonic_ns(), &BiasKalmanParams::default());
-    for why in refused {
-        tracing::warn!("not resuming from {}: {why}", path.display());
-    }
-    let modules = biases.iter().flatten().count();
-    if modules > 0 {
-        tracing::info!(file = %path.display(), modules, "resuming the modules' learnt gyro biases");
-    }
-    pipeline.resume(biases);
-    (pipeline, learnt)
-}
-
-/// Keeps what the modules learnt in the state file, once a second.
-struct StateFile<'a> {
-    path: &'a Path,
-    learnt: LearntState,
-    failing: bool,
-}
-
-impl StateFile<'_> {
-    fn save(&mut self, now_ns: u64, learnt: [Option<ads::fusion::LearntBias>; 3]) {
-        self.learnt = self.learnt.updated(now_ns, learnt);
-        // Atomically: a crash mid-write leaves the last whole file.
-        let tmp = self.path.with_extension("tmp");
-        let written = std::fs::write(&tmp, self.learnt.to_toml())
-            .and_then(|()| std::fs::rename(&tmp, self.path));
-        match (&written, self.failing) {
-            (Err(e), false) => {
-                tracing::warn!("writing the state file {}: {e}", self.path.display())
-            }
-            (Ok(()), true) => {
-                tracing::info!("the state file {} is written again", self.path.display())
-            }
-            _ => {}
-        }
-        self.failing = written.is_err();
-    }
-}
-
 fn run<D: I2c>(
     node: &iceoryx2::node::Node<iceoryx2::service::ipc::Service>,
-    pipeline: Pipeline<D>,
+    mut pipeline: Pipeline<D>,
     args: &Args,
 ) -> Result<()> {
     let rate_hz = args.rate_hz;
-    let (mut pipeline, learnt) = resumed(pipeline, args.state.as_deref());
-    let mut state = state_file(args.state.as_deref(), learnt);
+    let mut state = args
+        .state
+        .as_deref()
+        .map(|path| StateFile::resume(path, &mut pipeline));
     let shapes = msgs::publisher::<msgs::AdsShape>(node, msgs::service::ADS_SHAPE)
         .map_err(anyhow::Error::msg)?;
     let raw = msgs::publisher::<msgs::AdsImu>(node, msgs::service::ADS_IMU)
