@@ -3,7 +3,7 @@
 //! atomically, and read at start. A missing file starts afresh; a bad, too
 //! old or other boot's one too, with a warning that says why.
 
-use ads::fusion::{BiasKalmanParams, LearntBias};
+use ads::fusion::LearntBias;
 use ads::learnt::LearntState;
 use ads::pipeline::Pipeline;
 use embedded_hal::i2c::I2c;
@@ -23,8 +23,7 @@ impl StateFile {
             tracing::warn!("ignoring the state file {}: {e}", path.display());
             LearntState::default()
         });
-        let (biases, refused) =
-            learnt.resumable(node::monotonic_ns(), &BiasKalmanParams::default());
+        let (biases, refused) = learnt.resumable(node::monotonic_ns(), pipeline.bias_params());
         for why in refused {
             tracing::warn!("not resuming from {}: {why}", path.display());
         }

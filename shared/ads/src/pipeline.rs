@@ -221,6 +221,12 @@ impl<D: I2c> Pipeline<D> {
         })
     }
 
+    /// How the gyro bias estimates learn (and what a resumed one's age
+    /// costs it in certainty).
+    pub fn bias_params(&self) -> &BiasKalmanParams {
+        &self.config.bias
+    }
+
     /// Starts each module still warming up from the gyro bias learnt before
     /// (the caller ages it for the time between), instead of from zero: a
     /// fresh estimate learns only while its module turns slowly, and a tip
