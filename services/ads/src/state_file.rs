@@ -1,19 +1,21 @@
 //! The file where `ads` keeps what its modules learnt (their gyro biases),
 //! so that a restarted service carries on from it: written once a second,
-//! atomically, and read at start. A missing file starts afresh; a bad, too
+//! atomically and off the sampling thread (a write behind a busy disk must
+//! not delay a sample), and read at start. A missing file starts afresh; a bad, too
 //! old or other boot's one too, with a warning that says why.
 
 use ads::fusion::LearntBias;
 use ads::learnt::LearntState;
 use ads::pipeline::Pipeline;
 use embedded_hal::i2c::I2c;
-use std::path::{Path, PathBuf};
+use std::path::Path;
+use std::sync::mpsc::{sync_channel, SyncSender};
 
 pub struct StateFile {
-    path: PathBuf,
     learnt: LearntState,
-    /// The last write failed (logged once until one succeeds).
-    failing: bool,
+    /// To the writer thread; a state it is not ready for is skipped (the
+    /// next second's carries the same and newer).
+    writer: SyncSender<LearntState>,
 }
 
 impl StateFile {
@@ -32,32 +34,36 @@ impl StateFile {
             tracing::info!(file = %path.display(), modules, "resuming the modules' learnt gyro biases");
         }
         pipeline.resume(biases);
-        Self {
-            path: path.to_path_buf(),
-            learnt,
-            failing: false,
-        }
+        let (writer, states) = sync_channel::<LearntState>(1);
+        let path = path.to_path_buf();
+        std::thread::spawn(move || {
+            let mut failing = false;
+            for state in states {
+                failing = write(&path, &state, failing);
+            }
+        });
+        Self { learnt, writer }
     }
 
-    /// Writes what the modules have learnt by `now_ns`; a module with
-    /// nothing now keeps its last entry.
+    /// Keeps what the modules have learnt by `now_ns` (a module with
+    /// nothing now keeps its last entry) and has it written.
     pub fn save(&mut self, now_ns: u64, learnt: [Option<LearntBias>; 3]) {
         self.learnt = self.learnt.updated(now_ns, learnt);
-        // Atomically: a crash mid-write leaves the last whole file.
-        let tmp = self.path.with_extension("tmp");
-        let written = std::fs::write(&tmp, self.learnt.to_toml())
-            .and_then(|()| std::fs::rename(&tmp, &self.path));
-        match (&written, self.failing) {
-            (Err(e), false) => {
-                tracing::warn!("writing the state file {}: {e}", self.path.display())
-            }
-            (Ok(()), true) => {
-                tracing::info!("the state file {} is written again", self.path.display())
-            }
-            _ => {}
-        }
-        self.failing = written.is_err();
+        let _ = self.writer.try_send(self.learnt);
     }
+}
+
+/// Writes `state` atomically (a crash mid-write leaves the last whole
+/// file); whether it failed, logged when that changes.
+fn write(path: &Path, state: &LearntState, failing: bool) -> bool {
+    let tmp = path.with_extension("tmp");
+    let written = std::fs::write(&tmp, state.to_toml()).and_then(|()| std::fs::rename(&tmp, path));
+    match (&written, failing) {
+        (Err(e), false) => tracing::warn!("writing the state file {}: {e}", path.display()),
+        (Ok(()), true) => tracing::info!("the state file {} is written again", path.display()),
+        _ => {}
+    }
+    written.is_err()
 }
 
 fn load(path: &Path) -> Result<LearntState, String> {
