@@ -111,17 +111,20 @@ pub fn calibrate(
 /// The identified numbers a user checks, per DOF.
 fn summary(c: &control::Calibration) -> String {
     let mut text =
-        String::from("dof   mu      P(L) rad  EA N     k N/m    gap@ff mm  gap@adaptive mm\n");
+        String::from("dof   mu      P(L) rad  EA N     k N/m    gap@ff mm  gap@adaptive mm  servo Hz  damping  settles ms\n");
     for (d, dof) in c.dofs.iter().enumerate() {
         let m = &dof.capstan;
         text += &format!(
-            "{d}     {:.4}  {:+.3}    {:<8.0} {:<8.1} {:.3}      {:.3}\n",
+            "{d}     {:.4}  {:+.3}    {:<8.0} {:<8.1} {:.3}      {:.3}            {:<9.2} {:<8.3} {:.1}\n",
             m.mu,
             m.penalty.at(m.length_m),
             m.ea_n,
             m.k_distal_n_per_m,
             2e3 * dof.feedforward.half_gap_m(),
             2e3 * dof.adaptive_start.half_gap_m(),
+            dof.servo.natural_hz,
+            dof.servo.damping,
+            1e3 * dof.servo.lag_decay_s(),
         );
     }
     text

@@ -82,6 +82,12 @@ fn live_calibration_recovers_the_physics_and_agrees_with_the_offline_protocol() 
             0.05,
         );
         within("EA", l.capstan.ea_n, chain.ea_n, 0.25);
+        let board = plant::motor::ServoParams::default();
+        within("servo frequency", l.servo.natural_hz, board.natural_hz, 0.1);
+        within("servo damping", l.servo.damping, board.damping, 0.1);
+        // Live the board acts on a command a cycle later than offline.
+        let (l_s, o_s) = (l.servo.lag_decay_s(), o.servo.lag_decay_s());
+        within("servo settling vs offline", l_s, o_s, 0.1);
         // Against the offline protocol: the same sweeps, sensed by the
         // IMUs and fusion instead of the measurement model.
         within("mu vs offline", l.capstan.mu, o.capstan.mu, 0.03);

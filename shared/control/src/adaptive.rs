@@ -97,7 +97,7 @@ impl AdaptiveDof {
             gains,
             // The tracker's integral is `-lambda * int(e)`.
             distal: DistalTracker::new(cal.lookup.clone(), gains.lambda_per_s),
-            position: PositionLoop::new(gains.position),
+            position: PositionLoop::new(gains.position, cal.servo.lag_decay_s()),
             phi: phi_start,
             phi_start,
             d_mm_per_s: 0.0,

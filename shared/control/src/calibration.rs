@@ -3,6 +3,7 @@
 //! capstan model. Produced by identification on the rig, never typed in.
 
 use crate::lookup::LookupTable;
+use models::servo::ServoModel;
 use models::{CapstanModel, HysteresisParams};
 use serde::{Deserialize, Serialize};
 
@@ -18,6 +19,10 @@ pub struct DofCalibration {
     pub adaptive_start: HysteresisParams,
     /// The discrete static model (mu, P(L), EA, T0, bending stiffness).
     pub capstan: CapstanModel,
+    /// The board's position servo, fitted to steps of its set-point: its
+    /// settling time is how long the position loop lets it traverse before
+    /// a shortfall counts as the load's.
+    pub servo: ServoModel,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -67,6 +72,9 @@ impl DofCalibration {
         {
             return Err(format!("lookup: {v} is not a finite value"));
         }
+        check("servo.natural_hz", self.servo.natural_hz, 0.5, 200.0)?;
+        check("servo.damping", self.servo.damping, 0.2, 3.0)?;
+        check("servo.delay_s", self.servo.delay_s, -0.002, 0.05)?;
         let m = &self.capstan;
         check("capstan.mu", m.mu, 0.0, 2.0)?;
         check("capstan.length_m", m.length_m, 0.01, 5.0)?;
@@ -125,6 +133,11 @@ pub(crate) fn test_calibration() -> Calibration {
             ea_n: 3000.0,
             t0_n: 1.0,
             k_distal_n_per_m: 400.0,
+        },
+        servo: ServoModel {
+            natural_hz: 15.0,
+            damping: 0.8,
+            delay_s: 0.0,
         },
     };
     Calibration {

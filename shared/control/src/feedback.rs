@@ -4,7 +4,9 @@
 
 use crate::gains::LoopGains;
 use crate::position_loop::PositionLoop;
-use crate::{inputs_finite, AxisSetpoint, Command, Controller, Measurements, Reference, Scheme};
+use crate::{
+    inputs_finite, AxisSetpoint, Calibration, Command, Controller, Measurements, Reference, Scheme,
+};
 
 pub struct Feedback {
     loops: [PositionLoop; 2],
@@ -12,9 +14,10 @@ pub struct Feedback {
 }
 
 impl Feedback {
-    pub fn new(gains: LoopGains) -> Self {
+    /// Of the calibration it uses only the board servo's settling.
+    pub fn new(cal: &Calibration, gains: LoopGains) -> Self {
         Self {
-            loops: [PositionLoop::new(gains); 2],
+            loops: PositionLoop::per_axis(gains, cal),
             last: None,
         }
     }

@@ -21,7 +21,7 @@ impl Feedforward {
         Self {
             params: [cal.dofs[0].feedforward, cal.dofs[1].feedforward],
             inverse: None,
-            loops: [PositionLoop::new(gains); 2],
+            loops: PositionLoop::per_axis(gains, cal),
             previous_m: [0.0; 2],
             last: None,
         }

@@ -161,7 +161,7 @@ pub trait Controller: Send {
 /// Builds a scheme from its calibration and tuned gains.
 pub fn build(scheme: Scheme, cal: &Calibration, gains: &Gains) -> Box<dyn Controller> {
     match scheme {
-        Scheme::Feedback => Box::new(feedback::Feedback::new(gains.feedback)),
+        Scheme::Feedback => Box::new(feedback::Feedback::new(cal, gains.feedback)),
         Scheme::Feedforward => Box::new(feedforward::Feedforward::new(cal, gains.feedforward)),
         Scheme::Adaptive => Box::new(adaptive::Adaptive::new(cal, gains.adaptive)),
         Scheme::Mixed => Box::new(mixed::Mixed::new(cal, gains.mixed)),

@@ -128,7 +128,7 @@ impl MixedDof {
             compliance_scale: 1.0,
             offset_m: 0.0,
             dahl: Dahl::new(1.0, 1.0),
-            position: PositionLoop::new(gains.position),
+            position: PositionLoop::new(gains.position, cal.servo.lag_decay_s()),
             load_filter: SecondOrderFilter::new(gains.load_filter_s),
             branch: Branch::Unseen,
             last_reversal_s: f64::NEG_INFINITY,

@@ -10,7 +10,7 @@
 
 use crate::filter::SecondOrderFilter;
 use crate::gains::LoopGains;
-use crate::AxisSetpoint;
+use crate::{AxisSetpoint, Calibration};
 
 /// The longest cycle the integral integrates over. A late cycle's error
 /// was measured once, after the servo had followed the held set-point for
@@ -53,7 +53,10 @@ pub struct PositionLoop {
     /// The proportional action coming back after a traverse that ended
     /// with the servo short of the target.
     p_ramp: Option<Ramp>,
-    /// How long that ramp lasts: [`P_RAMP_S`].
+    /// The board servo's settling time: how long a traverse goes on once
+    /// the set-point has arrived.
+    settle_s: f64,
+    /// How long that ramp lasts: the settling time again.
     p_ramp_s: f64,
 }
 
@@ -73,22 +76,20 @@ struct Traverse {
     set_point_arrived: bool,
 }
 
-/// The servo's time to arrive once its set-point has: the rig's board
-/// servo (15 Hz, damped at 0.8) settles within 1 % of a step in 45 ms, and
-/// its lag behind a move at the slew limit (1.7 mm) decays as fast. A servo
-/// not there by then is held back by the load, which is the loop's to
-/// correct. With 30 ms the servo was still 0.3 mm short after a late cycle
-/// had stepped the set-point, and the proportional action pushed it past.
-const SETTLE_S: f64 = 0.045;
-
-/// How long the proportional action takes to come back in full after a
-/// traverse the load ended short: the servo's settling time again. Back
-/// in one step, kp times the shortfall (0.3 mm at a reversal, where the
-/// tension feed-forward lags the load) kicked the set-point past the
-/// target; a stall during the kick held it there and the tip left the
-/// dead zone (worst of 40 stall phases +15 % MSE with kp 2.3, +4 % with
-/// the ramp).
-const P_RAMP_S: f64 = SETTLE_S;
+// How long a traverse lasts once the set-point has arrived: the time the
+// servo's lag takes to decay to 5 %, from the servo the calibration fitted
+// (`ServoModel::lag_decay_s`, 37-40 ms for the simulated board). A servo
+// not there by then is held back by the load, which is the loop's to
+// correct. With 30 ms (a fixed time then) the servo was still 0.3 mm short
+// after a late cycle had stepped the set-point, and the proportional
+// action pushed it past.
+//
+// The proportional action then comes back over the settling time again,
+// after a traverse the load ended short. Back in one step, kp times the
+// shortfall (0.3 mm at a reversal, where the tension feed-forward lags the
+// load) kicked the set-point past the target; a stall during the kick held
+// it there and the tip left the dead zone (worst of 40 stall phases +15 %
+// MSE with kp 2.3, +4 % with the ramp).
 
 /// The share of the proportional action let through, rising linearly.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -106,10 +107,10 @@ impl Ramp {
 }
 
 impl Traverse {
-    fn toward(jump_m: f64) -> Self {
+    fn toward(jump_m: f64, settle_s: f64) -> Self {
         Self {
             toward: jump_m.signum(),
-            settle_left_s: SETTLE_S,
+            settle_left_s: settle_s,
             set_point_arrived: false,
         }
     }
@@ -125,7 +126,9 @@ impl Traverse {
 }
 
 impl PositionLoop {
-    pub fn new(gains: LoopGains) -> Self {
+    /// A loop around a servo that settles in `servo_settle_s` (the
+    /// calibration's).
+    pub fn new(gains: LoopGains, servo_settle_s: f64) -> Self {
         Self {
             gains,
             fp: SecondOrderFilter::new(gains.output_filter_s),
@@ -146,8 +149,16 @@ impl PositionLoop {
             last_setpoint_m: None,
             traverse: None,
             p_ramp: None,
-            p_ramp_s: P_RAMP_S,
+            settle_s: servo_settle_s,
+            p_ramp_s: servo_settle_s,
         }
+    }
+
+    /// One loop per axis, each around its own servo.
+    pub fn per_axis(gains: LoopGains, cal: &Calibration) -> [Self; 2] {
+        cal.dofs
+            .each_ref()
+            .map(|d| Self::new(gains, d.servo.lag_decay_s()))
     }
 
     /// Makes the next set-point equal `last_setpoint_m` (the command of the
@@ -210,7 +221,7 @@ impl PositionLoop {
         let jumped = announced || target_rate_m_per_s.abs() > MAX_RATE_M_PER_S;
         if jumped {
             let from_m = self.last_setpoint_m.unwrap_or(filtered);
-            self.traverse = Some(Traverse::toward(target_m - from_m));
+            self.traverse = Some(Traverse::toward(target_m - from_m, self.settle_s));
             self.p_ramp = None;
         }
         let traversing = self.traversing(error, dt_s);
@@ -369,7 +380,7 @@ mod tests {
 
     #[test]
     fn take_over_continues_from_the_last_set_point() {
-        let mut l = PositionLoop::new(gains());
+        let mut l = PositionLoop::new(gains(), settle_s());
         for _ in 0..100 {
             l.step(4e-3, 0.0, 4e-3, 1e-3);
         }
@@ -384,7 +395,7 @@ mod tests {
         assert!((first - 4.7e-3).abs() < 1e-12, "{first}");
         let second = l.step(4e-3, 0.0, 4e-3, 1e-3);
         assert!((second - first).abs() < 2e-5, "no jump after: {second}");
-        let mut own = PositionLoop::new(gains());
+        let mut own = PositionLoop::new(gains(), settle_s());
         for _ in 0..100 {
             own.step(4e-3, 0.0, 4e-3, 1e-3);
         }
@@ -417,7 +428,7 @@ mod tests {
     #[test]
     fn a_take_over_fades_no_faster_than_its_speed_bound() {
         let dt = 1e-3;
-        let mut l = PositionLoop::new(pass_through());
+        let mut l = PositionLoop::new(pass_through(), settle_s());
         // The replaced scheme commanded 5 mm more than this loop wants.
         l.take_over(&AxisSetpoint {
             position_m: 6e-3,
@@ -452,7 +463,7 @@ mod tests {
     #[test]
     fn the_set_point_moves_no_faster_than_the_guard_allows() {
         let dt = 1e-3;
-        let mut l = PositionLoop::new(pass_through());
+        let mut l = PositionLoop::new(pass_through(), settle_s());
         assert_eq!(l.step(1e-3, 0.0, 1e-3, dt), 1e-3);
         // A 2 mm jump of the target (a gap crossed by a model's inverse).
         let out: Vec<f64> = (0..40).map(|_| l.step(3e-3, 0.0, 1e-3, dt)).collect();
@@ -472,7 +483,7 @@ mod tests {
             ki_per_s: 20.0,
             ..pass_through()
         };
-        let mut l = PositionLoop::new(integrating);
+        let mut l = PositionLoop::new(integrating, settle_s());
         l.step(0.0, 0.0, 0.0, dt);
         // A 6 mm jump, the tendon not moving at all while the set-point
         // slews toward it (60 ms): the integral stays where it was.
@@ -512,13 +523,26 @@ mod tests {
         }
     }
 
+    /// The test servo's settling time.
+    fn settle_s() -> f64 {
+        models::servo::ServoModel {
+            natural_hz: 15.0,
+            damping: 0.8,
+            delay_s: 0.0,
+        }
+        .lag_decay_s()
+    }
+
     /// A loop with proportional gain `kp` alone and the servo, at rest on
     /// `target_m` for 10 ms.
     fn at_rest_on(target_m: f64, kp: f64) -> (PositionLoop, Servo) {
-        let mut l = PositionLoop::new(LoopGains {
-            kp,
-            ..pass_through()
-        });
+        let mut l = PositionLoop::new(
+            LoopGains {
+                kp,
+                ..pass_through()
+            },
+            settle_s(),
+        );
         let mut servo = Servo::at(target_m);
         for _ in 0..10 {
             let sp = l.step(target_m, 0.0, servo.position_m, 1e-3);
@@ -563,17 +587,20 @@ mod tests {
     fn a_servo_held_short_of_a_jumped_target_is_corrected_after_the_traverse() {
         let dt = 1e-3;
         let kp = 1.0;
-        let mut l = PositionLoop::new(LoopGains {
-            kp,
-            ..pass_through()
-        });
+        let mut l = PositionLoop::new(
+            LoopGains {
+                kp,
+                ..pass_through()
+            },
+            settle_s(),
+        );
         l.step(0.0, 0.0, 0.0, dt);
         // A 1 mm jump; the load holds the servo 0.3 mm short of it.
         let out: Vec<f64> = (0..200)
             .map(|k| l.step(1e-3, if k == 0 { 1e-3 / dt } else { 0.0 }, 0.7e-3, dt))
             .collect();
-        let traverse_cycles = ((1e-3 / guard::MAX_SPEED_M_PER_S + SETTLE_S) / dt) as usize;
-        let ramp_cycles = (P_RAMP_S / dt) as usize;
+        let traverse_cycles = ((1e-3 / guard::MAX_SPEED_M_PER_S + settle_s()) / dt) as usize;
+        let ramp_cycles = (settle_s() / dt) as usize;
         assert!(out[..traverse_cycles - 1]
             .iter()
             .all(|&sp| sp <= 1e-3 + 1e-12));
@@ -582,7 +609,7 @@ mod tests {
             .windows(2)
             .map(|w| w[1] - w[0])
             .fold(0.0, f64::max);
-        let ramp_step_m = kp * 0.3e-3 * dt / P_RAMP_S;
+        let ramp_step_m = kp * 0.3e-3 * dt / settle_s();
         assert!(fastest <= ramp_step_m + 1e-12, "{fastest} m in one cycle");
         let back = traverse_cycles + ramp_cycles + 5;
         assert!(
@@ -634,7 +661,7 @@ mod tests {
         };
         // Measured: the tendon stays 4 um short with the ramp; 0.16 mm past
         // with the proportional action back in one step.
-        assert!(worst(P_RAMP_S) < 0.01e-3, "{} m past", worst(P_RAMP_S));
+        assert!(worst(settle_s()) < 0.01e-3, "{} m past", worst(settle_s()));
         assert!(
             worst(0.0) > 0.1e-3,
             "without the ramp: {} m past",
@@ -670,10 +697,13 @@ mod tests {
     #[test]
     fn a_late_cycle_integrates_no_more_than_a_slow_one() {
         let integral_after = |late_s: f64| {
-            let mut l = PositionLoop::new(LoopGains {
-                ki_per_s: 30.0,
-                ..pass_through()
-            });
+            let mut l = PositionLoop::new(
+                LoopGains {
+                    ki_per_s: 30.0,
+                    ..pass_through()
+                },
+                settle_s(),
+            );
             l.step(1e-3, 0.0, 1e-3, 1e-3);
             // The servo 0.3 mm short, seen once after the cycle.
             l.step(1e-3, 0.0, 0.7e-3, late_s);
@@ -689,7 +719,7 @@ mod tests {
     #[test]
     fn a_take_over_starts_from_the_replaced_command_not_the_shadow() {
         let dt = 1e-3;
-        let mut l = PositionLoop::new(pass_through());
+        let mut l = PositionLoop::new(pass_through(), settle_s());
         // Shadowing, this loop computed 1 mm; the holder commanded 6 mm.
         for _ in 0..10 {
             l.step(1e-3, 0.0, 1e-3, dt);

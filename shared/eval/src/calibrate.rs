@@ -8,6 +8,7 @@ use control::lookup::{LookupError, LookupTable};
 use control::reference::{RandomSmoothReference, ReferenceShape};
 use control::{Calibration, DofCalibration};
 use models::identify::{self, ElongationSample, IdentifyError, TensionSample};
+use models::servo::{self, ServoModel, ServoSample, StepRecord};
 use models::{CapstanModel, Direction};
 use plant::{AdsParams, AxisCommand, ConfigSchedule, Endoscope, EndoscopeKind, Rig, Tool};
 
@@ -166,6 +167,74 @@ fn record_lookup(
         LookupTable::new(th, chi, t)
     };
     Ok([table(0)?, table(1)?])
+}
+
+/// The set-point steps of the servo sweep: up and down between these, each
+/// moved at the command guard's slew limit (as every command is) and held.
+const SERVO_STEP_LOW_M: f64 = 2e-3;
+const SERVO_STEP_HIGH_M: f64 = 5e-3;
+const SERVO_STEPS: usize = 4;
+const SERVO_HOLD_S: f64 = 0.5;
+/// Time to reach the first step's start from wherever the motor is, and to
+/// come to rest there.
+const SERVO_LEAD_IN_S: f64 = 0.6;
+/// Of the rest before each step, what its record keeps.
+const SERVO_REST_BEFORE_S: f64 = 0.05;
+
+/// Steps of the proximal position on the detached bending section (the
+/// lightest load the bench has): each axis's servo fitted to them.
+fn servo_models(
+    bench: &mut dyn Bench,
+    kind: EndoscopeKind,
+    tool: Tool,
+    seed: u64,
+) -> Result<[ServoModel; 2], CalibrationError> {
+    let setup = SweepSetup {
+        kind,
+        tool,
+        length_m: 0.04,
+        phi_l_deg: 0.0,
+        seed,
+    };
+    let step_m = SERVO_STEP_HIGH_M - SERVO_STEP_LOW_M;
+    let move_s = step_m / guard::MAX_SPEED_M_PER_S;
+    let period_s = move_s + SERVO_HOLD_S;
+    let setpoint = |t: f64| {
+        let since = t - SERVO_LEAD_IN_S;
+        if since < 0.0 {
+            return SERVO_STEP_LOW_M;
+        }
+        let n = (since / period_s) as usize;
+        let moved = ((since - n as f64 * period_s) / move_s).min(1.0) * step_m;
+        if n.is_multiple_of(2) {
+            SERVO_STEP_LOW_M + moved
+        } else {
+            SERVO_STEP_HIGH_M - moved
+        }
+    };
+    let duration_s = SERVO_LEAD_IN_S + SERVO_STEPS as f64 * period_s;
+    let s = bench.sweep(&setup, &setpoint, duration_s)?;
+    let axis = |dof: usize| -> Result<ServoModel, CalibrationError> {
+        let records: Vec<StepRecord> = (0..SERVO_STEPS)
+            .map(|n| {
+                let starts_s = SERVO_LEAD_IN_S + n as f64 * period_s;
+                let window = (starts_s - SERVO_REST_BEFORE_S)..(starts_s + period_s);
+                let samples = s
+                    .steps
+                    .iter()
+                    .filter(|st| window.contains(&st.time_s))
+                    .map(|st| ServoSample {
+                        time_s: st.time_s,
+                        setpoint_m: setpoint(st.time_s),
+                        position_m: st.chi_in_m[dof],
+                    })
+                    .collect();
+                StepRecord { samples }
+            })
+            .collect();
+        Ok(servo::fit_servo(&records)?)
+    };
+    Ok([axis(0)?, axis(1)?])
 }
 
 /// A sequence of angles made continuous: each step taken the short way round.
@@ -360,12 +429,13 @@ pub struct Protocol {
 }
 
 /// The sweeps [`calibrate_on`] runs, in order, for a progress report.
-pub const SWEEPS: usize = 1 + LENGTHS_M.len() * SWEEP_ANGLES_DEG.len() + 2 + 2;
+pub const SWEEPS: usize = 1 + 1 + LENGTHS_M.len() * SWEEP_ANGLES_DEG.len() + 2 + 2;
 
 /// Runs the whole protocol on `bench`.
 pub fn calibrate_on(bench: &mut dyn Bench, p: &Protocol) -> Result<Calibration, CalibrationError> {
     let (kind, tool, seed) = (p.kind, p.tool, p.seed);
     let lookup = record_lookup(bench, kind, tool, seed)?;
+    let servo = servo_models(bench, kind, tool, seed + 300)?;
     let fit = identify::fit_capstan(&tension_samples(bench, kind, tool, &lookup, seed + 1)?)?;
     let length_m = kind.length_m();
     let first_guess = CapstanModel {
@@ -398,6 +468,7 @@ pub fn calibrate_on(bench: &mut dyn Bench, p: &Protocol) -> Result<Calibration, 
             lookup: lookup[d].clone(),
             feedforward: ff[d],
             adaptive_start: ad[d],
+            servo: servo[d],
         })
     };
     Ok(Calibration {
@@ -458,5 +529,13 @@ mod tests {
         );
         // The gap identified at 180 deg is wider than at 160 deg.
         assert!(cal.dofs[0].adaptive_start.half_gap_m() > cal.dofs[0].feedforward.half_gap_m());
+        // The board servo, as the lightly loaded bench sees it.
+        let board = plant::motor::ServoParams::default();
+        for dof in &cal.dofs {
+            let s = dof.servo;
+            assert!((s.natural_hz / board.natural_hz - 1.0).abs() < 0.1, "{s:?}");
+            assert!((s.damping / board.damping - 1.0).abs() < 0.1, "{s:?}");
+            assert!(s.delay_s.abs() < 2e-3, "{s:?}");
+        }
     }
 }

@@ -7,6 +7,8 @@
 //! - [`dahl`]: the simplified Dahl friction model, coupled to the capstan
 //!   model through the Coulomb level.
 //! - [`identify`]: fitting all of the above from calibration sweeps.
+//! - [`servo`]: the motor board servo as a second-order loop, identified
+//!   from set-point steps, and its settling time.
 //!
 //! Everything here is pure: no I/O, no clocks, no randomness.
 
@@ -15,6 +17,7 @@ pub mod dahl;
 pub mod hysteresis;
 pub mod identify;
 pub mod optimize;
+pub mod servo;
 
 pub use capstan::{CapstanModel, Direction, LengthPenalty};
 pub use dahl::Dahl;
