@@ -41,39 +41,7 @@ enum Command {
     /// them in turn (or one, `--scheme`) on a live system of processes
     /// started for it, switching its controller between runs; `--live
     /// --attach` on the running system (e.g. the deployed one, sim profile).
-    Experiment {
-        #[command(flatten)]
-        place: Place,
-        /// Live: run on the system already running (`--domain`,
-        /// `--ipc-root`; default: the deployed one) instead of starting one.
-        /// Its rig and reference must run the scenario and seed given here.
-        #[arg(long, requires = "live")]
-        attach: bool,
-        #[command(flatten)]
-        target: target::Target,
-        #[arg(long)]
-        scenario: Option<PathBuf>,
-        #[arg(long, default_value_t = 1)]
-        seed: u64,
-        /// Live: only this scheme (default: all four in turn).
-        #[arg(long)]
-        scheme: Option<Scheme>,
-        /// Live: seconds of scenario time to run and score per scheme
-        /// (default: the scenario's length).
-        #[arg(long)]
-        duration: Option<f64>,
-        /// Live: the MCAP log (default: `capstan.mcap` in the system's run
-        /// folder).
-        #[arg(long)]
-        log: Option<PathBuf>,
-        /// The calibration file (default live: the simulated rig's,
-        /// `data/calibration-sim.toml`, which the offline comparison also
-        /// uses; default offline: the offline protocol's, run at start).
-        #[arg(long)]
-        calibration: Option<PathBuf>,
-        #[command(flatten)]
-        outputs: Outputs,
-    },
+    Experiment(ExperimentArgs),
     /// Score the runs an MCAP log holds (a live experiment's, or a session
     /// of the deployed system) as the live experiment does: a line per run,
     /// the metrics of each whole one, the figures of each scheme's kept run.
@@ -100,20 +68,7 @@ enum Command {
     /// clock stamps moved to now, in a domain of their own (refused where a
     /// service other than a logger runs), for `echo`, `status`, a logger or
     /// a viewer to watch a recorded session; Ctrl-C stops it.
-    Replay {
-        log: PathBuf,
-        #[arg(long, default_value = "replay")]
-        domain: String,
-        /// The folder of the domain's iceoryx2 files (default: iceoryx2's own).
-        #[arg(long)]
-        ipc_root: Option<PathBuf>,
-        /// Times as fast as logged.
-        #[arg(long, default_value_t = 1.0)]
-        speed: f64,
-        /// Only these topics (comma-separated, e.g. `ads/shape,config/state`).
-        #[arg(long, value_delimiter = ',')]
-        topic: Vec<String>,
-    },
+    Replay(ReplayArgs),
     /// Start rig-sim and every service as a local development system; Ctrl-C stops it.
     Up {
         #[arg(long, default_value = "capstan")]
@@ -237,6 +192,57 @@ pub struct Outputs {
     pub gains: Option<PathBuf>,
 }
 
+#[derive(clap::Args)]
+struct ExperimentArgs {
+    #[command(flatten)]
+    place: Place,
+    /// Live: run on the system already running (`--domain`,
+    /// `--ipc-root`; default: the deployed one) instead of starting one.
+    /// Its rig and reference must run the scenario and seed given here.
+    #[arg(long, requires = "live")]
+    attach: bool,
+    #[command(flatten)]
+    target: target::Target,
+    #[arg(long)]
+    scenario: Option<PathBuf>,
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Live: only this scheme (default: all four in turn).
+    #[arg(long)]
+    scheme: Option<Scheme>,
+    /// Live: seconds of scenario time to run and score per scheme
+    /// (default: the scenario's length).
+    #[arg(long)]
+    duration: Option<f64>,
+    /// Live: the MCAP log (default: `capstan.mcap` in the system's run
+    /// folder).
+    #[arg(long)]
+    log: Option<PathBuf>,
+    /// The calibration file (default live: the simulated rig's,
+    /// `data/calibration-sim.toml`, which the offline comparison also
+    /// uses; default offline: the offline protocol's, run at start).
+    #[arg(long)]
+    calibration: Option<PathBuf>,
+    #[command(flatten)]
+    outputs: Outputs,
+}
+
+#[derive(clap::Args)]
+struct ReplayArgs {
+    log: PathBuf,
+    #[arg(long, default_value = "replay")]
+    domain: String,
+    /// The folder of the domain's iceoryx2 files (default: iceoryx2's own).
+    #[arg(long)]
+    ipc_root: Option<PathBuf>,
+    /// Times as fast as logged.
+    #[arg(long, default_value_t = 1.0)]
+    speed: f64,
+    /// Only these topics (comma-separated, e.g. `ads/shape,config/state`).
+    #[arg(long, value_delimiter = ',')]
+    topic: Vec<String>,
+}
+
 fn main() -> Result<()> {
     match Cli::parse().command {
         Command::Scenario { which } => {
@@ -248,40 +254,7 @@ fn main() -> Result<()> {
             print!("{}", s.to_commented_toml());
             Ok(())
         }
-        Command::Experiment {
-            place,
-            scenario,
-            seed,
-            scheme,
-            duration,
-            log,
-            calibration,
-            attach,
-            target,
-            outputs,
-        } => match place.kind() {
-            BenchKind::Offline => {
-                offline::experiment(scenario.as_deref(), seed, calibration.as_deref(), &outputs)
-            }
-            BenchKind::Live => {
-                if !attach && target.given() {
-                    anyhow::bail!("--domain and --ipc-root name a running system: add --attach");
-                }
-                if attach && log.is_some() {
-                    anyhow::bail!("--log: an attached system's own logger writes the log");
-                }
-                let schemes = scheme.map_or(Scheme::ALL.to_vec(), |s| vec![s]);
-                let args = live::LiveArgs {
-                    scheme: schemes[0],
-                    seed,
-                    scenario,
-                    log,
-                    calibration,
-                };
-                let attached = attach.then(|| target.domain()).transpose()?;
-                live::experiment(&args, &schemes, duration, attached.as_ref(), &outputs)
-            }
-        },
+        Command::Experiment(args) => experiment(args),
         Command::Study {
             subjects,
             trials,
@@ -317,20 +290,7 @@ fn main() -> Result<()> {
             json.as_deref(),
             plots.as_deref(),
         ),
-        Command::Replay {
-            log,
-            domain,
-            ipc_root,
-            speed,
-            topic,
-        } => {
-            let domain = node::Domain::new(&domain)?;
-            let domain = match ipc_root {
-                Some(root) => domain.with_root(root)?,
-                None => domain,
-            };
-            replay::replay(&log, &domain, speed, &topic)
-        }
+        Command::Replay(args) => replay(args),
         Command::Up { domain, live } => live::up(&domain, &live),
         Command::Status { target, json } => inspect::status(&target.domain()?, json),
         Command::Fault { command, target } => fault::run(command, &target.domain()?),
@@ -340,4 +300,40 @@ fn main() -> Result<()> {
             count,
         } => inspect::echo(&target.domain()?, &topic, count),
     }
+}
+
+fn experiment(a: ExperimentArgs) -> Result<()> {
+    if matches!(a.place.kind(), BenchKind::Offline) {
+        return offline::experiment(
+            a.scenario.as_deref(),
+            a.seed,
+            a.calibration.as_deref(),
+            &a.outputs,
+        );
+    }
+    if !a.attach && a.target.given() {
+        anyhow::bail!("--domain and --ipc-root name a running system: add --attach");
+    }
+    if a.attach && a.log.is_some() {
+        anyhow::bail!("--log: an attached system's own logger writes the log");
+    }
+    let schemes = a.scheme.map_or(Scheme::ALL.to_vec(), |s| vec![s]);
+    let attached = a.attach.then(|| a.target.domain()).transpose()?;
+    let args = live::LiveArgs {
+        scheme: schemes[0],
+        seed: a.seed,
+        scenario: a.scenario,
+        log: a.log,
+        calibration: a.calibration,
+    };
+    live::experiment(&args, &schemes, a.duration, attached.as_ref(), &a.outputs)
+}
+
+fn replay(a: ReplayArgs) -> Result<()> {
+    let domain = node::Domain::new(&a.domain)?;
+    let domain = match a.ipc_root {
+        Some(root) => domain.with_root(root)?,
+        None => domain,
+    };
+    replay::replay(&a.log, &domain, a.speed, &a.topic)
 }

@@ -61,71 +61,24 @@ fn main() -> Result<()> {
     let epoch_ns = args.epoch.epoch_ns();
     let domain = args.service.domain()?;
     let node = node::open_node(&domain, "rig-sim")?;
-    let truth =
-        msgs::publisher::<msgs::Truth>(&node, msgs::service::TRUTH).map_err(anyhow::Error::msg)?;
     let bench = args.bench_length_m.zip(args.bench_phi_l_deg);
-    let bench_out = match bench {
-        Some(_) => Some(
-            msgs::publisher::<msgs::BenchReading>(&node, msgs::service::BENCH_READING)
-                .map_err(anyhow::Error::msg)?,
-        ),
-        None => None,
-    };
-    // A bench stays where it is laid out; the endoscope follows the runs.
-    let mut runs = match bench {
-        None => Some(msgs::run::RunFollower::open(&node, epoch_ns).map_err(anyhow::Error::msg)?),
-        Some(_) => None,
-    };
+    let mut ports = Ports::open(&node, bench.is_some(), epoch_ns)?;
     let rig = rig(&scenario, bench, epoch_ns, args.seed);
     let noise = board_link::LineNoise::new(args.line_noise_per_mille, args.seed);
     let mut link = board_link::BoardLink::open(&args.link, rig)?.with_line_noise(noise);
     let mut sensors = i2c_server::SimulatedAds::new(args.seed);
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
     let i2c = sensors.serve(domain.clone(), std::sync::Arc::clone(&stop));
-    let faults = msgs::server::<msgs::fault::FaultRequest, msgs::fault::FaultReply>(
-        &node,
-        msgs::service::SIM_FAULT,
-    )
-    .map_err(anyhow::Error::msg)?;
     tracing::info!(link = %args.link.display(), domain = %domain, "rig-sim ready");
     node::systemd::notify_ready();
-    let mut watchdog = node::Watchdog::from_env();
-    let start = Instant::now();
-    let mut ticker = node::Ticker::new(PERIOD);
-    let mut seq = 0u64;
-    let mut last = Duration::ZERO;
-    // Until SIGTERM or SIGINT.
-    while node::keep_running(&node, Duration::ZERO) {
-        let now = start.elapsed();
-        // The plant advances by the time that really passed, so its clock
-        // (and the schedule) keeps pace with the wall after a late cycle.
-        let dt_s = (now - last).as_secs_f64().clamp(0.2e-3, MAX_STEP_S);
-        last = now;
-        if let Some(epoch_ns) = runs.as_mut().and_then(|r| r.poll()) {
-            let in_s = -node::scenario_time_s(epoch_ns, node::monotonic_ns());
-            link.rerun(&scenario.schedule(), in_s);
-            tracing::info!(in_s, "the next run: the tube returns to its start");
-        }
-        inject_faults(&faults, &mut link, &sensors, now);
-        let t = link.cycle(now, dt_s);
-        sensors.update(now.as_secs_f64(), &t);
-        seq += 1;
-        let run_epoch_ns = runs.as_ref().map_or(epoch_ns, |r| r.epoch_ns());
-        let sample = truth_sample(seq, node::monotonic_ns(), run_epoch_ns, &t);
-        if let Ok(s) = truth.loan_uninit() {
-            let _ = s.write_payload(sample).send();
-        }
-        if let Some(out) = &bench_out {
-            let b = link.bench_reading();
-            let _ = out.send_copy(msgs::BenchReading {
-                header: sample.header,
-                chi_out_m: b.chi_out_m,
-                t_out_n: b.t_out_n,
-            });
-        }
-        watchdog.tick();
-        ticker.wait();
-    }
+    run(
+        &node,
+        &scenario,
+        epoch_ns,
+        &mut ports,
+        &mut link,
+        &mut sensors,
+    );
     tracing::info!(stats = ?link.stats(), "rig-sim stopping");
     stop.store(true, std::sync::atomic::Ordering::Relaxed);
     match i2c.join() {
@@ -137,6 +90,90 @@ fn main() -> Result<()> {
     Ok(())
 }
 
+/// What rig-sim talks to besides the board link and the I2C bus.
+struct Ports {
+    truth: Publisher<msgs::Truth>,
+    /// The bench instruments, when laid out as the calibration bench.
+    bench: Option<Publisher<msgs::BenchReading>>,
+    /// The runs the endoscope follows; a bench stays where it is laid out.
+    runs: Option<msgs::run::RunFollower>,
+    faults: FaultServer,
+}
+
+impl Ports {
+    fn open(node: &Node, bench: bool, epoch_ns: u64) -> Result<Self> {
+        let e = anyhow::Error::msg;
+        Ok(Self {
+            truth: msgs::publisher(node, msgs::service::TRUTH).map_err(e)?,
+            bench: match bench {
+                true => Some(msgs::publisher(node, msgs::service::BENCH_READING).map_err(e)?),
+                false => None,
+            },
+            runs: match bench {
+                false => Some(msgs::run::RunFollower::open(node, epoch_ns).map_err(e)?),
+                true => None,
+            },
+            faults: msgs::server(node, msgs::service::SIM_FAULT).map_err(e)?,
+        })
+    }
+
+    /// This cycle's truth, and the bench's reading when there is a bench.
+    fn publish(&self, sample: msgs::Truth, link: &mut board_link::BoardLink) {
+        if let Ok(s) = self.truth.loan_uninit() {
+            let _ = s.write_payload(sample).send();
+        }
+        if let Some(out) = &self.bench {
+            let b = link.bench_reading();
+            let _ = out.send_copy(msgs::BenchReading {
+                header: sample.header,
+                chi_out_m: b.chi_out_m,
+                t_out_n: b.t_out_n,
+            });
+        }
+    }
+}
+
+/// The board's cycles, until SIGTERM or SIGINT.
+fn run(
+    node: &Node,
+    scenario: &eval::Scenario,
+    epoch_ns: u64,
+    ports: &mut Ports,
+    link: &mut board_link::BoardLink,
+    sensors: &mut i2c_server::SimulatedAds,
+) {
+    let mut watchdog = node::Watchdog::from_env();
+    let start = Instant::now();
+    let mut ticker = node::Ticker::new(PERIOD);
+    let mut seq = 0u64;
+    let mut last = Duration::ZERO;
+    while node::keep_running(node, Duration::ZERO) {
+        let now = start.elapsed();
+        // The plant advances by the time that really passed, so its clock
+        // (and the schedule) keeps pace with the wall after a late cycle.
+        let dt_s = (now - last).as_secs_f64().clamp(0.2e-3, MAX_STEP_S);
+        last = now;
+        if let Some(epoch_ns) = ports.runs.as_mut().and_then(|r| r.poll()) {
+            let in_s = -node::scenario_time_s(epoch_ns, node::monotonic_ns());
+            link.rerun(&scenario.schedule(), in_s);
+            tracing::info!(in_s, "the next run: the tube returns to its start");
+        }
+        inject_faults(&ports.faults, link, sensors, now);
+        let t = link.cycle(now, dt_s);
+        sensors.update(now.as_secs_f64(), &t);
+        seq += 1;
+        let run_epoch_ns = ports.runs.as_ref().map_or(epoch_ns, |r| r.epoch_ns());
+        ports.publish(
+            truth_sample(seq, node::monotonic_ns(), run_epoch_ns, &t),
+            link,
+        );
+        watchdog.tick();
+        ticker.wait();
+    }
+}
+
+type Node = iceoryx2::node::Node<iceoryx2::service::ipc::Service>;
+type Publisher<T> = iceoryx2::port::publisher::Publisher<iceoryx2::service::ipc::Service, T, ()>;
 type FaultServer = iceoryx2::port::server::Server<
     iceoryx2::service::ipc::Service,
     msgs::fault::FaultRequest,

@@ -89,32 +89,38 @@ pub struct Reading {
 
 /// A module's fusion, from its first readings on.
 enum Fusion {
-    WarmingUp {
-        accel_sum: Vector3<f64>,
-        field_sum: Vector3<f64>,
-        readings: u32,
-        /// Where the gyro bias estimate starts: learnt by the service's
-        /// previous run, or none (zero, with the full initial uncertainty).
-        prior: Option<LearntBias>,
-    },
-    /// Reset after failed reads, the fusion and its gyro bias estimate
-    /// kept: the gyro missed the module's motion while it was away, so from
-    /// its first readings on gravity and the field differ from the
-    /// propagated orientation by one rotation (fixed in the world frame),
-    /// averaged here. Starting over instead took 0.7 s: the warm-up, and
-    /// the settling of a bias learnt again from zero.
-    Rejoining {
-        fusion: ModuleFusion,
-        age_s: f64,
-        /// Sum of the world-frame offsets' quaternions, signs aligned.
-        offset_sum: Vector4<f64>,
-        readings: u32,
-    },
-    Running {
-        fusion: ModuleFusion,
-        age_s: f64,
-        disagreeing: u32,
-    },
+    WarmingUp(WarmUp),
+    Rejoining(Rejoin),
+    Running(Run),
+}
+
+struct WarmUp {
+    accel_sum: Vector3<f64>,
+    field_sum: Vector3<f64>,
+    readings: u32,
+    /// Where the gyro bias estimate starts: learnt by the service's
+    /// previous run, or none (zero, with the full initial uncertainty).
+    prior: Option<LearntBias>,
+}
+
+/// Reset after failed reads, the fusion and its gyro bias estimate kept:
+/// the gyro missed the module's motion while it was away, so from its
+/// first readings on gravity and the field differ from the propagated
+/// orientation by one rotation (fixed in the world frame), averaged here.
+/// Starting over instead took 0.7 s: the warm-up, and the settling of a
+/// bias learnt again from zero.
+struct Rejoin {
+    fusion: ModuleFusion,
+    age_s: f64,
+    /// Sum of the world-frame offsets' quaternions, signs aligned.
+    offset_sum: Vector4<f64>,
+    readings: u32,
+}
+
+struct Run {
+    fusion: ModuleFusion,
+    age_s: f64,
+    disagreeing: u32,
 }
 
 impl Fusion {
@@ -123,26 +129,32 @@ impl Fusion {
     }
 
     fn warming_up(prior: Option<LearntBias>) -> Self {
-        Self::WarmingUp {
+        Self::WarmingUp(WarmUp {
             accel_sum: Vector3::zeros(),
             field_sum: Vector3::zeros(),
             readings: 0,
             prior,
-        }
+        })
     }
 
     /// What a reset module starts from.
     fn reset(self) -> Self {
         match self {
-            Self::Running { fusion, age_s, .. } | Self::Rejoining { fusion, age_s, .. } => {
-                Self::Rejoining {
-                    fusion,
-                    age_s,
-                    offset_sum: Vector4::zeros(),
-                    readings: 0,
-                }
-            }
-            Self::WarmingUp { prior, .. } => Self::warming_up(prior),
+            Self::Running(Run { fusion, age_s, .. })
+            | Self::Rejoining(Rejoin { fusion, age_s, .. }) => Self::Rejoining(Rejoin {
+                fusion,
+                age_s,
+                offset_sum: Vector4::zeros(),
+                readings: 0,
+            }),
+            Self::WarmingUp(w) => Self::warming_up(w.prior),
+        }
+    }
+
+    fn running(&self) -> Option<&Run> {
+        match self {
+            Self::Running(run) => Some(run),
+            Self::WarmingUp(_) | Self::Rejoining(_) => None,
         }
     }
 }
@@ -214,9 +226,7 @@ impl<D: I2c> Pipeline<D> {
     pub fn learnt_biases(&self) -> [Option<LearntBias>; 3] {
         let config = &self.config;
         [0, 1, 2].map(|i| match &self.slots[i].fusion {
-            Fusion::Running { fusion, age_s, .. } if *age_s >= config.settle_s => {
-                Some(fusion.learnt_bias())
-            }
+            Fusion::Running(run) if run.age_s >= config.settle_s => Some(run.fusion.learnt_bias()),
             _ => None,
         })
     }
@@ -234,8 +244,8 @@ impl<D: I2c> Pipeline<D> {
     /// tens of seconds after a restart.
     pub fn resume(&mut self, learnt: [Option<LearntBias>; 3]) {
         for (slot, learnt) in self.slots.iter_mut().zip(learnt) {
-            if let Fusion::WarmingUp { prior, .. } = &mut slot.fusion {
-                *prior = learnt;
+            if let Fusion::WarmingUp(w) = &mut slot.fusion {
+                w.prior = learnt;
             }
         }
     }
@@ -288,14 +298,13 @@ impl<D: I2c> Pipeline<D> {
 
 impl<D: I2c> Slot<D> {
     fn orientation(&self) -> Option<UnitQuaternion<f64>> {
-        match &self.fusion {
-            Fusion::Running { fusion, .. } => Some(fusion.orientation()),
-            Fusion::WarmingUp { .. } | Fusion::Rejoining { .. } => None,
-        }
+        self.fusion.running().map(|run| run.fusion.orientation())
     }
 
     fn settled(&self, config: &PipelineConfig) -> bool {
-        matches!(self.fusion, Fusion::Running { age_s, .. } if age_s >= config.settle_s)
+        self.fusion
+            .running()
+            .is_some_and(|run| run.age_s >= config.settle_s)
     }
 
     /// One module's read and fusion; `None` if it failed.
@@ -358,106 +367,108 @@ impl Fusion {
         let absolute = r
             .field_ut
             .and_then(|field| initial_orientation(&r.accel_m_per_s2, &field));
-        let enough = |readings: u32| readings >= config.warm_up_readings.max(1);
         match self {
-            Self::WarmingUp {
-                mut accel_sum,
-                mut field_sum,
-                readings,
-                prior,
-            } => {
-                let Some(field) = r.field_ut else {
-                    return self;
-                };
-                accel_sum += r.accel_m_per_s2;
-                field_sum += field;
-                if !enough(readings + 1) {
-                    return Self::WarmingUp {
-                        accel_sum,
-                        field_sum,
-                        readings: readings + 1,
-                        prior,
-                    };
-                }
-                match initial_orientation(&accel_sum, &field_sum) {
-                    Some(q) => {
-                        let fusion = ModuleFusion::new(config.filter, config.bias, dt_s, q);
-                        Self::Running {
-                            fusion: match &prior {
-                                Some(learnt) => fusion.starting_from(learnt),
-                                None => fusion,
-                            },
-                            age_s: 0.0,
-                            disagreeing: 0,
-                        }
-                    }
-                    None => Self::warming_up(prior),
-                }
-            }
-            Self::Rejoining {
-                mut fusion,
-                age_s,
-                mut offset_sum,
-                mut readings,
-            } => {
-                let q = fusion.propagate(&r.gyro_rad_per_s, dt_s);
-                if let Some(absolute) = absolute {
-                    let offset = (absolute * q.inverse()).into_inner().coords;
-                    let aligned = if offset.dot(&offset_sum) < 0.0 {
-                        -offset
-                    } else {
-                        offset
-                    };
-                    offset_sum += aligned;
-                    readings += 1;
-                }
-                if !enough(readings) {
-                    return Self::Rejoining {
-                        fusion,
-                        age_s,
-                        offset_sum,
-                        readings,
-                    };
-                }
-                let offset = UnitQuaternion::from_quaternion(Quaternion::from(offset_sum));
-                fusion.reseed(offset * fusion.orientation());
-                Self::Running {
-                    fusion,
-                    age_s: age_s + dt_s,
+            Self::WarmingUp(w) => w.next(r, config, dt_s),
+            Self::Rejoining(j) => j.next(r, absolute, config, dt_s),
+            Self::Running(run) => Self::Running(run.next(r, absolute, config, dt_s)),
+        }
+    }
+}
+
+/// Whether `readings` averaged are enough to start from.
+fn enough(readings: u32, config: &PipelineConfig) -> bool {
+    readings >= config.warm_up_readings.max(1)
+}
+
+impl WarmUp {
+    fn next(mut self, r: &Reading, config: &PipelineConfig, dt_s: f64) -> Fusion {
+        let Some(field) = r.field_ut else {
+            return Fusion::WarmingUp(self);
+        };
+        self.accel_sum += r.accel_m_per_s2;
+        self.field_sum += field;
+        self.readings += 1;
+        if !enough(self.readings, config) {
+            return Fusion::WarmingUp(self);
+        }
+        match initial_orientation(&self.accel_sum, &self.field_sum) {
+            Some(q) => {
+                let fusion = ModuleFusion::new(config.filter, config.bias, dt_s, q);
+                Fusion::Running(Run {
+                    fusion: match &self.prior {
+                        Some(learnt) => fusion.starting_from(learnt),
+                        None => fusion,
+                    },
+                    age_s: 0.0,
                     disagreeing: 0,
-                }
+                })
             }
-            Self::Running {
-                mut fusion,
-                age_s,
-                mut disagreeing,
-            } => {
-                let q = fusion
-                    .update(
-                        &r.gyro_rad_per_s,
-                        &r.accel_m_per_s2,
-                        r.field_ut.as_ref(),
-                        dt_s,
-                    )
-                    .orientation;
-                if let Some(a) = absolute {
-                    disagreeing = if a.angle_to(&q) > config.reseed_above_rad {
-                        disagreeing + 1
-                    } else {
-                        0
-                    };
-                    if disagreeing >= config.reseed_after {
-                        fusion.reseed(a);
-                        disagreeing = 0;
-                    }
-                }
-                Self::Running {
-                    fusion,
-                    age_s: age_s + dt_s,
-                    disagreeing,
-                }
+            None => Fusion::warming_up(self.prior),
+        }
+    }
+}
+
+impl Rejoin {
+    fn next(
+        mut self,
+        r: &Reading,
+        absolute: Option<UnitQuaternion<f64>>,
+        config: &PipelineConfig,
+        dt_s: f64,
+    ) -> Fusion {
+        let q = self.fusion.propagate(&r.gyro_rad_per_s, dt_s);
+        if let Some(absolute) = absolute {
+            let offset = (absolute * q.inverse()).into_inner().coords;
+            let aligned = if offset.dot(&self.offset_sum) < 0.0 {
+                -offset
+            } else {
+                offset
+            };
+            self.offset_sum += aligned;
+            self.readings += 1;
+        }
+        if !enough(self.readings, config) {
+            return Fusion::Rejoining(self);
+        }
+        let offset = UnitQuaternion::from_quaternion(Quaternion::from(self.offset_sum));
+        let mut fusion = self.fusion;
+        fusion.reseed(offset * fusion.orientation());
+        Fusion::Running(Run {
+            fusion,
+            age_s: self.age_s + dt_s,
+            disagreeing: 0,
+        })
+    }
+}
+
+impl Run {
+    /// Fuses the reading; reseeds from gravity and the field when the
+    /// fused orientation has disagreed with them for too long (a stall).
+    fn next(
+        mut self,
+        r: &Reading,
+        absolute: Option<UnitQuaternion<f64>>,
+        config: &PipelineConfig,
+        dt_s: f64,
+    ) -> Self {
+        let field = r.field_ut.as_ref();
+        let q = self
+            .fusion
+            .update(&r.gyro_rad_per_s, &r.accel_m_per_s2, field, dt_s)
+            .orientation;
+        if let Some(a) = absolute {
+            self.disagreeing = if a.angle_to(&q) > config.reseed_above_rad {
+                self.disagreeing + 1
+            } else {
+                0
+            };
+            if self.disagreeing >= config.reseed_after {
+                self.fusion.reseed(a);
+                self.disagreeing = 0;
             }
         }
+        self.age_s += dt_s;
+        self
     }
 }
 
