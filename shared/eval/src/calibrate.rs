@@ -115,6 +115,17 @@ impl Bench for OfflineBench {
     }
 }
 
+/// The bench with the bending section detached: 4 cm of sheath, straight.
+fn detached_section(kind: EndoscopeKind, tool: Tool, seed: u64) -> SweepSetup {
+    SweepSetup {
+        kind,
+        tool,
+        length_m: 0.04,
+        phi_l_deg: 0.0,
+        seed,
+    }
+}
+
 /// Slow up-and-down sweep of a detached bending section: theta against the
 /// bench's displacement and tension, binned into a table.
 fn record_lookup(
@@ -123,13 +134,7 @@ fn record_lookup(
     tool: Tool,
     seed: u64,
 ) -> Result<[LookupTable; 2], CalibrationError> {
-    let setup = SweepSetup {
-        kind,
-        tool,
-        length_m: 0.04,
-        phi_l_deg: 0.0,
-        seed,
-    };
+    let setup = detached_section(kind, tool, seed);
     let triangle = |t: f64| 12e-3 * (1.0 - (t / 5.0 - 1.0).abs());
     let s = bench.sweep(&setup, &triangle, 10.0)?;
     let table = |dof: usize| {
@@ -189,13 +194,7 @@ fn servo_models(
     tool: Tool,
     seed: u64,
 ) -> Result<[ServoModel; 2], CalibrationError> {
-    let setup = SweepSetup {
-        kind,
-        tool,
-        length_m: 0.04,
-        phi_l_deg: 0.0,
-        seed,
-    };
+    let setup = detached_section(kind, tool, seed);
     let step_m = SERVO_STEP_HIGH_M - SERVO_STEP_LOW_M;
     let move_s = step_m / guard::MAX_SPEED_M_PER_S;
     let period_s = move_s + SERVO_HOLD_S;
