@@ -3,7 +3,7 @@
 //! capstan model. Produced by identification on the rig, never typed in.
 
 use crate::lookup::LookupTable;
-use models::servo::ServoModel;
+use models::servo::{self, ServoModel};
 use models::{CapstanModel, HysteresisParams};
 use serde::{Deserialize, Serialize};
 
@@ -72,9 +72,12 @@ impl DofCalibration {
         {
             return Err(format!("lookup: {v} is not a finite value"));
         }
-        check("servo.natural_hz", self.servo.natural_hz, 0.5, 200.0)?;
-        check("servo.damping", self.servo.damping, 0.2, 3.0)?;
-        check("servo.delay_s", self.servo.delay_s, -0.002, 0.05)?;
+        let s = &self.servo;
+        let in_range =
+            |name, v, r: std::ops::RangeInclusive<f64>| check(name, v, *r.start(), *r.end());
+        in_range("servo.natural_hz", s.natural_hz, servo::NATURAL_HZ_RANGE)?;
+        in_range("servo.damping", s.damping, servo::DAMPING_RANGE)?;
+        in_range("servo.delay_s", s.delay_s, servo::DELAY_S_RANGE)?;
         let m = &self.capstan;
         check("capstan.mu", m.mu, 0.0, 2.0)?;
         check("capstan.length_m", m.length_m, 0.01, 5.0)?;

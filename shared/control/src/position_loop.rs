@@ -53,10 +53,21 @@ pub struct PositionLoop {
     /// The proportional action coming back after a traverse that ended
     /// with the servo short of the target.
     p_ramp: Option<Ramp>,
-    /// The board servo's settling time: how long a traverse goes on once
-    /// the set-point has arrived.
+    /// How long a traverse lasts once the set-point has arrived: the time
+    /// the servo's lag takes to decay to 5 %, from the servo the
+    /// calibration fitted (`ServoModel::lag_decay_s`, 37-40 ms for the
+    /// simulated board). A servo not there by then is held back by the
+    /// load, which is the loop's to correct. With 30 ms (a fixed time then)
+    /// the servo was still 0.3 mm short after a late cycle had stepped the
+    /// set-point, and the proportional action pushed it past.
     settle_s: f64,
-    /// How long that ramp lasts: the settling time again.
+    /// How long the proportional action takes to come back in full after a
+    /// traverse the load ended short: the settling time again. Back in one
+    /// step, kp times the shortfall (0.3 mm at a reversal, where the
+    /// tension feed-forward lags the load) kicked the set-point past the
+    /// target; a stall during the kick held it there and the tip left the
+    /// dead zone (worst of 40 stall phases +15 % MSE with kp 2.3, +4 % with
+    /// the ramp).
     p_ramp_s: f64,
 }
 
@@ -75,21 +86,6 @@ struct Traverse {
     settle_left_s: f64,
     set_point_arrived: bool,
 }
-
-// How long a traverse lasts once the set-point has arrived: the time the
-// servo's lag takes to decay to 5 %, from the servo the calibration fitted
-// (`ServoModel::lag_decay_s`, 37-40 ms for the simulated board). A servo
-// not there by then is held back by the load, which is the loop's to
-// correct. With 30 ms (a fixed time then) the servo was still 0.3 mm short
-// after a late cycle had stepped the set-point, and the proportional
-// action pushed it past.
-//
-// The proportional action then comes back over the settling time again,
-// after a traverse the load ended short. Back in one step, kp times the
-// shortfall (0.3 mm at a reversal, where the tension feed-forward lags the
-// load) kicked the set-point past the target; a stall during the kick held
-// it there and the tip left the dead zone (worst of 40 stall phases +15 %
-// MSE with kp 2.3, +4 % with the ramp).
 
 /// The share of the proportional action let through, rising linearly.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -16,6 +16,13 @@ use crate::optimize::{nelder_mead, NelderMeadOptions};
 /// it: the time jumps between 40 and 60 ms for a small change of damping.)
 const SETTLED_TIME_CONSTANTS: f64 = 3.0;
 
+/// The servos a fit may find and a calibration file may hold: a board
+/// servo a 1 kHz position loop can close around, and a command path of at
+/// most 50 ms (or a board that acts within the cycle it samples in).
+pub const NATURAL_HZ_RANGE: std::ops::RangeInclusive<f64> = 0.5..=200.0;
+pub const DAMPING_RANGE: std::ops::RangeInclusive<f64> = 0.2..=3.0;
+pub const DELAY_S_RANGE: std::ops::RangeInclusive<f64> = -2e-3..=50e-3;
+
 /// The integration step of the model: well below the period of any board
 /// servo a position loop at 1 kHz can close around.
 const MODEL_DT_S: f64 = 1e-4;
@@ -184,9 +191,9 @@ pub fn fit_servo(records: &[StepRecord]) -> Result<ServoModel, IdentifyError> {
     };
     let cost = |x: &[f64]| {
         let m = model(x);
-        let physical = (0.2..=3.0).contains(&m.damping)
-            && (0.5..=200.0).contains(&m.natural_hz)
-            && (-2e-3..=50e-3).contains(&m.delay_s);
+        let physical = DAMPING_RANGE.contains(&m.damping)
+            && NATURAL_HZ_RANGE.contains(&m.natural_hz)
+            && DELAY_S_RANGE.contains(&m.delay_s);
         if !physical {
             return f64::INFINITY;
         }
