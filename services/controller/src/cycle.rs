@@ -7,7 +7,10 @@ use crate::role::{HolderSeen, LeaseRole};
 use anyhow::Result;
 use control::shape_rate::ShapeRate;
 use control::Scheme;
-use control::{AxisSetpoint, Calibration, Command, Controller, Gains, Measurements, Proximal};
+use control::{
+    AxisSetpoint, Calibration, Command, Controller, Gains, Handover, Measurements, Proximal,
+    Travel, DOFS,
+};
 
 /// `controller/status` goes out every this many cycles (10 Hz at 1 kHz).
 const STATUS_EVERY: u64 = 100;
@@ -24,6 +27,8 @@ pub struct Cycle {
     last_command: Option<Command>,
     /// The lease holder's latest command, as it went to `motor-io`.
     holder_command: Option<Command>,
+    /// Each tendon's measured path: the branch a scheme switched in starts on.
+    travel: [Travel; DOFS],
     /// The last reference samples, taken at each cycle's own time.
     references: ReferenceHistory,
     clock: CycleClock,
@@ -59,6 +64,7 @@ impl Cycle {
             pending_switch: None,
             last_command: None,
             holder_command: None,
+            travel: Default::default(),
             references: ReferenceHistory::default(),
             clock: CycleClock::default(),
             last_shape_ns: None,
@@ -99,6 +105,9 @@ impl Cycle {
             .on_state(state.lease_instance_id, state.lease_epoch, seen);
         let measured = measured_positions(&state);
         let last = *self.last_command.get_or_insert(measured);
+        for (t, a) in self.travel.iter_mut().zip(&state.axes) {
+            t.observe(a.chi_in_m);
+        }
         if decision.took_over {
             // From the old holder's command while the tendons follow it (a
             // handover); from the set-point motor-io holds otherwise (a
@@ -108,7 +117,10 @@ impl Cycle {
                 HolderSeen::Commanded => self.holder_command.unwrap_or(measured),
                 HolderSeen::Holding | HolderSeen::Rejecting => held_setpoints(&state),
             };
-            self.scheme.take_over(&from);
+            self.scheme.take_over(&Handover {
+                command: from,
+                travel: self.travel,
+            });
             tracing::info!(instance = %self.name, epoch = state.lease_epoch, "took the lease; commanding");
         }
         if decision.lost {
@@ -121,7 +133,10 @@ impl Cycle {
             // At the cycle boundary: the new scheme continues from the last
             // command (bumpless) and initialises its models from this sample.
             self.scheme = control::build(target, &self.cal, &self.gains);
-            self.scheme.take_over(&last);
+            self.scheme.take_over(&Handover {
+                command: last,
+                travel: self.travel,
+            });
             self.kind = target;
             tracing::info!(instance = %self.name, scheme = %target, "switched");
         }

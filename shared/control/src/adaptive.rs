@@ -15,7 +15,9 @@ use crate::calibration::{Calibration, DofCalibration};
 use crate::distal::{DistalTracker, ADS_NOISE_M};
 use crate::gains::AdaptiveGains;
 use crate::position_loop::PositionLoop;
-use crate::{inputs_finite, AxisSetpoint, Command, Controller, Measurements, Reference, Scheme};
+use crate::{
+    inputs_finite, AxisSetpoint, Command, Controller, Handover, Measurements, Reference, Scheme,
+};
 
 /// Bounds of the adapted inverse gain.
 const PHI_RANGE: (f64, f64) = (0.3, 3.0);
@@ -233,7 +235,8 @@ impl Controller for Adaptive {
         cmd
     }
 
-    fn take_over(&mut self, last: &Command) {
+    fn take_over(&mut self, from: &Handover) {
+        let last = &from.command;
         for (dof, a) in self.dofs.iter_mut().zip(&last.axes) {
             dof.position.take_over(a);
         }

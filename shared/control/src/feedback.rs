@@ -5,7 +5,8 @@
 use crate::gains::LoopGains;
 use crate::position_loop::PositionLoop;
 use crate::{
-    inputs_finite, AxisSetpoint, Calibration, Command, Controller, Measurements, Reference, Scheme,
+    inputs_finite, AxisSetpoint, Calibration, Command, Controller, Handover, Measurements,
+    Reference, Scheme,
 };
 
 pub struct Feedback {
@@ -48,7 +49,8 @@ impl Controller for Feedback {
         cmd
     }
 
-    fn take_over(&mut self, last: &Command) {
+    fn take_over(&mut self, from: &Handover) {
+        let last = &from.command;
         for (l, a) in self.loops.iter_mut().zip(&last.axes) {
             l.take_over(a);
         }

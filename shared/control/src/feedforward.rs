@@ -5,14 +5,20 @@
 use crate::calibration::Calibration;
 use crate::gains::LoopGains;
 use crate::position_loop::PositionLoop;
-use crate::{inputs_finite, AxisSetpoint, Command, Controller, Measurements, Reference, Scheme};
-use models::HysteresisInverse;
+use crate::{
+    inputs_finite, AxisSetpoint, Command, Controller, Handover, Measurements, Reference, Scheme,
+};
+use models::{Hysteresis, HysteresisInverse};
 
 pub struct Feedforward {
     params: [models::HysteresisParams; 2],
     inverse: Option<[HysteresisInverse; 2]>,
     loops: [PositionLoop; 2],
     previous_m: [f64; 2],
+    /// Each tendon's travel since its last reversal when this scheme took
+    /// over: the branch its inverse starts on (a replaced scheme that
+    /// brought the tip down left the tendon on the release branch).
+    inherited_travel_m: [f64; 2],
     last: Option<Command>,
 }
 
@@ -23,6 +29,7 @@ impl Feedforward {
             inverse: None,
             loops: PositionLoop::per_axis(gains, cal),
             previous_m: [0.0; 2],
+            inherited_travel_m: [0.0; 2],
             last: None,
         }
     }
@@ -40,9 +47,12 @@ impl Controller for Feedforward {
         if self.inverse.is_none() {
             self.previous_m = m.proximal.map(|p| p.chi_in_m);
         }
-        let params = self.params;
+        let (params, travel_m) = (self.params, self.inherited_travel_m);
         let inverse = self.inverse.get_or_insert_with(|| {
-            [0, 1].map(|d| HysteresisInverse::new(params[d], m.proximal[d].chi_in_m))
+            [0, 1].map(|d| {
+                let chi_in_m = m.proximal[d].chi_in_m;
+                HysteresisInverse::new(Hysteresis::after_travel(params[d], chi_in_m, travel_m[d]))
+            })
         });
         let mut cmd = Command::default();
         for (d, axis) in cmd.axes.iter_mut().enumerate() {
@@ -58,10 +68,12 @@ impl Controller for Feedforward {
         cmd
     }
 
-    fn take_over(&mut self, last: &Command) {
+    fn take_over(&mut self, from: &Handover) {
+        let last = &from.command;
         for (l, a) in self.loops.iter_mut().zip(&last.axes) {
             l.take_over(a);
         }
+        self.inherited_travel_m = from.travel.map(|t| t.since_reversal_m());
         self.last = Some(*last);
     }
 }

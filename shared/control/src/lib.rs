@@ -14,6 +14,7 @@ pub mod feedback;
 pub mod feedforward;
 pub mod filter;
 pub mod gains;
+pub mod handover;
 pub mod lookup;
 pub mod mixed;
 pub mod position_loop;
@@ -25,6 +26,7 @@ use std::fmt;
 
 pub use calibration::{Calibration, DofCalibration};
 pub use gains::{AdaptiveGains, Gains, LoopGains, MixedGains};
+pub use handover::{Handover, Travel};
 
 /// Number of bending DOFs driven at once.
 pub const DOFS: usize = 2;
@@ -152,10 +154,11 @@ pub trait Controller: Send {
     /// never produce a non-finite command: the scheme holds instead.
     fn step(&mut self, m: &Measurements, r: &Reference, dt_s: f64) -> Command;
 
-    /// Bumpless transfer: this scheme replaces another whose last command
-    /// was `last`; its next command continues from it. (Every scheme
-    /// initialises its models from the measurements at its first step.)
-    fn take_over(&mut self, last: &Command);
+    /// Bumpless transfer: this scheme replaces another; its next command
+    /// continues from the other's last. (Every scheme initialises its
+    /// models from the measurements at its first step, and a model with
+    /// hysteresis from the tendons' travel.)
+    fn take_over(&mut self, from: &Handover);
 }
 
 /// Builds a scheme from its calibration and tuned gains.

@@ -26,7 +26,9 @@ use crate::distal::DistalTracker;
 use crate::filter::SecondOrderFilter;
 use crate::gains::MixedGains;
 use crate::position_loop::PositionLoop;
-use crate::{inputs_finite, AxisSetpoint, Command, Controller, Measurements, Reference, Scheme};
+use crate::{
+    inputs_finite, AxisSetpoint, Command, Controller, Handover, Measurements, Reference, Scheme,
+};
 use models::{CapstanModel, Dahl, Direction};
 
 /// A move of the averaged `Phi_L` beyond this is a configuration change
@@ -323,7 +325,8 @@ impl Controller for Mixed {
         cmd
     }
 
-    fn take_over(&mut self, last: &Command) {
+    fn take_over(&mut self, from: &Handover) {
+        let last = &from.command;
         for (dof, a) in self.dofs.iter_mut().zip(&last.axes) {
             dof.position.take_over(a);
             dof.load_filter.reset(a.tension_ff_n);

@@ -7,7 +7,8 @@ use crate::scenario::{Scenario, Sensing};
 use crate::sensing::ImuSensing;
 use control::reference::RandomSmoothReference;
 use control::{
-    Calibration, Command, Controller, Gains, Measurements, Proximal, Reference, Scheme, Shape,
+    Calibration, Command, Controller, Gains, Handover, Measurements, Proximal, Reference, Scheme,
+    Shape, Travel, DOFS,
 };
 use plant::{AxisCommand, Endoscope, RigOutput};
 
@@ -137,6 +138,8 @@ pub struct GuardedRig {
     imu: Option<ImuSensing>,
     guard: OfflineGuard,
     command: Command,
+    /// Each tendon's measured path, for a scheme switched in.
+    travel: [Travel; DOFS],
     dt_s: f64,
 }
 
@@ -154,6 +157,7 @@ impl GuardedRig {
             imu: (scenario.ads.sensing == Sensing::Imu).then(|| ImuSensing::new(scenario, seed)),
             guard: OfflineGuard::new(),
             command: Command::default(),
+            travel: Default::default(),
             dt_s: scenario.control_period_s,
         }
     }
@@ -177,13 +181,24 @@ impl GuardedRig {
             configuration: self.imu.as_mut().and_then(ImuSensing::take_configuration),
             ..measurements(&out)
         };
+        for (t, p) in self.travel.iter_mut().zip(&m.proximal) {
+            t.observe(p.chi_in_m);
+        }
         self.command = controller.step(&m, &reference, dt);
         (out, reference)
     }
 
-    /// The controller's last command: what a scheme switched in takes over.
+    /// The controller's last command.
     pub fn command(&self) -> &Command {
         &self.command
+    }
+
+    /// What a scheme switched in now takes over.
+    pub fn handover(&self) -> Handover {
+        Handover {
+            command: self.command,
+            travel: self.travel,
+        }
     }
 }
 

@@ -57,7 +57,8 @@ fn every_scheme_holds_a_resting_reference_without_winding_up() {
 /// next scheme takes over there from the last one. Feedback leaves the tip
 /// on the release branch, a backlash above the reference; a scheme that
 /// sees the tip must bring it down before time 0, whichever side of the
-/// dead zone it found the tendon on.
+/// dead zone it found the tendon on, and feedforward, blind to the tip,
+/// must start its inverse on that branch (from the tendon's travel).
 #[test]
 fn a_scheme_switched_in_at_rest_brings_the_tip_to_the_reference() {
     let scenario = Scenario::paper();
@@ -79,6 +80,7 @@ fn a_scheme_switched_in_at_rest_brings_the_tip_to_the_reference() {
     for (from, to) in [
         (Scheme::Feedback, Scheme::Mixed),
         (Scheme::Feedback, Scheme::Adaptive),
+        (Scheme::Feedback, Scheme::Feedforward),
         (Scheme::Feedforward, Scheme::Mixed),
     ] {
         let mut rig = GuardedRig::new(&scenario, endoscope_of(&scenario), 4, 0.0);
@@ -88,7 +90,7 @@ fn a_scheme_switched_in_at_rest_brings_the_tip_to_the_reference() {
         for k in 0..8000 {
             if k == 5000 {
                 let mut next = control::build(to, &cal, &gains);
-                next.take_over(rig.command());
+                next.take_over(&rig.handover());
                 active = next;
             }
             let (out, _) = rig.step(active.as_mut(), reference);
@@ -110,7 +112,9 @@ fn a_scheme_switched_in_at_rest_brings_the_tip_to_the_reference() {
         );
         // Mixed inverts the static model at the measured configuration;
         // adaptive crosses the dead zone at rest at its rest speed (the
-        // ADS's delay), so at 1.75 s it may still be on the way.
+        // ADS's delay), so at 1.75 s it may still be on the way; a
+        // feedforward inverse started at the loop's centre holds the tip
+        // where feedback left it.
         let bound_mm = match to {
             Scheme::Mixed => 0.15,
             _ => 0.5 * tip_at_switch_mm,

@@ -37,9 +37,10 @@ fn switches_are_bumpless(scenario: &Scenario) {
             for _ in 0..3000 {
                 rig.step(active.as_mut(), reference);
             }
-            let last = *rig.command();
+            let handover = rig.handover();
+            let last = handover.command;
             let mut next = control::build(to, &cal, &gains);
-            next.take_over(&last);
+            next.take_over(&handover);
             active = next;
             let mut errors = vec![];
             let mut positions = vec![last.axes.map(|a| a.position_m)];

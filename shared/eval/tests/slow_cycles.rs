@@ -9,7 +9,9 @@
 //! loop oscillated by +-5 mm (MSE 6.5 mm^2 instead of 0.88, seen live on a
 //! loaded CI host).
 
-use control::{Command, Configuration, Controller, Measurements, Reference, Scheme, Shape};
+use control::{
+    Command, Configuration, Controller, Handover, Measurements, Reference, Scheme, Shape,
+};
 use eval::experiment::calibration_for;
 use eval::metrics::metrics;
 use eval::Scenario;
@@ -45,8 +47,8 @@ impl<F: FnMut(&Reference) -> bool + Send> Controller for Paced<F> {
         self.last
     }
 
-    fn take_over(&mut self, last: &Command) {
-        self.inner.take_over(last);
+    fn take_over(&mut self, from: &Handover) {
+        self.inner.take_over(from);
     }
 }
 

@@ -168,6 +168,22 @@ impl Hysteresis {
         }
     }
 
+    /// Starts at `chi_in_m` having come `travel_m` (signed) since the input
+    /// last turned, from the opposite branch: the state a known input path
+    /// leaves. No travel is the centre, as [`Hysteresis::new`].
+    pub fn after_travel(params: HysteresisParams, chi_in_m: f64, travel_m: f64) -> Self {
+        let z = if travel_m == 0.0 || !travel_m.is_finite() {
+            0.0
+        } else {
+            params.advance_z(params.z_branch(-travel_m.signum()), travel_m)
+        };
+        Self {
+            params,
+            chi_in_m,
+            z,
+        }
+    }
+
     pub fn z(&self) -> f64 {
         self.z
     }
@@ -214,10 +230,9 @@ pub struct HysteresisInverse {
 }
 
 impl HysteresisInverse {
-    pub fn new(params: HysteresisParams, chi_in_m: f64) -> Self {
-        Self {
-            model: Hysteresis::new(params, chi_in_m),
-        }
+    /// Inverts `model` from its present state.
+    pub fn new(model: Hysteresis) -> Self {
+        Self { model }
     }
 
     pub fn model(&self) -> &Hysteresis {
@@ -361,7 +376,7 @@ mod tests {
     #[test]
     fn inverse_cancels_the_model() {
         for p in shapes() {
-            let mut inv = HysteresisInverse::new(p, 0.0);
+            let mut inv = HysteresisInverse::new(Hysteresis::new(p, 0.0));
             let mut plant = Hysteresis::new(p, 0.0);
             let mut worst = 0.0_f64;
             for k in 0..20_000 {
@@ -378,7 +393,7 @@ mod tests {
     #[test]
     fn inverse_holds_still_inside_a_full_dead_zone() {
         let p = sharp();
-        let mut inv = HysteresisInverse::new(p, 0.0);
+        let mut inv = HysteresisInverse::new(Hysteresis::new(p, 0.0));
         for k in 0..=400 {
             inv.step(k as f64 * 1e-5);
         }
@@ -390,6 +405,20 @@ mod tests {
             let u = inv.step(r + (k % 3) as f64 * 1e-19);
             assert_eq!(u, held, "cycle {k}");
         }
+    }
+
+    #[test]
+    fn after_travel_is_the_state_the_path_leaves() {
+        for p in shapes() {
+            // Far up (onto the pull branch), then 0.3 mm down.
+            let mut driven = Hysteresis::new(p, 0.0);
+            driven.step(1.0);
+            driven.step(1.0 - 0.3e-3);
+            let started = Hysteresis::after_travel(p, 1.0 - 0.3e-3, -0.3e-3);
+            assert!((started.z() - driven.z()).abs() < 1e-12, "{p:?}");
+            assert!((started.output_m() - driven.output_m()).abs() < 1e-12);
+        }
+        assert_eq!(Hysteresis::after_travel(params(), 1e-3, 0.0).z(), 0.0);
     }
 
     #[test]
