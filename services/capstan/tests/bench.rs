@@ -30,6 +30,22 @@ fn summary_is_whole(s: &serde_json::Value, what: &str) {
     assert!(s["p99_ns"].as_u64() <= s["max_ns"].as_u64(), "{what}: {s}");
 }
 
+/// The 1 kHz loop ran through its window: at least half the cycles the
+/// CPU the hypervisor left would allow. (At 40 % steal a CI run's loop got
+/// 50 % of its cycles; what the cycles cost is BENCHMARKS.md's.)
+fn ran_through(report: &serde_json::Value, seconds: f64) {
+    let steal = report["steal_percent"]
+        .as_f64()
+        .unwrap_or(0.0)
+        .clamp(0.0, 100.0);
+    let floor = 0.5 * 1000.0 * seconds * (1.0 - steal / 100.0);
+    let cycles = report["cycles"].as_u64().unwrap() as f64;
+    assert!(
+        cycles > floor,
+        "{cycles} cycles, under {floor:.0}: {report}"
+    );
+}
+
 #[test]
 fn ipc_measures_every_transport_and_the_path_through_the_processes() {
     let dir = testkit::scratch_dir("bench-ipc");
@@ -55,7 +71,7 @@ fn ipc_measures_every_transport_and_the_path_through_the_processes() {
     assert!(report["ratios"]["unix_socket_p99_over_iceoryx2_event_p99"].is_f64());
     let path = &report["frame_to_command"];
     summary_is_whole(&path["frame_to_command"], "frame to command");
-    assert!(path["cycles"].as_u64().unwrap() > 1000, "{path}");
+    ran_through(path, 2.0);
     assert_eq!(
         report["payload_bytes"].as_u64().unwrap() as usize,
         std::mem::size_of::<msgs::MotorState>()
@@ -74,7 +90,7 @@ fn loop_reports_each_setup_and_every_process() {
     assert_eq!(names, ["default", "fifo", "hog", "fifo+hog"]);
     for s in setups {
         let name = s["setup"].as_str().unwrap();
-        assert!(s["cycles"].as_u64().unwrap() > 500, "{name}: {s}");
+        ran_through(s, 1.0);
         summary_is_whole(&s["period_jitter"], name);
         summary_is_whole(&s["frame_to_command"], name);
         assert!(s["deadline_misses"].is_u64(), "{name}");
