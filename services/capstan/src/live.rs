@@ -148,31 +148,20 @@ pub fn experiment(
         );
     }
     let first = *schemes.first().context("no scheme to run")?;
-    // Our own system in its own domain, or the running one we attach to.
-    let (own, domain, epoch_ns, log) = match attach {
-        Some(domain) => (None, domain.clone(), 0, None),
-        None => {
-            let name = format!("exp{}", std::process::id());
-            let args = LiveArgs {
-                scheme: first,
-                ..live.clone()
-            };
-            let spec = spec(&name, &args, Some(system::run_dir(&name).join("logs")));
-            let domain = own_domain(&name)?;
-            (Some(spec.clone()), domain, spec.epoch_ns, spec.log)
-        }
-    };
-    let mut bench = Bench::open(&domain)?;
-    let mut system = match own {
-        Some(spec) => Some(System::start(&spec)?),
+    // First, so a bad gains or calibration file fails before the live runs.
+    let offline = offline_traces(live, outputs, &scenario, schemes, duration_s)?;
+    let target = Target::of(live, first, attach)?;
+    let mut bench = Bench::open(&target.domain)?;
+    let mut system = match &target.own {
+        Some(spec) => Some(System::start(spec)?),
         None => None,
     };
     wait_until_commanding(system.as_mut(), &bench.node)
-        .with_context(|| format!("in domain {domain}"))?;
+        .with_context(|| format!("in domain {}", target.domain))?;
     let mut runs = Runs {
         system: system.as_mut(),
         bench: &mut bench,
-        epoch_ns,
+        epoch_ns: target.epoch_ns,
         count: 0,
     };
     let mut traces = vec![];
@@ -204,33 +193,8 @@ pub fn experiment(
             })
             .collect(),
     };
-    let live_report = report(&traces);
-    let gains = load_gains(outputs.gains.as_deref())?;
-    // The calibration the live controller ran on, so the two runs differ
-    // only in how they ran.
-    let cal = CalibrationFile::load_checked(live.calibration.as_deref(), &scenario)
-        .map_err(anyhow::Error::msg)?
-        .calibration;
-    let endoscope = eval::run::endoscope_of(&scenario);
-    let offline: Vec<Trace> = schemes
-        .iter()
-        .map(|&s| {
-            eval::run::run_scheme(&scenario, endoscope, &cal, &gains, s, live.seed)
-                .truncated(duration_s)
-        })
-        .collect();
-    let offline_report = report(&offline);
-    println!("live, {duration_s} s per scheme:");
-    print!("{}", table(&live_report));
-    println!("offline, same scenario, seed, calibration and duration:");
-    print!("{}", table(&offline_report));
-    for (l, o) in live_report.schemes.iter().zip(&offline_report.schemes) {
-        let (l, o, name) = (l.metrics.mse_mm2, o.metrics.mse_mm2, l.name);
-        println!(
-            "{name}: live MSE {:+.0} % against offline",
-            100.0 * (l - o) / o
-        );
-    }
+    let (live_report, offline_report) = (report(&traces), report(&offline));
+    print_comparison(duration_s, &live_report, &offline_report);
     if let Some(p) = &outputs.json {
         let value = serde_json::json!({
             "mode": "live",
@@ -240,7 +204,7 @@ pub fn experiment(
             "schemes": live_report.schemes,
             "offline": { "schemes": offline_report.schemes },
             "truth": tallies,
-            "log": log,
+            "log": target.log,
         });
         write_json(p, &value)?;
     }
@@ -251,6 +215,78 @@ pub fn experiment(
         }
     }
     Ok(())
+}
+
+/// The system an experiment runs on: our own in its own domain, or the
+/// running one it attaches to.
+struct Target {
+    own: Option<Spec>,
+    domain: node::Domain,
+    /// The first run's time 0 (a running system announces its own).
+    epoch_ns: u64,
+    log: Option<PathBuf>,
+}
+
+impl Target {
+    fn of(live: &LiveArgs, first: Scheme, attach: Option<&node::Domain>) -> Result<Self> {
+        if let Some(domain) = attach {
+            return Ok(Self {
+                own: None,
+                domain: domain.clone(),
+                epoch_ns: 0,
+                log: None,
+            });
+        }
+        let name = format!("exp{}", std::process::id());
+        let args = LiveArgs {
+            scheme: first,
+            ..live.clone()
+        };
+        let spec = spec(&name, &args, Some(system::run_dir(&name).join("logs")));
+        Ok(Self {
+            domain: own_domain(&name)?,
+            epoch_ns: spec.epoch_ns,
+            log: spec.log.clone(),
+            own: Some(spec),
+        })
+    }
+}
+
+/// The same schemes offline on the calibration the live controller ran
+/// on, so the two runs differ only in how they ran.
+fn offline_traces(
+    live: &LiveArgs,
+    outputs: &crate::Outputs,
+    scenario: &eval::Scenario,
+    schemes: &[Scheme],
+    duration_s: f64,
+) -> Result<Vec<Trace>> {
+    let gains = load_gains(outputs.gains.as_deref())?;
+    let cal = CalibrationFile::load_checked(live.calibration.as_deref(), scenario)
+        .map_err(anyhow::Error::msg)?
+        .calibration;
+    let endoscope = eval::run::endoscope_of(scenario);
+    Ok(schemes
+        .iter()
+        .map(|&s| {
+            eval::run::run_scheme(scenario, endoscope, &cal, &gains, s, live.seed)
+                .truncated(duration_s)
+        })
+        .collect())
+}
+
+fn print_comparison(duration_s: f64, live: &ExperimentReport, offline: &ExperimentReport) {
+    println!("live, {duration_s} s per scheme:");
+    print!("{}", table(live));
+    println!("offline, same scenario, seed, calibration and duration:");
+    print!("{}", table(offline));
+    for (l, o) in live.schemes.iter().zip(&offline.schemes) {
+        let (l, o, name) = (l.metrics.mse_mm2, o.metrics.mse_mm2, l.name);
+        println!(
+            "{name}: live MSE {:+.0} % against offline",
+            100.0 * (l - o) / o
+        );
+    }
 }
 
 /// A run with a gap longer than the board's heartbeat timeout is repeated:

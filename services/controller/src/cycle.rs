@@ -86,6 +86,39 @@ impl Cycle {
     /// One cycle; returns how many samples it published.
     pub fn run(&mut self, ports: &Ports) -> Result<u64> {
         self.serve_switches(ports);
+        let Some(state) = self.newest_state(ports) else {
+            return Ok(0);
+        };
+        let mut published = 0;
+        let measured = measured_positions(&state);
+        let last = *self.last_command.get_or_insert(measured);
+        for (t, a) in self.travel.iter_mut().zip(&state.axes) {
+            t.observe(a.chi_in_m);
+        }
+        let commanding = self.follow_lease(ports, &state, measured);
+        if let Some(target) = self.pending_switch.take() {
+            self.switch_to(target, last);
+        }
+        let m = self.measurements(ports, &state);
+        let (cycle_time_ns, dt_s) =
+            self.clock
+                .tick(state.header.sample_time_ns, state.board_time_us, self.dt_s);
+        let reference = self.references.at(cycle_time_ns).unwrap_or_default();
+        let cmd = self.scheme.step(&m, &reference, dt_s);
+        self.last_command = Some(cmd);
+        if commanding {
+            published += self.publish(ports, &state, &cmd);
+        }
+        self.cycles += 1;
+        if self.cycles % STATUS_EVERY == 1 {
+            published += self.publish_status(ports);
+        }
+        Ok(published)
+    }
+
+    /// Takes in the references that arrived and returns the newest
+    /// `motor/state` sample (the cycle's clock), if one came.
+    fn newest_state(&mut self, ports: &Ports) -> Option<msgs::MotorState> {
         while let Ok(Some(r)) = ports.references.receive() {
             self.references.push(*r);
         }
@@ -93,21 +126,18 @@ impl Cycle {
         while let Ok(Some(s)) = ports.motor.states.receive() {
             latest = Some(*s);
         }
-        let Some(state) = latest else {
-            return Ok(0);
-        };
-        let mut published = 0;
-        self.observe_holder(ports, &state);
+        latest
+    }
+
+    /// The lease role's step on this state: takes over when it became the
+    /// holder, asks for the lease when it should. True while it commands.
+    fn follow_lease(&mut self, ports: &Ports, state: &msgs::MotorState, measured: Command) -> bool {
+        self.observe_holder(ports, state);
         self.poll_lease_reply();
         let seen = HolderSeen::of(state.io_flags);
         let decision = self
             .role
             .on_state(state.lease_instance_id, state.lease_epoch, seen);
-        let measured = measured_positions(&state);
-        let last = *self.last_command.get_or_insert(measured);
-        for (t, a) in self.travel.iter_mut().zip(&state.axes) {
-            t.observe(a.chi_in_m);
-        }
         if decision.took_over {
             // From the old holder's command while the tendons follow it (a
             // handover); from the set-point motor-io holds otherwise (a
@@ -115,12 +145,9 @@ impl Cycle {
             // ones motor-io refused).
             let from = match seen {
                 HolderSeen::Commanded => self.holder_command.unwrap_or(measured),
-                HolderSeen::Holding | HolderSeen::Rejecting => held_setpoints(&state),
+                HolderSeen::Holding | HolderSeen::Rejecting => held_setpoints(state),
             };
-            self.scheme.take_over(&Handover {
-                command: from,
-                travel: self.travel,
-            });
+            self.scheme.take_over(&self.handover(from));
             tracing::info!(instance = %self.name, epoch = state.lease_epoch, "took the lease; commanding");
         }
         if decision.lost {
@@ -129,18 +156,29 @@ impl Cycle {
         if decision.request_lease {
             self.request_lease(ports);
         }
-        if let Some(target) = self.pending_switch.take() {
-            // At the cycle boundary: the new scheme continues from the last
-            // command (bumpless) and initialises its models from this sample.
-            self.scheme = control::build(target, &self.cal, &self.gains);
-            self.scheme.take_over(&Handover {
-                command: last,
-                travel: self.travel,
-            });
-            self.kind = target;
-            tracing::info!(instance = %self.name, scheme = %target, "switched");
+        decision.command
+    }
+
+    /// At the cycle boundary: the new scheme continues from the last
+    /// command (bumpless) and initialises its models from this sample.
+    fn switch_to(&mut self, target: Scheme, last: Command) {
+        self.scheme = control::build(target, &self.cal, &self.gains);
+        self.scheme.take_over(&self.handover(last));
+        self.kind = target;
+        tracing::info!(instance = %self.name, scheme = %target, "switched");
+    }
+
+    /// What a scheme taking over from `command` inherits.
+    fn handover(&self, command: Command) -> Handover {
+        Handover {
+            command,
+            travel: self.travel,
         }
-        let m = Measurements {
+    }
+
+    /// What the scheme may know this cycle.
+    fn measurements(&mut self, ports: &Ports, state: &msgs::MotorState) -> Measurements {
+        Measurements {
             time_s: state.header.sample_time_ns.saturating_sub(self.start_ns) as f64 * 1e-9,
             proximal: state.axes.map(|a| Proximal {
                 chi_in_m: a.chi_in_m,
@@ -148,21 +186,7 @@ impl Cycle {
             }),
             shape: self.take_shape(ports),
             configuration: self.take_configuration(ports),
-        };
-        let (cycle_time_ns, dt_s) =
-            self.clock
-                .tick(state.header.sample_time_ns, state.board_time_us, self.dt_s);
-        let reference = self.references.at(cycle_time_ns).unwrap_or_default();
-        let cmd = self.scheme.step(&m, &reference, dt_s);
-        self.last_command = Some(cmd);
-        if decision.command {
-            published += self.publish(ports, &state, &cmd);
         }
-        self.cycles += 1;
-        if self.cycles % STATUS_EVERY == 1 {
-            published += self.publish_status(ports);
-        }
-        Ok(published)
     }
 
     /// The newest healthy `ads/shape` sample since the last cycle. A sample
