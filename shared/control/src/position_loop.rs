@@ -202,14 +202,7 @@ impl PositionLoop {
         dt_s: f64,
     ) -> f64 {
         if !self.started {
-            self.fp.reset(chi_in_m);
-            // The slew limit runs from where the motor is (or from the
-            // replaced command): a first set-point 6 mm away went out
-            // whole, the guard slewed it, and the integral wound up behind
-            // the guard's back (2 mm of overshoot, the tip left on the
-            // other branch).
-            self.last_setpoint_m.get_or_insert(chi_in_m);
-            self.started = true;
+            self.start(chi_in_m);
         }
         let filtered = self.fp.step(chi_in_m, dt_s);
         let error = target_m - filtered;
@@ -235,22 +228,7 @@ impl PositionLoop {
         let rate = self.rate_m_per_s;
         let correction_m = self.gains.kp * error * self.p_share(traversing, dt_s);
         let own = target_m + self.gains.lead_s * rate + correction_m + self.integral_m;
-        let setpoint = match self.take_over {
-            // The first target rate after a switch is an artefact of the
-            // switch (the new scheme has no previous target): hold.
-            TakeOver::FirstStep(last) => {
-                self.take_over = TakeOver::SecondStep(last);
-                last
-            }
-            // The first valid rate: fade from the replaced command to this
-            // loop's own, lead term included, so nothing jumps.
-            TakeOver::SecondStep(last) => {
-                self.take_over = TakeOver::Done;
-                self.transfer.take_over(last - own);
-                last
-            }
-            TakeOver::Done => own + self.transfer.step(dt_s),
-        };
+        let setpoint = self.handed_over(own, dt_s);
         let limited = self.slew_limited(setpoint, dt_s);
         if let Some(t) = self.traverse.as_mut() {
             t.set_point_arrived |= limited == setpoint;
@@ -267,6 +245,38 @@ impl PositionLoop {
             self.integral_m = integral_before_m;
         }
         limited
+    }
+
+    fn start(&mut self, chi_in_m: f64) {
+        self.fp.reset(chi_in_m);
+        // The slew limit runs from where the motor is (or from the
+        // replaced command): a first set-point 6 mm away went out whole,
+        // the guard slewed it, and the integral wound up behind the
+        // guard's back (2 mm of overshoot, the tip left on the other
+        // branch).
+        self.last_setpoint_m.get_or_insert(chi_in_m);
+        self.started = true;
+    }
+
+    /// The set-point after a take-over: the replaced command, fading to
+    /// this loop's `own_m`.
+    fn handed_over(&mut self, own_m: f64, dt_s: f64) -> f64 {
+        match self.take_over {
+            // The first target rate after a switch is an artefact of the
+            // switch (the new scheme has no previous target): hold.
+            TakeOver::FirstStep(last) => {
+                self.take_over = TakeOver::SecondStep(last);
+                last
+            }
+            // The first valid rate: fade from the replaced command to this
+            // loop's own, lead term included, so nothing jumps.
+            TakeOver::SecondStep(last) => {
+                self.take_over = TakeOver::Done;
+                self.transfer.take_over(last - own_m);
+                last
+            }
+            TakeOver::Done => own_m + self.transfer.step(dt_s),
+        }
     }
 
     /// Whether the servo still traverses; a traverse the load ended short
