@@ -413,11 +413,12 @@ impl CycleClock {
     }
 }
 
+/// What `motor-io` holds: the set-point and the feed-forward it keeps.
 fn held_setpoints(state: &msgs::MotorState) -> Command {
     Command {
         axes: state.axes.map(|a| AxisSetpoint {
             position_m: a.setpoint_m,
-            tension_ff_n: 0.0,
+            tension_ff_n: a.tension_ff_n,
         }),
     }
 }

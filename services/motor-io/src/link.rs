@@ -145,6 +145,7 @@ pub fn motor_state(
             mode: AxisMode::Position as u8,
             // Stamped from the guard by the caller.
             setpoint_m: 0.0,
+            tension_ff_n: 0.0,
         };
     }
     m

@@ -61,6 +61,7 @@ impl GuardReport {
         m.rejected_commands = u32::try_from(invalid).unwrap_or(u32::MAX);
         for (axis, setpoint) in m.axes.iter_mut().zip(guard.setpoints()) {
             axis.setpoint_m = setpoint.position_m;
+            axis.tension_ff_n = setpoint.tension_ff_n;
         }
     }
 }

@@ -76,8 +76,11 @@ fn only_the_lease_holder_moves_the_tendon_and_silence_holds() {
         }
         last.expect("motor/state flows")
     };
+    const LOAD_FF_N: f64 = 1.5;
     let state = latest(Duration::from_millis(800), &|| {
-        ours.send_copy(command(7, grant.lease_epoch, 3e-3)).unwrap();
+        let mut cmd = command(7, grant.lease_epoch, 3e-3);
+        cmd.axes[0].tension_ff_n = LOAD_FF_N;
+        ours.send_copy(cmd).unwrap();
         rogue
             .send_copy(command(99, grant.lease_epoch, 12e-3))
             .unwrap();
@@ -100,6 +103,12 @@ fn only_the_lease_holder_moves_the_tendon_and_silence_holds() {
         (state.axes[0].chi_in_m - chi).abs() < 0.3e-3,
         "held at {}",
         state.axes[0].chi_in_m
+    );
+    // With the feed-forward it had (dropped, the servo sagged by the load
+    // over its stiffness), and says so for a controller taking over.
+    assert_eq!(
+        (state.axes[0].tension_ff_n, state.axes[1].tension_ff_n),
+        (LOAD_FF_N, 0.0)
     );
     assert!(
         !board::BoardFlags(state.board_flags).has(board::BoardFlags::HEARTBEAT_TIMEOUT),

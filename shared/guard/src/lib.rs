@@ -11,7 +11,10 @@
 //! - Positions are clamped to the stroke, tension feed-forward to its bound.
 //! - The set-point moves at most `max_speed * dt` per cycle.
 //! - No accepted command for `command_timeout_s`: hold the last set-point
-//!   with no feed-forward, until a fresh command arrives.
+//!   and its tension feed-forward, until a fresh command arrives. (The
+//!   load it balanced stays while the tendon holds; dropping it let the
+//!   servo sag by load over stiffness, 0.17 mm in a 26 ms host stall, and
+//!   the controller's answer to the sag threw the tip 0.12 mm.)
 //!
 //! Pure: time comes in as an argument, so every rule is tested exactly.
 
@@ -268,9 +271,6 @@ impl CommandGuard {
             .filter(|(t, _)| now_s - t <= self.limits.command_timeout_s);
         let Some((_, wanted)) = fresh else {
             self.stats.stale_cycles += 1;
-            for a in &mut self.output {
-                a.tension_ff_n = 0.0;
-            }
             return Output {
                 axes: self.output,
                 holding: true,
@@ -485,8 +485,8 @@ mod tests {
             "holds the last set-point"
         );
         assert_eq!(
-            held.axes[0].tension_ff_n, 0.0,
-            "no feed-forward while holding"
+            held.axes[0].tension_ff_n, 3.0,
+            "the load it balanced is still there"
         );
         assert!(g.stats().stale_cycles >= 1);
         // A fresh command resumes.

@@ -44,6 +44,11 @@ pub struct MotorAxisState {
     /// The position `motor-io` sent the board last cycle (after the
     /// guard): where a hold holds the tendon.
     pub setpoint_m: f64,
+    /// The tension feed-forward sent with it: what a hold keeps, and what
+    /// a controller taking over from a hold continues from. (Logs before
+    /// v5 have none: read as 0.)
+    #[serde(default)]
+    pub tension_ff_n: f64,
     pub encoder_count: i64,
     pub torque_count: i32,
     /// The board's per-axis status bits.
@@ -56,7 +61,7 @@ pub struct MotorAxisState {
 #[derive(
     Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
 )]
-#[type_name("capstan.MotorState.v4")]
+#[type_name("capstan.MotorState.v5")]
 #[repr(C)]
 pub struct MotorState {
     pub header: Header,
