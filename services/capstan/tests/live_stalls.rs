@@ -160,8 +160,12 @@ fn stalls_of_every_process_do_not_stop_the_run_or_spoil_the_mixed_scheme() {
     // and without stalls, the largest error +4..+8 %): offline, a 25 ms
     // stall held the set-point the position loop had driven past the
     // target just after a dead-zone traverse, and the tip went 0.24 mm off
-    // (the re-tuned gains of c6d1838). With the shipped gains the largest
-    // error is 0.069 mm offline, 0.066-0.095 live through the stalls.
+    // (the re-tuned gains of c6d1838). And when a stall outlasted the
+    // guard's 10 ms timeout, motor-io's hold dropped the tension
+    // feed-forward, the rig's catch-up ran without it, the servo sagged
+    // 0.17 mm and the tip went 0.12 mm off (3 of 55 runs). With the shipped
+    // gains and the hold keeping it: 0.075 mm offline, 0.067-0.079 live in
+    // 25 runs.
     let (live_max, offline_max) = (
         of(live, "max_abs_error_mm"),
         of(offline, "max_abs_error_mm"),
