@@ -161,7 +161,7 @@ pub fn experiment(
     let mut runs = Runs {
         system: system.as_mut(),
         bench: &mut bench,
-        epoch_ns: target.epoch_ns,
+        epoch_ns: target.epoch_ns(),
         count: 0,
     };
     let mut traces = vec![];
@@ -204,7 +204,7 @@ pub fn experiment(
             "schemes": live_report.schemes,
             "offline": { "schemes": offline_report.schemes },
             "truth": tallies,
-            "log": target.log,
+            "log": target.log(),
         });
         write_json(p, &value)?;
     }
@@ -222,9 +222,6 @@ pub fn experiment(
 struct Target {
     own: Option<Spec>,
     domain: node::Domain,
-    /// The first run's time 0 (a running system announces its own).
-    epoch_ns: u64,
-    log: Option<PathBuf>,
 }
 
 impl Target {
@@ -233,8 +230,6 @@ impl Target {
             return Ok(Self {
                 own: None,
                 domain: domain.clone(),
-                epoch_ns: 0,
-                log: None,
             });
         }
         let name = format!("exp{}", std::process::id());
@@ -245,10 +240,18 @@ impl Target {
         let spec = spec(&name, &args, Some(system::run_dir(&name).join("logs")));
         Ok(Self {
             domain: own_domain(&name)?,
-            epoch_ns: spec.epoch_ns,
-            log: spec.log.clone(),
             own: Some(spec),
         })
+    }
+
+    /// The first run's time 0 (a running system announces its own: 0).
+    fn epoch_ns(&self) -> u64 {
+        self.own.as_ref().map_or(0, |s| s.epoch_ns)
+    }
+
+    /// Our own system's log.
+    fn log(&self) -> Option<&PathBuf> {
+        self.own.as_ref().and_then(|s| s.log.as_ref())
     }
 }
 
