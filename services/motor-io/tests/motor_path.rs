@@ -229,10 +229,25 @@ fn a_corrupt_byte_stream_is_survived_and_counted() {
         rejected > 20,
         "about 100 corrupt frames in 2 s, {rejected} counted"
     );
+    // Counted by sequence numbers against the frames the board sent (one
+    // per rig cycle, one truth sample each), so a loaded machine that slows
+    // the rig or this watcher does not read as a stalled motor-io. A late
+    // motor-io drops frames queued behind a newer one (by design): three
+    // busy loops on two cores cost it 25 %, so the floor is half; a decoder
+    // the noise wedged for a second would fall below it.
+    let seq_span = |first: &msgs::Header, last: &msgs::Header| last.seq - first.seq;
+    let board_frames = seq_span(
+        &truth.first().unwrap().header,
+        &truth.last().unwrap().header,
+    );
+    let published = seq_span(&first.header, &last.header);
     assert!(
-        states.len() > 1500,
-        "motor/state keeps flowing: {}",
-        states.len()
+        board_frames > 200,
+        "the rig ran: {board_frames} cycles in 2 s"
+    );
+    assert!(
+        2 * published > board_frames,
+        "motor/state keeps flowing: {published} states for {board_frames} board frames"
     );
     let holding = states
         .iter()
