@@ -190,120 +190,64 @@ impl Scenario {
     }
 
     pub fn validate(&self) -> Result<(), String> {
-        let check = |name: &str, v: f64, lo: f64, hi: f64| {
-            if v.is_finite() && v >= lo && v <= hi {
-                Ok(())
-            } else {
-                Err(format!("scenario: {name} = {v} is outside [{lo}, {hi}]"))
+        for table in self.tables() {
+            for entry in &table.entries {
+                entry.check(table.name)?;
             }
-        };
-        check("duration_s", self.duration_s, 1.0, 3600.0)?;
+        }
         if let Some(b) = self.batch_seed.filter(|&b| b > plant::MAX_BATCH_SEED) {
             return Err(format!(
                 "scenario: batch_seed = {b} is above {} (a TOML integer)",
                 plant::MAX_BATCH_SEED
             ));
         }
-        check("control_period_s", self.control_period_s, 1e-4, 1e-2)?;
         let c = &self.configuration;
-        check(
-            "configuration.initial_phi_l_deg",
-            c.initial_phi_l_deg,
-            0.0,
-            720.0,
-        )?;
-        check("configuration.transition_s", c.transition_s, 0.01, 5.0)?;
-        let mut last = 0.0;
+        let mut earliest_s = 0.0;
         for (i, ch) in c.changes.iter().enumerate() {
-            check(
-                &format!("configuration.changes[{i}].at_s"),
-                ch.at_s,
-                last,
-                self.duration_s,
-            )?;
-            check(
-                &format!("configuration.changes[{i}].to_phi_l_deg"),
-                ch.to_phi_l_deg,
-                0.0,
-                720.0,
-            )?;
-            last = ch.at_s + c.transition_s;
+            let change = |field, value, range| {
+                let key = format!("changes[{i}].{field}");
+                Entry::number(&key, "", value, range).check(Some("configuration"))
+            };
+            change("at_s", ch.at_s, (earliest_s, self.duration_s))?;
+            change("to_phi_l_deg", ch.to_phi_l_deg, PHI_L_DEG)?;
+            earliest_s = ch.at_s + c.transition_s;
         }
-        let r = &self.reference;
-        check("reference.min_mm", r.min_mm, 0.0, 15.0)?;
-        check("reference.max_mm", r.max_mm, r.min_mm + 0.1, 15.0)?;
-        check("reference.min_segment_s", r.min_segment_s, 0.1, 60.0)?;
-        check(
-            "reference.max_segment_s",
-            r.max_segment_s,
-            r.min_segment_s,
-            60.0,
-        )?;
-        check(
-            "reference.min_step_mm",
-            r.min_step_mm,
-            0.0,
-            r.max_mm - r.min_mm,
-        )?;
-        let a = &self.ads;
-        check("ads.rate_hz", a.rate_hz, 1.0, 1000.0)?;
-        check("ads.delay_s", a.delay_s, 0.0, 0.2)?;
-        check("ads.theta_noise_deg", a.theta_noise_deg, 0.0, 10.0)?;
-        check("ads.phi_l_noise_deg", a.phi_l_noise_deg, 0.0, 20.0)?;
-        let k = &self.calibration;
-        check(
-            "calibration.feedforward_phi_l_deg",
-            k.feedforward_phi_l_deg,
-            0.0,
-            720.0,
-        )?;
-        check(
-            "calibration.adaptive_phi_l_deg",
-            k.adaptive_phi_l_deg,
-            0.0,
-            720.0,
-        )?;
         Ok(())
     }
 
     /// The scenario as TOML with every field commented with its unit.
     pub fn to_commented_toml(&self) -> String {
         let mut out = String::from("# Capstan scenario: the experiment protocol.\n");
-        let mut field =
-            |comment: &str, key: &str, value: String| push_field(&mut out, comment, key, &value);
-        field(
-            "run length, s",
-            "duration_s",
-            format!("{:?}", self.duration_s),
-        );
-        field(
-            "control period, s",
-            "control_period_s",
-            format!("{:?}", self.control_period_s),
-        );
-        field(
-            "endoscope type: \"gastroscope\" (L = 1 m) or \"colonoscope\" (L = 1.4 m)",
-            "endoscope",
-            format!("\"{}\"", self.endoscope),
-        );
-        field(
-            "tool in the working channel: \"biopsy_forceps\", \"snare\" or \"knife\"",
-            "tool",
-            format!("\"{}\"", self.tool),
-        );
-        match self.batch_seed {
-            Some(b) => field(
-                "manufacturing batch of the endoscope (omit: the batch-mean endoscope)",
+        for table in self.tables() {
+            if let Some(name) = table.name {
+                out.push_str(&format!("\n# {}\n[{name}]\n", table.title));
+            }
+            for e in &table.entries {
+                out.push_str(&format!("# {}\n{} = {}\n", e.comment, e.key, e.value));
+            }
+        }
+        out
+    }
+
+    /// Every field of the file, in its order: the one place each is named,
+    /// commented and given its range, for the file and for its checks.
+    fn tables(&self) -> [Table; 5] {
+        let c = &self.configuration;
+        let r = &self.reference;
+        let a = &self.ads;
+        let k = &self.calibration;
+        let batch_seed = match self.batch_seed {
+            Some(b) => Entry::text(
                 "batch_seed",
+                "manufacturing batch of the endoscope (omit: the batch-mean endoscope)",
                 b.to_string(),
             ),
-            None => field(
-                "manufacturing batch of the endoscope, an integer from 0 to 2^63 - 1 (omitted: the batch-mean endoscope the calibration was made on; the study's JSON gives each subject's)",
+            None => Entry::text(
                 "# batch_seed",
+                "manufacturing batch of the endoscope, an integer from 0 to 2^63 - 1 (omitted: the batch-mean endoscope the calibration was made on; the study's JSON gives each subject's)",
                 "1".into(),
             ),
-        }
-        let c = &self.configuration;
+        };
         let changes: String = c
             .changes
             .iter()
@@ -314,117 +258,139 @@ impl Scenario {
                 )
             })
             .collect();
-        let r = &self.reference;
-        let a = &self.ads;
-        let k = &self.calibration;
-        let sections: [Section; 4] = [
-            (
-                "How the insertion tube is curled over time.",
-                "configuration",
-                vec![
-                    (
-                        "accumulated bend angle Phi_L at the start, deg",
+        [
+            Table {
+                title: "",
+                name: None,
+                entries: vec![
+                    Entry::number("duration_s", "run length, s", self.duration_s, (1.0, 3600.0)),
+                    Entry::number(
+                        "control_period_s",
+                        "control period, s",
+                        self.control_period_s,
+                        (1e-4, 1e-2),
+                    ),
+                    Entry::text(
+                        "endoscope",
+                        "endoscope type: \"gastroscope\" (L = 1 m) or \"colonoscope\" (L = 1.4 m)",
+                        format!("\"{}\"", self.endoscope),
+                    ),
+                    Entry::text(
+                        "tool",
+                        "tool in the working channel: \"biopsy_forceps\", \"snare\" or \"knife\"",
+                        format!("\"{}\"", self.tool),
+                    ),
+                    batch_seed,
+                ],
+            },
+            Table {
+                title: "How the insertion tube is curled over time.",
+                name: Some("configuration"),
+                entries: vec![
+                    Entry::number(
                         "initial_phi_l_deg",
-                        format!("{:?}", c.initial_phi_l_deg),
+                        "accumulated bend angle Phi_L at the start, deg",
+                        c.initial_phi_l_deg,
+                        PHI_L_DEG,
                     ),
-                    (
-                        "duration of one change, s",
+                    Entry::number(
                         "transition_s",
-                        format!("{:?}", c.transition_s),
+                        "duration of one change, s",
+                        c.transition_s,
+                        (0.01, 5.0),
                     ),
-                    (
-                        "changes: onset at_s (s) and the new Phi_L to_phi_l_deg (deg)",
+                    Entry::text(
                         "changes",
+                        "changes: onset at_s (s) and the new Phi_L to_phi_l_deg (deg)",
                         format!("[\n{changes}]"),
                     ),
                 ],
-            ),
-            (
-                "The random smooth reference of the distal displacement, per DOF.",
-                "reference",
-                vec![
-                    (
-                        "lowest distal displacement, mm",
-                        "min_mm",
-                        format!("{:?}", r.min_mm),
-                    ),
-                    (
-                        "highest distal displacement, mm",
+            },
+            Table {
+                title: "The random smooth reference of the distal displacement, per DOF.",
+                name: Some("reference"),
+                entries: vec![
+                    Entry::number("min_mm", "lowest distal displacement, mm", r.min_mm, (0.0, 15.0)),
+                    Entry::number(
                         "max_mm",
-                        format!("{:?}", r.max_mm),
+                        "highest distal displacement, mm",
+                        r.max_mm,
+                        (r.min_mm + 0.1, 15.0),
                     ),
-                    (
-                        "shortest segment between waypoints, s",
+                    Entry::number(
                         "min_segment_s",
-                        format!("{:?}", r.min_segment_s),
+                        "shortest segment between waypoints, s",
+                        r.min_segment_s,
+                        (0.1, 60.0),
                     ),
-                    (
-                        "longest segment between waypoints, s",
+                    Entry::number(
                         "max_segment_s",
-                        format!("{:?}", r.max_segment_s),
+                        "longest segment between waypoints, s",
+                        r.max_segment_s,
+                        (r.min_segment_s, 60.0),
                     ),
-                    (
-                        "smallest move between waypoints, mm",
+                    Entry::number(
                         "min_step_mm",
-                        format!("{:?}", r.min_step_mm),
+                        "smallest move between waypoints, mm",
+                        r.min_step_mm,
+                        (0.0, r.max_mm - r.min_mm),
                     ),
                 ],
-            ),
-            (
-                "The angle-detecting system.",
-                "ads",
-                vec![
-                    (
-                        "offline sensing: \"imu\" (the emulated modules, fused as live) or \"model\"",
+            },
+            Table {
+                title: "The angle-detecting system.",
+                name: Some("ads"),
+                entries: vec![
+                    Entry::text(
                         "sensing",
+                        "offline sensing: \"imu\" (the emulated modules, fused as live) or \"model\"",
                         format!("{:?}", format!("{:?}", a.sensing).to_lowercase()),
                     ),
-                    (
-                        "rate the schemes are handed samples at, Hz",
+                    Entry::number(
                         "rate_hz",
-                        format!("{:?}", a.rate_hz),
+                        "rate the schemes are handed samples at, Hz",
+                        a.rate_hz,
+                        (1.0, 1000.0),
                     ),
-                    (
-                        "model: delay from sampling to delivery, s",
+                    Entry::number(
                         "delay_s",
-                        format!("{:?}", a.delay_s),
+                        "model: delay from sampling to delivery, s",
+                        a.delay_s,
+                        (0.0, 0.2),
                     ),
-                    (
-                        "model: bending-angle noise, one standard deviation, deg",
+                    Entry::number(
                         "theta_noise_deg",
-                        format!("{:?}", a.theta_noise_deg),
+                        "model: bending-angle noise, one standard deviation, deg",
+                        a.theta_noise_deg,
+                        (0.0, 10.0),
                     ),
-                    (
-                        "model: Phi_L noise, one standard deviation, deg",
+                    Entry::number(
                         "phi_l_noise_deg",
-                        format!("{:?}", a.phi_l_noise_deg),
+                        "model: Phi_L noise, one standard deviation, deg",
+                        a.phi_l_noise_deg,
+                        (0.0, 20.0),
                     ),
                 ],
-            ),
-            (
-                "Configurations of the offline identification.",
-                "calibration",
-                vec![
-                    (
-                        "Phi_L the feedforward scheme is identified at, deg",
+            },
+            Table {
+                title: "Configurations of the offline identification.",
+                name: Some("calibration"),
+                entries: vec![
+                    Entry::number(
                         "feedforward_phi_l_deg",
-                        format!("{:?}", k.feedforward_phi_l_deg),
+                        "Phi_L the feedforward scheme is identified at, deg",
+                        k.feedforward_phi_l_deg,
+                        PHI_L_DEG,
                     ),
-                    (
-                        "Phi_L the adaptive scheme starts from, deg",
+                    Entry::number(
                         "adaptive_phi_l_deg",
-                        format!("{:?}", k.adaptive_phi_l_deg),
+                        "Phi_L the adaptive scheme starts from, deg",
+                        k.adaptive_phi_l_deg,
+                        PHI_L_DEG,
                     ),
                 ],
-            ),
-        ];
-        for (title, table, fields) in sections {
-            out.push_str(&format!("\n# {title}\n[{table}]\n"));
-            for (comment, key, value) in fields {
-                push_field(&mut out, comment, key, &value);
-            }
-        }
-        out
+            },
+        ]
     }
 
     pub fn schedule(&self) -> ConfigSchedule {
@@ -470,13 +436,58 @@ impl Scenario {
     }
 }
 
-/// A commented TOML table: its comment, its name and its fields
-/// (comment, key, value).
-type Section<'a> = (&'a str, &'a str, Vec<(&'a str, &'a str, String)>);
+/// The range of every `Phi_L` in a scenario, deg.
+const PHI_L_DEG: (f64, f64) = (0.0, 720.0);
 
-/// One TOML entry with its comment line above it.
-fn push_field(out: &mut String, comment: &str, key: &str, value: &str) {
-    out.push_str(&format!("# {comment}\n{key} = {value}\n"));
+/// A TOML table of the scenario file (`name` `None`: the top level).
+struct Table {
+    title: &'static str,
+    name: Option<&'static str>,
+    entries: Vec<Entry>,
+}
+
+/// One field: its comment line, key and value as written, and the range a
+/// number must lie in (other fields are checked by serde or apart).
+struct Entry {
+    key: String,
+    comment: &'static str,
+    value: String,
+    number: Option<(f64, (f64, f64))>,
+}
+
+impl Entry {
+    fn number(key: &str, comment: &'static str, value: f64, range: (f64, f64)) -> Self {
+        Self {
+            key: key.into(),
+            comment,
+            value: format!("{value:?}"),
+            number: Some((value, range)),
+        }
+    }
+
+    fn text(key: &str, comment: &'static str, value: String) -> Self {
+        Self {
+            key: key.into(),
+            comment,
+            value,
+            number: None,
+        }
+    }
+
+    /// A number outside its range is an error that names the field.
+    fn check(&self, table: Option<&str>) -> Result<(), String> {
+        let Some((v, (lo, hi))) = self.number else {
+            return Ok(());
+        };
+        if v.is_finite() && v >= lo && v <= hi {
+            return Ok(());
+        }
+        let name = match table {
+            Some(t) => format!("{t}.{}", self.key),
+            None => self.key.clone(),
+        };
+        Err(format!("scenario: {name} = {v} is outside [{lo}, {hi}]"))
+    }
 }
 
 #[cfg(test)]
@@ -499,6 +510,33 @@ mod tests {
             Scenario::from_toml(&tuning.to_commented_toml()).unwrap(),
             tuning
         );
+    }
+
+    #[test]
+    fn every_number_out_of_range_is_an_error_that_names_it() {
+        let s = Scenario::paper();
+        let text = s.to_commented_toml();
+        for table in s.tables() {
+            let from = table
+                .name
+                .map_or(0, |n| text.find(&format!("\n[{n}]\n")).unwrap());
+            for e in table.entries.iter().filter(|e| e.number.is_some()) {
+                let line = format!("\n{} = {}\n", e.key, e.value);
+                let at = from + text[from..].find(&line).unwrap();
+                let bad = format!(
+                    "{}\n{} = nan\n{}",
+                    &text[..at],
+                    e.key,
+                    &text[at + line.len()..]
+                );
+                let named = match table.name {
+                    Some(t) => format!("scenario: {t}.{} = NaN is outside", e.key),
+                    None => format!("scenario: {} = NaN is outside", e.key),
+                };
+                let err = Scenario::from_toml(&bad).unwrap_err();
+                assert!(err.contains(&named), "{err}: expected {named}");
+            }
+        }
     }
 
     #[test]
