@@ -34,6 +34,98 @@ pub struct Spec {
     pub bench: Option<(f64, f64)>,
 }
 
+/// Each service's command line (`--domain` aside).
+impl Spec {
+    /// The board's serial link, which `rig-sim` creates.
+    fn link(&self) -> PathBuf {
+        self.run_dir.join("board.tty")
+    }
+
+    fn link_arg(&self) -> String {
+        self.link().to_string_lossy().into_owned()
+    }
+
+    fn scenario_args(&self) -> Vec<String> {
+        let path = self.scenario.iter().map(|p| p.to_string_lossy());
+        path.flat_map(|p| strings(["--scenario", &p])).collect()
+    }
+
+    fn calibration_args(&self) -> Vec<String> {
+        let path = self.calibration.iter().map(|p| p.to_string_lossy());
+        path.flat_map(|p| strings(["--calibration", &p])).collect()
+    }
+
+    fn rig_args(&self) -> Vec<String> {
+        let (seed, epoch) = (self.seed.to_string(), self.epoch_ns.to_string());
+        let mut args = strings([
+            "--link",
+            &self.link_arg(),
+            "--seed",
+            &seed,
+            "--epoch-ns",
+            &epoch,
+        ]);
+        args.extend(self.scenario_args());
+        if let Some((length_m, phi_l_deg)) = self.bench {
+            let (length_m, phi_l_deg) = (length_m.to_string(), phi_l_deg.to_string());
+            args.extend(strings([
+                "--bench-length-m",
+                &length_m,
+                "--bench-phi-l-deg",
+                &phi_l_deg,
+            ]));
+        }
+        args
+    }
+
+    /// `ads` needs to know where the tube starts (whole turns of `Phi_L`).
+    /// What the modules learn outlives a crash of `ads`, not the rig: a
+    /// new rig has new modules, so the last rig's state file is removed.
+    fn ads_args(&self) -> Result<Vec<String>> {
+        let initial_phi_l_deg = match self.bench {
+            Some((_, phi_l_deg)) => phi_l_deg,
+            None => {
+                let scenario = eval::Scenario::load(self.scenario.as_deref());
+                scenario
+                    .map_err(anyhow::Error::msg)?
+                    .configuration
+                    .initial_phi_l_deg
+            }
+        };
+        let mut args = strings(["--initial-phi-l-deg", &initial_phi_l_deg.to_string()]);
+        args.extend(self.calibration_args());
+        let state = self.run_dir.join("ads-state.toml");
+        match std::fs::remove_file(&state) {
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                bail!("removing the last rig's {}: {e}", state.display())
+            }
+            _ => {}
+        }
+        if self.bench.is_none() {
+            args.extend(strings(["--state", &state.to_string_lossy()]));
+        }
+        Ok(args)
+    }
+
+    fn reference_args(&self) -> Vec<String> {
+        let (seed, epoch) = (self.seed.to_string(), self.epoch_ns.to_string());
+        let mut args = strings(["--seed", &seed, "--epoch-ns", &epoch]);
+        args.extend(self.scenario_args());
+        args
+    }
+
+    fn controller_args(&self) -> Vec<String> {
+        let mut args = strings(["--scheme", self.scheme.name()]);
+        args.extend(self.scenario_args());
+        args.extend(self.calibration_args());
+        args
+    }
+}
+
+fn strings<const N: usize>(args: [&str; N]) -> Vec<String> {
+    args.map(String::from).to_vec()
+}
+
 struct Service {
     name: &'static str,
     child: Child,
@@ -52,87 +144,34 @@ impl System {
     pub fn start(spec: &Spec) -> Result<Self> {
         std::fs::create_dir_all(&spec.run_dir)
             .with_context(|| format!("creating {}", spec.run_dir.display()))?;
-        let link = spec.run_dir.join("board.tty");
-        let link_s = link.to_string_lossy().into_owned();
-        let epoch = spec.epoch_ns.to_string();
-        let seed = spec.seed.to_string();
-        let domain = ["--domain", spec.domain.as_str()];
-        let mut scenario = vec![];
-        if let Some(p) = &spec.scenario {
-            scenario = vec!["--scenario".to_string(), p.to_string_lossy().into_owned()];
-        }
-        let scenario: Vec<&str> = scenario.iter().map(String::as_str).collect();
         let mut system = Self {
             services: vec![],
             service_logs: spec.service_logs.clone(),
         };
-
-        let mut rig = vec!["--link", &link_s, "--seed", &seed, "--epoch-ns", &epoch];
-        rig.extend(&scenario);
-        let bench = spec.bench.map(|(l, phi)| (l.to_string(), phi.to_string()));
-        if let Some((length_m, phi_l_deg)) = &bench {
-            rig.extend(["--bench-length-m", length_m, "--bench-phi-l-deg", phi_l_deg]);
-        }
-        system.spawn(spec, "rig-sim", &[&domain[..], &rig].concat())?;
-        system.wait_for_path(&link, "rig-sim")?;
-        system.spawn(
-            spec,
-            "motor-io",
-            &[&domain[..], &["--port", &link_s]].concat(),
-        )?;
-        // The ADS needs to know where the tube starts (whole turns of Phi_L).
-        let initial_phi_deg = match &bench {
-            Some((_, phi_l_deg)) => phi_l_deg.clone(),
-            None => eval::Scenario::load(spec.scenario.as_deref())
-                .map_err(anyhow::Error::msg)?
-                .configuration
-                .initial_phi_l_deg
-                .to_string(),
-        };
-        let calibration = spec.calibration.as_ref().map(|p| p.to_string_lossy());
-        let mut ads = vec!["--initial-phi-l-deg", &initial_phi_deg];
-        if let Some(p) = &calibration {
-            ads.extend(["--calibration", p]);
-        }
-        // What the modules learn outlives a crash of `ads`, not the rig: a
-        // new rig has new modules.
-        let ads_state = spec.run_dir.join("ads-state.toml");
-        match std::fs::remove_file(&ads_state) {
-            Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
-                bail!("removing the last rig's {}: {e}", ads_state.display())
-            }
-            _ => {}
-        }
-        let ads_state = ads_state.to_string_lossy().into_owned();
-        if bench.is_none() {
-            ads.extend(["--state", &ads_state]);
-        }
-        system.spawn(spec, "ads", &[&domain[..], &ads].concat())?;
-        if bench.is_some() {
+        system.spawn(spec, "rig-sim", spec.rig_args())?;
+        system.wait_for_path(&spec.link(), "rig-sim")?;
+        system.spawn(spec, "motor-io", strings(["--port", &spec.link_arg()]))?;
+        system.spawn(spec, "ads", spec.ads_args()?)?;
+        if spec.bench.is_some() {
             return Ok(system);
         }
-        system.spawn(spec, "change-detector", &domain)?;
-        let mut reference = vec!["--seed", &seed, "--epoch-ns", &epoch];
-        reference.extend(&scenario);
-        system.spawn(spec, "reference", &[&domain[..], &reference].concat())?;
+        system.spawn(spec, "change-detector", vec![])?;
+        system.spawn(spec, "reference", spec.reference_args())?;
         if let Some(log) = &spec.log {
-            let out = log.to_string_lossy();
-            system.spawn(spec, "logger", &[&domain[..], &["--out", &out]].concat())?;
+            system.spawn(spec, "logger", strings(["--out", &log.to_string_lossy()]))?;
         }
-        let scheme = spec.scheme.name();
-        let mut controller = vec!["--scheme", scheme];
-        controller.extend(&scenario);
-        if let Some(p) = &calibration {
-            controller.extend(["--calibration", p]);
-        }
-        system.spawn(spec, "controller", &[&domain[..], &controller].concat())?;
+        system.spawn(spec, "controller", spec.controller_args())?;
         Ok(system)
     }
 
-    fn spawn(&mut self, spec: &Spec, name: &'static str, args: &[&str]) -> Result<()> {
+    /// Starts service `name` in the spec's domain with `args`.
+    fn spawn(&mut self, spec: &Spec, name: &'static str, args: Vec<String>) -> Result<()> {
         let binary = service_binary(name)?;
         let mut command = Command::new(&binary);
-        command.args(args).stdin(Stdio::null());
+        command
+            .args(["--domain", &spec.domain])
+            .args(args)
+            .stdin(Stdio::null());
         if let Some(dir) = &spec.service_logs {
             std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
             let path = dir.join(format!("{name}.log"));
