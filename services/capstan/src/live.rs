@@ -151,31 +151,7 @@ pub fn experiment(
     // First, so a bad gains or calibration file fails before the live runs.
     let offline = offline_traces(live, outputs, &scenario, schemes, duration_s)?;
     let target = Target::of(live, first, attach)?;
-    let mut bench = Bench::open(&target.domain)?;
-    let mut system = match &target.own {
-        Some(spec) => Some(System::start(spec)?),
-        None => None,
-    };
-    wait_until_commanding(system.as_mut(), &bench.node)
-        .with_context(|| format!("in domain {}", target.domain))?;
-    let mut runs = Runs {
-        system: system.as_mut(),
-        bench: &mut bench,
-        epoch_ns: target.epoch_ns(),
-        count: 0,
-    };
-    let mut traces = vec![];
-    let mut tallies = vec![];
-    for &scheme in schemes {
-        let (trace, tally) = runs.in_real_time(scheme, &scenario, live.seed, duration_s)?;
-        traces.push(trace);
-        tallies.push(tally);
-    }
-    for (name, status) in system.map(System::stop).unwrap_or_default() {
-        if !status.is_some_and(|s| s.success()) {
-            eprintln!("{name} did not stop cleanly: {status:?}");
-        }
-    }
+    let (traces, tallies) = live_traces(&target, &scenario, live.seed, schemes, duration_s)?;
     let onsets: Vec<f64> = scenario
         .change_onsets_s()
         .into_iter()
@@ -215,6 +191,40 @@ pub fn experiment(
         }
     }
     Ok(())
+}
+
+/// Each scheme's run in turn on the target system, and its truth tally;
+/// the services we started are stopped after the last.
+fn live_traces(
+    target: &Target,
+    scenario: &eval::Scenario,
+    seed: u64,
+    schemes: &[Scheme],
+    duration_s: f64,
+) -> Result<(Vec<Trace>, Vec<TruthTally>)> {
+    let mut bench = Bench::open(&target.domain)?;
+    let mut system = match &target.own {
+        Some(spec) => Some(System::start(spec)?),
+        None => None,
+    };
+    wait_until_commanding(system.as_mut(), &bench.node)
+        .with_context(|| format!("in domain {}", target.domain))?;
+    let mut runs = Runs {
+        system: system.as_mut(),
+        bench: &mut bench,
+        epoch_ns: target.epoch_ns(),
+        count: 0,
+    };
+    let kept: Vec<_> = schemes
+        .iter()
+        .map(|&scheme| runs.in_real_time(scheme, scenario, seed, duration_s))
+        .collect::<Result<_>>()?;
+    for (name, status) in system.map(System::stop).unwrap_or_default() {
+        if !status.is_some_and(|s| s.success()) {
+            eprintln!("{name} did not stop cleanly: {status:?}");
+        }
+    }
+    Ok(kept.into_iter().unzip())
 }
 
 /// The system an experiment runs on: our own in its own domain, or the

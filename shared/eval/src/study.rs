@@ -127,6 +127,15 @@ fn trial_seed(subject: &Subject, tool: Tool, trial: u32) -> u64 {
     (u64::from(subject.id) << 32) ^ (t << 16) ^ u64::from(trial) ^ 0x57d1
 }
 
+/// One run of the study: a subject with a tool under a scheme, one trial.
+#[derive(Debug, Clone, Copy)]
+struct Job {
+    subject: Subject,
+    tool: Tool,
+    scheme: Scheme,
+    trial: u32,
+}
+
 /// Runs the study; `progress` is called once per finished run.
 pub fn run_study(
     plan: StudyPlan,
@@ -134,58 +143,29 @@ pub fn run_study(
     progress: &(dyn Fn() + Sync),
 ) -> Result<StudyReport, StudyError> {
     let cohort = Subject::cohort(plan.subjects, COHORT_SEED);
-    let combos: Vec<(EndoscopeKind, Tool)> = EndoscopeKind::ALL
+    let calibrations = calibrations()?;
+    let cal_of = |kind, tool| &calibrations[&(kind, tool)];
+    let jobs: Vec<Job> = cohort
         .iter()
-        .flat_map(|&k| Tool::ALL.iter().map(move |&t| (k, t)))
-        .collect();
-    let cals: Vec<Calibration> = combos
-        .par_iter()
-        .map(|&(kind, tool)| {
-            let mut s = Scenario::paper();
-            s.endoscope = kind;
-            s.tool = tool;
-            calibration_for(&s)
-        })
-        .collect::<Result<_, _>>()?;
-    let cal_of = |kind, tool| &cals[combos.iter().position(|&c| c == (kind, tool)).unwrap_or(0)];
-    let jobs: Vec<(Subject, Tool, Scheme, u32)> = cohort
-        .iter()
-        .flat_map(|s| {
-            Tool::ALL.iter().flat_map(move |&t| {
-                Scheme::ALL
-                    .iter()
-                    .flat_map(move |&k| (0..plan.trials).map(move |trial| (*s, t, k, trial)))
+        .flat_map(|&subject| {
+            Tool::ALL.iter().flat_map(move |&tool| {
+                Scheme::ALL.iter().flat_map(move |&scheme| {
+                    (0..plan.trials).map(move |trial| Job {
+                        subject,
+                        tool,
+                        scheme,
+                        trial,
+                    })
+                })
             })
         })
         .collect();
     let cells: Vec<Cell> = jobs
         .par_iter()
-        .map(|&(subject, tool, scheme, trial)| {
-            let scenario = scenario_for(&subject, tool);
-            let endoscope = subject.endoscope(tool);
-            let seed = trial_seed(&subject, tool, trial);
-            let trace = run_scheme(
-                &scenario,
-                endoscope,
-                cal_of(subject.kind, tool),
-                gains,
-                scheme,
-                seed,
-            );
+        .map(|job| {
+            let cell = run_cell(job, cal_of(job.subject.kind, job.tool), gains);
             progress();
-            let m = metrics(&trace, &scenario.change_onsets_s());
-            Cell {
-                subject: subject.id,
-                endoscope: subject.kind,
-                batch_seed: subject.batch_seed,
-                seed,
-                tool,
-                scheme,
-                trial,
-                mse_mm2: m.mse_mm2,
-                period_mse_mm2: m.period_mse_mm2,
-                recovery_s: m.recovery_s,
-            }
+            cell
         })
         .collect();
     let anova = Tool::ALL
@@ -208,6 +188,49 @@ pub fn run_study(
         means,
         periods,
     })
+}
+
+/// The calibration of each endoscope type with each tool, made on the
+/// batch-mean endoscope as the experiment's is.
+fn calibrations() -> Result<BTreeMap<(EndoscopeKind, Tool), Calibration>, CalibrationError> {
+    let combos: Vec<(EndoscopeKind, Tool)> = EndoscopeKind::ALL
+        .iter()
+        .flat_map(|&k| Tool::ALL.iter().map(move |&t| (k, t)))
+        .collect();
+    combos
+        .par_iter()
+        .map(|&(kind, tool)| {
+            let mut s = Scenario::paper();
+            s.endoscope = kind;
+            s.tool = tool;
+            Ok(((kind, tool), calibration_for(&s)?))
+        })
+        .collect()
+}
+
+fn run_cell(job: &Job, cal: &Calibration, gains: &Gains) -> Cell {
+    let Job {
+        subject,
+        tool,
+        scheme,
+        trial,
+    } = *job;
+    let scenario = scenario_for(&subject, tool);
+    let seed = trial_seed(&subject, tool, trial);
+    let trace = run_scheme(&scenario, subject.endoscope(tool), cal, gains, scheme, seed);
+    let m = metrics(&trace, &scenario.change_onsets_s());
+    Cell {
+        subject: subject.id,
+        endoscope: subject.kind,
+        batch_seed: subject.batch_seed,
+        seed,
+        tool,
+        scheme,
+        trial,
+        mse_mm2: m.mse_mm2,
+        period_mse_mm2: m.period_mse_mm2,
+        recovery_s: m.recovery_s,
+    }
 }
 
 /// `groups[kind][subject][scheme]`: MSE averaged over trials.
