@@ -1,21 +1,12 @@
 //! The commands that look at a running system: `status` and `echo`.
 
+use crate::system::SERVICES;
 use anyhow::{bail, Result};
 use iceoryx2::node::{Node, NodeState, NodeView};
 use iceoryx2::prelude::*;
 use serde::Serialize;
 use std::time::{Duration, Instant};
 use tap::Open;
-
-/// The services of a complete system.
-const SERVICES: [&str; 6] = [
-    "rig-sim",
-    "motor-io",
-    "ads",
-    "reference",
-    "controller",
-    "logger",
-];
 
 #[derive(Debug, Serialize)]
 struct NodeReport {

@@ -431,12 +431,15 @@ fn replay_publishes_a_log_again_with_its_stamps_moved_to_now_and_not_beside_live
     }
 
     // Beside a live service, refused.
-    let busy = format!("replaybusy{}", std::process::id());
-    let _motor_io = node::open_node(&node::Domain::new(&busy).unwrap(), "motor-io").unwrap();
-    let out = capstan(&["replay", log, "--domain", &busy]);
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(!out.status.success());
-    assert!(stderr.contains("motor-io is running there"), "{stderr}");
+    for service in ["motor-io", "change-detector"] {
+        let busy = format!("busy{service}{}", std::process::id());
+        let _service = node::open_node(&node::Domain::new(&busy).unwrap(), service).unwrap();
+        let out = capstan(&["replay", log, "--domain", &busy]);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success());
+        let running = format!("{service} is running there");
+        assert!(stderr.contains(&running), "{stderr}");
+    }
     for (flag, value, expected) in [
         ("--speed", "0", "--speed 0: expected above 0"),
         ("--topic", "motor/states", "unknown topic \"motor/states\""),

@@ -23,6 +23,7 @@ fn all_alive(status: &serde_json::Value) -> bool {
         "rig-sim",
         "motor-io",
         "ads",
+        "change-detector",
         "reference",
         "controller",
         "logger",
