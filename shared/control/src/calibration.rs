@@ -2,6 +2,7 @@
 //! table, the hysteresis parameters identified offline, and the static
 //! capstan model. Produced by identification on the rig, never typed in.
 
+use crate::check_range;
 use crate::lookup::LookupTable;
 use models::servo::{self, ServoModel};
 use models::{CapstanModel, HysteresisParams};
@@ -48,7 +49,7 @@ impl Calibration {
 
     /// Every number finite and physical, every table well formed.
     pub fn validate(&self) -> Result<(), String> {
-        let angle = |name: &str, v: f64| check(name, v, 0.0, 20.0);
+        let angle = |name: &str, v: f64| check_range(name, v, 0.0..=20.0);
         angle("feedforward_phi_l_rad", self.feedforward_phi_l_rad)?;
         angle("adaptive_phi_l_rad", self.adaptive_phi_l_rad)?;
         for (d, dof) in self.dofs.iter().enumerate() {
@@ -73,29 +74,27 @@ impl DofCalibration {
             return Err(format!("lookup: {v} is not a finite value"));
         }
         let s = &self.servo;
-        let in_range =
-            |name, v, r: std::ops::RangeInclusive<f64>| check(name, v, *r.start(), *r.end());
-        in_range("servo.natural_hz", s.natural_hz, servo::NATURAL_HZ_RANGE)?;
-        in_range("servo.damping", s.damping, servo::DAMPING_RANGE)?;
-        in_range("servo.delay_s", s.delay_s, servo::DELAY_S_RANGE)?;
+        check_range("servo.natural_hz", s.natural_hz, servo::NATURAL_HZ_RANGE)?;
+        check_range("servo.damping", s.damping, servo::DAMPING_RANGE)?;
+        check_range("servo.delay_s", s.delay_s, servo::DELAY_S_RANGE)?;
         let m = &self.capstan;
-        check("capstan.mu", m.mu, 0.0, 2.0)?;
-        check("capstan.length_m", m.length_m, 0.01, 5.0)?;
-        check("capstan.ea_n", m.ea_n, 0.0, 1e7)?;
-        check("capstan.t0_n", m.t0_n, -100.0, 100.0)?;
-        check("capstan.k_distal_n_per_m", m.k_distal_n_per_m, 0.0, 1e6)?;
-        check("capstan.penalty.p1_rad", m.penalty.p1_rad, -20.0, 20.0)?;
-        check("capstan.penalty.p0_rad", m.penalty.p0_rad, -20.0, 20.0)?;
+        check_range("capstan.mu", m.mu, 0.0..=2.0)?;
+        check_range("capstan.length_m", m.length_m, 0.01..=5.0)?;
+        check_range("capstan.ea_n", m.ea_n, 0.0..=1e7)?;
+        check_range("capstan.t0_n", m.t0_n, -100.0..=100.0)?;
+        check_range("capstan.k_distal_n_per_m", m.k_distal_n_per_m, 0.0..=1e6)?;
+        check_range("capstan.penalty.p1_rad", m.penalty.p1_rad, -20.0..=20.0)?;
+        check_range("capstan.penalty.p0_rad", m.penalty.p0_rad, -20.0..=20.0)?;
         for (name, h) in [
             ("feedforward", &self.feedforward),
             ("adaptive_start", &self.adaptive_start),
         ] {
-            check(&format!("{name}.c"), h.c, 0.0, 10.0)?;
-            check(&format!("{name}.alpha_per_m"), h.alpha_per_m, 0.0, 1e9)?;
-            check(&format!("{name}.beta"), h.beta, -10.0, 10.0)?;
-            check(&format!("{name}.offset_m"), h.offset_m, -0.1, 0.1)?;
+            check_range(&format!("{name}.c"), h.c, 0.0..=10.0)?;
+            check_range(&format!("{name}.alpha_per_m"), h.alpha_per_m, 0.0..=1e9)?;
+            check_range(&format!("{name}.beta"), h.beta, -10.0..=10.0)?;
+            check_range(&format!("{name}.offset_m"), h.offset_m, -0.1..=0.1)?;
             let exponent = h.transition_exponent;
-            check(&format!("{name}.transition_exponent"), exponent, 0.0, 1.0)?;
+            check_range(&format!("{name}.transition_exponent"), exponent, 0.0..=1.0)?;
             if !h.is_valid() {
                 return Err(format!(
                     "{name}: beta {} with alpha_per_m {} and c {} is a gap wider than a full dead zone",
@@ -104,15 +103,6 @@ impl DofCalibration {
             }
         }
         Ok(())
-    }
-}
-
-/// `v` finite and within `[min, max]`, or an error naming `name`.
-fn check(name: &str, v: f64, min: f64, max: f64) -> Result<(), String> {
-    if v.is_finite() && (min..=max).contains(&v) {
-        Ok(())
-    } else {
-        Err(format!("{name}: {v} is outside [{min}, {max}]"))
     }
 }
 

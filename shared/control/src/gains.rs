@@ -272,12 +272,8 @@ impl Gains {
     pub fn validate(&self) -> Result<(), String> {
         for scheme in Scheme::ALL {
             for (b, v) in Self::bounds(scheme).iter().zip(self.vector(scheme)) {
-                if !(v.is_finite() && v >= b.min && v <= b.max) {
-                    return Err(format!(
-                        "gains: {scheme}.{}: {v} is outside [{}, {}]",
-                        b.name, b.min, b.max
-                    ));
-                }
+                crate::check_range(&format!("{scheme}.{}", b.name), v, b.min..=b.max)
+                    .map_err(|e| format!("gains: {e}"))?;
             }
         }
         Ok(())

@@ -23,6 +23,7 @@ pub mod shape_rate;
 
 use serde::{Deserialize, Serialize};
 use std::fmt;
+use std::ops::RangeInclusive;
 
 pub use calibration::{Calibration, DofCalibration};
 pub use gains::{AdaptiveGains, Gains, LoopGains, MixedGains};
@@ -168,6 +169,17 @@ pub fn build(scheme: Scheme, cal: &Calibration, gains: &Gains) -> Box<dyn Contro
         Scheme::Feedforward => Box::new(feedforward::Feedforward::new(cal, gains.feedforward)),
         Scheme::Adaptive => Box::new(adaptive::Adaptive::new(cal, gains.adaptive)),
         Scheme::Mixed => Box::new(mixed::Mixed::new(cal, gains.mixed)),
+    }
+}
+
+/// `v` finite and within `range`, or an error naming `name`: how every
+/// number read from a file (calibration, gains, scenario) is checked.
+pub fn check_range(name: &str, v: f64, range: RangeInclusive<f64>) -> Result<(), String> {
+    if v.is_finite() && range.contains(&v) {
+        Ok(())
+    } else {
+        let (min, max) = range.into_inner();
+        Err(format!("{name}: {v} is outside [{min}, {max}]"))
     }
 }
 

@@ -4,6 +4,7 @@
 use control::reference::ReferenceShape;
 use plant::{AdsParams, ConfigChange, ConfigSchedule, EndoscopeKind, Tool};
 use serde::{Deserialize, Serialize};
+use std::ops::RangeInclusive;
 
 /// The endoscopes gains are tuned on: eight batches, none of them the
 /// batch-mean endoscope that the calibration and the evaluation use. On one
@@ -208,7 +209,7 @@ impl Scenario {
                 let key = format!("changes[{i}].{field}");
                 Entry::number(&key, "", value, range).check(Some("configuration"))
             };
-            change("at_s", ch.at_s, (earliest_s, self.duration_s))?;
+            change("at_s", ch.at_s, earliest_s..=self.duration_s)?;
             change("to_phi_l_deg", ch.to_phi_l_deg, PHI_L_DEG)?;
             earliest_s = ch.at_s + c.transition_s;
         }
@@ -263,12 +264,12 @@ impl Scenario {
                 title: "",
                 name: None,
                 entries: vec![
-                    Entry::number("duration_s", "run length, s", self.duration_s, (1.0, 3600.0)),
+                    Entry::number("duration_s", "run length, s", self.duration_s, 1.0..=3600.0),
                     Entry::number(
                         "control_period_s",
                         "control period, s",
                         self.control_period_s,
-                        (1e-4, 1e-2),
+                        1e-4..=1e-2,
                     ),
                     Entry::text(
                         "endoscope",
@@ -297,7 +298,7 @@ impl Scenario {
                         "transition_s",
                         "duration of one change, s",
                         c.transition_s,
-                        (0.01, 5.0),
+                        0.01..=5.0,
                     ),
                     Entry::text(
                         "changes",
@@ -310,30 +311,30 @@ impl Scenario {
                 title: "The random smooth reference of the distal displacement, per DOF.",
                 name: Some("reference"),
                 entries: vec![
-                    Entry::number("min_mm", "lowest distal displacement, mm", r.min_mm, (0.0, 15.0)),
+                    Entry::number("min_mm", "lowest distal displacement, mm", r.min_mm, 0.0..=15.0),
                     Entry::number(
                         "max_mm",
                         "highest distal displacement, mm",
                         r.max_mm,
-                        (r.min_mm + 0.1, 15.0),
+                        r.min_mm + 0.1..=15.0,
                     ),
                     Entry::number(
                         "min_segment_s",
                         "shortest segment between waypoints, s",
                         r.min_segment_s,
-                        (0.1, 60.0),
+                        0.1..=60.0,
                     ),
                     Entry::number(
                         "max_segment_s",
                         "longest segment between waypoints, s",
                         r.max_segment_s,
-                        (r.min_segment_s, 60.0),
+                        r.min_segment_s..=60.0,
                     ),
                     Entry::number(
                         "min_step_mm",
                         "smallest move between waypoints, mm",
                         r.min_step_mm,
-                        (0.0, r.max_mm - r.min_mm),
+                        0.0..=r.max_mm - r.min_mm,
                     ),
                 ],
             },
@@ -350,25 +351,25 @@ impl Scenario {
                         "rate_hz",
                         "rate the schemes are handed samples at, Hz",
                         a.rate_hz,
-                        (1.0, 1000.0),
+                        1.0..=1000.0,
                     ),
                     Entry::number(
                         "delay_s",
                         "model: delay from sampling to delivery, s",
                         a.delay_s,
-                        (0.0, 0.2),
+                        0.0..=0.2,
                     ),
                     Entry::number(
                         "theta_noise_deg",
                         "model: bending-angle noise, one standard deviation, deg",
                         a.theta_noise_deg,
-                        (0.0, 10.0),
+                        0.0..=10.0,
                     ),
                     Entry::number(
                         "phi_l_noise_deg",
                         "model: Phi_L noise, one standard deviation, deg",
                         a.phi_l_noise_deg,
-                        (0.0, 20.0),
+                        0.0..=20.0,
                     ),
                 ],
             },
@@ -437,7 +438,7 @@ impl Scenario {
 }
 
 /// The range of every `Phi_L` in a scenario, deg.
-const PHI_L_DEG: (f64, f64) = (0.0, 720.0);
+const PHI_L_DEG: RangeInclusive<f64> = 0.0..=720.0;
 
 /// A TOML table of the scenario file (`name` `None`: the top level).
 struct Table {
@@ -452,11 +453,11 @@ struct Entry {
     key: String,
     comment: &'static str,
     value: String,
-    number: Option<(f64, (f64, f64))>,
+    number: Option<(f64, RangeInclusive<f64>)>,
 }
 
 impl Entry {
-    fn number(key: &str, comment: &'static str, value: f64, range: (f64, f64)) -> Self {
+    fn number(key: &str, comment: &'static str, value: f64, range: RangeInclusive<f64>) -> Self {
         Self {
             key: key.into(),
             comment,
@@ -476,17 +477,14 @@ impl Entry {
 
     /// A number outside its range is an error that names the field.
     fn check(&self, table: Option<&str>) -> Result<(), String> {
-        let Some((v, (lo, hi))) = self.number else {
+        let Some((v, range)) = self.number.clone() else {
             return Ok(());
         };
-        if v.is_finite() && v >= lo && v <= hi {
-            return Ok(());
-        }
         let name = match table {
             Some(t) => format!("{t}.{}", self.key),
             None => self.key.clone(),
         };
-        Err(format!("scenario: {name} = {v} is outside [{lo}, {hi}]"))
+        control::check_range(&name, v, range).map_err(|e| format!("scenario: {e}"))
     }
 }
 
@@ -530,8 +528,8 @@ mod tests {
                     &text[at + line.len()..]
                 );
                 let named = match table.name {
-                    Some(t) => format!("scenario: {t}.{} = NaN is outside", e.key),
-                    None => format!("scenario: {} = NaN is outside", e.key),
+                    Some(t) => format!("scenario: {t}.{}: NaN is outside", e.key),
+                    None => format!("scenario: {}: NaN is outside", e.key),
                 };
                 let err = Scenario::from_toml(&bad).unwrap_err();
                 assert!(err.contains(&named), "{err}: expected {named}");
