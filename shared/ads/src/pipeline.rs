@@ -29,9 +29,10 @@ pub struct PipelineConfig {
     /// The configuration known at start (calibration), which fixes the
     /// whole turns of `Phi_L`.
     pub initial_phi_l_rad: f64,
-    /// Readings (with a fresh field) averaged for a module's first
-    /// orientation, and again for the rotation it missed while reset: one
-    /// noisy reading would start it a degree off.
+    /// Readings (with a fresh field) averaged, against the gyro, for how
+    /// far a module's orientation is off: after its first reading's, and
+    /// after the rotation it missed while reset. One noisy reading would
+    /// start it a degree off.
     pub warm_up_readings: u32,
     /// After its first orientation a module still counts as failed for
     /// this long, while the filter and the bias estimate settle.
@@ -94,10 +95,8 @@ enum Fusion {
     Running(Run),
 }
 
+/// Before a module's first orientation.
 struct WarmUp {
-    accel_sum: Vector3<f64>,
-    field_sum: Vector3<f64>,
-    readings: u32,
     /// Where the gyro bias estimate starts: learnt by the service's
     /// previous run, or none (zero, with the full initial uncertainty).
     prior: Option<LearntBias>,
@@ -108,7 +107,8 @@ struct WarmUp {
 /// first readings on gravity and the field differ from the propagated
 /// orientation by one rotation (fixed in the world frame), averaged here.
 /// Starting over instead took 0.7 s: the warm-up, and the settling of a
-/// bias learnt again from zero.
+/// bias learnt again from zero. A first start goes through here too, from
+/// its first reading's orientation.
 struct Rejoin {
     fusion: ModuleFusion,
     age_s: f64,
@@ -129,12 +129,7 @@ impl Fusion {
     }
 
     fn warming_up(prior: Option<LearntBias>) -> Self {
-        Self::WarmingUp(WarmUp {
-            accel_sum: Vector3::zeros(),
-            field_sum: Vector3::zeros(),
-            readings: 0,
-            prior,
-        })
+        Self::WarmingUp(WarmUp { prior })
     }
 
     /// What a reset module starts from.
@@ -368,7 +363,7 @@ impl Fusion {
             .field_ut
             .and_then(|field| initial_orientation(&r.accel_m_per_s2, &field));
         match self {
-            Self::WarmingUp(w) => w.next(r, config, dt_s),
+            Self::WarmingUp(w) => w.next(absolute, config, dt_s),
             Self::Rejoining(j) => j.next(r, absolute, config, dt_s),
             Self::Running(run) => Self::Running(run.next(r, absolute, config, dt_s)),
         }
@@ -381,30 +376,29 @@ fn enough(readings: u32, config: &PipelineConfig) -> bool {
 }
 
 impl WarmUp {
-    fn next(mut self, r: &Reading, config: &PipelineConfig, dt_s: f64) -> Fusion {
-        let Some(field) = r.field_ut else {
+    /// The first reading that fixes an orientation starts the fusion there;
+    /// the readings after it average that one reading's noise out as a
+    /// rejoining module does, against the gyro, so a tip that moves
+    /// meanwhile does not bias the start.
+    fn next(
+        self,
+        absolute: Option<UnitQuaternion<f64>>,
+        config: &PipelineConfig,
+        dt_s: f64,
+    ) -> Fusion {
+        let Some(q) = absolute else {
             return Fusion::WarmingUp(self);
         };
-        self.accel_sum += r.accel_m_per_s2;
-        self.field_sum += field;
-        self.readings += 1;
-        if !enough(self.readings, config) {
-            return Fusion::WarmingUp(self);
-        }
-        match initial_orientation(&self.accel_sum, &self.field_sum) {
-            Some(q) => {
-                let fusion = ModuleFusion::new(config.filter, config.bias, dt_s, q);
-                Fusion::Running(Run {
-                    fusion: match &self.prior {
-                        Some(learnt) => fusion.starting_from(learnt),
-                        None => fusion,
-                    },
-                    age_s: 0.0,
-                    disagreeing: 0,
-                })
-            }
-            None => Fusion::warming_up(self.prior),
-        }
+        let fusion = ModuleFusion::new(config.filter, config.bias, dt_s, q);
+        Fusion::Rejoining(Rejoin {
+            fusion: match &self.prior {
+                Some(learnt) => fusion.starting_from(learnt),
+                None => fusion,
+            },
+            age_s: 0.0,
+            offset_sum: Vector4::zeros(),
+            readings: 0,
+        })
     }
 }
 

@@ -336,3 +336,45 @@ fn a_restarted_pipeline_resumes_the_gyro_biases_its_predecessor_learnt() {
         );
     }
 }
+
+/// A pipeline started while the tip bends at up to `speed_rad_per_s`: the
+/// worst `theta` error (deg) over the first second its modules are healthy.
+fn started_in_motion(speed_rad_per_s: f64, phase_rad: f64) -> f64 {
+    let bus = bus(12);
+    let mut s = Sensed::new(&bus, calibrate_modules(), 160.0);
+    let amplitude_rad = 1.0;
+    let w = speed_rad_per_s / amplitude_rad;
+    let theta = |t: f64| [1.6 + amplitude_rad * (w * t + phase_rad).sin(), 0.1];
+    let (mut healthy_s, mut worst_deg) = (None, 0.0_f64);
+    for k in 0..(4.0 * RATE_HZ) as usize {
+        let t = k as f64 / RATE_HZ;
+        let sample = s.sample(t, theta(t), 160f64.to_radians());
+        if healthy_s.is_none() && sample.failed_modules == 0 {
+            healthy_s = Some(t);
+        }
+        if healthy_s.is_some_and(|h| t < h + 1.0) {
+            for (got, want) in sample.theta_rad.iter().zip(theta(t)) {
+                worst_deg = worst_deg.max((got - want).to_degrees().abs());
+            }
+        }
+    }
+    assert!(healthy_s.is_some(), "the modules warm up");
+    worst_deg
+}
+
+#[test]
+fn a_pipeline_started_while_the_tip_bends_measures_the_shape_at_once() {
+    // Measured over nine phases of the bending: within 0.44-1.16 deg at
+    // every speed. When the first orientation was the average of the
+    // warm-up's readings, taken while the tip moved, 0.6-2.5 deg at 1
+    // rad/s and 0.8-6.8 deg at 2 rad/s (a restarted `ads` mid-procedure).
+    for speed in [0.0, 0.5, 1.0, 2.0] {
+        for phase in 0..9 {
+            let worst_deg = started_in_motion(speed, 0.7 * f64::from(phase));
+            assert!(
+                worst_deg < 1.5,
+                "started at {speed} rad/s, phase {phase}: theta off by {worst_deg} deg"
+            );
+        }
+    }
+}
