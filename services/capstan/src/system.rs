@@ -89,9 +89,24 @@ impl Spec {
         args
     }
 
+    /// Where `ads` keeps what the modules learnt. It outlives a crash of
+    /// `ads`, not the rig: a new rig has new modules.
+    fn ads_state(&self) -> PathBuf {
+        self.run_dir.join("ads-state.toml")
+    }
+
+    /// Removes the last rig's [`Spec::ads_state`].
+    fn forget_the_last_rigs_modules(&self) -> Result<()> {
+        let state = self.ads_state();
+        match std::fs::remove_file(&state) {
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                bail!("removing the last rig's {}: {e}", state.display())
+            }
+            _ => Ok(()),
+        }
+    }
+
     /// `ads` needs to know where the tube starts (whole turns of `Phi_L`).
-    /// What the modules learn outlives a crash of `ads`, not the rig: a
-    /// new rig has new modules, so the last rig's state file is removed.
     fn ads_args(&self) -> Result<Vec<String>> {
         let initial_phi_l_deg = match self.bench {
             Some((_, phi_l_deg)) => phi_l_deg,
@@ -105,15 +120,8 @@ impl Spec {
         };
         let mut args = strings(["--initial-phi-l-deg", &initial_phi_l_deg.to_string()]);
         args.extend(self.calibration_args());
-        let state = self.run_dir.join("ads-state.toml");
-        match std::fs::remove_file(&state) {
-            Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
-                bail!("removing the last rig's {}: {e}", state.display())
-            }
-            _ => {}
-        }
         if self.bench.is_none() {
-            args.extend(strings(["--state", &state.to_string_lossy()]));
+            args.extend(strings(["--state", &self.ads_state().to_string_lossy()]));
         }
         Ok(args)
     }
@@ -162,6 +170,7 @@ impl System {
         system.spawn(spec, "rig-sim", spec.rig_args())?;
         system.wait_for_path(&spec.link(), "rig-sim")?;
         system.spawn(spec, "motor-io", strings(["--port", &spec.link_arg()]))?;
+        spec.forget_the_last_rigs_modules()?;
         system.spawn(spec, "ads", spec.ads_args()?)?;
         if spec.bench.is_some() {
             return Ok(system);
