@@ -198,7 +198,7 @@ impl Scenario {
         }
         if let Some(b) = self.batch_seed.filter(|&b| b > plant::MAX_BATCH_SEED) {
             return Err(format!(
-                "scenario: batch_seed = {b} is above {} (a TOML integer)",
+                "scenario: batch_seed: {b} is above {} (a TOML integer)",
                 plant::MAX_BATCH_SEED
             ));
         }
@@ -206,8 +206,8 @@ impl Scenario {
         let mut earliest_s = 0.0;
         for (i, ch) in c.changes.iter().enumerate() {
             let change = |field, value, range| {
-                let key = format!("changes[{i}].{field}");
-                Entry::number(&key, "", value, range).check(Some("configuration"))
+                let name = format!("configuration.changes[{i}].{field}");
+                control::check_range(&name, value, range).map_err(|e| format!("scenario: {e}"))
             };
             change("at_s", ch.at_s, earliest_s..=self.duration_s)?;
             change("to_phi_l_deg", ch.to_phi_l_deg, PHI_L_DEG)?;
@@ -450,25 +450,30 @@ struct Table {
 /// One field: its comment line, key and value as written, and the range a
 /// number must lie in (other fields are checked by serde or apart).
 struct Entry {
-    key: String,
+    key: &'static str,
     comment: &'static str,
     value: String,
     number: Option<(f64, RangeInclusive<f64>)>,
 }
 
 impl Entry {
-    fn number(key: &str, comment: &'static str, value: f64, range: RangeInclusive<f64>) -> Self {
+    fn number(
+        key: &'static str,
+        comment: &'static str,
+        value: f64,
+        range: RangeInclusive<f64>,
+    ) -> Self {
         Self {
-            key: key.into(),
+            key,
             comment,
             value: format!("{value:?}"),
             number: Some((value, range)),
         }
     }
 
-    fn text(key: &str, comment: &'static str, value: String) -> Self {
+    fn text(key: &'static str, comment: &'static str, value: String) -> Self {
         Self {
-            key: key.into(),
+            key,
             comment,
             value,
             number: None,
@@ -482,7 +487,7 @@ impl Entry {
         };
         let name = match table {
             Some(t) => format!("{t}.{}", self.key),
-            None => self.key.clone(),
+            None => self.key.to_string(),
         };
         control::check_range(&name, v, range).map_err(|e| format!("scenario: {e}"))
     }
