@@ -339,9 +339,9 @@ fn a_restarted_pipeline_resumes_the_gyro_biases_its_predecessor_learnt() {
 
 /// A pipeline started while the tip bends at up to `speed_rad_per_s`: the
 /// worst `theta` error (deg) over the first second its modules are healthy.
-fn started_in_motion(speed_rad_per_s: f64, phase_rad: f64) -> f64 {
+fn started_in_motion(modules: ModuleCalibration, speed_rad_per_s: f64, phase_rad: f64) -> f64 {
     let bus = bus(12);
-    let mut s = Sensed::new(&bus, calibrate_modules(), 160.0);
+    let mut s = Sensed::new(&bus, modules, 160.0);
     let amplitude_rad = 1.0;
     let w = speed_rad_per_s / amplitude_rad;
     let theta = |t: f64| [1.6 + amplitude_rad * (w * t + phase_rad).sin(), 0.1];
@@ -368,9 +368,10 @@ fn a_pipeline_started_while_the_tip_bends_measures_the_shape_at_once() {
     // every speed. When the first orientation was the average of the
     // warm-up's readings, taken while the tip moved, 0.6-2.5 deg at 1
     // rad/s and 0.8-6.8 deg at 2 rad/s (a restarted `ads` mid-procedure).
+    let modules = calibrate_modules();
     for speed in [0.0, 0.5, 1.0, 2.0] {
         for phase in 0..9 {
-            let worst_deg = started_in_motion(speed, 0.7 * f64::from(phase));
+            let worst_deg = started_in_motion(modules, speed, 0.7 * f64::from(phase));
             assert!(
                 worst_deg < 1.5,
                 "started at {speed} rad/s, phase {phase}: theta off by {worst_deg} deg"
