@@ -15,9 +15,7 @@ use crate::calibration::{Calibration, DofCalibration};
 use crate::distal::{DistalTracker, ADS_NOISE_M};
 use crate::gains::AdaptiveGains;
 use crate::position_loop::PositionLoop;
-use crate::{
-    inputs_finite, AxisSetpoint, Command, Controller, Handover, Measurements, Reference, Scheme,
-};
+use crate::{AxisSetpoint, Command, Controller, Handover, Measurements, Reference, Scheme};
 
 /// Bounds of the adapted inverse gain.
 const PHI_RANGE: (f64, f64) = (0.3, 3.0);
@@ -195,14 +193,12 @@ impl AdaptiveDof {
 
 pub struct Adaptive {
     dofs: [AdaptiveDof; 2],
-    last: Option<Command>,
 }
 
 impl Adaptive {
     pub fn new(cal: &Calibration, gains: AdaptiveGains) -> Self {
         Self {
             dofs: [0, 1].map(|d| AdaptiveDof::new(&cal.dofs[d], gains)),
-            last: None,
         }
     }
 }
@@ -213,9 +209,6 @@ impl Controller for Adaptive {
     }
 
     fn step(&mut self, m: &Measurements, r: &Reference, dt_s: f64) -> Command {
-        if !inputs_finite(m, r) {
-            return *self.last.get_or_insert(Command::default());
-        }
         let mut cmd = Command::default();
         for (d, dof) in self.dofs.iter_mut().enumerate() {
             if let Some(s) = &m.shape {
@@ -231,16 +224,13 @@ impl Controller for Adaptive {
                 tension_ff_n: dof.position.inherited_tension_n(dt_s),
             };
         }
-        self.last = Some(cmd);
         cmd
     }
 
     fn take_over(&mut self, from: &Handover) {
-        let last = &from.command;
-        for (dof, a) in self.dofs.iter_mut().zip(&last.axes) {
+        for (dof, a) in self.dofs.iter_mut().zip(&from.command.axes) {
             dof.position.take_over(a);
         }
-        self.last = Some(*last);
     }
 }
 

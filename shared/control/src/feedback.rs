@@ -5,13 +5,11 @@
 use crate::gains::LoopGains;
 use crate::position_loop::PositionLoop;
 use crate::{
-    inputs_finite, AxisSetpoint, Calibration, Command, Controller, Handover, Measurements,
-    Reference, Scheme,
+    AxisSetpoint, Calibration, Command, Controller, Handover, Measurements, Reference, Scheme,
 };
 
 pub struct Feedback {
     loops: [PositionLoop; 2],
-    last: Option<Command>,
 }
 
 impl Feedback {
@@ -19,7 +17,6 @@ impl Feedback {
     pub fn new(cal: &Calibration, gains: LoopGains) -> Self {
         Self {
             loops: PositionLoop::per_axis(gains, cal),
-            last: None,
         }
     }
 }
@@ -30,9 +27,6 @@ impl Controller for Feedback {
     }
 
     fn step(&mut self, m: &Measurements, r: &Reference, dt_s: f64) -> Command {
-        if !inputs_finite(m, r) {
-            return *self.last.get_or_insert(Command::default());
-        }
         let mut cmd = Command::default();
         for (d, axis) in cmd.axes.iter_mut().enumerate() {
             *axis = AxisSetpoint {
@@ -45,15 +39,12 @@ impl Controller for Feedback {
                 tension_ff_n: self.loops[d].inherited_tension_n(dt_s),
             };
         }
-        self.last = Some(cmd);
         cmd
     }
 
     fn take_over(&mut self, from: &Handover) {
-        let last = &from.command;
-        for (l, a) in self.loops.iter_mut().zip(&last.axes) {
+        for (l, a) in self.loops.iter_mut().zip(&from.command.axes) {
             l.take_over(a);
         }
-        self.last = Some(*last);
     }
 }

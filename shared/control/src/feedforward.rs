@@ -5,9 +5,7 @@
 use crate::calibration::Calibration;
 use crate::gains::LoopGains;
 use crate::position_loop::PositionLoop;
-use crate::{
-    inputs_finite, AxisSetpoint, Command, Controller, Handover, Measurements, Reference, Scheme,
-};
+use crate::{AxisSetpoint, Command, Controller, Handover, Measurements, Reference, Scheme};
 use models::{Hysteresis, HysteresisInverse};
 
 pub struct Feedforward {
@@ -19,7 +17,6 @@ pub struct Feedforward {
     /// over: the branch its inverse starts on (a replaced scheme that
     /// brought the tip down left the tendon on the release branch).
     inherited_travel_m: [f64; 2],
-    last: Option<Command>,
 }
 
 impl Feedforward {
@@ -30,7 +27,6 @@ impl Feedforward {
             loops: PositionLoop::per_axis(gains, cal),
             previous_m: [0.0; 2],
             inherited_travel_m: [0.0; 2],
-            last: None,
         }
     }
 }
@@ -41,9 +37,6 @@ impl Controller for Feedforward {
     }
 
     fn step(&mut self, m: &Measurements, r: &Reference, dt_s: f64) -> Command {
-        if !inputs_finite(m, r) {
-            return *self.last.get_or_insert(Command::default());
-        }
         if self.inverse.is_none() {
             self.previous_m = m.proximal.map(|p| p.chi_in_m);
         }
@@ -64,16 +57,13 @@ impl Controller for Feedforward {
                 tension_ff_n: self.loops[d].inherited_tension_n(dt_s),
             };
         }
-        self.last = Some(cmd);
         cmd
     }
 
     fn take_over(&mut self, from: &Handover) {
-        let last = &from.command;
-        for (l, a) in self.loops.iter_mut().zip(&last.axes) {
+        for (l, a) in self.loops.iter_mut().zip(&from.command.axes) {
             l.take_over(a);
         }
         self.inherited_travel_m = from.travel.map(|t| t.since_reversal_m());
-        self.last = Some(*last);
     }
 }

@@ -151,8 +151,8 @@ impl std::str::FromStr for Scheme {
 pub trait Controller: Send {
     fn scheme(&self) -> Scheme;
 
-    /// Computes the board command for this cycle. Non-finite measurements
-    /// never produce a non-finite command: the scheme holds instead.
+    /// Computes the board command for this cycle. Behind [`build`], a
+    /// cycle with non-finite inputs never reaches the scheme.
     fn step(&mut self, m: &Measurements, r: &Reference, dt_s: f64) -> Command;
 
     /// Bumpless transfer: this scheme replaces another; its next command
@@ -162,13 +162,45 @@ pub trait Controller: Send {
     fn take_over(&mut self, from: &Handover);
 }
 
-/// Builds a scheme from its calibration and tuned gains.
+/// Builds a scheme from its calibration and tuned gains, behind the hold
+/// that every scheme shares.
 pub fn build(scheme: Scheme, cal: &Calibration, gains: &Gains) -> Box<dyn Controller> {
-    match scheme {
+    let scheme: Box<dyn Controller> = match scheme {
         Scheme::Feedback => Box::new(feedback::Feedback::new(cal, gains.feedback)),
         Scheme::Feedforward => Box::new(feedforward::Feedforward::new(cal, gains.feedforward)),
         Scheme::Adaptive => Box::new(adaptive::Adaptive::new(cal, gains.adaptive)),
         Scheme::Mixed => Box::new(mixed::Mixed::new(cal, gains.mixed)),
+    };
+    Box::new(Holding { scheme, last: None })
+}
+
+/// A non-finite input never makes a non-finite command, for every scheme
+/// in one place: a cycle whose proximal readings or reference are not
+/// finite, or whose command comes out non-finite, repeats the last good
+/// command (before any, zero). A bad ADS sample is each scheme's to skip.
+struct Holding {
+    scheme: Box<dyn Controller>,
+    last: Option<Command>,
+}
+
+impl Controller for Holding {
+    fn scheme(&self) -> Scheme {
+        self.scheme.scheme()
+    }
+
+    fn step(&mut self, m: &Measurements, r: &Reference, dt_s: f64) -> Command {
+        if inputs_finite(m, r) {
+            let cmd = self.scheme.step(m, r, dt_s);
+            if cmd.is_finite() {
+                self.last = Some(cmd);
+            }
+        }
+        *self.last.get_or_insert(Command::default())
+    }
+
+    fn take_over(&mut self, from: &Handover) {
+        self.scheme.take_over(from);
+        self.last = Some(from.command);
     }
 }
 
@@ -185,7 +217,7 @@ pub fn check_range(name: &str, v: f64, range: RangeInclusive<f64>) -> Result<(),
 
 /// True when every proximal reading and the reference are finite: the
 /// inputs a scheme cannot do without. (A bad ADS sample is merely skipped.)
-pub(crate) fn inputs_finite(m: &Measurements, r: &Reference) -> bool {
+fn inputs_finite(m: &Measurements, r: &Reference) -> bool {
     m.time_s.is_finite()
         && m.proximal
             .iter()
@@ -194,4 +226,43 @@ pub(crate) fn inputs_finite(m: &Measurements, r: &Reference) -> bool {
             .iter()
             .chain(&r.chi_ref_rate_m_per_s)
             .all(|v| v.is_finite())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Answers its first cycle well and every later one with NaN.
+    struct FailsAfterOne {
+        cycles: u32,
+    }
+
+    impl Controller for FailsAfterOne {
+        fn scheme(&self) -> Scheme {
+            Scheme::Feedback
+        }
+
+        fn step(&mut self, _: &Measurements, _: &Reference, _: f64) -> Command {
+            self.cycles += 1;
+            let mut cmd = Command::default();
+            cmd.axes[0].position_m = if self.cycles == 1 { 2e-3 } else { f64::NAN };
+            cmd
+        }
+
+        fn take_over(&mut self, _: &Handover) {}
+    }
+
+    #[test]
+    fn a_non_finite_command_is_replaced_by_the_last_good_one() {
+        let mut held = Holding {
+            scheme: Box::new(FailsAfterOne { cycles: 0 }),
+            last: None,
+        };
+        let (m, r) = (Measurements::default(), Reference::default());
+        let good = held.step(&m, &r, 1e-3);
+        assert_eq!(good.axes[0].position_m, 2e-3);
+        for _ in 0..3 {
+            assert_eq!(held.step(&m, &r, 1e-3), good);
+        }
+    }
 }

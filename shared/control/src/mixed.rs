@@ -26,9 +26,7 @@ use crate::distal::DistalTracker;
 use crate::filter::SecondOrderFilter;
 use crate::gains::MixedGains;
 use crate::position_loop::PositionLoop;
-use crate::{
-    inputs_finite, AxisSetpoint, Command, Controller, Handover, Measurements, Reference, Scheme,
-};
+use crate::{AxisSetpoint, Command, Controller, Handover, Measurements, Reference, Scheme};
 use models::{CapstanModel, Dahl, Direction};
 
 /// A move of the averaged `Phi_L` beyond this is a configuration change
@@ -250,7 +248,6 @@ pub struct Mixed {
     window: [f64; 4],
     samples: usize,
     last_move_s: f64,
-    last: Option<Command>,
 }
 
 impl Mixed {
@@ -262,7 +259,6 @@ impl Mixed {
             window: [0.0; 4],
             samples: 0,
             last_move_s: f64::NEG_INFINITY,
-            last: None,
         }
     }
 
@@ -289,9 +285,6 @@ impl Controller for Mixed {
     }
 
     fn step(&mut self, m: &Measurements, r: &Reference, dt_s: f64) -> Command {
-        if !inputs_finite(m, r) {
-            return *self.last.get_or_insert(Command::default());
-        }
         if let Some(s) = &m.shape {
             self.track_configuration(m.time_s, s.phi_l_rad);
         }
@@ -321,16 +314,13 @@ impl Controller for Mixed {
                 dt_s,
             );
         }
-        self.last = Some(cmd);
         cmd
     }
 
     fn take_over(&mut self, from: &Handover) {
-        let last = &from.command;
-        for (dof, a) in self.dofs.iter_mut().zip(&last.axes) {
+        for (dof, a) in self.dofs.iter_mut().zip(&from.command.axes) {
             dof.position.take_over(a);
             dof.load_filter.reset(a.tension_ff_n);
         }
-        self.last = Some(*last);
     }
 }
