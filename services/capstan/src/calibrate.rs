@@ -52,54 +52,39 @@ pub fn calibrate(
         seed,
     };
     let started = Instant::now();
-    let (calibration, modules) = match bench {
+    let (calibration, ads) = match bench {
         // The in-process plant senses through the measurement model: it
         // has no modules of its own, and carries the simulated ones'.
-        BenchKind::Offline => (
-            eval::calibrate::calibrate_on(
-                &mut OfflineBench {
-                    ads: scenario.ads_params(),
-                },
-                &protocol,
-            )?,
-            CalibrationFile::shipped_modules(),
-        ),
+        BenchKind::Offline => {
+            let mut offline = OfflineBench {
+                ads: scenario.ads_params(),
+            };
+            let calibration = eval::calibrate::calibrate_on(&mut offline, &protocol)?;
+            (calibration, CalibrationFile::shipped_modules())
+        }
         BenchKind::Live => {
             let mut live = LiveBench::new(scenario_path.map(Into::into))?;
             live.calibrate_modules(&protocol)?;
             let calibration = eval::calibrate::calibrate_on(&mut live, &protocol)?;
-            let modules = live.calibrator.finish()?;
-            (calibration, modules)
+            (calibration, live.calibrator.finish()?)
         }
     };
+    let made_for = MadeFor {
+        endoscope: scenario.endoscope,
+        tool: scenario.tool,
+        bench,
+        seed,
+    };
     let file = CalibrationFile {
-        made_for: MadeFor {
-            endoscope: scenario.endoscope,
-            tool: scenario.tool,
-            bench,
-            seed,
-        },
-        ads: modules,
+        made_for,
+        ads,
         calibration,
     };
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
     std::fs::write(out, file.to_toml()).with_context(|| format!("writing {}", out.display()))?;
-    print!("{}", summary(&file.calibration));
-    for (m, b) in file.ads.hard_iron_ut.iter().enumerate() {
-        println!(
-            "module {}: hard iron [{:.2}, {:.2}, {:.2}] uT",
-            m + 1,
-            b[0],
-            b[1],
-            b[2]
-        );
-    }
-    println!(
-        "Phi_L offset {:.2} deg",
-        file.ads.phi_l_offset_rad.to_degrees()
-    );
+    print!("{}", summary(&file));
     println!(
         "wrote {} ({bench:?} bench, {:.0} s)",
         out.display(),
@@ -108,11 +93,11 @@ pub fn calibrate(
     Ok(())
 }
 
-/// The identified numbers a user checks, per DOF.
-fn summary(c: &control::Calibration) -> String {
+/// The identified numbers a user checks: per DOF, then the modules'.
+fn summary(file: &CalibrationFile) -> String {
     let mut text =
         String::from("dof   mu      P(L) rad  EA N     k N/m    gap@ff mm  gap@adaptive mm  servo Hz  damping  settles ms\n");
-    for (d, dof) in c.dofs.iter().enumerate() {
+    for (d, dof) in file.calibration.dofs.iter().enumerate() {
         let m = &dof.capstan;
         text += &format!(
             "{d}     {:.4}  {:+.3}    {:<8.0} {:<8.1} {:.3}      {:.3}            {:<9.2} {:<8.3} {:.1}\n",
@@ -127,6 +112,13 @@ fn summary(c: &control::Calibration) -> String {
             1e3 * dof.servo.lag_decay_s(),
         );
     }
+    for (m, [x, y, z]) in file.ads.hard_iron_ut.iter().enumerate() {
+        text += &format!("module {}: hard iron [{x:.2}, {y:.2}, {z:.2}] uT\n", m + 1);
+    }
+    text += &format!(
+        "Phi_L offset {:.2} deg\n",
+        file.ads.phi_l_offset_rad.to_degrees()
+    );
     text
 }
 
