@@ -43,6 +43,7 @@ pub fn calibrate(
     seed: u64,
     out: &std::path::Path,
 ) -> Result<()> {
+    crate::output::check_writable(out)?;
     let scenario = crate::offline::load_scenario(scenario_path)?;
     let protocol = Protocol {
         kind: scenario.endoscope,
@@ -80,10 +81,7 @@ pub fn calibrate(
         ads,
         calibration,
     };
-    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    }
-    std::fs::write(out, file.to_toml()).with_context(|| format!("writing {}", out.display()))?;
+    crate::output::write_text(out, &file.to_toml())?;
     print!("{}", summary(&file));
     println!(
         "wrote {} ({bench:?} bench, {:.0} s)",

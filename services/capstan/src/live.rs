@@ -1,7 +1,8 @@
 //! The commands that run or steer the live system: `up`, `experiment
 //! --live` and `switch`.
 
-use crate::offline::{load_gains, load_scenario, write_json};
+use crate::offline::{load_gains, load_scenario};
+use crate::output::write_json;
 use crate::system::{self, Spec, System};
 use anyhow::{bail, Context, Result};
 use control::Scheme;
@@ -139,6 +140,7 @@ pub fn experiment(
     attach: Option<&node::Domain>,
     outputs: &crate::Outputs,
 ) -> Result<()> {
+    outputs.check_writable()?;
     let scenario = load_scenario(live.scenario.as_deref())?;
     let duration_s = duration_s.unwrap_or(scenario.duration_s);
     if !(1.0..=scenario.duration_s).contains(&duration_s) {

@@ -6,6 +6,7 @@ mod fault;
 mod inspect;
 mod live;
 mod offline;
+mod output;
 mod replay;
 mod report;
 mod system;

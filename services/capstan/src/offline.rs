@@ -1,6 +1,7 @@
 //! The offline commands: the experiment and the study on the simulated rig
 //! in this process (faster than real time), and the tuner.
 
+use crate::output::{check_writable, write_json, write_text};
 use crate::Outputs;
 use anyhow::{bail, Context, Result};
 use control::{Gains, Scheme};
@@ -24,20 +25,13 @@ pub fn load_scenario(path: Option<&Path>) -> Result<Scenario> {
     Scenario::load(path).map_err(anyhow::Error::msg)
 }
 
-pub fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<()> {
-    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    }
-    let text = serde_json::to_string_pretty(value)?;
-    std::fs::write(path, text + "\n").with_context(|| format!("writing {}", path.display()))
-}
-
 pub fn experiment(
     scenario: Option<&Path>,
     seed: u64,
     calibration: Option<&Path>,
     out: &Outputs,
 ) -> Result<()> {
+    out.check_writable()?;
     let scenario = load_scenario(scenario)?;
     let gains = load_gains(out.gains.as_deref())?;
     let cal = match calibration {
@@ -66,6 +60,7 @@ pub fn study(subjects: u32, trials: u32, out: &Outputs) -> Result<()> {
     if subjects < 4 || trials < 1 {
         bail!("--subjects must be at least 4 (two per endoscope type) and --trials at least 1");
     }
+    out.check_writable()?;
     let gains = load_gains(out.gains.as_deref())?;
     let runs = u64::from(subjects) * 3 * 4 * u64::from(trials);
     let bar = ProgressBar::new(runs).with_style(
@@ -105,6 +100,7 @@ pub fn study(subjects: u32, trials: u32, out: &Outputs) -> Result<()> {
 }
 
 pub fn tune(out: &Path, evaluation: Option<&Path>, schemes: &[Scheme]) -> Result<()> {
+    check_writable(out)?;
     let scenario = Scenario::tuning_for(&load_scenario(evaluation)?);
     let cal = calibration_for(&scenario)?;
     let schemes = if schemes.is_empty() {
@@ -129,8 +125,7 @@ pub fn tune(out: &Path, evaluation: Option<&Path>, schemes: &[Scheme]) -> Result
         );
     }
     let header = "# Tuned by `capstan tune`: Nelder-Mead on the tuning scenario, the same\n# procedure for every scheme. Do not edit by hand.\n\n";
-    std::fs::write(out, format!("{header}{}", gains.to_toml()))
-        .with_context(|| format!("writing {}", out.display()))?;
+    write_text(out, &format!("{header}{}", gains.to_toml()))?;
     eprintln!("wrote {}", out.display());
     Ok(())
 }

@@ -5,7 +5,8 @@
 //! one the active controller reported on `controller/status`.
 
 use crate::live::MAX_RUN_GAP_S;
-use crate::offline::{load_scenario, write_json};
+use crate::offline::load_scenario;
+use crate::output::write_json;
 use anyhow::{Context, Result};
 use control::Scheme;
 use eval::metrics::{metrics, Metrics};

@@ -191,6 +191,45 @@ fn small_study_writes_every_cell_and_the_anova() {
     }
 }
 
+/// An output that cannot be written is refused before the run that would
+/// fill it, naming it: a long run is not lost at its end.
+#[test]
+fn an_unwritable_output_is_named_before_anything_runs() {
+    let (_dir, file) = temp("not-a-folder");
+    std::fs::write(&file, "a file, not a folder").unwrap();
+    let inside = file.join("out.json");
+    let inside = inside.to_str().unwrap();
+    let plots = file.join("plots");
+    let runs: [&[&str]; 4] = [
+        &["study", "--json", inside],
+        &["experiment", "--offline", "--json", inside],
+        &[
+            "experiment",
+            "--offline",
+            "--plots",
+            plots.to_str().unwrap(),
+        ],
+        &["tune", "--out", inside],
+    ];
+    for args in runs {
+        let out = capstan(args);
+        assert!(!out.status.success(), "{args:?} succeeded");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains("not-a-folder"), "{args:?}: {err}");
+        assert!(
+            out.stdout.is_empty(),
+            "{args:?} ran first: {}",
+            String::from_utf8_lossy(&out.stdout)
+        );
+    }
+    let (_dir, fresh) = temp("fresh.json");
+    let out = capstan(&["experiment", "--offline", "--json", fresh.to_str().unwrap()]);
+    assert!(out.status.success());
+    assert!(std::fs::read_to_string(&fresh)
+        .unwrap()
+        .contains("\"schemes\""));
+}
+
 #[test]
 fn experiment_without_a_mode_says_which_modes_exist() {
     let out = capstan(&["experiment"]);

@@ -81,6 +81,9 @@ struct SetupReport {
 }
 
 pub fn run(args: &LoopArgs) -> Result<()> {
+    if let Some(path) = &args.json {
+        crate::output::check_writable(path)?;
+    }
     let mut reports = vec![];
     for (fifo, hog) in [(false, false), (true, false), (false, true), (true, true)] {
         let setup = Setup { fifo, hog };
@@ -98,7 +101,7 @@ pub fn run(args: &LoopArgs) -> Result<()> {
             "hog_cpu": HOG_CPU,
             "machine": super::machine(),
         });
-        crate::offline::write_json(path, &value)?;
+        crate::output::write_json(path, &value)?;
     }
     Ok(())
 }

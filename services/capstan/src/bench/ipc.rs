@@ -101,6 +101,9 @@ struct TransportReport {
 }
 
 pub fn run(args: &IpcArgs) -> Result<()> {
+    if let Some(path) = &args.json {
+        crate::output::check_writable(path)?;
+    }
     let mut reports = vec![];
     for transport in Transport::ALL {
         eprintln!(
@@ -159,7 +162,7 @@ pub fn run(args: &IpcArgs) -> Result<()> {
             "frame_to_command": frame_to_command,
             "machine": super::machine(),
         });
-        crate::offline::write_json(path, &value)?;
+        crate::output::write_json(path, &value)?;
     }
     Ok(())
 }
