@@ -7,8 +7,15 @@
 //! is refused and held, and a healthy instance takes the lease from it.
 
 use std::path::PathBuf;
+use std::sync::{Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 use testkit::Proc;
+
+/// One rig at a time: the tests time holds in milliseconds, and three rigs
+/// side by side (18 processes, six of them spinning at 1 kHz, on this
+/// 2-core host) stalled a controller for over a command timeout, which no
+/// handover could prevent.
+static ONE_RIG_AT_A_TIME: Mutex<()> = Mutex::new(());
 
 fn binary(name: &str) -> PathBuf {
     testkit::sibling_binary(env!("CARGO_BIN_EXE_controller"), name)
@@ -24,10 +31,16 @@ struct Rig {
     log: PathBuf,
     /// Last: removed after the processes stop.
     _dir: testkit::ScratchDir,
+    /// Held until the rig is gone.
+    _alone: MutexGuard<'static, ()>,
 }
 
 impl Rig {
     fn start(tag: &str) -> Self {
+        // A test that failed while holding it leaves it poisoned, not wrong.
+        let alone = ONE_RIG_AT_A_TIME
+            .lock()
+            .unwrap_or_else(|poisoned| poisoned.into_inner());
         let dir = testkit::scratch_dir(tag);
         let link = dir.join("board.tty");
         let link_s = link.to_string_lossy().to_string();
@@ -51,6 +64,7 @@ impl Rig {
             procs,
             log,
             _dir: dir,
+            _alone: alone,
         }
     }
 
