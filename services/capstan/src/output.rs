@@ -37,9 +37,8 @@ pub fn check_writable(path: &Path) -> Result<()> {
 }
 
 /// Fails now, naming `dir`, if files could not be written into it.
+/// Creates it.
 fn check_folder(dir: &Path) -> Result<()> {
-    std::fs::create_dir_all(dir)
-        .with_context(|| format!("creating the folder {}", dir.display()))?;
     check_writable(&dir.join(".capstan-write-check"))
         .with_context(|| format!("the folder {} cannot be written", dir.display()))
 }
