@@ -67,8 +67,7 @@ impl SimulatedAds {
     }
 
     /// Starts the thread that answers `sim/i2c` in `domain` until `stop`.
-    /// (iceoryx2 reports SIGTERM to one waiter, the main loop, which then
-    /// sets `stop`.)
+    /// (The main loop sets `stop`: on SIGTERM, and when its node fails.)
     pub fn serve(&self, domain: node::Domain, stop: Arc<AtomicBool>) -> JoinHandle<Result<()>> {
         let bus = Arc::clone(&self.bus);
         std::thread::spawn(move || serve(&domain, &bus, &stop))

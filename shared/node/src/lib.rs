@@ -4,14 +4,15 @@
 //! the domain with dead-node cleanup, systemd readiness and watchdog pings
 //! (no-ops outside systemd), and optional real-time setup.
 //!
-//! SIGTERM and SIGINT end a service through iceoryx2 itself: `Node::wait`
-//! and `WaitSet` return when a termination request arrives.
+//! SIGTERM and SIGINT end a service: [`keep_running`] says stop from then
+//! on. SIGABRT (systemd's watchdog) ends it at once ([`signals`]).
 
 pub mod alloc;
 pub mod config;
 pub mod domain;
 pub mod event;
 pub mod realtime;
+pub mod signals;
 pub mod systemd;
 
 pub use config::{load_toml, parse_in_range, ConfigError};
@@ -89,16 +90,16 @@ impl Ticker {
 }
 
 /// Waits `cycle` on `node`; false once SIGTERM or SIGINT asked the process
-/// to stop. `Node::wait` also fails when any other signal cuts the sleep
-/// short (SIGCONT after a SIGSTOP, a debugger): that is no request to stop,
-/// and the next call still sees a termination that arrived meanwhile. (A
-/// live experiment whose processes were stopped for 95 ms and continued
-/// used to end with "interrupted".)
+/// to stop, on this call and every later one. Any other signal that cuts
+/// the sleep short (SIGCONT after a SIGSTOP, a debugger) is no request to
+/// stop. (A live experiment whose processes were stopped for 95 ms and
+/// continued used to end with "interrupted".)
 pub fn keep_running(node: &Node<ipc::Service>, cycle: std::time::Duration) -> bool {
-    !matches!(
-        node.wait(cycle),
-        Err(iceoryx2::node::NodeWaitFailure::TerminationRequest)
-    )
+    if !signals::stop_requested() {
+        // Fails only when a signal cut the sleep short: the latch says why.
+        let _ = node.wait(cycle);
+    }
+    !signals::stop_requested()
 }
 
 /// CLOCK_MONOTONIC now, in nanoseconds: the one clock every process stamps
@@ -135,9 +136,11 @@ pub fn open_node(domain: &Domain, name: &str) -> Result<Node<ipc::Service>, Node
     let node_name = NodeName::new(name).map_err(|e| NodeError::Name(name.into(), e))?;
     let mut config = domain.iceoryx_config()?;
     config.global.node.cleanup_dead_nodes_on_creation = true;
+    signals::install();
     NodeBuilder::new()
         .name(&node_name)
         .config(&config)
+        .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<ipc::Service>()
         .map_err(|e| NodeError::Create {
             name: name.into(),

@@ -129,8 +129,12 @@ fn deployed_under_systemd_it_comes_up_tracks_and_survives_every_service_failing(
     // SIGKILL each service in turn: systemd restarts it and the system
     // tracks again (a killed service leaves shared memory behind; the
     // restarted one must not trip over it).
+    let mut silenced = vec![];
     for s in SERVICES {
         let before = restarts(&c, s);
+        if s == "controller" {
+            silenced.push(Silenced::new("the killed controller"));
+        }
         c.must(&["systemctl", "kill", "--signal=SIGKILL", &unit(s)]);
         c.wait_until(
             &format!("{s} restarted after SIGKILL"),
@@ -151,6 +155,7 @@ fn deployed_under_systemd_it_comes_up_tracks_and_survives_every_service_failing(
     // A hung controller (SIGSTOP): its loop stops pinging the watchdog, and
     // systemd kills and restarts it.
     let before = restarts(&c, "controller");
+    silenced.push(Silenced::new("the hung controller"));
     c.must(&["systemctl", "kill", "--signal=SIGSTOP", &unit("controller")]);
     c.wait_until(
         "the hung controller restarted by the watchdog",
@@ -164,19 +169,19 @@ fn deployed_under_systemd_it_comes_up_tracks_and_survives_every_service_failing(
     );
     assert_tracks(&c, "after the controller hung");
 
-    // Whenever the controller fell silent while motor-io ran (killed, hung),
-    // motor-io held within 20 ms of its last command: from the deployed
-    // logger's MCAP files.
-    let holds = hold_times_ms(&c.root().join("var/log/capstan"));
-    eprintln!(
-        "motor-io held {:.1?} ms after the controller's last command",
-        holds
-    );
-    assert!(
-        holds.len() >= 2,
-        "the killed and the hung controller: {holds:?}"
-    );
-    assert!(holds.iter().all(|&ms| ms <= 20.0), "holds {holds:?} ms");
+    // Each time the controller was silenced (killed, hung), motor-io held
+    // within 20 ms of its last command, and the silenced process never
+    // commanded again (a watchdog-aborted one that carried on would): from
+    // the deployed logger's MCAP files.
+    let log = MotorLog::read(&c.root().join("var/log/capstan"));
+    for silence in &silenced {
+        let held_ms = log.hold_after(silence);
+        eprintln!(
+            "{}: motor-io held {held_ms:.1} ms after its last command",
+            silence.what
+        );
+        assert!(held_ms <= 20.0, "{}: held after {held_ms} ms", silence.what);
+    }
 
     survives_the_serial_cable_pulled(&c);
     survives_ads_module_faults(&c);
@@ -333,42 +338,101 @@ fn survives_bad_commands_and_samples(c: &Container) {
     assert_tracks(c, "after the broken controller and the rogue publishers");
 }
 
-/// For every gap of over 15 ms in `motor/command` while `motor/state` kept
-/// coming, the time from the last command to the first state `motor-io`
-/// flagged as holding, ms.
-fn hold_times_ms(logs: &std::path::Path) -> Vec<f64> {
-    let (mut commands, mut states) = (vec![], vec![]);
-    for entry in std::fs::read_dir(logs).unwrap().flatten() {
-        let log = mcap_log::read(&std::fs::read(entry.path()).unwrap()).unwrap();
-        for m in &log.messages {
-            let json = || serde_json::from_slice::<serde_json::Value>(&m.json).unwrap();
-            if m.topic == msgs::service::MOTOR_COMMAND {
-                commands.push(json()["header"]["sample_time_ns"].as_u64().unwrap());
-            } else if m.topic == msgs::service::MOTOR_STATE {
-                let s = json();
-                let holding =
-                    s["io_flags"].as_u64().unwrap() & u64::from(msgs::MotorState::HOLDING) != 0;
-                states.push((s["header"]["sample_time_ns"].as_u64().unwrap(), holding));
+/// A moment the test silenced the controller, CLOCK_MONOTONIC (shared with
+/// the container), taken just before the signal was asked for.
+struct Silenced {
+    what: &'static str,
+    at_ns: u64,
+}
+
+impl Silenced {
+    fn new(what: &'static str) -> Self {
+        Self {
+            what,
+            at_ns: node::monotonic_ns(),
+        }
+    }
+}
+
+/// `motor/command` and `motor/state` as the deployed logger wrote them.
+struct MotorLog {
+    /// (stamp ns, seq), by stamp.
+    commands: Vec<(u64, u64)>,
+    /// (stamp ns, seq, holding), by stamp.
+    states: Vec<(u64, u64, bool)>,
+}
+
+/// How soon after the request the signal lands (systemctl, then systemd),
+/// generously; a watchdog-aborted process that carried on would command
+/// until systemd's stop timeout (5 s) after the watchdog's 2 s.
+const SIGNAL_LANDS_WITHIN_NS: u64 = 2_000_000_000;
+
+impl MotorLog {
+    fn read(logs: &std::path::Path) -> Self {
+        let (mut commands, mut states) = (vec![], vec![]);
+        for entry in std::fs::read_dir(logs).unwrap().flatten() {
+            let log = mcap_log::read(&std::fs::read(entry.path()).unwrap()).unwrap();
+            for m in &log.messages {
+                let json = || serde_json::from_slice::<serde_json::Value>(&m.json).unwrap();
+                let stamp = |j: &serde_json::Value| {
+                    let h = &j["header"];
+                    (
+                        h["sample_time_ns"].as_u64().unwrap(),
+                        h["seq"].as_u64().unwrap(),
+                    )
+                };
+                if m.topic == msgs::service::MOTOR_COMMAND {
+                    commands.push(stamp(&json()));
+                } else if m.topic == msgs::service::MOTOR_STATE {
+                    let j = json();
+                    let holding =
+                        j["io_flags"].as_u64().unwrap() & u64::from(msgs::MotorState::HOLDING) != 0;
+                    let (at, seq) = stamp(&j);
+                    states.push((at, seq, holding));
+                }
             }
         }
+        commands.sort_unstable();
+        states.sort_unstable();
+        Self { commands, states }
     }
-    commands.sort_unstable();
-    states.sort_unstable();
-    let mut holds = vec![];
-    for w in commands.windows(2) {
-        let (last, next) = (w[0], w[1]);
-        if next - last < 15_000_000 {
-            continue;
-        }
-        let i = states.partition_point(|s| s.0 <= last);
-        let after = &states[i..];
-        // motor-io itself gone (its restart starts holding): not this case.
-        if after.first().is_none_or(|s| s.0 > last + 3_000_000) {
-            continue;
-        }
-        if let Some(hold) = after.iter().take_while(|s| s.0 < next).find(|s| s.1) {
-            holds.push((hold.0 - last) as f64 * 1e-6);
-        }
+
+    /// From the silenced controller's last command (the one before its
+    /// successor's first: a new publisher, its seq starting afresh) to the
+    /// first state motor-io flagged as holding, ms. Panics, saying why, if
+    /// the log shows no successor, the silenced process commanding long
+    /// after the signal, or a gap in the states that hides when the hold
+    /// began.
+    fn hold_after(&self, silence: &Silenced) -> f64 {
+        let what = silence.what;
+        let from = self.commands.partition_point(|c| c.0 < silence.at_ns);
+        let handover = self.commands[from.saturating_sub(1)..]
+            .windows(2)
+            .find(|w| w[1].1 < w[0].1)
+            .unwrap_or_else(|| panic!("{what}: no successor ever commanded"));
+        let (last, successor) = (handover[0], handover[1]);
+        assert!(
+            last.0 < silence.at_ns + SIGNAL_LANDS_WITHIN_NS,
+            "{what}: it commanded until {} ms after the signal was asked for",
+            (last.0 - silence.at_ns) / 1_000_000
+        );
+        let i = self.states.partition_point(|s| s.0 <= last.0);
+        let before = self.states[..i]
+            .last()
+            .unwrap_or_else(|| panic!("{what}: no motor/state before its last command"));
+        let after = &self.states[i..];
+        let hold = after
+            .iter()
+            .take_while(|s| s.0 < successor.0)
+            .position(|s| s.2)
+            .unwrap_or_else(|| panic!("{what}: motor-io did not hold before the successor"));
+        let seqs = std::iter::once(before.1).chain(after[..=hold].iter().map(|s| s.1));
+        let contiguous = seqs.clone().zip(seqs.skip(1)).all(|(a, b)| b == a + 1);
+        assert!(
+            contiguous,
+            "{what}: the states from motor-io's last before the silence to its hold are not \
+             one unbroken run (the logger lost some, or motor-io restarted)"
+        );
+        (after[hold].0 - last.0) as f64 * 1e-6
     }
-    holds
 }
