@@ -7,14 +7,24 @@
 //! until the stop timeout kills it (seen: a controller resumed for 5 s after
 //! its watchdog abort); and a stop request read once is gone, or is
 //! overwritten by the SIGCONT systemd sends right after SIGTERM. So:
-//! SIGTERM and SIGINT set a latch that stays set, and SIGABRT and SIGQUIT
-//! get their default action back (end, with a core dump).
+//! SIGTERM and SIGINT set a latch that stays set; SIGABRT and SIGQUIT get
+//! their default action back (end, with a core dump), and so do the job
+//! control signals (Ctrl-Z stops a tool run from a terminal, as any other).
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Once;
 
 static STOP_REQUESTED: AtomicBool = AtomicBool::new(false);
 static INSTALL: Once = Once::new();
+
+/// The signals whose default action iceoryx2 would take away.
+const DEFAULT_ACTION: [libc::c_int; 5] = [
+    libc::SIGABRT,
+    libc::SIGQUIT,
+    libc::SIGTSTP,
+    libc::SIGTTIN,
+    libc::SIGTTOU,
+];
 
 extern "C" fn request_stop(_: libc::c_int) {
     STOP_REQUESTED.store(true, Ordering::SeqCst);
@@ -30,7 +40,7 @@ pub fn stop_requested() -> bool {
 pub fn install() {
     INSTALL.call_once(|| {
         // Creates iceoryx2's handler singleton: it captures the signals
-        // from now on, and the lines below take back the four that matter.
+        // from now on, and the lines below take back those that matter.
         let _ = iceoryx2_bb_posix::signal::SignalHandler::call_and_fetch(|| {});
         set_action(
             libc::SIGTERM,
@@ -40,8 +50,9 @@ pub fn install() {
             libc::SIGINT,
             request_stop as *const () as libc::sighandler_t,
         );
-        set_action(libc::SIGABRT, libc::SIG_DFL);
-        set_action(libc::SIGQUIT, libc::SIG_DFL);
+        for signal in DEFAULT_ACTION {
+            set_action(signal, libc::SIG_DFL);
+        }
     });
 }
 

@@ -59,16 +59,27 @@ fn another_signal_does_not_stop_the_loop_and_sigterm_does() {
     );
 }
 
-/// Where the child below runs: a test of this binary, alone.
+/// Where the children below run (a test of this binary, alone): which one.
 const CHILD: &str = "CAPSTAN_SIGNALS_CHILD";
 
-/// In a child process only: opens a node, aborts itself as systemd's
-/// watchdog would (SIGABRT from outside), then loops for 2 s.
+/// This binary again, running only `child_with_a_node` as `mode`.
+fn child(mode: &str) -> std::process::Command {
+    let mut command = std::process::Command::new(std::env::current_exe().unwrap());
+    command
+        .args(["--exact", "child_with_a_node", "--nocapture"])
+        .args(["--test-threads", "1"])
+        .env(CHILD, mode);
+    command
+}
+
+/// In a child process only: opens a node and runs a service's loop for up
+/// to 5 s; "abort" first aborts itself as systemd's watchdog would (SIGABRT
+/// from outside), "loop" says "ready" and waits for its parent's signals.
 #[test]
-fn child_aborted_from_outside() {
-    if std::env::var_os(CHILD).is_none() {
+fn child_with_a_node() {
+    let Some(mode) = std::env::var_os(CHILD) else {
         return;
-    }
+    };
     // No core file in the test's folder.
     let none = libc::rlimit {
         rlim_cur: 0,
@@ -76,13 +87,19 @@ fn child_aborted_from_outside() {
     };
     // SAFETY: a valid rlimit.
     unsafe { libc::setrlimit(libc::RLIMIT_CORE, &none) };
-    let domain = node::Domain::new(&format!("abrt{}", std::process::id())).unwrap();
-    let n = node::open_node(&domain, "aborted").unwrap();
+    let domain = node::Domain::new(&format!("child{}", std::process::id())).unwrap();
+    let n = node::open_node(&domain, "child").unwrap();
     assert!(node::keep_running(&n, Duration::ZERO));
-    // SAFETY: a signal to this process.
-    unsafe { libc::kill(libc::getpid(), libc::SIGABRT) };
+    if mode == "abort" {
+        // SAFETY: a signal to this process.
+        unsafe { libc::kill(libc::getpid(), libc::SIGABRT) };
+    } else {
+        println!("ready");
+    }
     let start = Instant::now();
-    while start.elapsed() < Duration::from_secs(2) && node::keep_running(&n, Duration::ZERO) {}
+    while start.elapsed() < Duration::from_secs(5)
+        && node::keep_running(&n, Duration::from_millis(1))
+    {}
 }
 
 /// A watchdog's SIGABRT ends the process (iceoryx2 would capture it, and
@@ -90,16 +107,47 @@ fn child_aborted_from_outside() {
 #[test]
 fn sigabrt_ends_a_service() {
     use std::os::unix::process::ExitStatusExt;
-    let status = std::process::Command::new(std::env::current_exe().unwrap())
-        .args([
-            "--exact",
-            "child_aborted_from_outside",
-            "--test-threads",
-            "1",
-        ])
-        .env(CHILD, "1")
+    let status = child("abort")
         .stdout(std::process::Stdio::null())
         .status()
         .unwrap();
     assert_eq!(status.signal(), Some(libc::SIGABRT), "{status:?}");
+}
+
+/// Ctrl-Z (SIGTSTP) stops a service run from a terminal, as any program,
+/// and SIGCONT and SIGTERM then end it normally (iceoryx2 would capture
+/// SIGTSTP).
+#[test]
+fn job_control_stops_a_service() {
+    use std::io::BufRead;
+    let mut running = child("loop")
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Read to the end: a closed pipe would fail the child's own output.
+    let mut out = std::io::BufReader::new(running.stdout.take().unwrap()).lines();
+    assert!(
+        out.by_ref()
+            .map_while(Result::ok)
+            .any(|l| l.ends_with("ready")),
+        "the child opened its node"
+    );
+    let pid = running.id() as libc::pid_t;
+    let mut status = 0;
+    // SAFETY: signals to our child, and a wait for it (not yet reaped).
+    unsafe {
+        libc::kill(pid, libc::SIGTSTP);
+        libc::waitpid(pid, &mut status, libc::WUNTRACED);
+    }
+    assert!(libc::WIFSTOPPED(status), "stopped by SIGTSTP: {status:#x}");
+    // SAFETY: as above.
+    unsafe {
+        libc::kill(pid, libc::SIGCONT);
+        libc::kill(pid, libc::SIGTERM);
+    }
+    out.for_each(drop);
+    assert!(
+        running.wait().unwrap().success(),
+        "SIGTERM ended it normally"
+    );
 }
