@@ -90,8 +90,25 @@ fn deployed_under_systemd_it_comes_up_tracks_and_survives_every_service_failing(
         c.property("capstan.target", "ActiveState") == "active"
             && SERVICES.iter().all(|s| active(&c, s))
     });
+    units_verify_clean_and_are_confined(&c);
 
-    // The units as installed verify clean.
+    // As an operator would, let the freshly booted system settle first.
+    std::thread::sleep(Duration::from_secs(5));
+    assert_tracks(&c, "deployed");
+
+    let mut silenced = survives_every_service_killed(&c);
+    silenced.push(survives_a_hung_controller(&c));
+    motor_io_held_after_each_silence(&c, &silenced);
+
+    survives_the_serial_cable_pulled(&c);
+    survives_ads_module_faults(&c);
+    survives_bad_commands_and_samples(&c);
+    survives_a_full_log_disk(&c);
+}
+
+/// The units as installed verify clean, and every unit's exposure
+/// (printed) is 4.5 ("OK") or lower.
+fn units_verify_clean_and_are_confined(c: &Container) {
     let units: Vec<String> = std::iter::once("capstan.target".to_string())
         .chain(SERVICES.iter().map(|s| unit(s)))
         .map(|u| format!("/usr/lib/systemd/system/{u}"))
@@ -104,8 +121,6 @@ fn deployed_under_systemd_it_comes_up_tracks_and_survives_every_service_failing(
         out.status.success() && complaints.trim().is_empty(),
         "systemd-analyze verify: {complaints}"
     );
-
-    // Every unit's exposure, printed; each at 4.5 ("OK") or lower.
     for s in SERVICES {
         let path = format!("/usr/lib/systemd/system/{}", unit(s));
         let out = c.exec(&[
@@ -121,17 +136,15 @@ fn deployed_under_systemd_it_comes_up_tracks_and_survives_every_service_failing(
         eprintln!("security exposure of {}: {exposure:.1}", unit(s));
         assert!(exposure <= 4.5, "{}: exposure {exposure}:\n{text}", unit(s));
     }
+}
 
-    // As an operator would, let the freshly booted system settle first.
-    std::thread::sleep(Duration::from_secs(5));
-    assert_tracks(&c, "deployed");
-
-    // SIGKILL each service in turn: systemd restarts it and the system
-    // tracks again (a killed service leaves shared memory behind; the
-    // restarted one must not trip over it).
+/// SIGKILL each service in turn: systemd restarts it and the system tracks
+/// again (a killed service leaves shared memory behind; the restarted one
+/// must not trip over it). Returns when the controller was silenced.
+fn survives_every_service_killed(c: &Container) -> Vec<Silenced> {
     let mut silenced = vec![];
     for s in SERVICES {
-        let before = restarts(&c, s);
+        let before = restarts(c, s);
         if s == "controller" {
             silenced.push(Silenced::new("the killed controller"));
         }
@@ -139,9 +152,9 @@ fn deployed_under_systemd_it_comes_up_tracks_and_survives_every_service_failing(
         c.wait_until(
             &format!("{s} restarted after SIGKILL"),
             Duration::from_secs(20),
-            || restarts(&c, s) > before && active(&c, s),
+            || restarts(c, s) > before && active(c, s),
         );
-        assert_tracks(&c, &format!("after {s} was killed"));
+        assert_tracks(c, &format!("after {s} was killed"));
         if s == "ads" {
             // It carried on from the gyro biases its predecessor learnt.
             let journal = c.must(&["journalctl", "--no-pager", "-u", &unit("ads")]);
@@ -151,30 +164,36 @@ fn deployed_under_systemd_it_comes_up_tracks_and_survives_every_service_failing(
             );
         }
     }
+    silenced
+}
 
-    // A hung controller (SIGSTOP): its loop stops pinging the watchdog, and
-    // systemd kills and restarts it.
-    let before = restarts(&c, "controller");
-    silenced.push(Silenced::new("the hung controller"));
+/// A hung controller (SIGSTOP): its loop stops pinging the watchdog, and
+/// systemd aborts and restarts it. Returns when it was silenced.
+fn survives_a_hung_controller(c: &Container) -> Silenced {
+    let before = restarts(c, "controller");
+    let silence = Silenced::new("the hung controller");
     c.must(&["systemctl", "kill", "--signal=SIGSTOP", &unit("controller")]);
     c.wait_until(
         "the hung controller restarted by the watchdog",
         Duration::from_secs(20),
-        || restarts(&c, "controller") > before && active(&c, "controller"),
+        || restarts(c, "controller") > before && active(c, "controller"),
     );
     let journal = c.must(&["journalctl", "--no-pager", "-u", &unit("controller")]);
     assert!(
         journal.contains("Watchdog timeout"),
         "the watchdog caught the hung controller:\n{journal}"
     );
-    assert_tracks(&c, "after the controller hung");
+    assert_tracks(c, "after the controller hung");
+    silence
+}
 
-    // Each time the controller was silenced (killed, hung), motor-io held
-    // within 20 ms of its last command, and the silenced process never
-    // commanded again (a watchdog-aborted one that carried on would): from
-    // the deployed logger's MCAP files.
+/// Each time the test silenced the controller, motor-io held within 20 ms
+/// of its last command, and the silenced process never commanded again (a
+/// watchdog-aborted one that carried on would): from the deployed
+/// logger's MCAP files.
+fn motor_io_held_after_each_silence(c: &Container, silenced: &[Silenced]) {
     let log = MotorLog::read(&c.root().join("var/log/capstan"));
-    for silence in &silenced {
+    for silence in silenced {
         let held_ms = log.hold_after(silence);
         eprintln!(
             "{}: motor-io held {held_ms:.1} ms after its last command",
@@ -182,14 +201,12 @@ fn deployed_under_systemd_it_comes_up_tracks_and_survives_every_service_failing(
         );
         assert!(held_ms <= 20.0, "{}: held after {held_ms} ms", silence.what);
     }
+}
 
-    survives_the_serial_cable_pulled(&c);
-    survives_ads_module_faults(&c);
-    survives_bad_commands_and_samples(&c);
-
-    // The log's disk full (a 2 MB file system where the logs go; the
-    // logger writes about 4 MB/s): the logger counts what it loses and
-    // stays up, control goes on.
+/// The log's disk full (a 2 MB file system where the logs go; the logger
+/// writes about 4 MB/s): the logger counts what it loses and stays up,
+/// control goes on.
+fn survives_a_full_log_disk(c: &Container) {
     let uid = c.must(&["id", "-u", "capstan"]).trim().to_string();
     let options = format!("size=2M,mode=0750,uid={uid},gid={uid}");
     c.must(&[
@@ -202,8 +219,8 @@ fn deployed_under_systemd_it_comes_up_tracks_and_survives_every_service_failing(
         "/var/log/capstan",
     ]);
     c.must(&["systemctl", "restart", &unit("logger")]);
-    assert_tracks(&c, "with the log's disk full");
-    assert!(active(&c, "logger"), "the logger stays up on a full disk");
+    assert_tracks(c, "with the log's disk full");
+    assert!(active(c, "logger"), "the logger stays up on a full disk");
     let journal = c.must(&["journalctl", "--no-pager", "-u", &unit("logger")]);
     assert!(
         journal.contains("counting lost messages"),
