@@ -65,6 +65,12 @@ pub struct AdsSpec {
     pub delay_s: f64,
     pub theta_noise_deg: f64,
     pub phi_l_noise_deg: f64,
+    /// The emulated modules' samples reach the schemes this long after the
+    /// bus read (live, `ads` takes 1.2-1.3 ms to read and publish, and the
+    /// controller takes a sample at its next cycle). Files without it: 0,
+    /// the bus read as instant.
+    #[serde(default)]
+    pub delivery_s: f64,
 }
 
 /// The angle-detecting system offline.
@@ -130,6 +136,7 @@ impl Scenario {
                 delay_s: 0.06,
                 theta_noise_deg: 0.5,
                 phi_l_noise_deg: 1.5,
+                delivery_s: 0.0,
             },
             calibration: CalibrationSpec {
                 feedforward_phi_l_deg: 160.0,
@@ -358,6 +365,12 @@ impl Scenario {
                         "model: delay from sampling to delivery, s",
                         a.delay_s,
                         0.0..=0.2,
+                    ),
+                    Entry::number(
+                        "delivery_s",
+                        "imu: from the modules' read to the schemes, s (0: instant; live, about 0.0017 with the controller's pick-up)",
+                        a.delivery_s,
+                        0.0..=0.05,
                     ),
                     Entry::number(
                         "theta_noise_deg",

@@ -13,6 +13,7 @@ use imu::registers::ADDRESS_AD0_LOW;
 use imu::{Config, GyroRange, Mpu9250, MuxChannel};
 use imu_sim::emulator::{EmulatorParams, ImuEmulator};
 use imu_sim::{SharedSimBus, SimBus};
+use std::collections::VecDeque;
 
 /// The `ads` service's rate.
 pub const FUSION_RATE_HZ: f64 = 200.0;
@@ -35,6 +36,11 @@ pub(crate) struct ImuSensing {
     pipeline: Pipeline<SharedSimBus>,
     next_sample_s: f64,
     handed: control::shape_rate::ShapeRate,
+    /// Samples read and not yet delivered: when each is due (scenario
+    /// `[ads] delivery_s` after its read), what the schemes get of it, and
+    /// the change detector's view after it.
+    on_the_way: VecDeque<(f64, Option<plant::AdsSample>, control::Configuration)>,
+    delivery_s: f64,
     warmed_up: bool,
     /// The change detector on every healthy sample, as the
     /// `change-detector` service runs it.
@@ -68,19 +74,37 @@ impl ImuSensing {
             pipeline,
             next_sample_s: 0.0,
             handed: control::shape_rate::ShapeRate::new(scenario.ads.rate_hz),
+            on_the_way: VecDeque::new(),
+            delivery_s: scenario.ads.delivery_s,
             warmed_up: false,
             detector: detect::ChangeDetector::new(detect::DetectorParams::for_fused_ads()),
             configuration: None,
         }
     }
 
-    /// A fused sample when one is due and handed on, as live: healthy
-    /// samples only.
+    /// A fused sample when one is delivered and handed on, as live:
+    /// healthy samples only.
     pub(crate) fn sense(&mut self, truth: &plant::Truth) -> Option<plant::AdsSample> {
         let t = truth.time_s;
-        if t + 1e-9 < self.next_sample_s {
-            return None;
+        if t + 1e-9 >= self.next_sample_s {
+            self.read(truth);
         }
+        let mut handed = None;
+        while let Some((due_s, sample, configuration)) = self.on_the_way.front().copied() {
+            if due_s > t + 1e-9 {
+                break;
+            }
+            self.on_the_way.pop_front();
+            self.configuration = Some(configuration);
+            handed = sample.or(handed);
+        }
+        handed
+    }
+
+    /// The bus read and fusion of the sample due at `truth`'s time, put on
+    /// its way; the change detector and the hand-on rule see it as live.
+    fn read(&mut self, truth: &plant::Truth) {
+        let t = truth.time_s;
         let period_s = 1.0 / FUSION_RATE_HZ;
         self.next_sample_s += period_s;
         if !std::mem::replace(&mut self.warmed_up, true) {
@@ -91,20 +115,22 @@ impl ImuSensing {
         }
         let s = self.fuse(t, truth);
         if s.failed_modules != 0 {
-            return None;
+            return;
         }
         // Stamped, as live, with when the modules moved so.
         let stamp_s = t - self.pipeline.motion_age_s();
         self.detector.update(stamp_s, s.phi_l_rad);
-        self.configuration = Some(control::Configuration {
+        let configuration = control::Configuration {
             phi_l_rad: self.detector.current_rad(s.phi_l_rad),
             changing: self.detector.phase() == detect::Phase::Changing,
-        });
-        self.handed.admit(stamp_s).then_some(plant::AdsSample {
+        };
+        let sample = self.handed.admit(stamp_s).then_some(plant::AdsSample {
             sample_time_s: stamp_s,
             theta_rad: s.theta_rad,
             phi_l_rad: s.phi_l_rad,
-        })
+        });
+        self.on_the_way
+            .push_back((t + self.delivery_s, sample, configuration));
     }
 
     /// The change detector's newest view since the last call, what
@@ -118,5 +144,53 @@ impl ImuSensing {
         let felt = self.emulator.feel(t, truth.theta_rad, truth.phi_l_rad);
         self.bus.0.borrow_mut().set_felt(t, &felt);
         self.pipeline.sample(&mut NoDelay, 1.0 / FUSION_RATE_HZ)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every sample and configuration the schemes get over 0.5 s of a tube
+    /// bending slowly, with the control cycle each came at.
+    fn handed(delivery_s: f64) -> Vec<(usize, plant::AdsSample, control::Configuration)> {
+        let mut scenario = Scenario::paper();
+        scenario.ads.delivery_s = delivery_s;
+        let mut sensing = ImuSensing::new(&scenario, 7);
+        let mut out = vec![];
+        for k in 0..500 {
+            let time_s = k as f64 * 1e-3;
+            let truth = plant::Truth {
+                time_s,
+                phi_l_rad: 160f64.to_radians(),
+                theta_rad: [0.5 + 0.2 * time_s, 0.3],
+                ..plant::Truth::default()
+            };
+            if let Some(sample) = sensing.sense(&truth) {
+                let configuration = sensing.take_configuration().unwrap();
+                out.push((k, sample, configuration));
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn a_delivery_time_hands_the_same_samples_later_on_the_control_grid() {
+        let instant = handed(0.0);
+        assert!(
+            instant.len() >= 5,
+            "{} samples in 0.5 s at 12 Hz",
+            instant.len()
+        );
+        let late = handed(0.0017);
+        assert_eq!(late.len(), instant.len());
+        for ((k0, s0, c0), (k1, s1, c1)) in instant.iter().zip(&late) {
+            assert_eq!(
+                *k1,
+                k0 + 2,
+                "due 1.7 ms after the read: the second cycle after"
+            );
+            assert_eq!((s0, c0), (s1, c1), "stamped and fused the same");
+        }
     }
 }
