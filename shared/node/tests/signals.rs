@@ -120,7 +120,12 @@ fn sigabrt_ends_a_service() {
 #[test]
 fn job_control_stops_a_service() {
     use std::io::BufRead;
+    use std::os::unix::process::CommandExt;
+    // A group of its own, with its parent (this test) outside it in the
+    // same session: the kernel drops job control stops to a group with no
+    // such parent (orphaned), as CI's run in the background is.
     let mut running = child("loop")
+        .process_group(0)
         .stdout(std::process::Stdio::piped())
         .spawn()
         .unwrap();
