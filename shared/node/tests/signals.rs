@@ -5,14 +5,17 @@ use std::time::{Duration, Instant};
 
 extern "C" fn ignore(_: libc::c_int) {}
 
-/// Sends `signal` to this thread after `after`, from another thread.
-fn signal_me(signal: libc::c_int, after: Duration) -> std::thread::JoinHandle<()> {
+/// Sends `signals` to this thread, one right after another, after `after`,
+/// from another thread.
+fn signal_me(signals: &'static [libc::c_int], after: Duration) -> std::thread::JoinHandle<()> {
     // SAFETY: pthread_self has no preconditions.
     let me = unsafe { libc::pthread_self() } as usize;
     std::thread::spawn(move || {
         std::thread::sleep(after);
-        // SAFETY: `me` is the test's thread, alive: it waits for us.
-        unsafe { libc::pthread_kill(me as libc::pthread_t, signal) };
+        for &signal in signals {
+            // SAFETY: `me` is the test's thread, alive: it waits for us.
+            unsafe { libc::pthread_kill(me as libc::pthread_t, signal) };
+        }
     })
 }
 
@@ -25,7 +28,7 @@ fn another_signal_does_not_stop_the_loop_and_sigterm_does() {
     // short: `Node::wait` fails with `Interrupt`, and that is no stop.
     // SAFETY: a handler that does nothing, installed without SA_RESTART.
     unsafe { libc::signal(libc::SIGUSR1, ignore as *const () as libc::sighandler_t) };
-    let sender = signal_me(libc::SIGUSR1, Duration::from_millis(50));
+    let sender = signal_me(&[libc::SIGUSR1], Duration::from_millis(50));
     let start = Instant::now();
     assert!(node::keep_running(&n, Duration::from_secs(5)));
     assert!(
@@ -37,15 +40,7 @@ fn another_signal_does_not_stop_the_loop_and_sigterm_does() {
     // SIGTERM during a wait, followed at once by SIGCONT as systemd sends
     // them: the wait is cut short, and the loop stops for good (a stop
     // read once is not used up, nor overwritten by the SIGCONT).
-    // SAFETY: pthread_self has no preconditions; `me` waits below.
-    let me = unsafe { libc::pthread_self() } as usize;
-    let sender = std::thread::spawn(move || {
-        std::thread::sleep(Duration::from_millis(50));
-        for signal in [libc::SIGTERM, libc::SIGCONT] {
-            // SAFETY: `me` is the test's thread, alive.
-            unsafe { libc::pthread_kill(me as libc::pthread_t, signal) };
-        }
-    });
+    let sender = signal_me(&[libc::SIGTERM, libc::SIGCONT], Duration::from_millis(50));
     let start = Instant::now();
     assert!(
         !node::keep_running(&n, Duration::from_secs(5)),
