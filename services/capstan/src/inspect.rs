@@ -1,9 +1,9 @@
 //! The commands that look at a running system: `status` and `echo`.
 
-use crate::system::SERVICES;
 use anyhow::{bail, Result};
 use iceoryx2::node::{Node, NodeState, NodeView};
 use iceoryx2::prelude::*;
+use node::SYSTEM_PROCESSES;
 use serde::Serialize;
 use std::time::{Duration, Instant};
 use tap::Open;
@@ -56,7 +56,7 @@ pub fn status(domain: &node::Domain, json: bool) -> Result<()> {
 pub(crate) fn alive_services(own: &Node<ipc::Service>) -> Result<Vec<String>> {
     let alive = nodes(own)?
         .into_iter()
-        .filter(|n| n.state == "alive" && SERVICES.contains(&n.name.as_str()));
+        .filter(|n| n.state == "alive" && SYSTEM_PROCESSES.contains(&n.name.as_str()));
     Ok(alive.map(|n| n.name).collect())
 }
 
@@ -79,7 +79,7 @@ fn nodes(own: &Node<ipc::Service>) -> Result<Vec<NodeReport>> {
     })
     .map_err(|e| anyhow::anyhow!("listing the nodes: {e:?}"))?;
     found.retain(|n| !n.name.starts_with("capstan-"));
-    for name in SERVICES {
+    for name in SYSTEM_PROCESSES {
         if !found.iter().any(|n| n.name == name) {
             found.push(NodeReport {
                 name: name.into(),

@@ -10,17 +10,6 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
-/// The services of a complete system, in the order they are started.
-pub const SERVICES: [&str; 7] = [
-    "rig-sim",
-    "motor-io",
-    "ads",
-    "change-detector",
-    "reference",
-    "logger",
-    "controller",
-];
-
 /// What to start.
 #[derive(Debug, Clone)]
 pub struct Spec {

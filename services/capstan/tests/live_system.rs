@@ -19,17 +19,7 @@ fn status(domain: &str) -> serde_json::Value {
 
 fn all_alive(status: &serde_json::Value) -> bool {
     let nodes = status["nodes"].as_array().unwrap();
-    [
-        "rig-sim",
-        "motor-io",
-        "ads",
-        "change-detector",
-        "reference",
-        "controller",
-        "logger",
-    ]
-    .iter()
-    .all(|n| {
+    node::SYSTEM_PROCESSES.iter().all(|n| {
         nodes
             .iter()
             .any(|x| x["name"] == *n && x["state"] == "alive")

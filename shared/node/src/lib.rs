@@ -23,6 +23,18 @@ pub use systemd::Watchdog;
 use iceoryx2::prelude::*;
 use std::path::PathBuf;
 
+/// The processes of a complete system, by the names their nodes take, in
+/// the order they start (under systemd each is `capstan-<name>.service`).
+pub const SYSTEM_PROCESSES: [&str; 7] = [
+    "rig-sim",
+    "motor-io",
+    "ads",
+    "change-detector",
+    "reference",
+    "logger",
+    "controller",
+];
+
 /// The command-line options every service takes.
 #[derive(Debug, Clone, clap::Args)]
 pub struct ServiceArgs {
