@@ -136,7 +136,8 @@ impl Scenario {
                 delay_s: 0.06,
                 theta_noise_deg: 0.5,
                 phi_l_noise_deg: 1.5,
-                delivery_s: 0.0,
+                // As live (see `AdsSpec::delivery_s`).
+                delivery_s: 0.0017,
             },
             calibration: CalibrationSpec {
                 feedforward_phi_l_deg: 160.0,
@@ -368,7 +369,7 @@ impl Scenario {
                     ),
                     Entry::number(
                         "delivery_s",
-                        "imu: from the modules' read to the schemes, s (0: instant; live, about 0.0017 with the controller's pick-up)",
+                        "imu: from the modules' read to the schemes, s (0: instant; 0.0017: as live, ads reading and publishing, the controller picking up)",
                         a.delivery_s,
                         0.0..=0.05,
                     ),
