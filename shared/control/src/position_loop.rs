@@ -12,13 +12,16 @@ use crate::filter::SecondOrderFilter;
 use crate::gains::LoopGains;
 use crate::{AxisSetpoint, Calibration};
 
-/// The longest cycle the integral integrates over. A late cycle's error
-/// was measured once, after the servo had followed the held set-point for
-/// the whole stall: integrated over a 25 ms stall at 30 1/s it moved the
-/// set-point 0.3 mm in one cycle, the tip 0.08 mm off (+10 % MSE from one
-/// stall just after a dead-zone traverse). 5 ms still covers a loaded
-/// host's 4-5 ms cycles in full.
-const MAX_INTEGRATED_CYCLE_S: f64 = 0.005;
+/// The longest cycle the integral integrates over and the proportional
+/// ramp advances by. A late cycle's error was measured once, after the
+/// servo had followed the held set-point for the whole stall: integrated
+/// over a 25 ms stall at 30 1/s it moved the set-point 0.3 mm in one cycle,
+/// the tip 0.08 mm off (+10 % MSE from one stall just after a dead-zone
+/// traverse); and offline, a 33 ms stall that ran out a traverse's settling
+/// time brought the proportional action back at 90 % in one cycle, kp 4.2
+/// times the 0.35 mm the load held the servo short: a 1.5 mm kick, the tip
+/// 0.16 mm off. 5 ms still covers a loaded host's 4-5 ms cycles in full.
+const MAX_ACTED_CYCLE_S: f64 = 0.005;
 /// Bound on the integral correction: more than this is a fault, not lag.
 const INTEGRAL_LIMIT_M: f64 = 3e-3;
 /// A target moving faster than this jumped (a re-seeded model, a branch
@@ -51,8 +54,10 @@ pub struct PositionLoop {
     /// The servo crossing to a target that jumped.
     traverse: Option<Traverse>,
     /// The proportional action coming back after a traverse that ended
-    /// with the servo short of the target.
+    /// with the servo short of the target, or after a late cycle.
     p_ramp: Option<Ramp>,
+    /// The last cycle's proportional correction, where a ramp starts from.
+    last_correction_m: f64,
     /// How long a traverse lasts once the set-point has arrived: the time
     /// the servo's lag takes to decay to 5 %, from the servo the
     /// calibration fitted (`ServoModel::lag_decay_s`, 37-40 ms for the
@@ -62,8 +67,8 @@ pub struct PositionLoop {
     /// set-point, and the proportional action pushed it past.
     settle_s: f64,
     /// How long the proportional action takes to come back in full after a
-    /// traverse the load ended short: the settling time again. Back in one
-    /// step, kp times the shortfall (0.3 mm at a reversal, where the
+    /// traverse the load ended short, or after a late cycle: the settling
+    /// time again. Back in one step, kp times the shortfall (0.3 mm at a reversal, where the
     /// tension feed-forward lags the load) kicked the set-point past the
     /// target; a stall during the kick held it there and the tip left the
     /// dead zone (worst of 40 stall phases +15 % MSE with kp 2.3, +4 % with
@@ -87,17 +92,20 @@ struct Traverse {
     set_point_arrived: bool,
 }
 
-/// The share of the proportional action let through, rising linearly.
+/// The proportional correction coming back from `from_m` (none after a
+/// traverse, the last one after a late cycle), rising linearly.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Ramp {
+    from_m: f64,
     elapsed_s: f64,
     duration_s: f64,
 }
 
 impl Ramp {
-    /// The share for this cycle; `None` once the ramp is over.
+    /// This cycle's share of the way from `from_m` to the full correction;
+    /// `None` once the ramp is over.
     fn advance(mut self, dt_s: f64) -> Option<(f64, Self)> {
-        self.elapsed_s += dt_s.max(0.0);
+        self.elapsed_s += dt_s.clamp(0.0, MAX_ACTED_CYCLE_S);
         (self.elapsed_s < self.duration_s).then(|| (self.elapsed_s / self.duration_s, self))
     }
 }
@@ -145,6 +153,7 @@ impl PositionLoop {
             last_setpoint_m: None,
             traverse: None,
             p_ramp: None,
+            last_correction_m: 0.0,
             settle_s: servo_settle_s,
             p_ramp_s: servo_settle_s,
         }
@@ -215,7 +224,7 @@ impl PositionLoop {
         }
         let traversing = self.traversing(error, dt_s);
         let integral_before_m = self.integral_m;
-        let integrated_s = dt_s.min(MAX_INTEGRATED_CYCLE_S);
+        let integrated_s = dt_s.min(MAX_ACTED_CYCLE_S);
         self.integral_m = (self.integral_m + self.gains.ki_per_s * error * integrated_s)
             .clamp(-INTEGRAL_LIMIT_M, INTEGRAL_LIMIT_M);
         // A target that moved by a re-estimate or jumped says nothing about
@@ -226,7 +235,10 @@ impl PositionLoop {
             self.rate_m_per_s = target_rate_m_per_s;
         }
         let rate = self.rate_m_per_s;
-        let correction_m = self.gains.kp * error * self.p_share(traversing, dt_s);
+        if dt_s > MAX_ACTED_CYCLE_S && !traversing && self.p_ramp.is_none() {
+            self.p_ramp = Some(self.ramp());
+        }
+        let correction_m = self.proportional(self.gains.kp * error, traversing, dt_s);
         let own = target_m + self.gains.lead_s * rate + correction_m + self.integral_m;
         let setpoint = self.handed_over(own, dt_s);
         let limited = self.slew_limited(setpoint, dt_s);
@@ -289,28 +301,45 @@ impl PositionLoop {
             return true;
         }
         if t.toward * error_m > 0.0 {
-            self.p_ramp = Some(Ramp {
-                elapsed_s: 0.0,
-                duration_s: self.p_ramp_s,
-            });
+            self.p_ramp = Some(self.ramp());
         }
         self.traverse = None;
         false
     }
 
-    /// The share of the proportional action this cycle: none while the
-    /// servo traverses, rising after a traverse that ended short, else all.
-    fn p_share(&mut self, traversing: bool, dt_s: f64) -> f64 {
-        if traversing {
-            return 0.0;
+    /// A ramp from the last correction: none after a traverse. After a late
+    /// cycle the error was measured once, after the servo had followed a
+    /// held set-point for the whole stall, and its full correction is a
+    /// kick: live, a 33 ms stall left the servo 0.18 mm past the target and
+    /// the set-point jumped 0.8 mm back at kp 4.2 (the tip 0.14 mm off); at
+    /// 125 Hz, each 8 ms cycle correcting in full, the mixed scheme's loop
+    /// oscillated (200 times its MSE at 1 kHz, +22 % with the ramp). A late
+    /// cycle during a ramp lets it run on.
+    fn ramp(&self) -> Ramp {
+        Ramp {
+            from_m: self.last_correction_m,
+            elapsed_s: 0.0,
+            duration_s: self.p_ramp_s,
         }
-        match self.p_ramp.take().and_then(|r| r.advance(dt_s)) {
-            Some((share, ramp)) => {
-                self.p_ramp = Some(ramp);
-                share
+    }
+
+    /// The proportional correction this cycle, of the full `full_m`: none
+    /// while the servo traverses, ramping from the last one after a
+    /// traverse that ended short or a late cycle, else all.
+    fn proportional(&mut self, full_m: f64, traversing: bool, dt_s: f64) -> f64 {
+        let correction_m = if traversing {
+            0.0
+        } else {
+            match self.p_ramp.take().and_then(|r| r.advance(dt_s)) {
+                Some((share, ramp)) => {
+                    self.p_ramp = Some(ramp);
+                    ramp.from_m + (full_m - ramp.from_m) * share
+                }
+                None => full_m,
             }
-            None => 1.0,
-        }
+        };
+        self.last_correction_m = correction_m;
+        correction_m
     }
 
     /// `setpoint_m`, moved at most [`guard::MAX_SPEED_M_PER_S`] from the last.
@@ -716,10 +745,7 @@ mod tests {
             l.integral_m
         };
         assert!((integral_after(0.004) - 30.0 * 0.3e-3 * 0.004).abs() < 1e-12);
-        assert_eq!(
-            integral_after(0.025),
-            integral_after(MAX_INTEGRATED_CYCLE_S)
-        );
+        assert_eq!(integral_after(0.025), integral_after(MAX_ACTED_CYCLE_S));
     }
 
     #[test]
@@ -735,5 +761,39 @@ mod tests {
             tension_ff_n: 0.0,
         });
         assert_eq!(l.step(1e-3, 0.0, 1e-3, dt), 6e-3);
+    }
+
+    #[test]
+    fn a_late_cycle_brings_the_proportional_action_back_over_the_ramp() {
+        let dt = 1e-3;
+        let kp = 4.2;
+        let (mut l, _) = at_rest_on(2e-3, kp);
+        // After a 33 ms stall the load has pulled the servo 0.18 mm past the
+        // target, and it stays there.
+        let past_m = 0.18e-3;
+        let mut out = vec![l.step(2e-3, 0.0, 2e-3 + past_m, 0.033)];
+        out.extend((0..100).map(|_| l.step(2e-3, 0.0, 2e-3 + past_m, dt)));
+        let full_m = kp * past_m;
+        let first_m = 2e-3 - out[0];
+        assert!(
+            (first_m - full_m * MAX_ACTED_CYCLE_S / settle_s()).abs() < 1e-12,
+            "the late cycle acts as a 5 ms one: {first_m} m"
+        );
+        let fastest = out.windows(2).map(|w| w[0] - w[1]).fold(0.0, f64::max);
+        assert!(
+            fastest <= full_m * dt / settle_s() + 1e-12,
+            "{fastest} m in one cycle"
+        );
+        assert!(
+            (out[100] - (2e-3 - full_m)).abs() < 1e-12,
+            "the proportional action is back: {}",
+            out[100]
+        );
+        // On time, the same error is corrected as fast as the slew limit
+        // lets the set-point move.
+        let (mut on_time, _) = at_rest_on(2e-3, kp);
+        let sp = on_time.step(2e-3, 0.0, 2e-3 + past_m, dt);
+        let slewed_m = guard::MAX_SPEED_M_PER_S * dt;
+        assert!((sp - (2e-3 - slewed_m)).abs() < 1e-12, "{sp}");
     }
 }

@@ -121,17 +121,25 @@ fn stalling_every(
 }
 
 #[test]
-fn every_scheme_tracks_at_250_hz_as_at_1_khz() {
+fn every_scheme_tracks_at_250_and_125_hz_as_at_1_khz() {
     let fast = mse_paced(|| every_nth(1));
     let slow = mse_paced(|| every_nth(4));
-    for ((scheme, fast), (_, slow)) in fast.into_iter().zip(slow) {
-        eprintln!("{scheme}: {fast:.6} mm^2 at 1 kHz, {slow:.6} at 250 Hz");
-        // Measured: feedback -0.2 %, feedforward -0.5 %, adaptive -0.1 %,
-        // mixed +0.7 % (+20 % while the position loop's proportional action
-        // worked on a dead-zone traverse).
+    let slower = mse_paced(|| every_nth(8));
+    for (((scheme, fast), (_, slow)), (_, slower)) in fast.into_iter().zip(slow).zip(slower) {
+        eprintln!("{scheme}: {fast:.6} mm^2 at 1 kHz, {slow:.6} at 250 Hz, {slower:.6} at 125 Hz");
+        // Measured at 250 Hz: feedback -0.2 %, feedforward -0.5 %, adaptive
+        // +3 %, mixed +2 % (+20 % while the position loop's proportional
+        // action worked on a dead-zone traverse). At 125 Hz: feedback -1 %,
+        // feedforward -1 %, adaptive +11 %, mixed +22 % (200 times its MSE,
+        // the loop oscillating, while each 8 ms cycle applied the
+        // proportional action in full).
         assert!(
             slow <= 1.3 * fast,
             "{scheme}: {slow} mm^2 at 250 Hz vs {fast} at 1 kHz"
+        );
+        assert!(
+            slower <= 1.3 * fast,
+            "{scheme}: {slower} mm^2 at 125 Hz vs {fast} at 1 kHz"
         );
     }
 }
@@ -142,8 +150,8 @@ fn a_stall_in_a_dead_zone_traverse_does_not_throw_the_tip_past() {
     let stalled = mse_paced(|| stalling_at_reversals(16, 25));
     for ((scheme, steady), (_, stalled)) in steady.into_iter().zip(stalled) {
         eprintln!("{scheme}: {steady:.6} mm^2, {stalled:.6} with a 25 ms stall at each reversal");
-        // Measured: feedback -0.2 %, feedforward +0.4 %, adaptive +0.1 %,
-        // mixed +3.8 % (3.5 times the MSE while the proportional action on the
+        // Measured: feedback -0.2 %, feedforward +0.4 %, adaptive +0.2 %,
+        // mixed +2.4 % (3.5 times the MSE while the proportional action on the
         // traverse drove the set-point up to 2 mm past the target when the
         // late cycle came: the live run that scored 46 % over offline).
         assert!(
@@ -171,7 +179,7 @@ fn a_stall_at_any_moment_costs_little() {
     for ((scheme, steady), worst) in steady.iter().zip(worst) {
         eprintln!("{scheme}: {steady:.6} mm^2, worst phase of the stalls x{worst:.3}");
         // Measured, worst of the 20 phases: feedback +0 %, feedforward
-        // +0.5 %, adaptive +1.0 %, mixed +3.3 % (mixed +4 % with the
+        // +0.4 %, adaptive +3.1 %, mixed +5.2 % (mixed +4 % with the
         // gains before the proportional ramp and the integral's bound on a
         // late cycle, +2.9 % before the modules' filter delay).
         assert!(
