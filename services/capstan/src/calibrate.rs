@@ -229,6 +229,9 @@ struct Recording {
     phi_l: Vec<(f64, f64)>,
     /// Raw magnetometer readings, by module.
     fields: Vec<(usize, nalgebra::Vector3<f64>)>,
+    /// Board cycles `motor-io` sent without this sweep's answer: the fit
+    /// takes each set-point as applied in the cycle it answered.
+    missed_answers: u64,
 }
 
 struct Ports {
@@ -264,7 +267,8 @@ impl LiveBench {
         let what = format!("the sweep at {} m, {} deg", setup.length_m, setup.phi_l_deg);
         let recording = pace::repeat_until_kept(&what, MAX_CYCLE_GAP_S, |attempt| {
             let recording = self.record(setup, setpoints_m, duration_s, attempt)?;
-            let pace = Pace::of(recording.states.iter().map(|s| s.0), duration_s);
+            let pace = Pace::of(recording.states.iter().map(|s| s.0), duration_s)
+                .with_missed_answers(recording.missed_answers, recording.states.len());
             Ok::<_, anyhow::Error>((recording, pace))
         })?
         .recording;
@@ -332,8 +336,10 @@ impl LiveBench {
             .id();
         let deadline = Instant::now() + START_TIMEOUT;
         let epoch = self.take_lease(system, node, ports, instance, deadline)?;
+        drop_buffered_states(ports)?;
         let mut rec = Recording::default();
         let mut start_ns = None;
+        let mut first_missed: Option<u32> = None;
         let mut seq = 0u64;
         loop {
             guard(system, node)?;
@@ -343,8 +349,11 @@ impl LiveBench {
                 .timed_wait(|_| {}, Duration::from_millis(10));
             while let Some(state) = ports.motor.states.receive().map_err(|e| anyhow!("{e:?}"))? {
                 let start = *start_ns.get_or_insert(state.header.sample_time_ns);
+                let missed_before = *first_missed.get_or_insert(state.missed_answers);
                 let t = node::scenario_time_s(start, state.header.sample_time_ns);
                 if t >= duration_s {
+                    rec.missed_answers =
+                        u64::from(state.missed_answers.wrapping_sub(missed_before));
                     drain(ports, &mut rec, start)?;
                     return Ok(rec);
                 }
@@ -397,6 +406,16 @@ impl LiveBench {
             .take_lease(instance, deadline, alive)
             .map_err(|e| anyhow!("{e} (waited up to {START_TIMEOUT:?})"))
     }
+}
+
+/// Drops the states buffered while the lease was waited for: they are
+/// history. A sweep begun at the oldest started 64 ms in the past, its
+/// first 64 commands sent at once, and `motor-io` counted each a missed
+/// answer.
+fn drop_buffered_states(ports: &Ports) -> Result<()> {
+    let states = &ports.motor.states;
+    while states.receive().map_err(|e| anyhow!("{e:?}"))?.is_some() {}
+    Ok(())
 }
 
 /// Fails when a service died or we were told to stop.

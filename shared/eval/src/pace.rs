@@ -13,6 +13,9 @@ pub const ATTEMPTS: u32 = 3;
 /// A recording holding fewer of its expected 1 kHz samples than this share
 /// fell behind real time.
 const REAL_TIME_SHARE: f64 = 0.95;
+/// A recording whose commander left more of the board's cycles than this
+/// share unanswered fell behind real time, however well the rig kept it.
+const MAX_MISSED_SHARE: f64 = 0.01;
 
 /// How a recording kept pace with the wall.
 #[derive(Debug, Default, Clone, Copy, PartialEq, serde::Serialize)]
@@ -24,6 +27,12 @@ pub struct Pace {
     /// Board cycles flagged by its heartbeat timeout: the PC side fell
     /// silent for over 50 ms and the board relaxed the tendons.
     pub board_timeouts: u64,
+    /// Board cycles the commander did not answer in time, per cycle: the
+    /// board held the set-point before. A calibration sweep fits the servo
+    /// to the set-points as if each came in its cycle: a late commander
+    /// (its vCPU taken away, the rig's running on) is the suspect of one
+    /// CI run whose simulated 15 Hz servo came out 10.2 Hz.
+    pub missed_share: f64,
 }
 
 impl Pace {
@@ -41,6 +50,7 @@ impl Pace {
             share: count as f64 / (duration_s * 1e3),
             largest_gap_s,
             board_timeouts: 0,
+            missed_share: 0.0,
         }
     }
 
@@ -52,20 +62,33 @@ impl Pace {
         }
     }
 
-    /// Kept real time: enough samples, no gap over `max_gap_s`, and the
-    /// board never timed out.
+    /// The same, with `missed` of `cycles` board cycles unanswered.
+    pub fn with_missed_answers(self, missed: u64, cycles: usize) -> Self {
+        Self {
+            missed_share: missed as f64 / cycles.max(1) as f64,
+            ..self
+        }
+    }
+
+    /// Kept real time: enough samples, no gap over `max_gap_s`, the board
+    /// never timed out, and its cycles were answered.
     pub fn kept(&self, max_gap_s: f64) -> bool {
-        self.share >= REAL_TIME_SHARE && self.largest_gap_s <= max_gap_s && self.board_timeouts == 0
+        self.share >= REAL_TIME_SHARE
+            && self.largest_gap_s <= max_gap_s
+            && self.board_timeouts == 0
+            && self.missed_share <= MAX_MISSED_SHARE
     }
 }
 
 impl Pace {
     /// Closer to real time than `other`: the board relaxed the tendons
-    /// fewer times, else more of the samples came, else a shorter gap.
+    /// fewer times, else fewer of its cycles went unanswered, else more of
+    /// the samples came, else a shorter gap.
     pub fn less_disturbed(&self, other: &Pace) -> bool {
         let order = other
             .board_timeouts
             .cmp(&self.board_timeouts)
+            .then(other.missed_share.total_cmp(&self.missed_share))
             .then(self.share.total_cmp(&other.share))
             .then(other.largest_gap_s.total_cmp(&self.largest_gap_s));
         order == Ordering::Greater
@@ -85,6 +108,13 @@ impl Display for Pace {
                 f,
                 ", {} board cycles timed out (the tendons relaxed)",
                 self.board_timeouts
+            )?;
+        }
+        if self.missed_share > 0.0 {
+            write!(
+                f,
+                ", {:.1} % of its cycles unanswered",
+                100.0 * self.missed_share
             )?;
         }
         Ok(())
@@ -174,6 +204,14 @@ mod tests {
         let relaxed = steady.with_board_timeouts(3);
         assert!(!relaxed.kept(0.025));
         assert!(relaxed.to_string().contains("3 board cycles timed out"));
+        assert!(steady.with_missed_answers(10, 1000).kept(0.025));
+        let late = steady.with_missed_answers(11, 1000);
+        assert!(!late.kept(0.025), "over 1 % unanswered");
+        assert!(late.to_string().contains("1.1 % of its cycles unanswered"));
+        // Fewer unanswered cycles come before more samples.
+        assert!(steady.less_disturbed(&late) && !late.less_disturbed(&steady));
+        let thin = Pace::of((0..900).map(|k| k as f64 * 1e-3), 1.0);
+        assert!(thin.less_disturbed(&late));
     }
 
     #[test]
@@ -218,6 +256,7 @@ mod tests {
             share,
             largest_gap_s,
             board_timeouts,
+            missed_share: 0.0,
         };
         assert!(pace(0.80, 0.1, 0).less_disturbed(&pace(0.99, 0.01, 1)));
         assert!(pace(0.93, 0.1, 0).less_disturbed(&pace(0.92, 0.01, 0)));
