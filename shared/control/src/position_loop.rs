@@ -68,11 +68,11 @@ pub struct PositionLoop {
     settle_s: f64,
     /// How long the proportional action takes to come back in full after a
     /// traverse the load ended short, or after a late cycle: the settling
-    /// time again. Back in one step, kp times the shortfall (0.3 mm at a reversal, where the
-    /// tension feed-forward lags the load) kicked the set-point past the
-    /// target; a stall during the kick held it there and the tip left the
-    /// dead zone (worst of 40 stall phases +15 % MSE with kp 2.3, +4 % with
-    /// the ramp).
+    /// time again. Back in one step, kp times the shortfall (0.3 mm at a
+    /// reversal, where the tension feed-forward lags the load) kicked the
+    /// set-point past the target; a stall during the kick held it there and
+    /// the tip left the dead zone (worst of 40 stall phases +15 % MSE with
+    /// kp 2.3, +4 % with the ramp).
     p_ramp_s: f64,
 }
 
