@@ -338,8 +338,9 @@ impl LiveBench {
         let epoch = self.take_lease(system, node, ports, instance, deadline)?;
         drop_buffered_states(ports)?;
         let mut rec = Recording::default();
-        let mut start_ns = None;
-        let mut first_missed: Option<u32> = None;
+        // The first state's stamp and `motor-io`'s count of unanswered
+        // cycles then: the sweep's time 0 and what its own misses count from.
+        let mut first: Option<(u64, u32)> = None;
         let mut seq = 0u64;
         loop {
             guard(system, node)?;
@@ -348,8 +349,8 @@ impl LiveBench {
                 .state_ready
                 .timed_wait(|_| {}, Duration::from_millis(10));
             while let Some(state) = ports.motor.states.receive().map_err(|e| anyhow!("{e:?}"))? {
-                let start = *start_ns.get_or_insert(state.header.sample_time_ns);
-                let missed_before = *first_missed.get_or_insert(state.missed_answers);
+                let (start, missed_before) =
+                    *first.get_or_insert((state.header.sample_time_ns, state.missed_answers));
                 let t = node::scenario_time_s(start, state.header.sample_time_ns);
                 if t >= duration_s {
                     rec.missed_answers =
@@ -373,7 +374,7 @@ impl LiveBench {
                     state.axes.map(|a| a.t_in_n),
                 ));
             }
-            if let Some(start) = start_ns {
+            if let Some((start, _)) = first {
                 drain(ports, &mut rec, start)?;
             }
         }
