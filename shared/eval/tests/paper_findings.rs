@@ -1,13 +1,15 @@
 //! The paper's findings, as the offline experiment and the study reproduce
-//! them (issue 2's Done-when), and the README's experiment tables, which
-//! must be the numbers the code gives: a change that moves them fails here
-//! until they are measured again and the README says so.
+//! them (issue 2's Done-when), and the README's experiment and study
+//! tables, which must be the numbers the code gives: a change that moves
+//! them fails here until they are measured again and the README says so.
 
 use control::{Gains, Scheme};
 use eval::experiment::{calibration_for, run_experiment, ExperimentReport};
 use eval::metrics::Metrics;
-use eval::study::{run_study, StudyPlan};
+use eval::study::{run_study, PeriodSummary, StudyPlan, StudyReport};
 use eval::Scenario;
+use plant::{EndoscopeKind, Tool};
+use std::sync::OnceLock;
 
 const README: &str = include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/../../README.md"));
 
@@ -83,16 +85,23 @@ fn the_experiment_orders_the_schemes_as_the_paper_does_on_every_seed() {
     }
 }
 
+/// The full study (the paper's 20 x 3 x 4 x 3), run once for the tests
+/// that read it.
+fn study() -> &'static StudyReport {
+    static STUDY: OnceLock<StudyReport> = OnceLock::new();
+    STUDY.get_or_init(|| {
+        let gains = eval::tune::shipped_gains().unwrap();
+        let plan = StudyPlan {
+            subjects: 20,
+            trials: 3,
+        };
+        run_study(plan, &gains, &|| {}).expect("the study runs")
+    })
+}
+
 #[test]
-fn a_small_study_finds_the_controller_effect_and_mixed_best_in_every_group() {
-    // Three subjects per endoscope type, one trial: 72 runs, the full
-    // study's design at a tenth of its cost.
-    let gains = eval::tune::shipped_gains().unwrap();
-    let plan = StudyPlan {
-        subjects: 6,
-        trials: 1,
-    };
-    let report = run_study(plan, &gains, &|| {}).expect("the study runs");
+fn the_study_finds_the_controller_effect_and_mixed_best_in_every_group() {
+    let report = study();
     for tool in &report.anova {
         let controller = tool
             .effects
@@ -123,12 +132,12 @@ fn a_small_study_finds_the_controller_effect_and_mixed_best_in_every_group() {
     }
 }
 
-/// The four scheme rows of the first table after `marker`, cell by cell.
+/// The rows of the first table after `marker`, cell by cell.
 fn readme_rows(marker: &str) -> Vec<Vec<String>> {
     let start = README
         .find(marker)
         .unwrap_or_else(|| panic!("the README has no {marker:?}"));
-    let rows: Vec<Vec<String>> = README[start..]
+    README[start..]
         .lines()
         .skip_while(|l| !l.starts_with('|'))
         .take_while(|l| l.starts_with('|'))
@@ -139,32 +148,32 @@ fn readme_rows(marker: &str) -> Vec<Vec<String>> {
                 .map(|c| c.trim().to_string())
                 .collect()
         })
-        .collect();
-    assert_eq!(rows.len(), 4, "the table after {marker:?}: {rows:?}");
-    rows
+        .collect()
 }
 
-/// A scheme's row as the README's tables and `capstan experiment` print it.
-fn row(scheme: Scheme, m: &Metrics) -> Vec<String> {
-    let mut cells = vec![
-        scheme.name().to_string(),
-        format!("{:.4}", m.mse_mm2),
-        format!("{:.3}", m.max_abs_error_mm),
-    ];
-    cells.extend(m.period_mse_mm2.iter().map(|p| format!("{p:.4}")));
-    cells.extend(m.recovery_s.iter().map(|r| format!("{r:.2}")));
-    cells
-}
-
-fn assert_readme_table(marker: &str, report: &ExperimentReport) {
-    for (readme, scheme) in readme_rows(marker).into_iter().zip(Scheme::ALL) {
-        let measured = row(scheme, of(report, scheme));
+fn assert_readme_table(marker: &str, measured: Vec<Vec<String>>) {
+    let readme = readme_rows(marker);
+    assert_eq!(
+        readme.len(),
+        measured.len(),
+        "the README's table after {marker:?}: {readme:?}"
+    );
+    for (readme, measured) in readme.into_iter().zip(measured) {
         assert_eq!(
             readme, measured,
-            "the README's table after {marker:?} says {readme:?} of {scheme}, the \
-             experiment gives {measured:?}: measure again and update the README"
+            "the README's table after {marker:?} says {readme:?}, the code gives \
+             {measured:?}: measure again and update the README"
         );
     }
+}
+
+/// The rows of the table `capstan experiment` prints, cell by cell.
+fn experiment_rows(report: &ExperimentReport) -> Vec<Vec<String>> {
+    eval::experiment::table(report)
+        .lines()
+        .skip(1)
+        .map(|l| l.split_whitespace().map(str::to_string).collect())
+        .collect()
 }
 
 #[test]
@@ -172,7 +181,7 @@ fn the_readme_s_experiment_tables_are_what_the_experiment_gives() {
     let shipped = eval::tune::shipped_gains().unwrap();
     assert_readme_table(
         "### The paper's experiment",
-        &experiment(&Scenario::paper(), &shipped, 1),
+        experiment_rows(&experiment(&Scenario::paper(), &shipped, 1)),
     );
     let root = concat!(env!("CARGO_MANIFEST_DIR"), "/../../");
     let scenario =
@@ -183,6 +192,89 @@ fn the_readme_s_experiment_tables_are_what_the_experiment_gives() {
     .unwrap();
     assert_readme_table(
         "--scenario scenarios/ads-100hz.toml --gains data/gains-ads-100hz.toml",
-        &experiment(&scenario, &gains, 1),
+        experiment_rows(&experiment(&scenario, &gains, 1)),
+    );
+}
+
+/// `p` as the README writes it: two digits, a two-digit exponent.
+fn p_value(p: f64) -> String {
+    let s = format!("{p:.1e}");
+    match s.split_once('e') {
+        Some((mantissa, exp)) => {
+            let (sign, digits) = exp.strip_prefix('-').map_or(("", exp), |d| ("-", d));
+            format!("{mantissa}e{sign}{digits:0>2}")
+        }
+        None => s,
+    }
+}
+
+#[test]
+fn the_readme_s_study_tables_are_what_the_study_gives() {
+    let report = study();
+    let mean = |tool, kind, scheme| {
+        report
+            .means
+            .iter()
+            .find(|m| (m.tool, m.endoscope, m.scheme) == (tool, kind, scheme))
+            .expect("every group has a mean")
+            .mean_mse_mm2
+    };
+    let mut means = vec![];
+    for tool in Tool::ALL {
+        for kind in EndoscopeKind::ALL {
+            let mut cells = vec![tool.to_string(), kind.to_string()];
+            cells.extend(Scheme::ALL.map(|s| format!("{:.4}", mean(tool, kind, s))));
+            let against = mean(tool, kind, Scheme::Mixed) / mean(tool, kind, Scheme::Adaptive);
+            cells.push(format!("{:.0} %", 100.0 * (against - 1.0)));
+            means.push(cells);
+        }
+    }
+    assert_readme_table("Mean MSE per cell", means);
+    let anova = report
+        .anova
+        .iter()
+        .flat_map(|a| {
+            a.effects.iter().map(|e| {
+                vec![
+                    a.tool.to_string(),
+                    e.effect.to_string(),
+                    format!("F({:.0}, {:.0}) = {:.1}", e.df_effect, e.df_error, e.f),
+                    p_value(e.p),
+                ]
+            })
+        })
+        .collect();
+    assert_readme_table("Two-way mixed ANOVA per tool", anova);
+    let per_period = |cell: &dyn Fn(&PeriodSummary) -> Option<String>| {
+        Scheme::ALL
+            .map(|scheme| {
+                let mut cells = vec![scheme.name().to_string()];
+                cells.extend(
+                    report
+                        .periods
+                        .iter()
+                        .filter(|p| p.scheme == scheme)
+                        .filter_map(cell),
+                );
+                cells
+            })
+            .to_vec()
+    };
+    assert_readme_table(
+        "MSE per period, mean / median in mm^2",
+        per_period(&|p| Some(format!("{:.4} / {:.4}", p.mean_mse_mm2, p.median_mse_mm2))),
+    );
+    assert_readme_table(
+        "and the share of runs that took more than 2 s:",
+        per_period(&|p| {
+            p.recovery.as_ref().map(|r| {
+                format!(
+                    "{:.2} / {:.2}, {:.0} %",
+                    r.median_s,
+                    r.p90_s,
+                    100.0 * r.share_multi_second
+                )
+            })
+        }),
     );
 }
