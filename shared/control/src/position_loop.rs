@@ -15,12 +15,9 @@ use crate::{AxisSetpoint, Calibration};
 /// The longest cycle the integral integrates over and the proportional
 /// ramp advances by. A late cycle's error was measured once, after the
 /// servo had followed the held set-point for the whole stall: integrated
-/// over a 25 ms stall at 30 1/s it moved the set-point 0.3 mm in one cycle,
-/// the tip 0.08 mm off (+10 % MSE from one stall just after a dead-zone
-/// traverse); and offline, a 33 ms stall that ran out a traverse's settling
-/// time brought the proportional action back at 90 % in one cycle, kp 4.2
-/// times the 0.35 mm the load held the servo short: a 1.5 mm kick, the tip
-/// 0.16 mm off. 5 ms still covers a loaded host's 4-5 ms cycles in full.
+/// over a 25 ms stall it moved the set-point 0.3 mm in one cycle, and a
+/// ramp advanced by a 33 ms stall came back at 90 % at once (a 1.5 mm
+/// kick). 5 ms still covers a loaded host's 4-5 ms cycles in full.
 const MAX_ACTED_CYCLE_S: f64 = 0.005;
 /// Bound on the integral correction: more than this is a fault, not lag.
 const INTEGRAL_LIMIT_M: f64 = 3e-3;
@@ -67,12 +64,8 @@ pub struct PositionLoop {
     /// set-point, and the proportional action pushed it past.
     settle_s: f64,
     /// How long the proportional action takes to come back in full after a
-    /// traverse the load ended short, or after a late cycle: the settling
-    /// time again. Back in one step, kp times the shortfall (0.3 mm at a
-    /// reversal, where the tension feed-forward lags the load) kicked the
-    /// set-point past the target; a stall during the kick held it there and
-    /// the tip left the dead zone (worst of 40 stall phases +15 % MSE with
-    /// kp 2.3, +4 % with the ramp).
+    /// traverse the load ended short, or after a late cycle (see [`Ramp`]):
+    /// the settling time again.
     p_ramp_s: f64,
 }
 
@@ -93,7 +86,14 @@ struct Traverse {
 }
 
 /// The proportional correction coming back from `from_m` (none after a
-/// traverse, the last one after a late cycle), rising linearly.
+/// traverse, the last one after a late cycle), rising linearly. Back in one
+/// step, kp times what the servo was off kicked the set-point past the
+/// target: 0.3 mm short after a reversal, where the tension feed-forward
+/// lags the load (a stall during the kick: +15 % MSE at the worst of 40
+/// phases, +4 % with the ramp); 0.18 mm past after a 33 ms stall, live,
+/// the set-point 0.8 mm back at kp 4.2 and the tip 0.14 mm off. At 125 Hz,
+/// each 8 ms cycle correcting in full, the mixed loop oscillated (200 times
+/// its MSE at 1 kHz; +22 % with the ramp).
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Ramp {
     from_m: f64,
@@ -168,8 +168,9 @@ impl PositionLoop {
 
     /// Makes the next set-point equal `last_setpoint_m` (the command of the
     /// loop this one replaces); the difference to this loop's own set-point
-    /// then fades out over [`FADE_TAU_S`], so the servo sees no jump and the
-    /// new scheme is in full control within a few tenths of a second.
+    /// then fades out over `FADE_TAU_S` (0.1 s), so the servo sees no jump
+    /// and the new scheme is in full control within a few tenths of a
+    /// second.
     pub fn take_over(&mut self, last: &AxisSetpoint) {
         if last.position_m.is_finite() {
             self.take_over = TakeOver::FirstStep(last.position_m);
@@ -309,12 +310,8 @@ impl PositionLoop {
 
     /// A ramp from the last correction: none after a traverse. After a late
     /// cycle the error was measured once, after the servo had followed a
-    /// held set-point for the whole stall, and its full correction is a
-    /// kick: live, a 33 ms stall left the servo 0.18 mm past the target and
-    /// the set-point jumped 0.8 mm back at kp 4.2 (the tip 0.14 mm off); at
-    /// 125 Hz, each 8 ms cycle correcting in full, the mixed scheme's loop
-    /// oscillated (200 times its MSE at 1 kHz, +22 % with the ramp). A late
-    /// cycle during a ramp lets it run on.
+    /// held set-point for the whole stall, so its full correction is a kick.
+    /// A late cycle during a ramp lets it run on.
     fn ramp(&self) -> Ramp {
         Ramp {
             from_m: self.last_correction_m,
