@@ -30,8 +30,11 @@ fn of(report: &ExperimentReport, scheme: Scheme) -> &Metrics {
 #[test]
 fn the_experiment_orders_the_schemes_as_the_paper_does_on_every_seed() {
     let gains = eval::tune::shipped_gains().unwrap();
+    let scenario = Scenario::paper();
+    // One calibration serves every seed: it has a seed of its own.
+    let cal = calibration_for(&scenario).expect("the offline calibration");
     for seed in 1..=6 {
-        let report = experiment(&Scenario::paper(), &gains, seed);
+        let report = run_experiment(&scenario, &cal, &gains, seed).0;
         let [feedback, feedforward, adaptive, mixed] = Scheme::ALL.map(|s| of(&report, s));
         for (scheme, other) in [
             (Scheme::Feedback, feedback),
