@@ -65,7 +65,7 @@ fn module_calibration(path: Option<&std::path::Path>) -> Result<ads::ModuleCalib
     Ok(modules)
 }
 
-fn initial_phi(s: &str) -> Result<f64, String> {
+fn initial_phi(s: &str) -> Result<f64, node::RangeError> {
     node::parse_in_range(s, -1080.0, 1080.0, "a configuration in deg")
 }
 
@@ -121,9 +121,7 @@ fn main() -> Result<()> {
             run(&node, Pipeline::new(drivers, config), &args)
         }
         None => {
-            let drivers = drivers(|| {
-                ipc_i2c::IpcI2c::open(&node, Duration::from_millis(20)).map_err(anyhow::Error::msg)
-            })?;
+            let drivers = drivers(|| Ok(ipc_i2c::IpcI2c::open(&node, Duration::from_millis(20))?))?;
             run(&node, Pipeline::new(drivers, config), &args)
         }
     }
@@ -139,10 +137,8 @@ fn run<D: I2c>(
         .state
         .as_deref()
         .map(|path| StateFile::resume(path, &mut pipeline));
-    let shapes = msgs::publisher::<msgs::AdsShape>(node, msgs::service::ADS_SHAPE)
-        .map_err(anyhow::Error::msg)?;
-    let raw = msgs::publisher::<msgs::AdsImu>(node, msgs::service::ADS_IMU)
-        .map_err(anyhow::Error::msg)?;
+    let shapes = msgs::publisher::<msgs::AdsShape>(node, msgs::service::ADS_SHAPE)?;
+    let raw = msgs::publisher::<msgs::AdsImu>(node, msgs::service::ADS_IMU)?;
     let mut ticker = node::Ticker::new(Duration::from_secs_f64(1.0 / rate_hz));
     let mut watchdog = node::Watchdog::from_env();
     node::systemd::notify_ready();

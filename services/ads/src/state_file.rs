@@ -68,7 +68,7 @@ fn write(path: &Path, state: &LearntState, failing: bool) -> bool {
 
 fn load(path: &Path) -> Result<LearntState, String> {
     match std::fs::read_to_string(path) {
-        Ok(text) => LearntState::from_toml(&text),
+        Ok(text) => LearntState::from_toml(&text).map_err(|e| e.to_string()),
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(LearntState::default()),
         Err(e) => Err(e.to_string()),
     }

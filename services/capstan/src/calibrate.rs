@@ -21,6 +21,7 @@ use eval::calibrate::{
 };
 use eval::calibration_file::{BenchKind, CalibrationFile, MadeFor};
 use eval::pace::{self, Pace};
+use eval::RigScenario;
 use iceoryx2::prelude::*;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -243,12 +244,11 @@ struct Ports {
 
 impl Ports {
     fn open(node: &Node<Ipc>) -> Result<Self> {
-        let e = anyhow::Error::msg;
         Ok(Self {
-            motor: msgs::commanding::CommandPorts::open(node).map_err(e)?,
-            bench: msgs::subscriber(node, msgs::service::BENCH_READING).map_err(e)?,
-            shapes: msgs::subscriber(node, msgs::service::ADS_SHAPE).map_err(e)?,
-            imu: msgs::subscriber(node, msgs::service::ADS_IMU).map_err(e)?,
+            motor: msgs::commanding::CommandPorts::open(node)?,
+            bench: msgs::subscriber(node, msgs::service::BENCH_READING)?,
+            shapes: msgs::subscriber(node, msgs::service::ADS_SHAPE)?,
+            imu: msgs::subscriber(node, msgs::service::ADS_IMU)?,
         })
     }
 }
@@ -331,9 +331,7 @@ impl LiveBench {
         setpoints_m: &dyn Fn(f64) -> [f64; 2],
         duration_s: f64,
     ) -> Result<Recording> {
-        let instance = msgs::InstanceName::parse(INSTANCE)
-            .map_err(anyhow::Error::msg)?
-            .id();
+        let instance = msgs::InstanceName::parse(INSTANCE)?.id();
         let deadline = Instant::now() + START_TIMEOUT;
         let epoch = self.take_lease(system, node, ports, instance, deadline)?;
         drop_buffered_states(ports)?;

@@ -71,7 +71,7 @@ pub enum CommandKind {
     Rogue,
 }
 
-fn seconds(s: &str) -> Result<f64, String> {
+fn seconds(s: &str) -> Result<f64, node::RangeError> {
     node::parse_in_range(s, 0.01, 600.0, "a duration in s")
 }
 
@@ -111,8 +111,7 @@ pub fn run(command: FaultCommand, domain: &node::Domain) -> Result<()> {
 
 /// Asks the simulated rig for `fault` and waits for its answer.
 fn inject(node: &Node<Ipc>, fault: SimFault) -> Result<()> {
-    let client = msgs::client::<FaultRequest, FaultReply>(node, msgs::service::SIM_FAULT)
-        .map_err(anyhow::Error::msg)?;
+    let client = msgs::client::<FaultRequest, FaultReply>(node, msgs::service::SIM_FAULT)?;
     let pending = client
         .send_copy(fault.to_request())
         .map_err(|e| anyhow!("sending the fault request: {e:?}"))?;
@@ -152,14 +151,12 @@ pub struct CommandsReport {
 }
 
 fn bad_commands(node: &Node<Ipc>, kind: CommandKind, span: Duration) -> Result<CommandsReport> {
-    let ports = CommandPorts::open(node).map_err(anyhow::Error::msg)?;
+    let ports = CommandPorts::open(node)?;
     let name = match kind {
         CommandKind::Rogue => "fault-rogue",
         _ => "fault-broken",
     };
-    let me = msgs::InstanceName::parse(name)
-        .map_err(anyhow::Error::msg)?
-        .id();
+    let me = msgs::InstanceName::parse(name)?.id();
     let epoch = match kind {
         // A rogue makes up a lease it was never granted.
         CommandKind::Rogue => 1,
@@ -246,8 +243,7 @@ fn take_lease(node: &Node<Ipc>, ports: &CommandPorts, me: u64) -> Result<u64> {
 
 /// Publishes non-finite `ads/shape` samples flagged healthy for `span`.
 fn bad_shapes(node: &Node<Ipc>, span: Duration) -> Result<u64> {
-    let shapes = msgs::publisher::<msgs::AdsShape>(node, msgs::service::ADS_SHAPE)
-        .map_err(anyhow::Error::msg)?;
+    let shapes = msgs::publisher::<msgs::AdsShape>(node, msgs::service::ADS_SHAPE)?;
     let mut ticker = node::Ticker::new(Duration::from_millis(5));
     let start = Instant::now();
     let mut sent = 0u64;

@@ -3,13 +3,14 @@
 use anyhow::{bail, Result};
 use iceoryx2::node::{Node, NodeState, NodeView};
 use iceoryx2::prelude::*;
-use node::SYSTEM_PROCESSES;
 use serde::Serialize;
 use std::time::{Duration, Instant};
 use tap::Open;
 
 #[derive(Debug, Serialize)]
 struct NodeReport {
+    #[serde(skip)]
+    id: Option<iceoryx2::identifiers::UniqueNodeId>,
     name: String,
     /// "alive", "dead" (crashed; its resources await clean-up) or "absent".
     state: &'static str,
@@ -25,6 +26,10 @@ struct TopicReport {
     rate_hz: f64,
     /// Since the newest sample was taken (CLOCK_MONOTONIC), ms.
     last_sample_age_ms: Option<f64>,
+    /// The nodes publishing and subscribing now, by name (what the
+    /// system graph, `msgs::graph`, says they should be).
+    publisher_nodes: Vec<String>,
+    subscriber_nodes: Vec<String>,
 }
 
 #[derive(Debug, Serialize)]
@@ -39,10 +44,12 @@ const LISTEN: Duration = Duration::from_millis(500);
 
 pub fn status(domain: &node::Domain, json: bool) -> Result<()> {
     let node = node::open_node(domain, "capstan-status")?;
+    let topics = topics(&node, &listed(&node)?)?;
+    let nodes = nodes(&node)?;
     let report = StatusReport {
         domain: domain.to_string(),
-        nodes: nodes(&node)?,
-        topics: topics(&node)?,
+        nodes,
+        topics,
     };
     if json {
         println!("{}", serde_json::to_string_pretty(&report)?);
@@ -56,11 +63,12 @@ pub fn status(domain: &node::Domain, json: bool) -> Result<()> {
 pub(crate) fn alive_services(own: &Node<ipc::Service>) -> Result<Vec<String>> {
     let alive = nodes(own)?
         .into_iter()
-        .filter(|n| n.state == "alive" && SYSTEM_PROCESSES.contains(&n.name.as_str()));
+        .filter(|n| n.state == "alive" && msgs::graph::process(&n.name).is_some());
     Ok(alive.map(|n| n.name).collect())
 }
 
-fn nodes(own: &Node<ipc::Service>) -> Result<Vec<NodeReport>> {
+/// Every node of `own`'s domain, the CLI's own among them.
+fn listed(own: &Node<ipc::Service>) -> Result<Vec<NodeReport>> {
     let mut found = vec![];
     Node::<ipc::Service>::list(own.config(), |state| {
         let (alive, details) = match &state {
@@ -70,6 +78,7 @@ fn nodes(own: &Node<ipc::Service>) -> Result<Vec<NodeReport>> {
         };
         if let (Some(alive), Some(d)) = (alive, details) {
             found.push(NodeReport {
+                id: Some(*state_id(&state)),
                 name: d.name().as_str().to_string(),
                 state: if alive { "alive" } else { "dead" },
                 pid: Some(d.process_id().value() as u32),
@@ -78,10 +87,16 @@ fn nodes(own: &Node<ipc::Service>) -> Result<Vec<NodeReport>> {
         CallbackProgression::Continue
     })
     .map_err(|e| anyhow::anyhow!("listing the nodes: {e:?}"))?;
+    Ok(found)
+}
+
+fn nodes(own: &Node<ipc::Service>) -> Result<Vec<NodeReport>> {
+    let mut found = listed(own)?;
     found.retain(|n| !n.name.starts_with("capstan-"));
-    for name in SYSTEM_PROCESSES {
+    for name in msgs::graph::process_names() {
         if !found.iter().any(|n| n.name == name) {
             found.push(NodeReport {
+                id: None,
                 name: name.into(),
                 state: "absent",
                 pid: None,
@@ -92,7 +107,31 @@ fn nodes(own: &Node<ipc::Service>) -> Result<Vec<NodeReport>> {
     Ok(found)
 }
 
-fn topics(node: &Node<ipc::Service>) -> Result<Vec<TopicReport>> {
+fn state_id(state: &NodeState<ipc::Service>) -> &iceoryx2::identifiers::UniqueNodeId {
+    match state {
+        NodeState::Alive(v) => v.id(),
+        NodeState::Dead(v) => v.id(),
+        NodeState::Inaccessible(id) | NodeState::Undefined(id) => id,
+    }
+}
+
+/// The names of the nodes among `nodes` with the ids `ids`, sorted.
+fn names(ids: &[iceoryx2::identifiers::UniqueNodeId], nodes: &[NodeReport]) -> Vec<String> {
+    let mut names: Vec<String> = ids
+        .iter()
+        .map(|id| {
+            nodes
+                .iter()
+                .find(|n| n.id.as_ref() == Some(id))
+                .map_or_else(|| format!("node {id}"), |n| n.name.clone())
+        })
+        .collect();
+    names.sort();
+    names.dedup();
+    names
+}
+
+fn topics(node: &Node<ipc::Service>, nodes: &[NodeReport]) -> Result<Vec<TopicReport>> {
     let mut taps: Vec<_> = msgs::service::TOPICS
         .iter()
         .map(|t| (*t, tap::open(node, t, Open::Existing).ok()))
@@ -125,6 +164,12 @@ fn topics(node: &Node<ipc::Service>) -> Result<Vec<TopicReport>> {
             // History of one sample arrives at once: do not count it as rate.
             rate_hz: count.saturating_sub(1) as f64 / listened_s,
             last_sample_age_ms: newest.map(|n| now.saturating_sub(n) as f64 * 1e-6),
+            publisher_nodes: t
+                .as_ref()
+                .map_or_else(Vec::new, |t| names(&t.port_nodes().publishers, nodes)),
+            subscriber_nodes: t
+                .as_ref()
+                .map_or_else(Vec::new, |t| names(&t.port_nodes().subscribers, nodes)),
         })
         .collect())
 }

@@ -6,13 +6,14 @@ use crate::output::write_json;
 use crate::system::{self, Spec, System};
 use anyhow::{bail, Context, Result};
 use control::Scheme;
-use eval::calibration_file::CalibrationFile;
 use eval::experiment::{table, ExperimentReport, SchemeResult};
 use eval::metrics::metrics;
 use eval::pace::{self, Pace};
 use eval::run::Trace;
+use eval::RigScenario;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::service::ipc::Service as Ipc;
+use setup::CalibrationFile;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
@@ -75,8 +76,7 @@ pub(crate) fn wait_until_commanding(
     mut system: Option<&mut System>,
     node: &iceoryx2::node::Node<iceoryx2::service::ipc::Service>,
 ) -> Result<()> {
-    let commands = msgs::subscriber::<msgs::MotorCommand>(node, msgs::service::MOTOR_COMMAND)
-        .map_err(anyhow::Error::msg)?;
+    let commands = msgs::subscriber::<msgs::MotorCommand>(node, msgs::service::MOTOR_COMMAND)?;
     let deadline = Instant::now() + Duration::from_secs(30);
     loop {
         if let Ok(Some(_)) = commands.receive() {
@@ -199,7 +199,7 @@ pub fn experiment(
 /// the services we started are stopped after the last.
 fn live_traces(
     target: &Target,
-    scenario: &eval::Scenario,
+    scenario: &setup::Scenario,
     seed: u64,
     schemes: &[Scheme],
     duration_s: f64,
@@ -272,15 +272,13 @@ impl Target {
 fn offline_traces(
     live: &LiveArgs,
     outputs: &crate::Outputs,
-    scenario: &eval::Scenario,
+    scenario: &setup::Scenario,
     schemes: &[Scheme],
     duration_s: f64,
 ) -> Result<Vec<Trace>> {
     let gains = load_gains(outputs.gains.as_deref())?;
-    let cal = CalibrationFile::load_checked(live.calibration.as_deref(), scenario)
-        .map_err(anyhow::Error::msg)?
-        .calibration;
-    let endoscope = eval::run::endoscope_of(scenario);
+    let cal = CalibrationFile::load_checked(live.calibration.as_deref(), scenario)?.calibration;
+    let endoscope = scenario.endoscope();
     Ok(schemes
         .iter()
         .map(|&s| {
@@ -332,12 +330,11 @@ struct Bench {
 impl Bench {
     fn open(domain: &node::Domain) -> Result<Self> {
         let node = observer(domain, "capstan-experiment")?;
-        let e = anyhow::Error::msg;
         Ok(Self {
-            truth: msgs::subscriber(&node, msgs::service::TRUTH).map_err(e)?,
-            references: msgs::subscriber(&node, msgs::service::REFERENCE).map_err(e)?,
-            states: msgs::subscriber(&node, msgs::service::MOTOR_STATE).map_err(e)?,
-            runs: msgs::publisher(&node, msgs::service::EXPERIMENT_RUN).map_err(e)?,
+            truth: msgs::subscriber(&node, msgs::service::TRUTH)?,
+            references: msgs::subscriber(&node, msgs::service::REFERENCE)?,
+            states: msgs::subscriber(&node, msgs::service::MOTOR_STATE)?,
+            runs: msgs::publisher(&node, msgs::service::EXPERIMENT_RUN)?,
             node,
         })
     }
@@ -360,7 +357,7 @@ impl Runs<'_> {
     fn in_real_time(
         &mut self,
         scheme: Scheme,
-        scenario: &eval::Scenario,
+        scenario: &setup::Scenario,
         seed: u64,
         duration_s: f64,
     ) -> Result<(Trace, TruthTally)> {
@@ -384,7 +381,7 @@ impl Runs<'_> {
     fn run(
         &mut self,
         scheme: Scheme,
-        scenario: &eval::Scenario,
+        scenario: &setup::Scenario,
         seed: u64,
         duration_s: f64,
     ) -> Result<(Trace, TruthTally)> {
@@ -406,7 +403,7 @@ impl Runs<'_> {
             self.count + 1,
             (self.epoch_ns - now_ns) as f64 * 1e-9,
         );
-        let refs = eval::run::references(scenario, seed);
+        let refs = scenario.references(seed);
         let run = record(self, &refs, duration_s)?;
         self.count += 1;
         Ok(run)
@@ -562,9 +559,7 @@ pub fn switch(scheme: Option<Scheme>, instance: Option<&str>, domain: &node::Dom
 /// instance that should take the lease (or none: whichever holds it).
 fn switch_request(scheme: Option<Scheme>, instance: Option<&str>) -> Result<msgs::SwitchRequest> {
     let instance_id = match instance {
-        Some(name) => msgs::InstanceName::parse(name)
-            .map_err(anyhow::Error::msg)?
-            .id(),
+        Some(name) => msgs::InstanceName::parse(name)?.id(),
         None if scheme.is_none() => bail!("say what to switch: a SCHEME, or --instance NAME"),
         None => 0,
     };
@@ -586,8 +581,7 @@ fn request_switch(
     let client = msgs::client::<msgs::SwitchRequest, msgs::SwitchReply>(
         node,
         msgs::service::CONTROLLER_SWITCH,
-    )
-    .map_err(anyhow::Error::msg)?;
+    )?;
     let pending = client
         .send_copy(request)
         .map_err(|e| anyhow::anyhow!("sending the switch request: {e:?}"))?;

@@ -22,7 +22,7 @@ pub fn load_gains(path: Option<&Path>) -> Result<Gains> {
 }
 
 pub fn load_scenario(path: Option<&Path>) -> Result<Scenario> {
-    Scenario::load(path).map_err(anyhow::Error::msg)
+    Ok(Scenario::load(path)?)
 }
 
 pub fn experiment(
@@ -36,9 +36,7 @@ pub fn experiment(
     let gains = load_gains(out.gains.as_deref())?;
     let cal = match calibration {
         Some(p) => {
-            eval::calibration_file::CalibrationFile::load_checked(Some(p), &scenario)
-                .map_err(anyhow::Error::msg)?
-                .calibration
+            eval::calibration_file::CalibrationFile::load_checked(Some(p), &scenario)?.calibration
         }
         None => calibration_for(&scenario)?,
     };

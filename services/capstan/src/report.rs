@@ -40,19 +40,21 @@ struct Gathered {
 
 impl Gathered {
     fn add(&mut self, topic: &str, json: &[u8]) {
-        let ok = match topic {
-            msgs::service::TRUTH => serde_json::from_slice::<msgs::Truth>(json)
+        use msgs::service::{CONTROLLER_STATUS, REFERENCE, TRUTH};
+        let ok = if topic == TRUTH.name {
+            serde_json::from_slice::<msgs::Truth>(json)
                 .map(|t| self.truth(t))
-                .is_ok(),
-            msgs::service::REFERENCE => serde_json::from_slice::<msgs::Reference>(json)
+                .is_ok()
+        } else if topic == REFERENCE.name {
+            serde_json::from_slice::<msgs::Reference>(json)
                 .map(|r| self.reference(r))
-                .is_ok(),
-            msgs::service::CONTROLLER_STATUS => {
-                serde_json::from_slice::<msgs::ControllerStatus>(json)
-                    .map(|s| self.status(s))
-                    .is_ok()
-            }
-            _ => true,
+                .is_ok()
+        } else if topic == CONTROLLER_STATUS.name {
+            serde_json::from_slice::<msgs::ControllerStatus>(json)
+                .map(|s| self.status(s))
+                .is_ok()
+        } else {
+            true
         };
         if !ok {
             *self.unreadable.entry(topic.to_owned()).or_default() += 1;
@@ -373,12 +375,21 @@ mod tests {
         let mut g = Gathered::default();
         for k in 0..=(len_s * 10.0) as usize + 1 {
             let t = k as f64 * 0.1;
-            g.add(msgs::service::REFERENCE, reference(t, t * 1e-3).as_bytes());
-            g.add(msgs::service::CONTROLLER_STATUS, status(t, 3).as_bytes());
+            g.add(
+                msgs::service::REFERENCE.name,
+                reference(t, t * 1e-3).as_bytes(),
+            );
+            g.add(
+                msgs::service::CONTROLLER_STATUS.name,
+                status(t, 3).as_bytes(),
+            );
         }
         for k in 0..(len_s * 1000.0) as usize {
             let t = k as f64 * 1e-3;
-            g.add(msgs::service::TRUTH, truth(t, t * 1e-3 - 1e-4).as_bytes());
+            g.add(
+                msgs::service::TRUTH.name,
+                truth(t, t * 1e-3 - 1e-4).as_bytes(),
+            );
         }
         g
     }
@@ -452,7 +463,10 @@ mod tests {
     #[test]
     fn a_switch_during_the_run_is_reported() {
         let mut g = run(2.0);
-        g.add(msgs::service::CONTROLLER_STATUS, status(0.55, 0).as_bytes());
+        g.add(
+            msgs::service::CONTROLLER_STATUS.name,
+            status(0.55, 0).as_bytes(),
+        );
         let r = &score(&g, 2.0, &[])[0];
         assert_eq!((r.scheme, r.switched), (Some(Scheme::Mixed), true));
     }
@@ -460,13 +474,13 @@ mod tests {
     #[test]
     fn unparsable_messages_are_counted_per_topic_and_skipped() {
         let mut g = run(2.0);
-        g.add(msgs::service::TRUTH, b"{\"header\":");
+        g.add(msgs::service::TRUTH.name, b"{\"header\":");
         g.add(
-            msgs::service::TRUTH,
+            msgs::service::TRUTH.name,
             truth(0.5, f64::NAN).replace("NaN", "x").as_bytes(),
         );
         g.add("capstan/motor/state", b"not json, not read");
-        assert_eq!(g.unreadable.get(msgs::service::TRUTH), Some(&2));
+        assert_eq!(g.unreadable.get(msgs::service::TRUTH.name), Some(&2));
         assert_eq!(g.unreadable.len(), 1);
         assert!(score(&g, 2.0, &[])[0].metrics.is_some());
     }

@@ -101,10 +101,7 @@ impl Spec {
             Some((_, phi_l_deg)) => phi_l_deg,
             None => {
                 let scenario = eval::Scenario::load(self.scenario.as_deref());
-                scenario
-                    .map_err(anyhow::Error::msg)?
-                    .configuration
-                    .initial_phi_l_deg
+                scenario?.configuration.initial_phi_l_deg
             }
         };
         let mut args = strings(["--initial-phi-l-deg", &initial_phi_l_deg.to_string()]);
@@ -120,6 +117,26 @@ impl Spec {
         let mut args = strings(["--seed", &seed, "--epoch-ns", &epoch]);
         args.extend(self.scenario_args());
         args
+    }
+
+    /// Process `name`'s command line, `None` when the spec runs without it.
+    fn args(&self, name: &str) -> Result<Option<Vec<String>>> {
+        Ok(Some(match name {
+            "rig-sim" => self.rig_args(),
+            "motor-io" => strings(["--port", &self.link_arg()]),
+            "ads" => {
+                self.forget_the_last_rigs_modules()?;
+                self.ads_args()?
+            }
+            "change-detector" => vec![],
+            "reference" => self.reference_args(),
+            "logger" => match &self.log {
+                Some(log) => strings(["--out", &log.to_string_lossy()]),
+                None => return Ok(None),
+            },
+            "controller" => self.controller_args(),
+            other => bail!("no command line for process {other}"),
+        }))
     }
 
     fn controller_args(&self) -> Vec<String> {
@@ -156,20 +173,18 @@ impl System {
             services: vec![],
             service_logs: spec.service_logs.clone(),
         };
-        system.spawn(spec, "rig-sim", spec.rig_args())?;
-        system.wait_for_path(&spec.link(), "rig-sim")?;
-        system.spawn(spec, "motor-io", strings(["--port", &spec.link_arg()]))?;
-        spec.forget_the_last_rigs_modules()?;
-        system.spawn(spec, "ads", spec.ads_args()?)?;
-        if spec.bench.is_some() {
-            return Ok(system);
+        for process in &msgs::graph::PROCESSES {
+            if spec.bench.is_some() && !process.on_bench {
+                continue;
+            }
+            let Some(args) = spec.args(process.name)? else {
+                continue;
+            };
+            system.spawn(spec, process.name, args)?;
+            if process.name == "rig-sim" {
+                system.wait_for_path(&spec.link(), "rig-sim")?;
+            }
         }
-        system.spawn(spec, "change-detector", vec![])?;
-        system.spawn(spec, "reference", spec.reference_args())?;
-        if let Some(log) = &spec.log {
-            system.spawn(spec, "logger", strings(["--out", &log.to_string_lossy()]))?;
-        }
-        system.spawn(spec, "controller", spec.controller_args())?;
         Ok(system)
     }
 

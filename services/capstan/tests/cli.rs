@@ -298,9 +298,9 @@ fn synthetic_log_of(ms: std::ops::Range<u64>) -> Vec<u8> {
     use mcap_log::{Channel, McapLog};
     const EPOCH_NS: u64 = 7_000_000_000;
     let topics = [
-        msgs::service::TRUTH,
-        msgs::service::REFERENCE,
-        msgs::service::CONTROLLER_STATUS,
+        msgs::service::TRUTH.name,
+        msgs::service::REFERENCE.name,
+        msgs::service::CONTROLLER_STATUS.name,
     ];
     let channels: Vec<Channel> = topics
         .iter()

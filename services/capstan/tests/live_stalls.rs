@@ -136,7 +136,7 @@ fn stalls_of_every_process_do_not_stop_the_run_or_spoil_the_mixed_scheme() {
     let timed_out = log
         .messages
         .iter()
-        .filter(|m| m.topic == msgs::service::MOTOR_STATE)
+        .filter(|m| m.topic == msgs::service::MOTOR_STATE.name)
         .filter_map(|m| serde_json::from_slice::<serde_json::Value>(&m.json).ok())
         .filter(|s| {
             let t = s["header"]["sample_time_ns"].as_u64().unwrap_or(0);

@@ -19,11 +19,55 @@ fn status(domain: &str) -> serde_json::Value {
 
 fn all_alive(status: &serde_json::Value) -> bool {
     let nodes = status["nodes"].as_array().unwrap();
-    node::SYSTEM_PROCESSES.iter().all(|n| {
+    msgs::graph::process_names().all(|n| {
         nodes
             .iter()
             .any(|x| x["name"] == *n && x["state"] == "alive")
     })
+}
+
+/// Every topic's publishers and subscribers, as `status` finds them on the
+/// running system, are the processes the system graph says.
+fn the_running_system_is_the_graph(topics: &HashMap<&str, &serde_json::Value>) {
+    let processes = |key: &str, topic: &str| -> Vec<String> {
+        let mut names: Vec<String> = topics[topic][key]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|n| n.as_str().unwrap().to_string())
+            .filter(|n| msgs::graph::process(n).is_some())
+            .collect();
+        names.sort();
+        names
+    };
+    let graph = |topic: &str, writes: bool| -> Vec<String> {
+        let mut names: Vec<String> = msgs::graph::PROCESSES
+            .iter()
+            .filter(|p| match writes {
+                true => p.writes.contains(&topic),
+                false => p.reads.contains(&topic),
+            })
+            .map(|p| p.name.to_string())
+            .collect();
+        names.sort();
+        names
+    };
+    for topic in msgs::service::TOPICS {
+        // Only a rig laid out as the calibration bench publishes it.
+        let bench_only = *topic == msgs::service::BENCH_READING.name;
+        if !bench_only {
+            assert_eq!(
+                processes("publisher_nodes", topic),
+                graph(topic, true),
+                "{topic}'s publishers"
+            );
+        }
+        assert_eq!(
+            processes("subscriber_nodes", topic),
+            graph(topic, false),
+            "{topic}'s subscribers"
+        );
+    }
 }
 
 #[test]
@@ -54,6 +98,7 @@ fn up_brings_every_service_up_and_the_log_holds_every_topic_without_gaps() {
         .iter()
         .map(|t| (t["topic"].as_str().unwrap(), t))
         .collect();
+    the_running_system_is_the_graph(&topics);
     let live = [
         "capstan/motor/state",
         "capstan/motor/command",
@@ -184,7 +229,7 @@ fn live_experiment_orders_the_schemes_as_offline_and_each_tracks_within_30_perce
     let announced = log
         .messages
         .iter()
-        .filter(|m| m.topic == msgs::service::EXPERIMENT_RUN)
+        .filter(|m| m.topic == msgs::service::EXPERIMENT_RUN.name)
         .count() as u64;
     assert_eq!(
         announced,

@@ -54,12 +54,9 @@ fn main() -> Result<()> {
     let mut detector = ChangeDetector::new(params(&args)?);
     let domain = args.service.domain()?;
     let node = node::open_node(&domain, "change-detector")?;
-    let shapes = msgs::subscriber::<msgs::AdsShape>(&node, msgs::service::ADS_SHAPE)
-        .map_err(anyhow::Error::msg)?;
-    let states = msgs::publisher::<msgs::ConfigState>(&node, msgs::service::CONFIG_STATE)
-        .map_err(anyhow::Error::msg)?;
-    let changes =
-        msgs::notifier(&node, msgs::service::CONFIG_CHANGE).map_err(anyhow::Error::msg)?;
+    let shapes = msgs::subscriber::<msgs::AdsShape>(&node, msgs::service::ADS_SHAPE)?;
+    let states = msgs::publisher::<msgs::ConfigState>(&node, msgs::service::CONFIG_STATE)?;
+    let changes = msgs::notifier(&node, msgs::service::CONFIG_CHANGE)?;
     node::systemd::notify_ready();
     let mut watchdog = node::Watchdog::from_env();
     let mut ticker = node::Ticker::new(POLL);

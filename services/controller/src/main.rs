@@ -75,10 +75,10 @@ fn wait_for_sensing(
 /// The calibration file, checked against the scenario's endoscope and tool.
 fn load_calibration(
     path: Option<&std::path::Path>,
-    scenario: &eval::Scenario,
+    scenario: &setup::Scenario,
 ) -> Result<control::Calibration> {
-    use eval::calibration_file::CalibrationFile;
-    let file = CalibrationFile::load_checked(path, scenario).map_err(anyhow::Error::msg)?;
+    use setup::CalibrationFile;
+    let file = CalibrationFile::load_checked(path, scenario)?;
     let m = &file.made_for;
     tracing::info!(
         file = %path.map_or("data/calibration-sim.toml (shipped)".into(), |p| p.display().to_string()),
@@ -102,7 +102,7 @@ const STATE_DEADLINE: Duration = Duration::from_millis(100);
 fn main() -> Result<()> {
     node::init_tracing();
     let args = Args::parse();
-    let name = msgs::InstanceName::parse(&args.instance).map_err(anyhow::Error::msg)?;
+    let name = msgs::InstanceName::parse(&args.instance)?;
     let domain = args.service.domain()?;
     let node = node::open_node(&domain, "controller")?;
     let ports = ports::Ports::open(&node)?;
@@ -115,9 +115,9 @@ fn main() -> Result<()> {
         .with_context(|| format!("scheme {}", args.scheme))?;
     }
 
-    let scenario = eval::Scenario::load(args.scenario.as_deref()).map_err(anyhow::Error::msg)?;
+    let scenario = setup::Scenario::load(args.scenario.as_deref())?;
     let cal = load_calibration(args.calibration.as_deref(), &scenario)?;
-    let gains = eval::tune::shipped_gains().map_err(anyhow::Error::msg)?;
+    let gains = setup::gains::shipped_gains()?;
     let mut cycle = cycle::Cycle::new(
         name,
         !args.standby,

@@ -25,15 +25,14 @@ pub struct Ports {
 
 impl Ports {
     pub fn open(node: &Node<Ipc>) -> Result<Self> {
-        let e = anyhow::Error::msg;
         Ok(Self {
-            motor: msgs::commanding::CommandPorts::open(node).map_err(e)?,
-            references: msgs::subscriber(node, service::REFERENCE).map_err(e)?,
-            shapes: msgs::subscriber(node, service::ADS_SHAPE).map_err(e)?,
-            configuration: msgs::subscriber(node, service::CONFIG_STATE).map_err(e)?,
-            observed_commands: msgs::subscriber(node, service::MOTOR_COMMAND).map_err(e)?,
-            status: msgs::publisher(node, service::CONTROLLER_STATUS).map_err(e)?,
-            switches: msgs::server(node, service::CONTROLLER_SWITCH).map_err(e)?,
+            motor: msgs::commanding::CommandPorts::open(node)?,
+            references: msgs::subscriber(node, service::REFERENCE)?,
+            shapes: msgs::subscriber(node, service::ADS_SHAPE)?,
+            configuration: msgs::subscriber(node, service::CONFIG_STATE)?,
+            observed_commands: msgs::subscriber(node, service::MOTOR_COMMAND)?,
+            status: msgs::publisher(node, service::CONTROLLER_STATUS)?,
+            switches: msgs::server(node, service::CONTROLLER_SWITCH)?,
         })
     }
 }

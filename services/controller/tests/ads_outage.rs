@@ -11,7 +11,7 @@ use testkit::LiveRig;
 
 /// A live system with the mixed scheme on a still tube, sensing.
 fn sensing_rig(tag: &str) -> (LiveRig, Watch) {
-    let mut scenario = eval::Scenario::paper();
+    let mut scenario = setup::Scenario::paper();
     scenario.configuration.changes.clear();
     let mut rig = LiveRig::start(
         env!("CARGO_BIN_EXE_controller"),

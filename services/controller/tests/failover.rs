@@ -110,7 +110,7 @@ fn commands_of<'a>(
 ) -> impl Iterator<Item = &'a serde_json::Value> + 'a {
     let wanted = id(instance);
     log.iter()
-        .filter(|(t, _)| t == msgs::service::MOTOR_COMMAND)
+        .filter(|(t, _)| t == msgs::service::MOTOR_COMMAND.name)
         .map(|(_, v)| v)
         .filter(move |v| v["instance_id"].as_u64() == Some(wanted))
 }
@@ -144,7 +144,9 @@ fn a_sigkilled_primary_holds_the_tendon_within_20_ms_and_the_standby_takes_over(
         .clone();
     let first_hold = log
         .iter()
-        .filter(|(t, v)| t == msgs::service::MOTOR_STATE && stamp(v) > stamp(&last) && holding(v))
+        .filter(|(t, v)| {
+            t == msgs::service::MOTOR_STATE.name && stamp(v) > stamp(&last) && holding(v)
+        })
         .map(|(_, v)| stamp(v))
         .next()
         .expect("motor-io held after the primary died");
@@ -200,7 +202,7 @@ fn a_planned_handover_is_seamless() {
     let held = log
         .iter()
         .filter(|(t, v)| {
-            t == msgs::service::MOTOR_STATE && window_ns.contains(&stamp(v)) && holding(v)
+            t == msgs::service::MOTOR_STATE.name && window_ns.contains(&stamp(v)) && holding(v)
         })
         .count();
     if held > 0 {
@@ -208,7 +210,7 @@ fn a_planned_handover_is_seamless() {
         let mut last_inst = None;
         for (t, v) in &log {
             let dt = (stamp(v) as f64 - stamp(&first) as f64) * 1e-6;
-            if t == msgs::service::MOTOR_STATE {
+            if t == msgs::service::MOTOR_STATE.name {
                 let l = (v["lease_instance_id"].as_u64(), holding(v));
                 if Some(l) != last_lease {
                     eprintln!(
@@ -218,7 +220,7 @@ fn a_planned_handover_is_seamless() {
                     );
                     last_lease = Some(l);
                 }
-            } else if t == msgs::service::MOTOR_COMMAND {
+            } else if t == msgs::service::MOTOR_COMMAND.name {
                 let i = v["instance_id"].as_u64().map(|x| x % 1000);
                 if i != last_inst {
                     eprintln!("{dt:9.3} ms command from {i:?} epoch {}", v["lease_epoch"]);
@@ -274,7 +276,7 @@ fn a_holder_sending_invalid_commands_is_held_and_a_healthy_instance_takes_over()
         let broken_from = commands_of(&log, "fault-broken").map(stamp).min().unwrap();
         let commanding_again = log.iter().any(|(t, v)| {
             let holder = v["lease_instance_id"].as_u64();
-            t == msgs::service::MOTOR_STATE
+            t == msgs::service::MOTOR_STATE.name
                 && stamp(v) > broken_from
                 && [Some(id("primary")), Some(id("standby"))].contains(&holder)
                 && !holding(v)

@@ -8,7 +8,7 @@ use std::io::Cursor;
 
 fn mcap_write(c: &mut Criterion) {
     let channel = Channel {
-        topic: msgs::service::MOTOR_STATE.into(),
+        topic: msgs::service::MOTOR_STATE.name.into(),
         type_name: "capstan.MotorState.v3".into(),
         schema_json: br#"{"type":"object"}"#.to_vec(),
     };

@@ -37,7 +37,8 @@ pub fn load(args: &Args) -> Result<Config> {
     let mut config = match &args.service.config {
         Some(p) => node::load_toml::<Config>(p, |c: &Config| {
             if let Some(l) = &c.limits {
-                l.validate().map_err(|e| ("limits".to_string(), e))?;
+                l.validate()
+                    .map_err(|e| ("limits".to_string(), e.to_string()))?;
             }
             c.realtime
                 .validate()

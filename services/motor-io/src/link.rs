@@ -2,8 +2,8 @@
 //! counts and SI units.
 
 use anyhow::{Context, Result};
+use board::scale;
 use board::{AxisMode, AxisSetpoint, BoardState, FrameDecoder, Message, MAX_WIRE};
-use plant::sensors::{metres_per_count, REEL_RADIUS_M, TORQUE_RESOLUTION_NM};
 use std::io::ErrorKind;
 use std::path::Path;
 use std::time::Duration;
@@ -76,7 +76,7 @@ impl BoardLink {
         for (a, o) in axes.iter_mut().zip(&out.axes) {
             *a = AxisSetpoint {
                 mode: AxisMode::Position,
-                value: (o.position_m / metres_per_count()).round() as i32,
+                value: saturating_i32(scale::encoder_count(o.position_m)),
                 // The guard has clamped it; saturate rather than wrap.
                 load_ff_mn: (o.tension_ff_n * 1e3)
                     .round()
@@ -99,7 +99,7 @@ impl BoardLink {
 }
 
 pub fn positions_m(state: &BoardState) -> [f64; 2] {
-    [0, 1].map(|d| f64::from(state.axes[d].encoder_count) * metres_per_count())
+    [0, 1].map(|d| scale::chi_in_m(i64::from(state.axes[d].encoder_count)))
 }
 
 pub fn to_guard(cmd: &msgs::MotorCommand) -> guard::Command {
@@ -137,8 +137,8 @@ pub fn motor_state(
     };
     for (out, a) in m.axes.iter_mut().zip(&s.axes) {
         *out = msgs::MotorAxisState {
-            chi_in_m: f64::from(a.encoder_count) * metres_per_count(),
-            t_in_n: f64::from(a.torque_count) * TORQUE_RESOLUTION_NM / REEL_RADIUS_M,
+            chi_in_m: scale::chi_in_m(i64::from(a.encoder_count)),
+            t_in_n: scale::t_in_n(i32::from(a.torque_count)),
             encoder_count: i64::from(a.encoder_count),
             torque_count: i32::from(a.torque_count),
             status: a.status.0,
@@ -149,4 +149,10 @@ pub fn motor_state(
         };
     }
     m
+}
+
+/// A count for the wire's 32 bits: the guard has clamped the position, so
+/// this only keeps a wrap from ever reaching the board.
+fn saturating_i32(count: i64) -> i32 {
+    count.clamp(i64::from(i32::MIN), i64::from(i32::MAX)) as i32
 }

@@ -26,13 +26,12 @@ pub struct Ports {
 
 impl Ports {
     pub fn open(node: &Node<Ipc>) -> Result<Self> {
-        let e = anyhow::Error::msg;
         Ok(Self {
-            states: msgs::publisher(node, service::MOTOR_STATE).map_err(e)?,
-            state_ready: msgs::notifier(node, service::MOTOR_STATE_READY).map_err(e)?,
-            commands: msgs::subscriber(node, service::MOTOR_COMMAND).map_err(e)?,
-            command_ready: msgs::listener(node, service::MOTOR_COMMAND_READY).map_err(e)?,
-            leases: msgs::server(node, service::MOTOR_LEASE).map_err(e)?,
+            states: msgs::publisher(node, service::MOTOR_STATE)?,
+            state_ready: msgs::notifier(node, service::MOTOR_STATE_READY)?,
+            commands: msgs::subscriber(node, service::MOTOR_COMMAND)?,
+            command_ready: msgs::listener(node, service::MOTOR_COMMAND_READY)?,
+            leases: msgs::server(node, service::MOTOR_LEASE)?,
             lease_epoch: 0,
         })
     }

@@ -79,11 +79,9 @@ fn main() -> Result<()> {
     let args = Args::parse();
     let domain = args.service.domain()?;
     let node = node::open_node(&domain, "reference")?;
-    let publisher = msgs::publisher::<msgs::Reference>(&node, msgs::service::REFERENCE)
-        .map_err(anyhow::Error::msg)?;
-    let scenario = eval::Scenario::load(args.scenario.as_deref()).map_err(anyhow::Error::msg)?;
-    let mut runs =
-        msgs::run::RunFollower::open(&node, args.epoch.epoch_ns()).map_err(anyhow::Error::msg)?;
+    let publisher = msgs::publisher::<msgs::Reference>(&node, msgs::service::REFERENCE)?;
+    let scenario = setup::Scenario::load(args.scenario.as_deref())?;
+    let mut runs = msgs::run::RunFollower::open(&node, args.epoch.epoch_ns())?;
     let source = match &args.csv {
         Some(path) => {
             let text = std::fs::read_to_string(path)
@@ -92,7 +90,7 @@ fn main() -> Result<()> {
                 .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
             Source::Csv(trajectory)
         }
-        None => Source::Random(eval::run::references(&scenario, args.seed)),
+        None => Source::Random(scenario.references(args.seed)),
     };
     node::systemd::notify_ready();
     let mut watchdog = node::Watchdog::from_env();
@@ -139,8 +137,8 @@ mod tests {
 
     #[test]
     fn between_runs_the_reference_returns_smoothly_then_holds_the_start() {
-        let scenario = eval::Scenario::paper();
-        let source = Source::Random(eval::run::references(&scenario, 1));
+        let scenario = setup::Scenario::paper();
+        let source = Source::Random(scenario.references(1));
         let s = 1_000_000_000u64;
         let epoch_ns = 10 * s;
         let back = Some(Return {

@@ -3,8 +3,8 @@
 
 use anyhow::{Context, Result};
 use board::emulator::{BoardLogic, Drive};
+use board::scale;
 use board::{AxisState, BoardState, FrameDecoder, Message, MAX_WIRE};
-use plant::sensors::metres_per_count;
 use plant::{AxisCommand, Rig, Truth};
 use serialport::{SerialPort, TTYPort};
 use std::io::{ErrorKind, Read, Write};
@@ -228,12 +228,12 @@ impl BoardLink {
 
     fn axis_command(&mut self, drive: Drive, dof: usize) -> AxisCommand {
         let position_m = match drive {
-            Drive::Position(counts) => f64::from(counts) * metres_per_count(),
+            Drive::Position(counts) => scale::chi_in_m(i64::from(counts)),
             // The simulated servo is a position servo: rest is at pre-tension.
             Drive::Relax | Drive::Off => 0.0,
             Drive::Tension(_) => {
                 self.stats.tension_mode_refused += 1;
-                self.encoder[dof] as f64 * metres_per_count()
+                scale::chi_in_m(self.encoder[dof])
             }
         };
         let tension_ff_n = match drive {

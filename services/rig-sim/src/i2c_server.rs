@@ -76,9 +76,8 @@ impl SimulatedAds {
 
 fn serve(domain: &node::Domain, bus: &Mutex<SimBus>, stop: &AtomicBool) -> Result<()> {
     let node = node::open_node(domain, "rig-sim-i2c")?;
-    let server = msgs::server::<I2cRequest, I2cResponse>(&node, msgs::service::SIM_I2C)
-        .map_err(anyhow::Error::msg)?;
-    let wake = msgs::listener(&node, msgs::service::SIM_I2C_REQUEST).map_err(anyhow::Error::msg)?;
+    let server = msgs::server::<I2cRequest, I2cResponse>(&node, msgs::service::SIM_I2C)?;
+    let wake = msgs::listener(&node, msgs::service::SIM_I2C_REQUEST)?;
     while !stop.load(Ordering::Relaxed) {
         let _ = wake.timed_wait(|_| {}, Duration::from_millis(50));
         while let Ok(Some(request)) = server.receive() {

@@ -10,6 +10,7 @@ mod i2c_server;
 
 use anyhow::Result;
 use clap::Parser;
+use plant::RigScenario;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
@@ -41,11 +42,11 @@ struct Args {
     line_noise_per_mille: u16,
 }
 
-fn bench_length(s: &str) -> Result<f64, String> {
+fn bench_length(s: &str) -> Result<f64, node::RangeError> {
     node::parse_in_range(s, 0.01, 5.0, "a sheath length in m")
 }
 
-fn bench_angle(s: &str) -> Result<f64, String> {
+fn bench_angle(s: &str) -> Result<f64, node::RangeError> {
     node::parse_in_range(s, 0.0, 1080.0, "a configuration in deg")
 }
 
@@ -59,7 +60,7 @@ const MIN_STEP: Duration = Duration::from_micros(200);
 fn main() -> Result<()> {
     node::init_tracing();
     let args = Args::parse();
-    let scenario = eval::Scenario::load(args.scenario.as_deref()).map_err(anyhow::Error::msg)?;
+    let scenario = setup::Scenario::load(args.scenario.as_deref())?;
     let epoch_ns = args.epoch.epoch_ns();
     let domain = args.service.domain()?;
     let node = node::open_node(&domain, "rig-sim")?;
@@ -104,18 +105,17 @@ struct Ports {
 
 impl Ports {
     fn open(node: &Node, bench: bool, epoch_ns: u64) -> Result<Self> {
-        let e = anyhow::Error::msg;
         Ok(Self {
-            truth: msgs::publisher(node, msgs::service::TRUTH).map_err(e)?,
+            truth: msgs::publisher(node, msgs::service::TRUTH)?,
             bench: match bench {
-                true => Some(msgs::publisher(node, msgs::service::BENCH_READING).map_err(e)?),
+                true => Some(msgs::publisher(node, msgs::service::BENCH_READING)?),
                 false => None,
             },
             runs: match bench {
-                false => Some(msgs::run::RunFollower::open(node, epoch_ns).map_err(e)?),
+                false => Some(msgs::run::RunFollower::open(node, epoch_ns)?),
                 true => None,
             },
-            faults: msgs::server(node, msgs::service::SIM_FAULT).map_err(e)?,
+            faults: msgs::server(node, msgs::service::SIM_FAULT)?,
         })
     }
 
@@ -138,7 +138,7 @@ impl Ports {
 /// The board's cycles, until SIGTERM or SIGINT.
 fn run(
     node: &Node,
-    scenario: &eval::Scenario,
+    scenario: &setup::Scenario,
     epoch_ns: u64,
     ports: &mut Ports,
     link: &mut board_link::BoardLink,
@@ -232,12 +232,12 @@ fn inject_faults(
 /// The scenario's endoscope on its schedule (which starts at the epoch;
 /// the rig's clock starts now), or laid out as the calibration bench.
 fn rig(
-    scenario: &eval::Scenario,
+    scenario: &setup::Scenario,
     bench: Option<(f64, f64)>,
     epoch_ns: u64,
     seed: u64,
 ) -> plant::Rig {
-    let endoscope = eval::run::endoscope_of(scenario);
+    let endoscope = scenario.endoscope();
     let (endoscope, schedule) = match bench {
         Some((length_m, phi_l_deg)) => (
             endoscope.with_length(length_m),

@@ -67,7 +67,7 @@ fn the_emulated_board_follows_commands_and_relaxes_without_them() {
         .expect("the board's port opens like a real one");
     port.clear(serialport::ClearBuffer::Input).unwrap();
     // 3 mm of tendon in encoder counts (about 7.7 um per count).
-    let target = (3e-3 / plant::sensors::metres_per_count()).round() as i32;
+    let target = board::scale::encoder_count(3e-3) as i32;
     let states = exchange(port.as_mut(), Some(target), Duration::from_millis(600));
     assert!(
         states.len() > 300,

@@ -33,25 +33,22 @@ struct AdsTable {
 impl ModuleCalibration {
     /// The `[ads]` table of a calibration file (what `capstan calibrate`
     /// writes); the error names the field that is wrong.
-    pub fn from_calibration_toml(text: &str) -> Result<Self, String> {
-        let t: AdsTable = toml::from_str(text).map_err(|e| format!("calibration: {e}"))?;
+    pub fn from_calibration_toml(text: &str) -> Result<Self, CalibrationError> {
+        let t: AdsTable =
+            toml::from_str(text).map_err(|e| CalibrationError::Parse(e.to_string()))?;
         t.ads.validate()?;
         Ok(t.ads)
     }
 
-    pub fn validate(&self) -> Result<(), String> {
-        for (m, offset) in self.hard_iron_ut.iter().enumerate() {
-            if let Some(v) = offset.iter().find(|v| !(v.is_finite() && v.abs() <= 500.0)) {
-                return Err(format!(
-                    "calibration: ads.hard_iron_ut[{m}]: {v} is outside [-500, 500] uT"
-                ));
+    pub fn validate(&self) -> Result<(), CalibrationError> {
+        for (module, offset) in self.hard_iron_ut.iter().enumerate() {
+            if let Some(&value_ut) = offset.iter().find(|v| !(v.is_finite() && v.abs() <= 500.0)) {
+                return Err(CalibrationError::HardIron { module, value_ut });
             }
         }
         let phi = self.phi_l_offset_rad;
         if !(phi.is_finite() && phi.abs() <= std::f64::consts::PI) {
-            return Err(format!(
-                "calibration: ads.phi_l_offset_rad: {phi} is outside [-pi, pi]"
-            ));
+            return Err(CalibrationError::PhiLOffset(phi));
         }
         Ok(())
     }
@@ -59,6 +56,17 @@ impl ModuleCalibration {
     pub fn hard_iron(&self, module: usize) -> Vector3<f64> {
         Vector3::from(self.hard_iron_ut[module])
     }
+}
+
+/// What is wrong with the `[ads]` table of a calibration file, by field.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum CalibrationError {
+    #[error("calibration: {0}")]
+    Parse(String),
+    #[error("calibration: ads.hard_iron_ut[{module}]: {value_ut} is outside [-500, 500] uT")]
+    HardIron { module: usize, value_ut: f64 },
+    #[error("calibration: ads.phi_l_offset_rad: {0} is outside [-pi, pi]")]
+    PhiLOffset(f64),
 }
 
 #[derive(Debug, thiserror::Error, PartialEq)]
@@ -268,7 +276,9 @@ mod tests {
         let c = ModuleCalibration::from_calibration_toml(text).unwrap();
         assert_eq!(c.hard_iron(0), Vector3::new(1.0, 2.0, 3.0));
         let bad = text.replace("0.01", "9.0");
-        let err = ModuleCalibration::from_calibration_toml(&bad).unwrap_err();
+        let err = ModuleCalibration::from_calibration_toml(&bad)
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("ads.phi_l_offset_rad"), "{err}");
     }
 }

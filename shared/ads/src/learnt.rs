@@ -85,8 +85,9 @@ impl LearntState {
     }
 
     /// Parses and checks a state file; the error names what is wrong.
-    pub fn from_toml(text: &str) -> Result<Self, String> {
-        let file: File = toml::from_str(text).map_err(|e| e.message().to_string())?;
+    pub fn from_toml(text: &str) -> Result<Self, LearntError> {
+        let file: File =
+            toml::from_str(text).map_err(|e| LearntError::Parse(e.message().to_string()))?;
         let mut modules = [None; 3];
         let entries = [file.tip, file.base, file.proximal];
         for ((slot, entry), name) in modules.iter_mut().zip(entries).zip(NAMES) {
@@ -120,19 +121,37 @@ impl LearntState {
     }
 }
 
-fn checked(name: &str, e: &Entry) -> Result<Saved, String> {
+/// What is wrong with a state file, by field.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum LearntError {
+    /// TOML's message (it names an unknown field).
+    #[error("{0}")]
+    Parse(String),
+    #[error("{module}.gyro_bias_rad_per_s = {values:?}: expected finite values within +-{MAX_RAD_PER_S} rad/s")]
+    Bias {
+        module: &'static str,
+        values: [f64; 3],
+    },
+    #[error("{module}.sigma_rad_per_s = {values:?}: expected finite values from 0 to {MAX_RAD_PER_S} rad/s")]
+    Sigma {
+        module: &'static str,
+        values: [f64; 3],
+    },
+}
+
+fn checked(module: &'static str, e: &Entry) -> Result<Saved, LearntError> {
     let plausible = |v: &[f64; 3]| v.iter().all(|x| x.is_finite() && x.abs() <= MAX_RAD_PER_S);
     if !plausible(&e.gyro_bias_rad_per_s) {
-        return Err(format!(
-            "{name}.gyro_bias_rad_per_s = {:?}: expected finite values within +-{MAX_RAD_PER_S} rad/s",
-            e.gyro_bias_rad_per_s
-        ));
+        return Err(LearntError::Bias {
+            module,
+            values: e.gyro_bias_rad_per_s,
+        });
     }
     if !plausible(&e.sigma_rad_per_s) || e.sigma_rad_per_s.iter().any(|s| *s < 0.0) {
-        return Err(format!(
-            "{name}.sigma_rad_per_s = {:?}: expected finite values from 0 to {MAX_RAD_PER_S} rad/s",
-            e.sigma_rad_per_s
-        ));
+        return Err(LearntError::Sigma {
+            module,
+            values: e.sigma_rad_per_s,
+        });
     }
     Ok(Saved {
         saved_monotonic_ns: e.saved_monotonic_ns,
@@ -223,7 +242,7 @@ mod tests {
             ("not toml at all".to_string(), ""),
         ];
         for (bad, field) in cases {
-            let e = LearntState::from_toml(&bad).unwrap_err();
+            let e = LearntState::from_toml(&bad).unwrap_err().to_string();
             assert!(e.contains(field), "{field}: {e}");
         }
     }

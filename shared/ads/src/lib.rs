@@ -14,7 +14,7 @@ pub mod learnt;
 pub mod pipeline;
 pub mod shape;
 
-pub use calibration::ModuleCalibration;
+pub use calibration::{CalibrationError, ModuleCalibration};
 pub use shape::{
     accumulated_angle_rad, bending_angles_rad, nearest_turn_rad, tip_orientation, PhiUnwrapper,
 };

@@ -11,6 +11,7 @@ pub mod crc;
 pub mod emulator;
 pub mod frame;
 pub mod message;
+pub mod scale;
 
 pub use frame::{encode, DecodeStats, FrameDecoder, FrameError, MAX_WIRE};
 pub use message::{

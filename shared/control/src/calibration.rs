@@ -2,8 +2,8 @@
 //! table, the hysteresis parameters identified offline, and the static
 //! capstan model. Produced by identification on the rig, never typed in.
 
-use crate::check_range;
 use crate::lookup::LookupTable;
+use crate::{check_range, FieldError};
 use models::servo::{self, ServoModel};
 use models::{CapstanModel, HysteresisParams};
 use serde::{Deserialize, Serialize};
@@ -37,8 +37,9 @@ pub struct Calibration {
 impl Calibration {
     /// Reads a calibration file (what `capstan calibrate` writes). The
     /// error names the file's field that is wrong.
-    pub fn from_toml(text: &str) -> Result<Self, String> {
-        let c: Calibration = toml::from_str(text).map_err(|e| format!("calibration: {e}"))?;
+    pub fn from_toml(text: &str) -> Result<Self, FieldError> {
+        let c: Calibration = toml::from_str(text)
+            .map_err(|e| FieldError::Parse(e.to_string()).within("calibration"))?;
         c.validate()?;
         Ok(c)
     }
@@ -48,30 +49,33 @@ impl Calibration {
     }
 
     /// Every number finite and physical, every table well formed.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), FieldError> {
         let angle = |name: &str, v: f64| check_range(name, v, 0.0..=20.0);
         angle("feedforward_phi_l_rad", self.feedforward_phi_l_rad)?;
         angle("adaptive_phi_l_rad", self.adaptive_phi_l_rad)?;
         for (d, dof) in self.dofs.iter().enumerate() {
             dof.validate()
-                .map_err(|e| format!("calibration: dofs[{d}].{e}"))?;
+                .map_err(|e| e.field_in(&format!("dofs[{d}]")).within("calibration"))?;
         }
         Ok(())
     }
 }
 
 impl DofCalibration {
-    fn validate(&self) -> Result<(), String> {
+    fn validate(&self) -> Result<(), FieldError> {
         let l = &self.lookup;
         LookupTable::new(l.theta_rad.clone(), l.chi_out_m.clone(), l.t_out_n.clone())
-            .map_err(|e| format!("lookup: {e}"))?;
+            .map_err(|e| FieldError::invalid("lookup", e.to_string()))?;
         if let Some(v) = l
             .chi_out_m
             .iter()
             .chain(&l.t_out_n)
             .find(|v| !v.is_finite())
         {
-            return Err(format!("lookup: {v} is not a finite value"));
+            return Err(FieldError::invalid(
+                "lookup",
+                format!("{v} is not a finite value"),
+            ));
         }
         let s = &self.servo;
         check_range("servo.natural_hz", s.natural_hz, servo::NATURAL_HZ_RANGE)?;
@@ -96,9 +100,12 @@ impl DofCalibration {
             let exponent = h.transition_exponent;
             check_range(&format!("{name}.transition_exponent"), exponent, 0.0..=1.0)?;
             if !h.is_valid() {
-                return Err(format!(
-                    "{name}: beta {} with alpha_per_m {} and c {} is a gap wider than a full dead zone",
-                    h.beta, h.alpha_per_m, h.c
+                return Err(FieldError::invalid(
+                    name,
+                    format!(
+                        "beta {} with alpha_per_m {} and c {} is a gap wider than a full dead zone",
+                        h.beta, h.alpha_per_m, h.c
+                    ),
                 ));
             }
         }
@@ -154,17 +161,22 @@ mod tests {
     fn a_wrong_file_names_the_field() {
         let mut c = test_calibration();
         c.dofs[1].capstan.mu = f64::NAN;
-        let err = Calibration::from_toml(&c.to_toml()).unwrap_err();
+        let err = Calibration::from_toml(&c.to_toml())
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("dofs[1].capstan.mu"), "{err}");
         let mut c = test_calibration();
         c.dofs[0].lookup.theta_rad = vec![1.0, 0.5];
-        let err = Calibration::from_toml(&c.to_toml()).unwrap_err();
+        let err = Calibration::from_toml(&c.to_toml())
+            .unwrap_err()
+            .to_string();
         assert!(
             err.contains("dofs[0].lookup") && err.contains("increase"),
             "{err}"
         );
         let err = Calibration::from_toml(&format!("bogus = 1\n{}", test_calibration().to_toml()))
-            .unwrap_err();
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("bogus"), "{err}");
     }
 }

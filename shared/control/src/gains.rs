@@ -269,18 +269,19 @@ impl Gains {
     }
 
     /// Checks every gain against its range; the error names the gain.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), crate::FieldError> {
         for scheme in Scheme::ALL {
             for (b, v) in Self::bounds(scheme).iter().zip(self.vector(scheme)) {
                 crate::check_range(&format!("{scheme}.{}", b.name), v, b.min..=b.max)
-                    .map_err(|e| format!("gains: {e}"))?;
+                    .map_err(|e| e.within("gains"))?;
             }
         }
         Ok(())
     }
 
-    pub fn from_toml(text: &str) -> Result<Self, String> {
-        let g: Gains = toml::from_str(text).map_err(|e| format!("gains: {e}"))?;
+    pub fn from_toml(text: &str) -> Result<Self, crate::FieldError> {
+        let g: Gains = toml::from_str(text)
+            .map_err(|e| crate::FieldError::Parse(e.to_string()).within("gains"))?;
         g.validate()?;
         Ok(g)
     }
@@ -310,9 +311,11 @@ mod tests {
             Scheme::Mixed,
             &[0.5, 5.0, 0.02, 0.005, 9.0, 0.0, 0.0, 1.0, 0.0],
         );
-        let err = g.validate().unwrap_err();
+        let err = g.validate().unwrap_err().to_string();
         assert!(err.contains("mixed.gamma_c"), "{err}");
-        let err = Gains::from_toml("[feedback]\nkp = 1.0\nbogus = 2.0\n").unwrap_err();
+        let err = Gains::from_toml("[feedback]\nkp = 1.0\nbogus = 2.0\n")
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("bogus") || err.contains("unknown"), "{err}");
     }
 }

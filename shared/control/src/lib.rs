@@ -12,6 +12,7 @@ pub mod change;
 pub mod distal;
 pub mod feedback;
 pub mod feedforward;
+pub mod field_error;
 pub mod filter;
 pub mod gains;
 pub mod handover;
@@ -23,9 +24,9 @@ pub mod shape_rate;
 
 use serde::{Deserialize, Serialize};
 use std::fmt;
-use std::ops::RangeInclusive;
 
 pub use calibration::{Calibration, DofCalibration};
+pub use field_error::{check_range, FieldError};
 pub use gains::{AdaptiveGains, Gains, LoopGains, MixedGains};
 pub use handover::{Handover, Travel};
 
@@ -136,16 +137,19 @@ impl fmt::Display for Scheme {
 }
 
 impl std::str::FromStr for Scheme {
-    type Err = String;
+    type Err = UnknownScheme;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
         Scheme::ALL
             .into_iter()
             .find(|k| k.name() == s)
-            .ok_or_else(|| {
-                format!("unknown scheme {s:?}: expected feedback, feedforward, adaptive or mixed")
-            })
+            .ok_or_else(|| UnknownScheme(s.into()))
     }
 }
+
+/// A scheme name that is none of the four.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("unknown scheme {0:?}: expected feedback, feedforward, adaptive or mixed")]
+pub struct UnknownScheme(pub String);
 
 /// A control scheme: one step per control cycle.
 pub trait Controller: Send {
@@ -201,17 +205,6 @@ impl Controller for Holding {
     fn take_over(&mut self, from: &Handover) {
         self.scheme.take_over(from);
         self.last = Some(from.command);
-    }
-}
-
-/// `v` finite and within `range`, or an error naming `name`: how every
-/// number read from a file (calibration, gains, scenario) is checked.
-pub fn check_range(name: &str, v: f64, range: RangeInclusive<f64>) -> Result<(), String> {
-    if v.is_finite() && range.contains(&v) {
-        Ok(())
-    } else {
-        let (min, max) = range.into_inner();
-        Err(format!("{name}: {v} is outside [{min}, {max}]"))
     }
 }
 

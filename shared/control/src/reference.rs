@@ -117,9 +117,26 @@ pub struct CsvTrajectory {
 /// The widest displacement a CSV reference may ask for, mm.
 const CSV_MAX_MM: f64 = 20.0;
 
+/// What is wrong with a reference CSV, by line.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum CsvError {
+    #[error("empty: expected a header and at least one row")]
+    Empty,
+    #[error("no rows: expected at least one after the header")]
+    NoRows,
+    #[error("line {line}: {problem}")]
+    Line { line: usize, problem: String },
+}
+
+impl CsvError {
+    fn at(line: usize, problem: String) -> Self {
+        Self::Line { line, problem }
+    }
+}
+
 impl CsvTrajectory {
     /// Parses the CSV text; errors name the line and what was expected.
-    pub fn parse(text: &str) -> Result<Self, String> {
+    pub fn parse(text: &str) -> Result<Self, CsvError> {
         let mut rows = text
             .lines()
             .enumerate()
@@ -129,11 +146,12 @@ impl CsvTrajectory {
             Some((_, header))
                 if header.replace(' ', "") == "time_s,chi_ref_dof1_mm,chi_ref_dof2_mm" => {}
             Some((n, other)) => {
-                return Err(format!(
-                    "line {n}: header {other:?}: expected time_s,chi_ref_dof1_mm,chi_ref_dof2_mm"
+                return Err(CsvError::at(
+                    n,
+                    format!("header {other:?}: expected time_s,chi_ref_dof1_mm,chi_ref_dof2_mm"),
                 ))
             }
-            None => return Err("empty: expected a header and at least one row".into()),
+            None => return Err(CsvError::Empty),
         }
         let mut t = Self {
             times_s: vec![],
@@ -142,18 +160,24 @@ impl CsvTrajectory {
         for (n, line) in rows {
             let fields: Vec<&str> = line.split(',').map(str::trim).collect();
             let [time, a, b] = fields[..] else {
-                return Err(format!("line {n}: {} fields: expected 3", fields.len()));
+                return Err(CsvError::at(
+                    n,
+                    format!("{} fields: expected 3", fields.len()),
+                ));
             };
             let number = |s: &str, what: &str| {
                 s.parse::<f64>()
                     .ok()
                     .filter(|v| v.is_finite())
-                    .ok_or_else(|| format!("line {n}: {what} {s:?}: expected a finite number"))
+                    .ok_or_else(|| {
+                        CsvError::at(n, format!("{what} {s:?}: expected a finite number"))
+                    })
             };
             let time_s = number(time, "time_s")?;
             if t.times_s.last().is_some_and(|&last| time_s <= last) {
-                return Err(format!(
-                    "line {n}: time_s {time_s}: expected later than the row before"
+                return Err(CsvError::at(
+                    n,
+                    format!("time_s {time_s}: expected later than the row before"),
                 ));
             }
             let mut value = [0.0; 2];
@@ -163,8 +187,9 @@ impl CsvTrajectory {
             {
                 let mm = number(s, name)?;
                 if !(-CSV_MAX_MM..=CSV_MAX_MM).contains(&mm) {
-                    return Err(format!(
-                        "line {n}: {name} {mm}: expected -{CSV_MAX_MM} to {CSV_MAX_MM} mm"
+                    return Err(CsvError::at(
+                        n,
+                        format!("{name} {mm}: expected -{CSV_MAX_MM} to {CSV_MAX_MM} mm"),
                     ));
                 }
                 *v = mm * 1e-3;
@@ -173,7 +198,7 @@ impl CsvTrajectory {
             t.values_m.push(value);
         }
         if t.times_s.is_empty() {
-            return Err("no rows: expected at least one after the header".into());
+            return Err(CsvError::NoRows);
         }
         Ok(t)
     }
@@ -240,7 +265,7 @@ mod csv_tests {
             ("time_s,chi_ref_dof1_mm,chi_ref_dof2_mm\n", "no rows"),
         ];
         for (text, expected) in cases {
-            let err = CsvTrajectory::parse(text).unwrap_err();
+            let err = CsvTrajectory::parse(text).unwrap_err().to_string();
             assert!(err.contains(expected), "{text:?}: {err}");
         }
     }

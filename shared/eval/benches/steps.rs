@@ -4,6 +4,7 @@
 use control::{Measurements, Proximal, Reference, Scheme, Shape};
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use eval::experiment::calibration_for;
+use eval::RigScenario;
 use eval::Scenario;
 use plant::{AxisCommand, Rig};
 
@@ -47,7 +48,7 @@ fn controller_steps(c: &mut Criterion) {
 fn plant_step(c: &mut Criterion) {
     let scenario = Scenario::paper();
     let mut rig = Rig::new(
-        eval::run::endoscope_of(&scenario),
+        scenario.endoscope(),
         scenario.schedule(),
         scenario.ads_params(),
         1,

@@ -2,9 +2,10 @@
 
 use crate::calibrate::{calibrate, CalibrationError};
 use crate::metrics::{metrics, Metrics};
-use crate::run::{endoscope_of, run_scheme, Trace};
+use crate::run::{run_scheme, Trace};
 use crate::scenario::Scenario;
 use control::{Calibration, Gains, Scheme};
+use plant::RigScenario;
 use rayon::prelude::*;
 use serde::Serialize;
 
@@ -45,7 +46,7 @@ pub fn run_experiment(
     gains: &Gains,
     seed: u64,
 ) -> (ExperimentReport, Vec<Trace>) {
-    let endoscope = endoscope_of(scenario);
+    let endoscope = scenario.endoscope();
     let traces: Vec<Trace> = Scheme::ALL
         .par_iter()
         .map(|&s| run_scheme(scenario, endoscope, cal, gains, s, seed))

@@ -2,15 +2,14 @@
 //! protocol, runs, metrics, gain tuning, the study with its ANOVA, and plots.
 
 pub mod calibrate;
-pub mod calibration_file;
 pub mod metrics;
 pub mod pace;
 pub mod run;
-pub mod scenario;
 pub mod sensing;
 
 pub use metrics::Metrics;
-pub use scenario::Scenario;
+pub use plant::RigScenario;
+pub use setup::{calibration_file, scenario, Scenario};
 pub mod anova;
 pub mod experiment;
 pub mod plots;

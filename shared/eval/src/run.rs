@@ -5,12 +5,11 @@
 
 use crate::scenario::{Scenario, Sensing};
 use crate::sensing::ImuSensing;
-use control::reference::RandomSmoothReference;
 use control::{
     Calibration, Command, Controller, Gains, Handover, Measurements, Proximal, Reference, Scheme,
     Shape, Travel, DOFS,
 };
-use plant::{AxisCommand, Endoscope, RigOutput};
+use plant::{AxisCommand, Endoscope, RigOutput, RigScenario};
 
 /// What a run leaves for metrics and plots, one row per control cycle.
 #[derive(Debug, Clone, Default)]
@@ -50,24 +49,6 @@ impl Trace {
         self.chi_in_m.push(chi_in_m);
         self.phi_l_rad.push(phi_l_rad);
     }
-}
-
-/// Seeds of the run's random sources, derived from one seed so every scheme
-/// sees the same reference and the same sensor noise.
-fn reference_seed(seed: u64, dof: u64) -> u64 {
-    seed.wrapping_mul(0x9e37_79b9_7f4a_7c15)
-        .wrapping_add(dof + 1)
-}
-
-/// The per-DOF references of a run.
-pub fn references(scenario: &Scenario, seed: u64) -> [RandomSmoothReference; 2] {
-    [0, 1].map(|d| {
-        RandomSmoothReference::new(
-            scenario.reference_shape(),
-            scenario.duration_s,
-            reference_seed(seed, d),
-        )
-    })
 }
 
 /// What the controller may see of one rig step.
@@ -209,7 +190,7 @@ pub fn run_controller(
     controller: &mut dyn Controller,
     seed: u64,
 ) -> Trace {
-    let refs = references(scenario, seed);
+    let refs = scenario.references(seed);
     run_with_reference(scenario, endoscope, controller, seed, |t| {
         let r = refs.each_ref().map(|r| r.at(t));
         Reference {
@@ -285,12 +266,4 @@ pub fn run_scheme(
 ) -> Trace {
     let mut controller = control::build(scheme, cal, gains);
     run_controller(scenario, endoscope, controller.as_mut(), seed)
-}
-
-/// The endoscope a scenario runs on.
-pub fn endoscope_of(scenario: &Scenario) -> Endoscope {
-    match scenario.batch_seed {
-        Some(b) => Endoscope::from_batch(scenario.endoscope, scenario.tool, b),
-        None => Endoscope::nominal(scenario.endoscope, scenario.tool),
-    }
 }

@@ -131,10 +131,4 @@ pub fn tune(
     (gains, tuned)
 }
 
-/// The gains file shipped with Capstan, produced by `capstan tune`.
-pub const TUNED_GAINS_TOML: &str = include_str!("../../../data/gains.toml");
-
-/// The shipped tuned gains.
-pub fn shipped_gains() -> Result<Gains, String> {
-    Gains::from_toml(TUNED_GAINS_TOML)
-}
+pub use setup::gains::{shipped_gains, TUNED_GAINS_TOML};

@@ -5,7 +5,8 @@
 
 use control::{Reference, Scheme};
 use eval::experiment::calibration_for;
-use eval::run::{endoscope_of, run_with_reference, GuardedRig};
+use eval::run::{run_with_reference, GuardedRig};
+use eval::RigScenario;
 use eval::Scenario;
 
 #[test]
@@ -25,7 +26,7 @@ fn every_scheme_holds_a_resting_reference_without_winding_up() {
                 chi_ref_rate_m_per_s: [0.0; 2],
             };
             let trace =
-                run_with_reference(&scenario, endoscope_of(&scenario), c.as_mut(), 3, |_| rest);
+                run_with_reference(&scenario, scenario.endoscope(), c.as_mut(), 3, |_| rest);
             let late = trace.time_s.iter().position(|&t| t > 5.0).unwrap();
             let worst_in_mm = trace.chi_in_m[late..]
                 .iter()
@@ -83,7 +84,7 @@ fn a_scheme_switched_in_at_rest_brings_the_tip_to_the_reference() {
         (Scheme::Feedback, Scheme::Feedforward),
         (Scheme::Feedforward, Scheme::Mixed),
     ] {
-        let mut rig = GuardedRig::new(&scenario, endoscope_of(&scenario), 4, 0.0);
+        let mut rig = GuardedRig::new(&scenario, scenario.endoscope(), 4, 0.0);
         let mut active = control::build(from, &cal, &gains);
         let mut tip_at_switch_mm = 0.0;
         let mut worst_late_mm = 0.0f64;

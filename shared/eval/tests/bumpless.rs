@@ -4,8 +4,9 @@
 
 use control::{Reference, Scheme};
 use eval::experiment::calibration_for;
-use eval::run::{endoscope_of, references, GuardedRig};
+use eval::run::GuardedRig;
 use eval::scenario::Sensing;
+use eval::RigScenario;
 use eval::Scenario;
 
 #[test]
@@ -22,7 +23,7 @@ fn switches_are_bumpless(scenario: &Scenario) {
     let cal = calibration_for(scenario).unwrap();
     let gains = eval::tune::shipped_gains().unwrap();
     let dt = scenario.control_period_s;
-    let refs = references(scenario, 5);
+    let refs = scenario.references(5);
     let reference = |t: f64| {
         let r = refs.each_ref().map(|r| r.at(t));
         Reference {
@@ -32,7 +33,7 @@ fn switches_are_bumpless(scenario: &Scenario) {
     };
     for from in Scheme::ALL {
         for to in Scheme::ALL.into_iter().filter(|&s| s != from) {
-            let mut rig = GuardedRig::new(scenario, endoscope_of(scenario), 5, 0.0);
+            let mut rig = GuardedRig::new(scenario, scenario.endoscope(), 5, 0.0);
             let mut active = control::build(from, &cal, &gains);
             for _ in 0..3000 {
                 rig.step(active.as_mut(), reference);

@@ -94,11 +94,11 @@ fn says_where(error: &str, keys: &[String]) -> bool {
 
 /// Runs `cases` mutations of `text` through `parse` on both cores;
 /// returns (accepted, rejected).
-fn fuzz<T: PartialEq + std::fmt::Debug>(
+fn fuzz<T: PartialEq + std::fmt::Debug, E: std::fmt::Display + std::fmt::Debug>(
     text: &str,
     cases: u64,
     seed: u64,
-    parse: impl Fn(&str) -> Result<T, String> + Sync,
+    parse: impl Fn(&str) -> Result<T, E> + Sync,
     round_trip: impl Fn(&T) -> String + Sync,
 ) -> (u64, u64) {
     let threads = 2;
@@ -115,12 +115,16 @@ fn fuzz<T: PartialEq + std::fmt::Debug>(
                         match parse(&input) {
                             Ok(value) => {
                                 accepted += 1;
-                                let again = parse(&round_trip(&value));
-                                assert_eq!(again.as_ref(), Ok(&value), "round trip of:\n{input}");
+                                match parse(&round_trip(&value)) {
+                                    Ok(again) => {
+                                        assert_eq!(again, value, "round trip of:\n{input}")
+                                    }
+                                    Err(e) => panic!("round trip of:\n{input}: {e}"),
+                                }
                             }
                             Err(e) => {
                                 rejected += 1;
-                                assert!(says_where(&e, keys), "{e:?} for:\n{input}");
+                                assert!(says_where(&e.to_string(), keys), "{e:?} for:\n{input}");
                             }
                         }
                     }
@@ -147,7 +151,7 @@ fn a_million_mutated_configuration_files_never_panic_and_every_rejection_says_wh
     let limits = toml::to_string(&guard::Limits::default()).unwrap();
     let parse_limits = |text: &str| -> Result<guard::Limits, String> {
         let l: guard::Limits = toml::from_str(text).map_err(|e| format!("limits: {e}"))?;
-        l.validate()?;
+        l.validate().map_err(|e| e.to_string())?;
         Ok(l)
     };
     let (accepted, rejected) = fuzz(&limits, 290_000, 2, parse_limits, |l| {

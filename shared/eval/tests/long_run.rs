@@ -6,8 +6,9 @@
 use control::Scheme;
 use eval::experiment::calibration_for;
 use eval::metrics::metrics;
-use eval::run::{endoscope_of, run_scheme, Trace};
+use eval::run::{run_scheme, Trace};
 use eval::scenario::Change;
+use eval::RigScenario;
 use eval::Scenario;
 
 const CYCLE_S: f64 = 40.0;
@@ -52,7 +53,7 @@ fn no_scheme_drifts_over_six_cycles_of_the_schedule() {
     let cal = calibration_for(&scenario).unwrap();
     let gains = eval::tune::shipped_gains().unwrap();
     for scheme in Scheme::ALL {
-        let trace = run_scheme(&scenario, endoscope_of(&scenario), &cal, &gains, scheme, 1);
+        let trace = run_scheme(&scenario, scenario.endoscope(), &cal, &gains, scheme, 1);
         let m = metrics(&trace, &scenario.change_onsets_s());
         let first = window_mse(&trace, 0.0, CYCLE_S);
         let last = window_mse(&trace, scenario.duration_s - CYCLE_S, scenario.duration_s);

@@ -3,7 +3,8 @@
 
 use control::{Reference, Scheme};
 use eval::experiment::calibration_for;
-use eval::run::{endoscope_of, run_with_reference};
+use eval::run::run_with_reference;
+use eval::RigScenario;
 use eval::Scenario;
 
 fn fixed(phi_l_deg: f64) -> Scenario {
@@ -30,7 +31,7 @@ fn track(scheme: Scheme, phi_l_deg: f64) -> (f64, f64) {
     let cal = calibration_for(&s).unwrap();
     let gains = eval::tune::shipped_gains().unwrap();
     let mut c = control::build(scheme, &cal, &gains);
-    let t = run_with_reference(&s, endoscope_of(&s), c.as_mut(), 3, sine);
+    let t = run_with_reference(&s, s.endoscope(), c.as_mut(), 3, sine);
     let rows: Vec<usize> = (0..t.time_s.len()).filter(|&i| t.time_s[i] > 5.0).collect();
     let rms = |f: &dyn Fn(usize) -> f64| {
         (rows.iter().map(|&i| f(i).powi(2)).sum::<f64>() / rows.len() as f64).sqrt() * 1e3

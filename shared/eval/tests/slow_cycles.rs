@@ -14,6 +14,7 @@ use control::{
 };
 use eval::experiment::calibration_for;
 use eval::metrics::metrics;
+use eval::RigScenario;
 use eval::Scenario;
 
 /// Runs `inner` on the plant cycles `runs` picks (given the cycle's
@@ -57,7 +58,7 @@ fn mse_paced<F: FnMut(&Reference) -> bool + Send>(pace: impl Fn() -> F) -> Vec<(
     let scenario = Scenario::paper();
     let cal = calibration_for(&scenario).unwrap();
     let gains = eval::tune::shipped_gains().unwrap();
-    let endoscope = eval::run::endoscope_of(&scenario);
+    let endoscope = scenario.endoscope();
     let onsets = scenario.change_onsets_s();
     Scheme::ALL
         .into_iter()

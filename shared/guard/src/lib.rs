@@ -55,7 +55,7 @@ impl Default for Limits {
 
 impl Limits {
     /// Checks the limits themselves; the error names the field.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), LimitsError> {
         let fields = [
             ("position_min_m", self.position_min_m),
             ("position_max_m", self.position_max_m),
@@ -64,22 +64,48 @@ impl Limits {
             ("command_timeout_s", self.command_timeout_s),
         ];
         if let Some((name, v)) = fields.iter().find(|(_, v)| !v.is_finite()) {
-            return Err(format!("limits.{name} = {v}: must be finite"));
+            return Err(LimitsError::NotFinite {
+                field: name,
+                value: *v,
+            });
         }
         if self.position_min_m >= self.position_max_m {
-            return Err("limits.position_min_m: must be below position_max_m".into());
+            return Err(LimitsError::EmptyTravel);
         }
         if self.tension_ff_max_n < 0.0 {
-            return Err("limits.tension_ff_max_n: must not be negative".into());
+            return Err(LimitsError::NotPositive {
+                field: "tension_ff_max_n",
+                zero_allowed: true,
+            });
         }
         if self.max_speed_m_per_s <= 0.0 {
-            return Err("limits.max_speed_m_per_s: must be positive".into());
+            return Err(LimitsError::NotPositive {
+                field: "max_speed_m_per_s",
+                zero_allowed: false,
+            });
         }
         if self.command_timeout_s <= 0.0 {
-            return Err("limits.command_timeout_s: must be positive".into());
+            return Err(LimitsError::NotPositive {
+                field: "command_timeout_s",
+                zero_allowed: false,
+            });
         }
         Ok(())
     }
+}
+
+/// Limits that cannot be enforced, by field.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum LimitsError {
+    #[error("limits.{field} = {value}: must be finite")]
+    NotFinite { field: &'static str, value: f64 },
+    #[error("limits.position_min_m: must be below position_max_m")]
+    EmptyTravel,
+    #[error("limits.{field}: must {}", if *zero_allowed { "not be negative" } else { "be positive" })]
+    NotPositive {
+        field: &'static str,
+        zero_allowed: bool,
+    },
 }
 
 /// Who may command: handed over by request-response at a cycle boundary.
@@ -512,12 +538,20 @@ mod tests {
             position_min_m: 1.0,
             ..Limits::default()
         };
-        assert!(bad.validate().unwrap_err().contains("position_min_m"));
+        assert!(bad
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("position_min_m"));
         let bad = Limits {
             command_timeout_s: 0.0,
             ..Limits::default()
         };
-        assert!(bad.validate().unwrap_err().contains("command_timeout_s"));
+        assert!(bad
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("command_timeout_s"));
         assert!(Limits::default().validate().is_ok());
     }
 

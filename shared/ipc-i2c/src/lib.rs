@@ -38,8 +38,8 @@ pub struct IpcI2c {
 }
 
 impl IpcI2c {
-    pub fn open(node: &Node<ipc::Service>, timeout: Duration) -> Result<Self, String> {
-        let client = msgs::client::<I2cRequest, I2cResponse>(node, msgs::service::SIM_I2C)?;
+    pub fn open(node: &Node<ipc::Service>, timeout: Duration) -> Result<Self, msgs::PortError> {
+        let client = msgs::client(node, msgs::service::SIM_I2C)?;
         let wake = msgs::notifier(node, msgs::service::SIM_I2C_REQUEST)?;
         Ok(Self {
             client,

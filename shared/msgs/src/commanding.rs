@@ -2,7 +2,7 @@
 //! calibration bench, a fault injector): `motor/state` and its event in,
 //! `motor/command` and its event out, and the `motor/lease` client.
 
-use crate::{client, listener, notifier, publisher, service, subscriber};
+use crate::{client, listener, notifier, publisher, service, subscriber, PortError};
 use crate::{
     AxisMode, Header, LeaseGrant, LeaseRequest, MotorAxisCommand, MotorCommand, MotorState,
 };
@@ -21,11 +21,27 @@ pub struct CommandPorts {
     pub lease: Client<Ipc, LeaseRequest, (), LeaseGrant, ()>,
 }
 
+/// Why the lease was not had.
+#[derive(Debug, thiserror::Error)]
+pub enum LeaseError {
+    #[error("motor/lease request: {0}")]
+    Request(String),
+    #[error("motor/lease: {0}")]
+    Receive(String),
+    #[error("motor-io granted the lease to instance {0}")]
+    GrantedToOther(u64),
+    #[error("motor-io did not grant the lease in time: is it running?")]
+    Timeout,
+    /// The caller's own check ended the wait (its message).
+    #[error("{0}")]
+    Ended(String),
+}
+
 /// A lease request on its way; `motor-io` answers at its next cycle.
 pub type PendingLease = PendingResponse<Ipc, LeaseRequest, (), LeaseGrant, ()>;
 
 impl CommandPorts {
-    pub fn open(node: &Node<Ipc>) -> Result<Self, String> {
+    pub fn open(node: &Node<Ipc>) -> Result<Self, PortError> {
         Ok(Self {
             states: subscriber(node, service::MOTOR_STATE)?,
             state_ready: listener(node, service::MOTOR_STATE_READY)?,
@@ -36,38 +52,35 @@ impl CommandPorts {
     }
 
     /// Asks `motor-io` for the lease for `instance_id`.
-    pub fn ask_lease(&self, instance_id: u64) -> Result<PendingLease, String> {
+    pub fn ask_lease(&self, instance_id: u64) -> Result<PendingLease, LeaseError> {
         self.lease
             .send_copy(LeaseRequest { instance_id })
-            .map_err(|e| format!("motor/lease request: {e:?}"))
+            .map_err(|e| LeaseError::Request(format!("{e:?}")))
     }
 
     /// Asks for the lease and waits for `motor-io`'s grant until
     /// `deadline`, calling `alive` between polls (its error ends the wait:
     /// a service died, or this process was told to stop); the epoch.
-    pub fn take_lease(
+    pub fn take_lease<E: std::fmt::Display>(
         &self,
         instance_id: u64,
         deadline: std::time::Instant,
-        mut alive: impl FnMut() -> Result<(), String>,
-    ) -> Result<u64, String> {
+        mut alive: impl FnMut() -> Result<(), E>,
+    ) -> Result<u64, LeaseError> {
         let pending = self.ask_lease(instance_id)?;
         loop {
-            alive()?;
+            alive().map_err(|e| LeaseError::Ended(e.to_string()))?;
             if let Some(grant) = pending
                 .receive()
-                .map_err(|e| format!("motor/lease: {e:?}"))?
+                .map_err(|e| LeaseError::Receive(format!("{e:?}")))?
             {
                 if grant.instance_id == instance_id {
                     return Ok(grant.lease_epoch);
                 }
-                return Err(format!(
-                    "motor-io granted the lease to instance {}",
-                    grant.instance_id
-                ));
+                return Err(LeaseError::GrantedToOther(grant.instance_id));
             }
             if std::time::Instant::now() > deadline {
-                return Err("motor-io did not grant the lease in time: is it running?".into());
+                return Err(LeaseError::Timeout);
             }
             std::thread::sleep(std::time::Duration::from_millis(1));
         }

@@ -92,15 +92,14 @@ impl SimFault {
 
     /// The fault `r` asks for, on a rig with `modules` ADS modules; the
     /// error names the field that is wrong.
-    pub fn from_request(r: &FaultRequest, modules: u8) -> Result<Self, String> {
+    pub fn from_request(r: &FaultRequest, modules: u8) -> Result<Self, FaultRequestError> {
         match r.target {
             FaultRequest::IMU => {
                 if r.module >= modules {
-                    return Err(format!(
-                        "module {}: expected 0-{} (tip, base, proximal)",
-                        r.module,
-                        modules.saturating_sub(1)
-                    ));
+                    return Err(FaultRequestError::Module {
+                        module: r.module,
+                        last: modules.saturating_sub(1),
+                    });
                 }
                 let fault = match (r.kind, r.per_mille) {
                     (0, _) => ImuFault::Healthy,
@@ -108,8 +107,8 @@ impl SimFault {
                     (2, _) => ImuFault::Frozen,
                     (3, _) => ImuFault::Saturated,
                     (4, p @ 0..=1000) => ImuFault::Nacks { per_mille: p },
-                    (4, p) => return Err(format!("per_mille {p}: expected 0-1000")),
-                    (k, _) => return Err(format!("kind {k}: expected 0-4")),
+                    (4, p) => return Err(FaultRequestError::PerMille(p)),
+                    (k, _) => return Err(FaultRequestError::Kind(k)),
                 };
                 Ok(Self::Imu {
                     module: r.module,
@@ -118,11 +117,26 @@ impl SimFault {
             }
             FaultRequest::SERIAL => match r.for_ms {
                 1..=MAX_UNPLUGGED_MS => Ok(Self::SerialUnplugged { for_ms: r.for_ms }),
-                ms => Err(format!("for_ms {ms}: expected 1-{MAX_UNPLUGGED_MS}")),
+                ms => Err(FaultRequestError::ForMs(ms)),
             },
-            t => Err(format!("target {t}: expected 0 (IMU) or 1 (serial)")),
+            t => Err(FaultRequestError::Target(t)),
         }
     }
+}
+
+/// A [`FaultRequest`] field out of its range, by name.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum FaultRequestError {
+    #[error("module {module}: expected 0-{last} (tip, base, proximal)")]
+    Module { module: u8, last: u8 },
+    #[error("per_mille {0}: expected 0-1000")]
+    PerMille(u16),
+    #[error("kind {0}: expected 0-4")]
+    Kind(u8),
+    #[error("for_ms {0}: expected 1-{MAX_UNPLUGGED_MS}")]
+    ForMs(u32),
+    #[error("target {0}: expected 0 (IMU) or 1 (serial)")]
+    Target(u8),
 }
 
 #[cfg(test)]
@@ -149,7 +163,7 @@ mod tests {
 
     #[test]
     fn a_wrong_request_names_its_field() {
-        let e = |r: FaultRequest| SimFault::from_request(&r, 3).unwrap_err();
+        let e = |r: FaultRequest| SimFault::from_request(&r, 3).unwrap_err().to_string();
         let imu = SimFault::Imu {
             module: 0,
             fault: ImuFault::Frozen,

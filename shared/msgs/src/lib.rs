@@ -13,7 +13,14 @@ use serde::{Deserialize, Serialize};
 
 pub mod commanding;
 pub mod fault;
+pub mod graph;
 pub mod run;
+pub mod topic;
+
+pub use topic::{
+    client, listener, notifier, open_event, open_request_response, open_topic, publisher, server,
+    subscriber, topic_builder, Event, PortError, Qos, RequestResponse, Topic,
+};
 
 /// Bending DOFs driven at once.
 pub const DOFS: usize = 2;
@@ -202,6 +209,11 @@ impl SwitchReply {
     pub const NEEDS_SENSING: u8 = 2;
 }
 
+/// A name [`InstanceName::parse`] refused.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("instance name {0:?}: expected 1-16 characters of a-z, 0-9, '-', '_'")]
+pub struct InstanceNameError(pub String);
+
 /// A controller instance's name (`--instance`): 1-16 characters of
 /// `a-z 0-9 - _`, fixed-size so it crosses shared memory.
 #[derive(Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
@@ -209,12 +221,10 @@ impl SwitchReply {
 pub struct InstanceName([u8; 16]);
 
 impl InstanceName {
-    pub fn parse(name: &str) -> Result<Self, String> {
+    pub fn parse(name: &str) -> Result<Self, InstanceNameError> {
         let valid = |c: char| c.is_ascii_lowercase() || c.is_ascii_digit() || c == '-' || c == '_';
         if name.is_empty() || name.len() > 16 || !name.chars().all(valid) {
-            return Err(format!(
-                "instance name {name:?}: expected 1-16 characters of a-z, 0-9, '-', '_'"
-            ));
+            return Err(InstanceNameError(name.into()));
         }
         let mut bytes = [0u8; 16];
         bytes[..name.len()].copy_from_slice(name.as_bytes());
@@ -484,141 +494,71 @@ pub struct RunStart {
     pub epoch_ns: u64,
 }
 
-/// Service names, all in one place.
+/// Every service of the system, typed: topics with their payload, events,
+/// and request-response services with their request and response.
 pub mod service {
-    pub const MOTOR_STATE: &str = "capstan/motor/state";
-    pub const MOTOR_COMMAND: &str = "capstan/motor/command";
-    /// Request-response: who may command the motors.
-    pub const MOTOR_LEASE: &str = "capstan/motor/lease";
-    pub const REFERENCE: &str = "capstan/reference";
-    pub const ADS_SHAPE: &str = "capstan/ads/shape";
-    pub const ADS_IMU: &str = "capstan/ads/imu";
-    pub const CONFIG_STATE: &str = "capstan/config/state";
-    pub const CONFIG_CHANGE: &str = "capstan/config/change";
-    pub const CONTROLLER_STATUS: &str = "capstan/controller/status";
-    /// Request-response: switch the running scheme.
-    pub const CONTROLLER_SWITCH: &str = "capstan/controller/switch";
-    pub const TRUTH: &str = "capstan/truth/state";
-    pub const BENCH_READING: &str = "capstan/bench/reading";
-    pub const EXPERIMENT_RUN: &str = "capstan/experiment/run";
-    /// Event: `motor-io` published a `motor/state` sample. The controller
-    /// sleeps on it, so each cycle starts when the board's frame arrives.
-    pub const MOTOR_STATE_READY: &str = "capstan/motor/state/ready";
-    /// Request-response: the simulated rig's I2C bus (the ADS modules).
-    pub const SIM_I2C: &str = "capstan/sim/i2c";
-    /// Event: an `sim/i2c` request is waiting.
-    pub const SIM_I2C_REQUEST: &str = "capstan/sim/i2c/request";
-    /// Request-response: inject a fault into the simulated rig.
-    pub const SIM_FAULT: &str = "capstan/sim/fault";
-    /// Event: a controller published a `motor/command` sample. `motor-io`
-    /// waits on it to send the answer to a state in the same board cycle.
-    pub const MOTOR_COMMAND_READY: &str = "capstan/motor/command/ready";
+    use crate::topic::{Event, RequestResponse, Topic};
+    use crate::*;
 
-    /// Every publish-subscribe topic, for the logger and `capstan status`.
-    pub const TOPICS: [&str; 10] = [
-        MOTOR_STATE,
-        MOTOR_COMMAND,
-        REFERENCE,
-        ADS_SHAPE,
-        ADS_IMU,
-        CONFIG_STATE,
-        CONTROLLER_STATUS,
-        TRUTH,
-        BENCH_READING,
-        EXPERIMENT_RUN,
-    ];
-}
+    /// The system's publish-subscribe topics, each listed once: the
+    /// constants, [`TOPICS`] and [`visit_topics`] all come from here.
+    macro_rules! topics {
+        ($($(#[$doc:meta])* $name:ident: $payload:ty = $path:literal;)*) => {
+            $($(#[$doc])* pub const $name: Topic<$payload> = Topic::new($path);)*
 
-/// The builder of a publish-subscribe topic with the project's QoS, so
-/// every process asks for the same settings and none is refused for a
-/// mismatch.
-pub fn topic_builder<T: std::fmt::Debug + ZeroCopySend>(
-    node: &iceoryx2::node::Node<iceoryx2::service::ipc::Service>,
-    name: &str,
-) -> Result<
-    iceoryx2::service::builder::publish_subscribe::Builder<T, (), iceoryx2::service::ipc::Service>,
-    String,
-> {
-    let service_name: iceoryx2::service::service_name::ServiceName = name
-        .try_into()
-        .map_err(|e| format!("service name {name:?}: {e:?}"))?;
-    Ok(node
-        .service_builder(&service_name)
-        .publish_subscribe::<T>()
-        .max_publishers(qos::MAX_PUBLISHERS)
-        .max_subscribers(qos::MAX_SUBSCRIBERS)
-        .history_size(qos::HISTORY)
-        .subscriber_max_buffer_size(qos::SUBSCRIBER_BUFFER))
-}
+            /// Every publish-subscribe topic's name, for the logger and
+            /// `capstan status`.
+            pub const TOPICS: &[&str] = &[$($path),*];
 
-/// Opens (or creates) a publish-subscribe topic with the project's QoS.
-pub fn open_topic<T: std::fmt::Debug + ZeroCopySend>(
-    node: &iceoryx2::node::Node<iceoryx2::service::ipc::Service>,
-    name: &str,
-) -> Result<
-    iceoryx2::service::port_factory::publish_subscribe::PortFactory<
-        iceoryx2::service::ipc::Service,
-        T,
-        (),
-    >,
-    String,
-> {
-    topic_builder::<T>(node, name)?
-        .open_or_create()
-        .map_err(|e| format!("topic {name}: {e:?}"))
-}
+            /// Calls `visit` with every topic, typed.
+            pub fn visit_topics<V: VisitTopic>(visit: &mut V) {
+                $(visit.topic($name);)*
+            }
+        };
+    }
 
-type Ipc = iceoryx2::service::ipc::Service;
+    /// What to do with each topic, for [`visit_topics`].
+    pub trait VisitTopic {
+        fn topic<T: Stamped>(&mut self, topic: Topic<T>);
+    }
 
-/// A subscriber to topic `name`; errors name the topic.
-pub fn subscriber<T: std::fmt::Debug + ZeroCopySend>(
-    node: &iceoryx2::node::Node<Ipc>,
-    name: &str,
-) -> Result<iceoryx2::port::subscriber::Subscriber<Ipc, T, ()>, String> {
-    open_topic::<T>(node, name)?
-        .subscriber_builder()
-        .create()
-        .map_err(|e| format!("subscriber to {name}: {e:?}"))
-}
+    topics! {
+        MOTOR_STATE: MotorState = "capstan/motor/state";
+        MOTOR_COMMAND: MotorCommand = "capstan/motor/command";
+        REFERENCE: Reference = "capstan/reference";
+        ADS_SHAPE: AdsShape = "capstan/ads/shape";
+        ADS_IMU: AdsImu = "capstan/ads/imu";
+        CONFIG_STATE: ConfigState = "capstan/config/state";
+        CONTROLLER_STATUS: ControllerStatus = "capstan/controller/status";
+        /// The simulator's ground truth, for evaluation only.
+        TRUTH: Truth = "capstan/truth/state";
+        BENCH_READING: BenchReading = "capstan/bench/reading";
+        EXPERIMENT_RUN: RunStart = "capstan/experiment/run";
+    }
 
-/// A publisher on topic `name`; errors name the topic.
-pub fn publisher<T: std::fmt::Debug + ZeroCopySend>(
-    node: &iceoryx2::node::Node<Ipc>,
-    name: &str,
-) -> Result<iceoryx2::port::publisher::Publisher<Ipc, T, ()>, String> {
-    open_topic::<T>(node, name)?
-        .publisher_builder()
-        .create()
-        .map_err(|e| format!("publisher on {name}: {e:?}"))
-}
+    /// Who may command the motors.
+    pub const MOTOR_LEASE: RequestResponse<LeaseRequest, LeaseGrant> =
+        RequestResponse::new("capstan/motor/lease");
+    /// Switch the running scheme.
+    pub const CONTROLLER_SWITCH: RequestResponse<SwitchRequest, SwitchReply> =
+        RequestResponse::new("capstan/controller/switch");
+    /// The simulated rig's I2C bus (the ADS modules).
+    pub const SIM_I2C: RequestResponse<I2cRequest, I2cResponse> =
+        RequestResponse::new("capstan/sim/i2c");
+    /// Inject a fault into the simulated rig.
+    pub const SIM_FAULT: RequestResponse<fault::FaultRequest, fault::FaultReply> =
+        RequestResponse::new("capstan/sim/fault");
 
-/// Opens (or creates) a request-response service with the project's QoS.
-pub fn open_request_response<Req, Resp>(
-    node: &iceoryx2::node::Node<iceoryx2::service::ipc::Service>,
-    name: &str,
-) -> Result<
-    iceoryx2::service::port_factory::request_response::PortFactory<
-        iceoryx2::service::ipc::Service,
-        Req,
-        (),
-        Resp,
-        (),
-    >,
-    String,
->
-where
-    Req: std::fmt::Debug + ZeroCopySend,
-    Resp: std::fmt::Debug + ZeroCopySend,
-{
-    let service_name: iceoryx2::service::service_name::ServiceName = name
-        .try_into()
-        .map_err(|e| format!("service name {name:?}: {e:?}"))?;
-    node.service_builder(&service_name)
-        .request_response::<Req, Resp>()
-        .max_servers(qos::MAX_SERVERS)
-        .max_clients(qos::MAX_CLIENTS)
-        .open_or_create()
-        .map_err(|e| format!("service {name}: {e:?}"))
+    /// A configuration change began or settled ([`crate::config_change`]).
+    pub const CONFIG_CHANGE: Event = Event::new("capstan/config/change");
+    /// `motor-io` published a `motor/state` sample. The controller sleeps on
+    /// it, so each cycle starts when the board's frame arrives.
+    pub const MOTOR_STATE_READY: Event = Event::new("capstan/motor/state/ready");
+    /// A `sim/i2c` request is waiting.
+    pub const SIM_I2C_REQUEST: Event = Event::new("capstan/sim/i2c/request");
+    /// A controller published a `motor/command` sample. `motor-io` waits on
+    /// it to send the answer to a state in the same board cycle.
+    pub const MOTOR_COMMAND_READY: Event = Event::new("capstan/motor/command/ready");
 }
 
 /// The `config/change` event's ids.
@@ -627,75 +567,6 @@ pub mod config_change {
     pub const ONSET: usize = 1;
     /// The tube settled again.
     pub const SETTLED: usize = 2;
-}
-
-/// Opens (or creates) an event service (a wake-up without payload).
-pub fn open_event(
-    node: &iceoryx2::node::Node<iceoryx2::service::ipc::Service>,
-    name: &str,
-) -> Result<
-    iceoryx2::service::port_factory::event::PortFactory<iceoryx2::service::ipc::Service>,
-    String,
-> {
-    let service_name: iceoryx2::service::service_name::ServiceName = name
-        .try_into()
-        .map_err(|e| format!("service name {name:?}: {e:?}"))?;
-    node.service_builder(&service_name)
-        .event()
-        .open_or_create()
-        .map_err(|e| format!("event {name}: {e:?}"))
-}
-
-/// A listener on event `name` (it wakes on the event's notifications).
-pub fn listener(
-    node: &iceoryx2::node::Node<Ipc>,
-    name: &str,
-) -> Result<iceoryx2::port::listener::Listener<Ipc>, String> {
-    open_event(node, name)?
-        .listener_builder()
-        .create()
-        .map_err(|e| format!("listener on {name}: {e:?}"))
-}
-
-/// A notifier on event `name`.
-pub fn notifier(
-    node: &iceoryx2::node::Node<Ipc>,
-    name: &str,
-) -> Result<iceoryx2::port::notifier::Notifier<Ipc>, String> {
-    open_event(node, name)?
-        .notifier_builder()
-        .create()
-        .map_err(|e| format!("notifier on {name}: {e:?}"))
-}
-
-/// A client of request-response service `name`.
-pub fn client<Req, Resp>(
-    node: &iceoryx2::node::Node<Ipc>,
-    name: &str,
-) -> Result<iceoryx2::port::client::Client<Ipc, Req, (), Resp, ()>, String>
-where
-    Req: std::fmt::Debug + ZeroCopySend,
-    Resp: std::fmt::Debug + ZeroCopySend,
-{
-    open_request_response::<Req, Resp>(node, name)?
-        .client_builder()
-        .create()
-        .map_err(|e| format!("client of {name}: {e:?}"))
-}
-
-/// The server of request-response service `name`.
-pub fn server<Req, Resp>(
-    node: &iceoryx2::node::Node<Ipc>,
-    name: &str,
-) -> Result<iceoryx2::port::server::Server<Ipc, Req, (), Resp, ()>, String>
-where
-    Req: std::fmt::Debug + ZeroCopySend,
-    Resp: std::fmt::Debug + ZeroCopySend,
-{
-    open_request_response::<Req, Resp>(node, name)?
-        .server_builder()
-        .create()
-        .map_err(|e| format!("server of {name}: {e:?}"))
 }
 
 /// A message that starts with a [`Header`].

@@ -2,7 +2,7 @@
 //! (the reference, the simulated rig) starts on its `--epoch-ns` and takes
 //! up each later run that `experiment/run` announces.
 
-use crate::{service, subscriber, RunStart};
+use crate::{service, subscriber, PortError, RunStart};
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::service::ipc::Service as Ipc;
 
@@ -12,7 +12,7 @@ pub struct RunFollower {
 }
 
 impl RunFollower {
-    pub fn open(node: &iceoryx2::node::Node<Ipc>, epoch_ns: u64) -> Result<Self, String> {
+    pub fn open(node: &iceoryx2::node::Node<Ipc>, epoch_ns: u64) -> Result<Self, PortError> {
         Ok(Self {
             runs: subscriber(node, service::EXPERIMENT_RUN)?,
             epoch_ns,

@@ -101,7 +101,7 @@ fn instance_names_are_validated_and_hash_to_stable_nonzero_ids() {
     assert_ne!(a.id(), InstanceName::parse("standby").unwrap().id());
     assert_ne!(a.id(), 0);
     for bad in ["", "Main", "a b", "seventeen-chars-x"] {
-        let err = InstanceName::parse(bad).unwrap_err();
+        let err = InstanceName::parse(bad).unwrap_err().to_string();
         assert!(err.contains("instance name"), "{bad:?}: {err}");
     }
     assert_eq!(serde_json::to_string(&a).unwrap(), "\"main\"");

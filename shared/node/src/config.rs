@@ -45,9 +45,29 @@ pub fn load_toml<T: DeserializeOwned>(
 
 /// A command-line number within `[min, max]` (a `clap` value parser);
 /// the error says what was expected.
-pub fn parse_in_range(text: &str, min: f64, max: f64, what: &str) -> Result<f64, String> {
+pub fn parse_in_range(
+    text: &str,
+    min: f64,
+    max: f64,
+    what: &'static str,
+) -> Result<f64, RangeError> {
     match text.parse::<f64>() {
         Ok(v) if v.is_finite() && (min..=max).contains(&v) => Ok(v),
-        _ => Err(format!("{text:?}: expected {what}, {min} to {max}")),
+        _ => Err(RangeError {
+            text: text.into(),
+            what,
+            min,
+            max,
+        }),
     }
+}
+
+/// A command-line number that is not one or is out of its range.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{text:?}: expected {what}, {min} to {max}")]
+pub struct RangeError {
+    pub text: String,
+    pub what: &'static str,
+    pub min: f64,
+    pub max: f64,
 }

@@ -15,25 +15,13 @@ pub mod realtime;
 pub mod signals;
 pub mod systemd;
 
-pub use config::{load_toml, parse_in_range, ConfigError};
+pub use config::{load_toml, parse_in_range, ConfigError, RangeError};
 pub use domain::{Domain, DomainError};
 pub use realtime::{Realtime, RealtimeError};
 pub use systemd::Watchdog;
 
 use iceoryx2::prelude::*;
 use std::path::PathBuf;
-
-/// The processes of a complete system, by the names their nodes take, in
-/// the order they start (under systemd each is `capstan-<name>.service`).
-pub const SYSTEM_PROCESSES: [&str; 7] = [
-    "rig-sim",
-    "motor-io",
-    "ads",
-    "change-detector",
-    "reference",
-    "logger",
-    "controller",
-];
 
 /// The command-line options every service takes.
 #[derive(Debug, Clone, clap::Args)]

@@ -5,52 +5,17 @@ use crate::chain::ChainParams;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
-use std::fmt;
+pub use setup::endoscope::{EndoscopeKind, Tool, MAX_BATCH_SEED};
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, PartialOrd, Ord)]
-#[serde(rename_all = "lowercase")]
-pub enum EndoscopeKind {
-    Gastroscope,
-    Colonoscope,
+/// How a tool in the working channel changes the chain and the bending
+/// section.
+trait ToolPhysics {
+    fn mu_factor(self) -> f64;
+    fn straight_friction_n_per_m(self) -> f64;
+    fn stiffness_factor(self) -> f64;
 }
 
-impl EndoscopeKind {
-    pub const ALL: [EndoscopeKind; 2] = [EndoscopeKind::Gastroscope, EndoscopeKind::Colonoscope];
-
-    /// Insertion-section (sheath) length of the model.
-    pub fn length_m(self) -> f64 {
-        match self {
-            EndoscopeKind::Gastroscope => 1.0,
-            EndoscopeKind::Colonoscope => 1.4,
-        }
-    }
-}
-
-impl fmt::Display for EndoscopeKind {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(match self {
-            EndoscopeKind::Gastroscope => "gastroscope",
-            EndoscopeKind::Colonoscope => "colonoscope",
-        })
-    }
-}
-
-/// A tool in the working channel: it rubs on the tendons' neighbourhood
-/// (more friction) and stiffens the bending section.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, PartialOrd, Ord)]
-#[serde(rename_all = "snake_case")]
-pub enum Tool {
-    /// Biopsy forceps (simulated biopsy).
-    BiopsyForceps,
-    /// Snare (simulated EMR).
-    Snare,
-    /// Electrosurgical knife (simulated ESD).
-    Knife,
-}
-
-impl Tool {
-    pub const ALL: [Tool; 3] = [Tool::BiopsyForceps, Tool::Snare, Tool::Knife];
-
+impl ToolPhysics for Tool {
     fn mu_factor(self) -> f64 {
         match self {
             Tool::BiopsyForceps => 1.03,
@@ -73,16 +38,6 @@ impl Tool {
             Tool::Snare => 1.12,
             Tool::Knife => 1.20,
         }
-    }
-}
-
-impl fmt::Display for Tool {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(match self {
-            Tool::BiopsyForceps => "biopsy_forceps",
-            Tool::Snare => "snare",
-            Tool::Knife => "knife",
-        })
     }
 }
 
@@ -181,10 +136,6 @@ fn with_tool(chain: ChainParams, tool: Tool) -> ChainParams {
         ..chain
     }
 }
-
-/// The largest batch seed: TOML integers are signed 64-bit, and every
-/// subject must be writable into a scenario file to be rerun alone.
-pub const MAX_BATCH_SEED: u64 = i64::MAX as u64;
 
 /// One subject of the study: an endoscope from its own batch.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

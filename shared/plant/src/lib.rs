@@ -9,10 +9,12 @@ pub mod chain;
 pub mod endoscope;
 pub mod motor;
 pub mod rig;
+pub mod scenario;
 pub mod schedule;
 pub mod sensors;
 
 pub use ads::{AdsParams, AdsSample};
 pub use endoscope::{Endoscope, EndoscopeKind, Subject, Tool, MAX_BATCH_SEED};
 pub use rig::{AxisCommand, BenchReading, BoardReading, Rig, RigOutput, Truth};
+pub use scenario::RigScenario;
 pub use schedule::{ConfigChange, ConfigSchedule};

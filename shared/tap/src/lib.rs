@@ -12,7 +12,8 @@ pub use seq::SeqTracker;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
-use msgs::{service, Header, Stamped};
+use msgs::service::{self, VisitTopic};
+use msgs::{Header, Stamped, Topic};
 
 #[derive(Debug, thiserror::Error)]
 pub enum TapError {
@@ -37,6 +38,13 @@ pub struct Received<'a> {
     pub json: &'a [u8],
 }
 
+/// Which nodes have ports on a topic.
+#[derive(Debug, Clone, Default)]
+pub struct PortNodes {
+    pub publishers: Vec<iceoryx2::identifiers::UniqueNodeId>,
+    pub subscribers: Vec<iceoryx2::identifiers::UniqueNodeId>,
+}
+
 /// A subscriber to one topic that hands out its samples as JSON.
 pub trait Tap {
     fn topic(&self) -> &'static str;
@@ -46,6 +54,9 @@ pub trait Tap {
     fn schema_json(&self) -> Vec<u8>;
     /// Publishers connected right now.
     fn publishers(&self) -> usize;
+    /// The nodes that have a publisher and those that have a subscriber on
+    /// the topic now (this tap's own subscriber left out).
+    fn port_nodes(&self) -> PortNodes;
     /// Hands every buffered sample to `f`, oldest first; returns how many.
     fn drain(&mut self, f: &mut dyn FnMut(Received<'_>)) -> Result<usize, TapError>;
 }
@@ -72,6 +83,23 @@ impl<T: Stamped> Tap for Typed<T> {
 
     fn publishers(&self) -> usize {
         self.factory.dynamic_config().number_of_publishers()
+    }
+
+    fn port_nodes(&self) -> PortNodes {
+        let config = self.factory.dynamic_config();
+        let mut nodes = PortNodes::default();
+        config.list_publishers(|p| {
+            nodes.publishers.push(p.node_id);
+            CallbackProgression::Continue
+        });
+        let own = self.subscriber.id();
+        config.list_subscribers(|s| {
+            if s.subscriber_id != own {
+                nodes.subscribers.push(s.node_id);
+            }
+            CallbackProgression::Continue
+        });
+        nodes
     }
 
     fn drain(&mut self, f: &mut dyn FnMut(Received<'_>)) -> Result<usize, TapError> {
@@ -108,14 +136,14 @@ pub enum Open {
 
 fn typed<T: Stamped>(
     node: &Node<ipc::Service>,
-    topic: &'static str,
+    topic: Topic<T>,
     open: Open,
 ) -> Result<Box<dyn Tap>, TapError> {
     let error = |message: String| TapError::Open {
-        topic: topic.into(),
+        topic: topic.name.into(),
         message,
     };
-    let builder = msgs::topic_builder::<T>(node, topic).map_err(error)?;
+    let builder = msgs::topic_builder(node, topic).map_err(|e| error(e.to_string()))?;
     let factory = match open {
         Open::OrCreate => builder
             .open_or_create()
@@ -127,7 +155,7 @@ fn typed<T: Stamped>(
         .create()
         .map_err(|e| error(format!("subscriber: {e:?}")))?;
     Ok(Box::new(Typed {
-        topic,
+        topic: topic.name,
         factory,
         subscriber,
         json: Vec::with_capacity(1024),
@@ -137,7 +165,7 @@ fn typed<T: Stamped>(
 /// What to do with a topic's message type, for [`by_type`].
 trait PerType {
     type Out;
-    fn with<T: Stamped>(self, topic: &'static str) -> Self::Out;
+    fn with<T: Stamped>(self, topic: Topic<T>) -> Self::Out;
 }
 
 /// The full name of `topic`, one of [`service::TOPICS`] (the `capstan/`
@@ -150,23 +178,28 @@ pub fn topic_name(topic: &str) -> Result<&'static str, TapError> {
         .ok_or_else(|| TapError::UnknownTopic(topic.into()))
 }
 
-/// Runs `f` with the message type of `topic` ([`topic_name`]).
+/// Runs `f` with the typed topic named `topic` ([`topic_name`]).
 fn by_type<F: PerType>(topic: &str, f: F) -> Result<F::Out, TapError> {
-    use msgs::*;
+    struct Find<F: PerType> {
+        name: &'static str,
+        f: Option<F>,
+        out: Option<F::Out>,
+    }
+    impl<F: PerType> VisitTopic for Find<F> {
+        fn topic<T: Stamped>(&mut self, topic: Topic<T>) {
+            if topic.name == self.name {
+                self.out = self.f.take().map(|f| f.with(topic));
+            }
+        }
+    }
     let name = topic_name(topic)?;
-    Ok(match name {
-        service::MOTOR_STATE => f.with::<MotorState>(name),
-        service::MOTOR_COMMAND => f.with::<MotorCommand>(name),
-        service::REFERENCE => f.with::<Reference>(name),
-        service::ADS_SHAPE => f.with::<AdsShape>(name),
-        service::ADS_IMU => f.with::<AdsImu>(name),
-        service::CONFIG_STATE => f.with::<ConfigState>(name),
-        service::CONTROLLER_STATUS => f.with::<ControllerStatus>(name),
-        service::TRUTH => f.with::<Truth>(name),
-        service::BENCH_READING => f.with::<BenchReading>(name),
-        service::EXPERIMENT_RUN => f.with::<RunStart>(name),
-        other => return Err(TapError::UnknownTopic(other.into())),
-    })
+    let mut find = Find {
+        name,
+        f: Some(f),
+        out: None,
+    };
+    service::visit_topics(&mut find);
+    find.out.ok_or_else(|| TapError::UnknownTopic(name.into()))
 }
 
 /// A tap on `topic`, one of [`service::TOPICS`].
@@ -174,8 +207,8 @@ pub fn open(node: &Node<ipc::Service>, topic: &str, open: Open) -> Result<Box<dy
     struct OpenTap<'a>(&'a Node<ipc::Service>, Open);
     impl PerType for OpenTap<'_> {
         type Out = Result<Box<dyn Tap>, TapError>;
-        fn with<T: Stamped>(self, topic: &'static str) -> Self::Out {
-            typed::<T>(self.0, topic, self.1)
+        fn with<T: Stamped>(self, topic: Topic<T>) -> Self::Out {
+            typed(self.0, topic, self.1)
         }
     }
     by_type(topic, OpenTap(node, open))?
@@ -226,13 +259,15 @@ pub fn sink(node: &Node<ipc::Service>, topic: &str) -> Result<Box<dyn Sink>, Tap
     struct OpenSink<'a>(&'a Node<ipc::Service>);
     impl PerType for OpenSink<'_> {
         type Out = Result<Box<dyn Sink>, TapError>;
-        fn with<T: Stamped>(self, topic: &'static str) -> Self::Out {
-            let publisher =
-                msgs::publisher::<T>(self.0, topic).map_err(|message| TapError::Open {
-                    topic: topic.into(),
-                    message,
-                })?;
-            Ok(Box::new(TypedSink { topic, publisher }))
+        fn with<T: Stamped>(self, topic: Topic<T>) -> Self::Out {
+            let publisher = msgs::publisher(self.0, topic).map_err(|e| TapError::Open {
+                topic: topic.name.into(),
+                message: e.to_string(),
+            })?;
+            Ok(Box::new(TypedSink {
+                topic: topic.name,
+                publisher,
+            }))
         }
     }
     by_type(topic, OpenSink(node))?

@@ -9,7 +9,7 @@ fn a_sample_sent_as_json_comes_back_with_its_stamps_moved() {
     let node = node::open_node(&domain, "test-sink").unwrap();
     let mut tap = tap::open(&node, "config/state", Open::OrCreate).unwrap();
     let mut sink = tap::sink(&node, "capstan/config/state").unwrap();
-    assert_eq!(sink.topic(), msgs::service::CONFIG_STATE);
+    assert_eq!(sink.topic(), msgs::service::CONFIG_STATE.name);
     let logged = msgs::ConfigState {
         header: msgs::Header {
             seq: 9,

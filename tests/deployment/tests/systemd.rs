@@ -11,7 +11,7 @@
 //! samples, each survived without a restart; a full log disk stops nothing.
 
 use deployment::Container;
-use node::SYSTEM_PROCESSES;
+use msgs::graph::process_names;
 use std::time::Duration;
 
 fn unit(service: &str) -> String {
@@ -79,7 +79,7 @@ fn deployed_under_systemd_it_comes_up_tracks_and_survives_every_service_failing(
     let c = Container::install_and_boot("deploy", "sim");
     c.wait_until("capstan.target active", Duration::from_secs(60), || {
         c.property("capstan.target", "ActiveState") == "active"
-            && SYSTEM_PROCESSES.iter().all(|s| active(&c, s))
+            && process_names().all(|s| active(&c, s))
     });
     units_verify_clean_and_are_confined(&c);
 
@@ -101,7 +101,7 @@ fn deployed_under_systemd_it_comes_up_tracks_and_survives_every_service_failing(
 /// (printed) is 4.5 ("OK") or lower.
 fn units_verify_clean_and_are_confined(c: &Container) {
     let units: Vec<String> = std::iter::once("capstan.target".to_string())
-        .chain(SYSTEM_PROCESSES.iter().map(|s| unit(s)))
+        .chain(process_names().map(unit))
         .map(|u| format!("/usr/lib/systemd/system/{u}"))
         .collect();
     let mut verify = vec!["systemd-analyze", "verify"];
@@ -112,7 +112,7 @@ fn units_verify_clean_and_are_confined(c: &Container) {
         out.status.success() && complaints.trim().is_empty(),
         "systemd-analyze verify: {complaints}"
     );
-    for s in SYSTEM_PROCESSES {
+    for s in process_names() {
         let path = format!("/usr/lib/systemd/system/{}", unit(s));
         let out = c.exec(&[
             "systemd-analyze",
@@ -134,7 +134,7 @@ fn units_verify_clean_and_are_confined(c: &Container) {
 /// must not trip over it). Returns when the controller was silenced.
 fn survives_every_service_killed(c: &Container) -> Vec<Silenced> {
     let mut silenced = vec![];
-    for s in SYSTEM_PROCESSES {
+    for s in process_names() {
         let before = restarts(c, s);
         if s == "controller" {
             silenced.push(Silenced::new("the killed controller"));
@@ -237,7 +237,7 @@ fn wait_for_journal(c: &Container, service: &str, needle: &str, before: usize, w
 
 /// Every service's restart count.
 fn all_restarts(c: &Container) -> Vec<u64> {
-    SYSTEM_PROCESSES.iter().map(|s| restarts(c, s)).collect()
+    process_names().map(|s| restarts(c, s)).collect()
 }
 
 /// The motor board's serial cable pulled for 1 s: motor-io reopens the
@@ -389,9 +389,9 @@ impl MotorLog {
                         h["seq"].as_u64().unwrap(),
                     )
                 };
-                if m.topic == msgs::service::MOTOR_COMMAND {
+                if m.topic == msgs::service::MOTOR_COMMAND.name {
                     commands.push(stamp(&json()));
-                } else if m.topic == msgs::service::MOTOR_STATE {
+                } else if m.topic == msgs::service::MOTOR_STATE.name {
                     let j = json();
                     let holding =
                         j["io_flags"].as_u64().unwrap() & u64::from(msgs::MotorState::HOLDING) != 0;

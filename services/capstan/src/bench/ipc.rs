@@ -176,10 +176,8 @@ fn measure(transport: Transport, args: &IpcArgs) -> Result<TransportReport> {
     let stamps = match transport {
         Transport::Iceoryx2Event | Transport::Iceoryx2Poll => {
             let node = node::open_node(&node::Domain::new(&domain)?, "bench-receiver")?;
-            let sub = msgs::subscriber::<msgs::MotorState>(&node, msgs::service::MOTOR_STATE)
-                .map_err(anyhow::Error::msg)?;
-            let wake = msgs::listener(&node, msgs::service::MOTOR_STATE_READY)
-                .map_err(anyhow::Error::msg)?;
+            let sub = msgs::subscriber::<msgs::MotorState>(&node, msgs::service::MOTOR_STATE)?;
+            let wake = msgs::listener(&node, msgs::service::MOTOR_STATE_READY)?;
             let child = peer.spawn(Stdio::null())?;
             let poll = transport == Transport::Iceoryx2Poll;
             receive_iceoryx2(&sub, &wake, poll, child, total, timeout)?
@@ -355,10 +353,8 @@ pub fn peer(args: &PeerArgs) -> Result<()> {
     let mut send: Box<dyn FnMut(u64) -> Result<()>> = match args.transport {
         Transport::Iceoryx2Event | Transport::Iceoryx2Poll => {
             let node = node::open_node(&node::Domain::new(&args.domain)?, "bench-sender")?;
-            let publisher = msgs::publisher::<msgs::MotorState>(&node, msgs::service::MOTOR_STATE)
-                .map_err(anyhow::Error::msg)?;
-            let notifier = msgs::notifier(&node, msgs::service::MOTOR_STATE_READY)
-                .map_err(anyhow::Error::msg)?;
+            let publisher = msgs::publisher::<msgs::MotorState>(&node, msgs::service::MOTOR_STATE)?;
+            let notifier = msgs::notifier(&node, msgs::service::MOTOR_STATE_READY)?;
             let notify = args.transport == Transport::Iceoryx2Event;
             // Give the receiver's subscriber time to connect.
             std::thread::sleep(Duration::from_millis(200));

@@ -79,8 +79,7 @@ impl LiveRun {
         };
         let spec = live::spec(domain, &args, Some(system::run_dir(domain).join("logs")));
         let node = live::observer(&live::own_domain(domain)?, "capstan-bench")?;
-        let states =
-            msgs::subscriber(&node, msgs::service::MOTOR_STATE).map_err(anyhow::Error::msg)?;
+        let states = msgs::subscriber(&node, msgs::service::MOTOR_STATE)?;
         let mut system = System::start(&spec)?;
         live::wait_until_commanding(Some(&mut system), &node)?;
         Ok(Self {

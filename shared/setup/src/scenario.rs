@@ -1,8 +1,10 @@
 //! The experiment protocol as data. Units at this edge are mm, degrees and
 //! seconds, and every field says which.
 
-use control::reference::ReferenceShape;
-use plant::{AdsParams, ConfigChange, ConfigSchedule, EndoscopeKind, Tool};
+use crate::endoscope::{EndoscopeKind, Tool, MAX_BATCH_SEED};
+use crate::SetupError;
+use control::reference::{RandomSmoothReference, ReferenceShape};
+use control::FieldError;
 use serde::{Deserialize, Serialize};
 use std::ops::RangeInclusive;
 
@@ -182,40 +184,41 @@ impl Scenario {
 
     /// The scenario in the file at `path`, or the paper's protocol without
     /// one; errors name the file and the field.
-    pub fn load(path: Option<&std::path::Path>) -> Result<Self, String> {
+    pub fn load(path: Option<&std::path::Path>) -> Result<Self, SetupError> {
         let Some(path) = path else {
             return Ok(Self::paper());
         };
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| format!("reading scenario file {}: {e}", path.display()))?;
-        Self::from_toml(&text).map_err(|e| format!("{}: {e}", path.display()))
+        let text = crate::read_file("scenario file", path)?;
+        Self::from_toml(&text).map_err(|e| SetupError::from(e).in_file(path))
     }
 
     /// Parses and validates a scenario file; errors name the field.
-    pub fn from_toml(text: &str) -> Result<Self, String> {
-        let s: Scenario = toml::from_str(text).map_err(|e| format!("scenario: {e}"))?;
+    pub fn from_toml(text: &str) -> Result<Self, FieldError> {
+        let s: Scenario = toml::from_str(text)
+            .map_err(|e| FieldError::Parse(e.to_string()).within("scenario"))?;
         s.validate()?;
         Ok(s)
     }
 
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), FieldError> {
         for table in self.tables() {
             for entry in &table.entries {
                 entry.check(table.name)?;
             }
         }
-        if let Some(b) = self.batch_seed.filter(|&b| b > plant::MAX_BATCH_SEED) {
-            return Err(format!(
-                "scenario: batch_seed: {b} is above {} (a TOML integer)",
-                plant::MAX_BATCH_SEED
-            ));
+        if let Some(b) = self.batch_seed.filter(|&b| b > MAX_BATCH_SEED) {
+            return Err(FieldError::invalid(
+                "batch_seed",
+                format!("{b} is above {MAX_BATCH_SEED} (a TOML integer)"),
+            )
+            .within("scenario"));
         }
         let c = &self.configuration;
         let mut earliest_s = 0.0;
         for (i, ch) in c.changes.iter().enumerate() {
             let change = |field, value, range| {
                 let name = format!("configuration.changes[{i}].{field}");
-                control::check_range(&name, value, range).map_err(|e| format!("scenario: {e}"))
+                control::check_range(&name, value, range).map_err(|e| e.within("scenario"))
             };
             change("at_s", ch.at_s, earliest_s..=self.duration_s)?;
             change("to_phi_l_deg", ch.to_phi_l_deg, PHI_L_DEG)?;
@@ -408,22 +411,6 @@ impl Scenario {
         ]
     }
 
-    pub fn schedule(&self) -> ConfigSchedule {
-        ConfigSchedule {
-            initial_phi_l_deg: self.configuration.initial_phi_l_deg,
-            changes: self
-                .configuration
-                .changes
-                .iter()
-                .map(|c| ConfigChange {
-                    at_s: c.at_s,
-                    to_phi_l_deg: c.to_phi_l_deg,
-                })
-                .collect(),
-            transition_s: self.configuration.transition_s,
-        }
-    }
-
     pub fn reference_shape(&self) -> ReferenceShape {
         let r = &self.reference;
         ReferenceShape {
@@ -435,20 +422,28 @@ impl Scenario {
         }
     }
 
-    pub fn ads_params(&self) -> AdsParams {
-        AdsParams {
-            rate_hz: self.ads.rate_hz,
-            delay_s: self.ads.delay_s,
-            theta_noise_rad: self.ads.theta_noise_deg.to_radians(),
-            phi_l_noise_rad: self.ads.phi_l_noise_deg.to_radians(),
-            ..AdsParams::default()
-        }
+    /// The per-DOF references of a run with `seed`: every scheme run with
+    /// the same seed sees the same reference.
+    pub fn references(&self, seed: u64) -> [RandomSmoothReference; 2] {
+        [0, 1].map(|d| {
+            RandomSmoothReference::new(
+                self.reference_shape(),
+                self.duration_s,
+                reference_seed(seed, d),
+            )
+        })
     }
 
     /// Onsets of the configuration changes.
     pub fn change_onsets_s(&self) -> Vec<f64> {
         self.configuration.changes.iter().map(|c| c.at_s).collect()
     }
+}
+
+/// The seed of DOF `dof`'s reference, derived from the run's one seed.
+fn reference_seed(seed: u64, dof: u64) -> u64 {
+    seed.wrapping_mul(0x9e37_79b9_7f4a_7c15)
+        .wrapping_add(dof + 1)
 }
 
 /// The range of every `Phi_L` in a scenario, deg.
@@ -495,7 +490,7 @@ impl Entry {
     }
 
     /// A number outside its range is an error that names the field.
-    fn check(&self, table: Option<&str>) -> Result<(), String> {
+    fn check(&self, table: Option<&str>) -> Result<(), FieldError> {
         let Some((v, range)) = self.number.clone() else {
             return Ok(());
         };
@@ -503,7 +498,7 @@ impl Entry {
             Some(t) => format!("{t}.{}", self.key),
             None => self.key.to_string(),
         };
-        control::check_range(&name, v, range).map_err(|e| format!("scenario: {e}"))
+        control::check_range(&name, v, range).map_err(|e| e.within("scenario"))
     }
 }
 
@@ -550,7 +545,7 @@ mod tests {
                     Some(t) => format!("scenario: {t}.{}: NaN is outside", e.key),
                     None => format!("scenario: {}: NaN is outside", e.key),
                 };
-                let err = Scenario::from_toml(&bad).unwrap_err();
+                let err = Scenario::from_toml(&bad).unwrap_err().to_string();
                 assert!(err.contains(&named), "{err}: expected {named}");
             }
         }
@@ -562,24 +557,32 @@ mod tests {
         let bad = text.replace("duration_s = 40.0", "duration_s = -1.0");
         assert!(Scenario::from_toml(&bad)
             .unwrap_err()
+            .to_string()
             .contains("duration_s"));
         let unknown = text.replace("[ads]\n", "[ads]\nbogus_field = 1\n");
         assert!(Scenario::from_toml(&unknown)
             .unwrap_err()
+            .to_string()
             .contains("bogus_field"));
         let late = text.replace("at_s = 30.0", "at_s = 90.0");
         assert!(Scenario::from_toml(&late)
             .unwrap_err()
+            .to_string()
             .contains("changes[2].at_s"));
         let kind = text.replace("\"gastroscope\"\n", "\"bronchoscope\"\n");
         assert!(Scenario::from_toml(&kind)
             .unwrap_err()
+            .to_string()
             .contains("bronchoscope"));
         // A batch no scenario file could hold.
         let mut unwritable = Scenario::paper();
-        unwritable.batch_seed = Some(plant::MAX_BATCH_SEED + 1);
-        assert!(unwritable.validate().unwrap_err().contains("batch_seed"));
-        unwritable.batch_seed = Some(plant::MAX_BATCH_SEED);
+        unwritable.batch_seed = Some(MAX_BATCH_SEED + 1);
+        assert!(unwritable
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("batch_seed"));
+        unwritable.batch_seed = Some(MAX_BATCH_SEED);
         assert_eq!(
             Scenario::from_toml(&unwritable.to_commented_toml()).unwrap(),
             unwritable

@@ -2,10 +2,11 @@
 //! loads. It says which endoscope type and tool it was made for, and on
 //! which bench, so a controller never runs on another endoscope's numbers.
 
-use crate::Scenario;
+use crate::{EndoscopeKind, Tool};
+use crate::{Scenario, SetupError};
 use ads::calibration::SHIPPED_SIM_TOML;
 use control::Calibration;
-use plant::{EndoscopeKind, Tool};
+use control::FieldError;
 use serde::{Deserialize, Serialize};
 
 /// Where the protocol ran.
@@ -38,8 +39,9 @@ pub struct CalibrationFile {
 }
 
 impl CalibrationFile {
-    pub fn from_toml(text: &str) -> Result<Self, String> {
-        let f: CalibrationFile = toml::from_str(text).map_err(|e| format!("calibration: {e}"))?;
+    pub fn from_toml(text: &str) -> Result<Self, SetupError> {
+        let f: CalibrationFile = toml::from_str(text)
+            .map_err(|e| FieldError::Parse(e.to_string()).within("calibration"))?;
         f.ads.validate()?;
         f.calibration.validate()?;
         Ok(f)
@@ -49,10 +51,9 @@ impl CalibrationFile {
         toml::to_string_pretty(self).expect("a calibration file always serialises")
     }
 
-    pub fn load(path: &std::path::Path) -> Result<Self, String> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| format!("reading calibration file {}: {e}", path.display()))?;
-        Self::from_toml(&text).map_err(|e| format!("{}: {e}", path.display()))
+    pub fn load(path: &std::path::Path) -> Result<Self, SetupError> {
+        let text = crate::read_file("calibration file", path)?;
+        Self::from_toml(&text).map_err(|e| e.in_file(path))
     }
 
     /// The simulated modules' calibration (from the shipped file): what
@@ -67,8 +68,8 @@ impl CalibrationFile {
     }
 
     /// The simulated rig's calibration shipped in `data/`.
-    pub fn shipped_sim() -> Result<Self, String> {
-        Self::from_toml(SHIPPED_SIM_TOML).map_err(|e| format!("data/calibration-sim.toml: {e}"))
+    pub fn shipped_sim() -> Result<Self, SetupError> {
+        Self::from_toml(SHIPPED_SIM_TOML).map_err(|e| e.in_file("data/calibration-sim.toml"))
     }
 
     /// The file at `path` (default: the shipped simulated rig's), checked
@@ -76,7 +77,7 @@ impl CalibrationFile {
     pub fn load_checked(
         path: Option<&std::path::Path>,
         scenario: &Scenario,
-    ) -> Result<Self, String> {
+    ) -> Result<Self, SetupError> {
         let file = match path {
             Some(p) => Self::load(p)?,
             None => Self::shipped_sim()?,
@@ -88,13 +89,13 @@ impl CalibrationFile {
     /// Whether this calibration is the one `scenario` needs: the same
     /// endoscope type and tool, identified at the configurations the
     /// scenario's schemes expect.
-    pub fn check_fits(&self, scenario: &Scenario) -> Result<(), String> {
+    pub fn check_fits(&self, scenario: &Scenario) -> Result<(), SetupError> {
         let m = &self.made_for;
         if (m.endoscope, m.tool) != (scenario.endoscope, scenario.tool) {
-            return Err(format!(
-                "the calibration was made for a {:?} with {:?}, the scenario runs a {:?} with {:?}: run `capstan calibrate` for it",
-                m.endoscope, m.tool, scenario.endoscope, scenario.tool
-            ));
+            return Err(SetupError::MadeForOther {
+                made_for: (m.endoscope, m.tool),
+                scenario: (scenario.endoscope, scenario.tool),
+            });
         }
         let c = &self.calibration;
         let wanted = &scenario.calibration;
@@ -107,10 +108,11 @@ impl CalibrationFile {
             ("adaptive", c.adaptive_phi_l_rad, wanted.adaptive_phi_l_deg),
         ] {
             if (have_rad.to_degrees() - want_deg).abs() > 1e-6 {
-                return Err(format!(
-                    "the calibration identified the {name} model at {:.1} deg, the scenario wants {want_deg} deg",
-                    have_rad.to_degrees()
-                ));
+                return Err(SetupError::IdentifiedElsewhere {
+                    scheme: name,
+                    have_deg: have_rad.to_degrees(),
+                    want_deg,
+                });
             }
         }
         Ok(())
@@ -128,11 +130,11 @@ mod tests {
         f.check_fits(&Scenario::paper()).unwrap();
         let mut other = Scenario::paper();
         other.tool = Tool::Snare;
-        let err = f.check_fits(&other).unwrap_err();
+        let err = f.check_fits(&other).unwrap_err().to_string();
         assert!(err.contains("Snare"), "{err}");
         other = Scenario::paper();
         other.calibration.feedforward_phi_l_deg = 90.0;
-        let err = f.check_fits(&other).unwrap_err();
+        let err = f.check_fits(&other).unwrap_err().to_string();
         assert!(err.contains("feedforward"), "{err}");
     }
 
