@@ -102,6 +102,12 @@ enum Command {
         #[command(flatten)]
         outputs: Outputs,
     },
+    /// The system graph: the processes and their topics as a mermaid
+    /// flowchart and a table (what the README shows).
+    Graph,
+    /// Every result table of the offline reproduction as markdown: what
+    /// `docs/results.md` holds (`capstan results > docs/results.md`).
+    Results,
     /// Switch the active controller to SCHEME at its next cycle, bumpless;
     /// with `--instance NAME`, that instance takes the lease (and SCHEME, if given).
     Switch {
@@ -261,6 +267,11 @@ fn main() -> Result<()> {
             trials,
             outputs,
         } => offline::study(subjects, trials, &outputs),
+        Command::Results => offline::results(),
+        Command::Graph => {
+            print!("{}", msgs::graph::readme_section());
+            Ok(())
+        }
         Command::Calibrate {
             place,
             scenario,

@@ -54,6 +54,20 @@ pub fn experiment(
     Ok(())
 }
 
+/// `capstan results`: the experiments and the study, as `docs/results.md`.
+pub fn results() -> Result<()> {
+    let plan = eval::results::STUDY_PLAN;
+    let bar = ProgressBar::new(u64::from(plan.subjects) * 3 * 4 * u64::from(plan.trials))
+        .with_style(
+            ProgressStyle::with_template("{bar:40} {pos}/{len} study runs, eta {eta}")
+                .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        );
+    let results = eval::results::gather(&|| bar.inc(1))?;
+    bar.finish_and_clear();
+    print!("{}", eval::results::markdown(&results));
+    Ok(())
+}
+
 pub fn study(subjects: u32, trials: u32, out: &Outputs) -> Result<()> {
     if subjects < 4 || trials < 1 {
         bail!("--subjects must be at least 4 (two per endoscope type) and --trials at least 1");

@@ -26,9 +26,16 @@ fn all_alive(status: &serde_json::Value) -> bool {
     })
 }
 
-/// Every topic's publishers and subscribers, as `status` finds them on the
-/// running system, are the processes the system graph says.
-fn the_running_system_is_the_graph(topics: &HashMap<&str, &serde_json::Value>) {
+/// Whether every topic's publishers and subscribers, as `status` finds them
+/// on the running system, are the processes the system graph says; the
+/// first that is not, if any.
+fn differs_from_the_graph(status: &serde_json::Value) -> Option<String> {
+    let topics: HashMap<&str, &serde_json::Value> = status["topics"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| (t["topic"].as_str().unwrap(), t))
+        .collect();
     let processes = |key: &str, topic: &str| -> Vec<String> {
         let mut names: Vec<String> = topics[topic][key]
             .as_array()
@@ -55,19 +62,19 @@ fn the_running_system_is_the_graph(topics: &HashMap<&str, &serde_json::Value>) {
     for topic in msgs::service::TOPICS {
         // Only a rig laid out as the calibration bench publishes it.
         let bench_only = *topic == msgs::service::BENCH_READING.name;
-        if !bench_only {
-            assert_eq!(
-                processes("publisher_nodes", topic),
-                graph(topic, true),
-                "{topic}'s publishers"
-            );
+        let (publishers, subscribers) = (graph(topic, true), graph(topic, false));
+        if !bench_only && processes("publisher_nodes", topic) != publishers {
+            return Some(format!(
+                "{topic}'s publishers: the graph says {publishers:?}"
+            ));
         }
-        assert_eq!(
-            processes("subscriber_nodes", topic),
-            graph(topic, false),
-            "{topic}'s subscribers"
-        );
+        if processes("subscriber_nodes", topic) != subscribers {
+            return Some(format!(
+                "{topic}'s subscribers: the graph says {subscribers:?}"
+            ));
+        }
     }
+    None
 }
 
 #[test]
@@ -81,14 +88,16 @@ fn up_brings_every_service_up_and_the_log_holds_every_topic_without_gaps() {
         &["up", "--domain", &domain, "--log", &log.to_string_lossy()],
     );
     let deadline = Instant::now() + Duration::from_secs(20);
+    // Up, and every port open: a node is alive before its ports exist.
     let status = loop {
         let s = status(&domain);
-        if all_alive(&s) {
+        let differs = differs_from_the_graph(&s);
+        if all_alive(&s) && differs.is_none() {
             break s;
         }
         assert!(
             Instant::now() < deadline,
-            "not every service came up: {s:#}"
+            "not every service came up as the system graph says ({differs:?}): {s:#}"
         );
         std::thread::sleep(Duration::from_millis(200));
     };
@@ -98,7 +107,6 @@ fn up_brings_every_service_up_and_the_log_holds_every_topic_without_gaps() {
         .iter()
         .map(|t| (t["topic"].as_str().unwrap(), t))
         .collect();
-    the_running_system_is_the_graph(&topics);
     let live = [
         "capstan/motor/state",
         "capstan/motor/command",

@@ -378,17 +378,15 @@ impl CycleClock {
     /// is a glitch, a longer one (a stall) counts as the resync threshold.
     /// Up to it, `dt` is what the board's clock says, so the reference
     /// sampled at the cycle's time moves by what it really moved in the
-    /// cycle's `dt`. (Capping a 23 ms stall at 5 ms made the reference
-    /// seem to move 4-5 times faster, and the lead terms kicked the
-    /// command by up to 2.5 mm: seen live after the machine stalled.)
+    /// cycle's `dt`: a `dt` capped below the stall makes the reference seem
+    /// to move faster than it did, and the lead terms would kick.
     const DT_RANGE_S: (f64, f64) = (0.2e-3, Self::RESYNC_NS * 1e-9);
 
     /// This cycle's time (ns) and length (s); `nominal_dt_s` for the first.
     /// The time advances by the board's whole increment, even when `dt` is
-    /// capped: advancing a 91 ms stall by the 50 ms cap left the cycle time
-    /// 41 ms behind, under the resync threshold, and the slew took 4 s to
-    /// catch up, the reference sampled late all the while (seen live: the
-    /// mixed scheme's error rose fivefold for 3 s after one stall).
+    /// capped: advanced by the cap alone, the cycle time would fall behind
+    /// the board's by less than the resync threshold and take seconds to
+    /// catch up, the reference sampled late all the while.
     fn tick(&mut self, stamp_ns: u64, board_time_us: u32, nominal_dt_s: f64) -> (u64, f64) {
         let advance_s = match self.board_time_us.replace(board_time_us) {
             Some(last) => f64::from(board_time_us.wrapping_sub(last)) * 1e-6,

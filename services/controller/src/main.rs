@@ -16,12 +16,12 @@ mod cycle;
 mod ports;
 mod reference_history;
 mod role;
+mod startup;
 
-use anyhow::{bail, Context, Result};
+use anyhow::{Context, Result};
 use clap::Parser;
 use control::Scheme;
 
-use iceoryx2::port::listener::ListenerWaitError;
 use std::time::Duration;
 
 #[derive(Parser)]
@@ -52,44 +52,6 @@ struct Args {
     sensing_timeout_s: f64,
 }
 
-/// Waits for the first healthy `ads/shape` sample.
-fn wait_for_sensing(
-    node: &iceoryx2::node::Node<iceoryx2::service::ipc::Service>,
-    ports: &ports::Ports,
-    timeout: Duration,
-) -> Result<()> {
-    let deadline = std::time::Instant::now() + timeout;
-    while std::time::Instant::now() < deadline {
-        if let Ok(Some(s)) = ports.shapes.receive() {
-            if s.is_healthy() {
-                return Ok(());
-            }
-        }
-        if !node::keep_running(node, Duration::from_millis(5)) {
-            bail!("terminated while waiting for ads/shape");
-        }
-    }
-    bail!("needs ads/shape, and no healthy sample arrived within {timeout:?}: is the ads service running?")
-}
-
-/// The calibration file, checked against the scenario's endoscope and tool.
-fn load_calibration(
-    path: Option<&std::path::Path>,
-    scenario: &setup::Scenario,
-) -> Result<control::Calibration> {
-    use setup::CalibrationFile;
-    let file = CalibrationFile::load_checked(path, scenario)?;
-    let m = &file.made_for;
-    tracing::info!(
-        file = %path.map_or("data/calibration-sim.toml (shipped)".into(), |p| p.display().to_string()),
-        bench = ?m.bench,
-        endoscope = ?m.endoscope,
-        tool = ?m.tool,
-        "calibration loaded"
-    );
-    Ok(file.calibration)
-}
-
 #[global_allocator]
 static ALLOCATOR: node::alloc::CountingAllocator = node::alloc::CountingAllocator;
 
@@ -107,16 +69,15 @@ fn main() -> Result<()> {
     let node = node::open_node(&domain, "controller")?;
     let ports = ports::Ports::open(&node)?;
     if args.scheme.needs_shape() {
-        wait_for_sensing(
+        startup::wait_for_sensing(
             &node,
             &ports,
             Duration::from_secs_f64(args.sensing_timeout_s),
         )
         .with_context(|| format!("scheme {}", args.scheme))?;
     }
-
     let scenario = setup::Scenario::load(args.scenario.as_deref())?;
-    let cal = load_calibration(args.calibration.as_deref(), &scenario)?;
+    let cal = startup::load_calibration(args.calibration.as_deref(), &scenario)?;
     let gains = setup::gains::shipped_gains()?;
     let mut cycle = cycle::Cycle::new(
         name,
@@ -128,31 +89,13 @@ fn main() -> Result<()> {
     )
     .with_shape_rate(scenario.ads.rate_hz);
 
-    node::systemd::notify_ready();
-    let mut watchdog = node::Watchdog::from_env();
     tracing::info!(instance = %name, scheme = %args.scheme, standby = args.standby, domain = %domain, "controller ready");
-    let mut silent = false;
-    let mut audit = node::alloc::AllocationAudit::new(AUDIT_WARMUP_CYCLES);
-    // Until SIGTERM or SIGINT.
-    while node::keep_running(&node, Duration::ZERO) {
-        let woken = match ports.motor.state_ready.timed_wait(|_| {}, STATE_DEADLINE) {
-            Ok(n) => n,
-            // A signal: `keep_running` says whether it asked us to stop.
-            Err(ListenerWaitError::InterruptSignal) => continue,
-            Err(e) => bail!("waiting for motor/state/ready: {e:?}"),
-        };
-        if woken > 0 {
-            audit.begin();
-            let published = cycle.run(&ports)?;
-            audit.end(published);
-            silent = false;
-        } else if !silent {
-            tracing::warn!("no motor/state for {STATE_DEADLINE:?}: is motor-io running?");
-            silent = true;
-        }
-        watchdog.tick();
-    }
-    audit.log();
+    let pace = node::shell::OnEvent {
+        announces: "motor/state (is motor-io running?)",
+        silence: STATE_DEADLINE,
+        audit_warmup_cycles: AUDIT_WARMUP_CYCLES,
+    };
+    pace.run(&node, &ports.motor.state_ready, || cycle.run(&ports))?;
     tracing::info!("controller stopping");
     Ok(())
 }

@@ -6,7 +6,7 @@ use board::scale;
 use board::{AxisMode, AxisSetpoint, BoardState, FrameDecoder, Message, MAX_WIRE};
 use std::io::ErrorKind;
 use std::path::Path;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 /// A read waits at most this long for the board (it sends every 1 ms).
 const READ_TIMEOUT: Duration = Duration::from_millis(5);
@@ -155,4 +155,40 @@ pub fn motor_state(
 /// this only keeps a wrap from ever reaching the board.
 fn saturating_i32(count: i64) -> i32 {
     count.clamp(i64::from(i32::MIN), i64::from(i32::MAX)) as i32
+}
+
+/// How often a lost link is tried again.
+const RECONNECT_EVERY: Duration = Duration::from_millis(100);
+
+/// Reopens the board's port every [`RECONNECT_EVERY`] until it opens, the
+/// watchdog fed meanwhile (the loop is alive, only the board is not: a
+/// restart would not help, and systemd would give up after a few);
+/// `None` when told to stop.
+pub fn reconnect(
+    node: &iceoryx2::node::Node<iceoryx2::service::ipc::Service>,
+    port: &std::path::Path,
+    baud: u32,
+    watchdog: &mut node::Watchdog,
+) -> Option<BoardLink> {
+    let since = Instant::now();
+    for attempt in 1u64.. {
+        if !node::keep_running(node, RECONNECT_EVERY) {
+            return None;
+        }
+        watchdog.tick();
+        match BoardLink::open(port, baud) {
+            Ok(l) => {
+                tracing::info!(
+                    after_s = since.elapsed().as_secs_f64(),
+                    attempt,
+                    "the board's link is back"
+                );
+                return Some(l);
+            }
+            // Once a second, not every attempt.
+            Err(e) if attempt % 10 == 1 => tracing::warn!("{e:#}; trying again"),
+            Err(_) => {}
+        }
+    }
+    None
 }

@@ -12,7 +12,7 @@ mod report;
 
 use anyhow::{Context, Result};
 use clap::Parser;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 #[global_allocator]
 static ALLOCATOR: node::alloc::CountingAllocator = node::alloc::CountingAllocator;
@@ -51,7 +51,7 @@ fn main() -> Result<()> {
             // its own heartbeat timeout; reopen until it is back.
             Err(e) => {
                 tracing::warn!("the board's link failed ({e:#}); reconnecting");
-                match reconnect(&node, &port, config.baud, &mut watchdog) {
+                match link::reconnect(&node, &port, config.baud, &mut watchdog) {
                     Some(link) => io.relink(link),
                     None => break,
                 }
@@ -65,40 +65,4 @@ fn main() -> Result<()> {
     audit.log();
     tracing::info!(guard = ?io.guard_stats(), link = ?io.link.stats(), "motor-io stopping");
     Ok(())
-}
-
-/// How often a lost link is tried again.
-const RECONNECT_EVERY: Duration = Duration::from_millis(100);
-
-/// Reopens the board's port every [`RECONNECT_EVERY`] until it opens, the
-/// watchdog fed meanwhile (the loop is alive, only the board is not: a
-/// restart would not help, and systemd would give up after a few);
-/// `None` when told to stop.
-fn reconnect(
-    node: &iceoryx2::node::Node<iceoryx2::service::ipc::Service>,
-    port: &std::path::Path,
-    baud: u32,
-    watchdog: &mut node::Watchdog,
-) -> Option<link::BoardLink> {
-    let since = Instant::now();
-    for attempt in 1u64.. {
-        if !node::keep_running(node, RECONNECT_EVERY) {
-            return None;
-        }
-        watchdog.tick();
-        match link::BoardLink::open(port, baud) {
-            Ok(l) => {
-                tracing::info!(
-                    after_s = since.elapsed().as_secs_f64(),
-                    attempt,
-                    "the board's link is back"
-                );
-                return Some(l);
-            }
-            // Once a second, not every attempt.
-            Err(e) if attempt % 10 == 1 => tracing::warn!("{e:#}; trying again"),
-            Err(_) => {}
-        }
-    }
-    None
 }

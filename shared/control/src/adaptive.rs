@@ -20,17 +20,12 @@ use crate::{AxisSetpoint, Command, Controller, Handover, Measurements, Reference
 /// Bounds of the adapted inverse gain.
 const PHI_RANGE: (f64, f64) = (0.3, 3.0);
 /// Bound of the adapted disturbance bound: a backstop, since the lag hold
-/// below already scales the loop down as `D/eps` grows. With the shipped
-/// gains `D` stays below 4 mm/s in the paper's 40 s and settles at 4.3-5.0
-/// mm/s over `long_run.rs`'s four minutes, touching this bound.
+/// below already scales the loop down as `D/eps` grows.
 const MAX_D_MM_PER_S: f64 = 5.0;
 /// Leakage of both estimates toward where they started (`sigma`
 /// modification). The law reads the backlash as a low slope and a growing
-/// disturbance, so without a leak `phi` and `D` only climb: before the
-/// noise band below, a 200 s run on the simulated rig went unstable after
-/// 50 s and ran the tip to the stroke (12.8 mm), and 0.02 1/s still
-/// diverged; with the band and no leak, `long_run.rs`'s last cycle scored
-/// six times its first. 0.1 and 0.2 1/s held 600 s on two seeds.
+/// disturbance, so without a leak `phi` and `D` only climb until the loop
+/// goes unstable (`long_run.rs`).
 const LEAK_PER_S: f64 = 0.1;
 /// The ADS's noise band. Both adaptation laws grow on noise alone
 /// (`s*tanh(s/eps)` and, at rest, `-s*v` are never negative), so over a
@@ -44,10 +39,9 @@ const MIN_EXCITATION_M_PER_S: f64 = 0.5e-3;
 /// A reference this long below [`MIN_EXCITATION_M_PER_S`] is at rest, not
 /// passing through a reversal.
 const STILL_FOR_S: f64 = 0.25;
-/// At rest the law crosses the dead zone no faster than this. At full
-/// speed the ADS's delay let the tendon run on past the reference, back
-/// and forth across the gap: switched in at rest 0.67 mm off, the tip
-/// hunted by +-0.6 mm about a still reference (at 2 mm/s by +-0.15 mm).
+/// At rest the law crosses the dead zone no faster than this: faster, the
+/// ADS's delay lets the tendon run on past the reference, and the tip hunts
+/// back and forth across the gap (`at_rest.rs`).
 const REST_SPEED_MM_PER_S: f64 = 1.0;
 /// How far the integrated velocity command may run ahead of the measured
 /// tendon: a servo held back (by the guard's slew or stroke limit, or a
@@ -55,10 +49,8 @@ const REST_SPEED_MM_PER_S: f64 = 1.0;
 const MAX_LEAD_M: f64 = 3e-3;
 
 /// Largest phase lag the error loop may take from the ADS's lag at its
-/// crossover (a phase margin of 44 deg). The gains tuned on the fused
-/// modules stay below it; behind the measurement model's 60 ms delay the
-/// same gains went unstable (22.6 mm^2, the tip at 11.5 mm), and switched
-/// in after feedback on that path the tip ran off by 5 mm RMS.
+/// crossover (a phase margin of 44 deg): gains tuned behind a short ADS lag
+/// must stay stable behind a longer one.
 const MAX_LOOP_PHASE_RAD: f64 = 0.8;
 /// Weight of each new sample in the lag estimate.
 const LAG_SMOOTHING: f64 = 0.1;

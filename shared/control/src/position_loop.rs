@@ -14,10 +14,9 @@ use crate::{AxisSetpoint, Calibration};
 
 /// The longest cycle the integral integrates over and the proportional
 /// ramp advances by. A late cycle's error was measured once, after the
-/// servo had followed the held set-point for the whole stall: integrated
-/// over a 25 ms stall it moved the set-point 0.3 mm in one cycle, and a
-/// ramp advanced by a 33 ms stall came back at 90 % at once (a 1.5 mm
-/// kick). 5 ms still covers a loaded host's 4-5 ms cycles in full.
+/// servo had followed the held set-point for the whole stall, so counting
+/// the whole stall would turn it into a kick; 5 ms still covers a loaded
+/// host's slow cycles in full.
 const MAX_ACTED_CYCLE_S: f64 = 0.005;
 /// Bound on the integral correction: more than this is a fault, not lag.
 const INTEGRAL_LIMIT_M: f64 = 3e-3;
@@ -59,9 +58,9 @@ pub struct PositionLoop {
     /// the servo's lag takes to decay to 5 %, from the servo the
     /// calibration fitted (`ServoModel::lag_decay_s`, 37-40 ms for the
     /// simulated board). A servo not there by then is held back by the
-    /// load, which is the loop's to correct. With 30 ms (a fixed time then)
-    /// the servo was still 0.3 mm short after a late cycle had stepped the
-    /// set-point, and the proportional action pushed it past.
+    /// load, which is the loop's to correct. (A fixed time shorter than the
+    /// servo's settling lets the proportional action push a servo still on
+    /// its way past the target.)
     settle_s: f64,
     /// How long the proportional action takes to come back in full after a
     /// traverse the load ended short, or after a late cycle (see [`Ramp`]):
@@ -86,14 +85,9 @@ struct Traverse {
 }
 
 /// The proportional correction coming back from `from_m` (none after a
-/// traverse, the last one after a late cycle), rising linearly. Back in one
-/// step, kp times what the servo was off kicked the set-point past the
-/// target: 0.3 mm short after a reversal, where the tension feed-forward
-/// lags the load (a stall during the kick: +15 % MSE at the worst of 40
-/// phases, +4 % with the ramp); 0.18 mm past after a 33 ms stall, live,
-/// the set-point 0.8 mm back at kp 4.2 and the tip 0.14 mm off. At 125 Hz,
-/// each 8 ms cycle correcting in full, the mixed loop oscillated (200 times
-/// its MSE at 1 kHz; +22 % with the ramp).
+/// traverse, the last one after a late cycle), rising linearly: back in one
+/// step, kp times what the servo was off kicks the set-point past the
+/// target, and at slow cycle rates the loop oscillates.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Ramp {
     from_m: f64,

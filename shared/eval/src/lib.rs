@@ -13,5 +13,6 @@ pub use setup::{calibration_file, scenario, Scenario};
 pub mod anova;
 pub mod experiment;
 pub mod plots;
+pub mod results;
 pub mod study;
 pub mod tune;

@@ -29,9 +29,8 @@ pub struct Pace {
     pub board_timeouts: u64,
     /// Board cycles the commander did not answer in time, per cycle: the
     /// board held the set-point before. A calibration sweep fits the servo
-    /// to the set-points as if each came in its cycle: a late commander
-    /// (its vCPU taken away, the rig's running on) is the suspect of one
-    /// CI run whose simulated 15 Hz servo came out 10.2 Hz.
+    /// to the set-points as if each came in its cycle, so a late commander
+    /// (its vCPU taken away, the rig's running on) distorts the fit.
     pub missed_share: f64,
 }
 
@@ -152,9 +151,8 @@ pub fn kept_index(paces: impl IntoIterator<Item = Pace>, max_gap_s: f64) -> Opti
 
 /// Records (`record(attempt)`) until a recording kept real time, at most
 /// [`ATTEMPTS`] times. When none did, the least disturbed is kept, with a
-/// warning: keeping the last kept a feedback run at 76 % of 1 kHz (MSE
-/// +129 %) over one at 92 % (+8 %) in a CI run. `what` names the recording
-/// in the messages.
+/// warning (the last attempt is not the best one to keep). `what` names
+/// the recording in the messages.
 pub fn repeat_until_kept<T, E>(
     what: &dyn Display,
     max_gap_s: f64,

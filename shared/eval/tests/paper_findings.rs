@@ -1,21 +1,27 @@
 //! The paper's findings, as the offline experiment and the study reproduce
-//! them (issue 2's Done-when), and the README's experiment and study
-//! tables, which must be the numbers the code gives: a change that moves
-//! them fails here until they are measured again and the README says so.
+//! them (issue 2's Done-when), and `docs/results.md`, which must be what
+//! `capstan results` prints: a change that moves a number fails here until
+//! the file is written again (`capstan results > docs/results.md`) and the
+//! README's tables, copied from it, agree.
 
-use control::{Gains, Scheme};
-use eval::experiment::{calibration_for, run_experiment, ExperimentReport};
+use control::Scheme;
+use eval::experiment::ExperimentReport;
 use eval::metrics::Metrics;
-use eval::study::{run_study, PeriodSummary, StudyPlan, StudyReport};
-use eval::Scenario;
-use plant::{EndoscopeKind, Tool};
+use eval::results::Results;
+use eval::study::StudyReport;
 use std::sync::OnceLock;
 
+const RESULTS: &str = include_str!(concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/../../docs/results.md"
+));
 const README: &str = include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/../../README.md"));
 
-fn experiment(scenario: &Scenario, gains: &Gains, seed: u64) -> ExperimentReport {
-    let cal = calibration_for(scenario).expect("the offline calibration");
-    run_experiment(scenario, &cal, gains, seed).0
+/// The experiments on seeds 1-6 and the full study (the paper's 20 x 3 x 4
+/// x 3), run once for the tests that read them.
+fn results() -> &'static Results {
+    static RESULTS: OnceLock<Results> = OnceLock::new();
+    RESULTS.get_or_init(|| eval::results::gather(&|| {}).expect("the runs run"))
 }
 
 fn of(report: &ExperimentReport, scheme: Scheme) -> &Metrics {
@@ -29,13 +35,10 @@ fn of(report: &ExperimentReport, scheme: Scheme) -> &Metrics {
 
 #[test]
 fn the_experiment_orders_the_schemes_as_the_paper_does_on_every_seed() {
-    let gains = eval::tune::shipped_gains().unwrap();
-    let scenario = Scenario::paper();
-    // One calibration serves every seed: it has a seed of its own.
-    let cal = calibration_for(&scenario).expect("the offline calibration");
-    for seed in 1..=6 {
-        let report = run_experiment(&scenario, &cal, &gains, seed).0;
-        let [feedback, feedforward, adaptive, mixed] = Scheme::ALL.map(|s| of(&report, s));
+    assert_eq!(eval::results::SEEDS, 1..=6);
+    for report in &results().paper {
+        let seed = report.seed;
+        let [feedback, feedforward, adaptive, mixed] = Scheme::ALL.map(|s| of(report, s));
         for (scheme, other) in [
             (Scheme::Feedback, feedback),
             (Scheme::Feedforward, feedforward),
@@ -88,18 +91,8 @@ fn the_experiment_orders_the_schemes_as_the_paper_does_on_every_seed() {
     }
 }
 
-/// The full study (the paper's 20 x 3 x 4 x 3), run once for the tests
-/// that read it.
 fn study() -> &'static StudyReport {
-    static STUDY: OnceLock<StudyReport> = OnceLock::new();
-    STUDY.get_or_init(|| {
-        let gains = eval::tune::shipped_gains().unwrap();
-        let plan = StudyPlan {
-            subjects: 20,
-            trials: 3,
-        };
-        run_study(plan, &gains, &|| {}).expect("the study runs")
-    })
+    &results().study
 }
 
 #[test]
@@ -135,12 +128,12 @@ fn the_study_finds_the_controller_effect_and_mixed_best_in_every_group() {
     }
 }
 
-/// The rows of the first table after `marker`, cell by cell.
-fn readme_rows(marker: &str) -> Vec<Vec<String>> {
-    let start = README
+/// The rows of the first table after `marker` in `doc`, cell by cell.
+fn table_rows(doc: &str, marker: &str) -> Vec<Vec<String>> {
+    let start = doc
         .find(marker)
-        .unwrap_or_else(|| panic!("the README has no {marker:?}"));
-    README[start..]
+        .unwrap_or_else(|| panic!("docs/results.md has no {marker:?}"));
+    doc[start..]
         .lines()
         .skip_while(|l| !l.starts_with('|'))
         .take_while(|l| l.starts_with('|'))
@@ -154,18 +147,18 @@ fn readme_rows(marker: &str) -> Vec<Vec<String>> {
         .collect()
 }
 
-fn assert_readme_table(marker: &str, measured: Vec<Vec<String>>) {
-    let readme = readme_rows(marker);
+fn assert_results_table(marker: &str, measured: Vec<Vec<String>>) {
+    let written = table_rows(RESULTS, marker);
     assert_eq!(
-        readme.len(),
+        written.len(),
         measured.len(),
-        "the README's table after {marker:?}: {readme:?}"
+        "docs/results.md's table after {marker:?}: {written:?}"
     );
-    for (readme, measured) in readme.into_iter().zip(measured) {
+    for (written, measured) in written.into_iter().zip(measured) {
         assert_eq!(
-            readme, measured,
-            "the README's table after {marker:?} says {readme:?}, the code gives \
-             {measured:?}: measure again and update the README"
+            written, measured,
+            "docs/results.md's table after {marker:?} says {written:?}, the code gives \
+             {measured:?}: run `capstan results > docs/results.md`"
         );
     }
 }
@@ -180,104 +173,76 @@ fn experiment_rows(report: &ExperimentReport) -> Vec<Vec<String>> {
 }
 
 #[test]
-fn the_readme_s_experiment_tables_are_what_the_experiment_gives() {
-    let shipped = eval::tune::shipped_gains().unwrap();
-    assert_readme_table(
-        "### The paper's experiment",
-        experiment_rows(&experiment(&Scenario::paper(), &shipped, 1)),
+fn the_results_experiment_tables_are_what_the_experiment_gives() {
+    let seed_1 = results().paper.iter().find(|r| r.seed == 1).unwrap();
+    // What `capstan experiment` prints is what the file says.
+    assert_eq!(
+        experiment_rows(seed_1),
+        eval::results::experiment_rows(seed_1)
     );
-    let root = concat!(env!("CARGO_MANIFEST_DIR"), "/../../");
-    let scenario =
-        Scenario::load(Some(format!("{root}scenarios/ads-100hz.toml").as_ref())).unwrap();
-    let gains = Gains::from_toml(
-        &std::fs::read_to_string(format!("{root}data/gains-ads-100hz.toml")).unwrap(),
-    )
-    .unwrap();
-    assert_readme_table(
-        "--scenario scenarios/ads-100hz.toml --gains data/gains-ads-100hz.toml",
-        experiment_rows(&experiment(&scenario, &gains, 1)),
+    assert_results_table("## The paper's experiment", experiment_rows(seed_1));
+    assert_results_table(
+        "## A faster angle-detecting system",
+        experiment_rows(&results().ads_100hz),
     );
-}
-
-/// `p` as the README writes it: two digits, a two-digit exponent.
-fn p_value(p: f64) -> String {
-    let s = format!("{p:.1e}");
-    match s.split_once('e') {
-        Some((mantissa, exp)) => {
-            let (sign, digits) = exp.strip_prefix('-').map_or(("", exp), |d| ("-", d));
-            format!("{mantissa}e{sign}{digits:0>2}")
-        }
-        None => s,
-    }
 }
 
 #[test]
-fn the_readme_s_study_tables_are_what_the_study_gives() {
+fn the_results_study_tables_are_what_the_study_gives() {
     let report = study();
-    let mean = |tool, kind, scheme| {
-        report
-            .means
-            .iter()
-            .find(|m| (m.tool, m.endoscope, m.scheme) == (tool, kind, scheme))
-            .expect("every group has a mean")
-            .mean_mse_mm2
-    };
-    let mut means = vec![];
-    for tool in Tool::ALL {
-        for kind in EndoscopeKind::ALL {
-            let mut cells = vec![tool.to_string(), kind.to_string()];
-            cells.extend(Scheme::ALL.map(|s| format!("{:.4}", mean(tool, kind, s))));
-            let against = mean(tool, kind, Scheme::Mixed) / mean(tool, kind, Scheme::Adaptive);
-            cells.push(format!("{:.0} %", 100.0 * (against - 1.0)));
-            means.push(cells);
-        }
+    assert_results_table("Mean MSE per cell", eval::results::study_means_rows(report));
+    assert_results_table(
+        "## Two-way mixed ANOVA per tool",
+        eval::results::anova_rows(report),
+    );
+    assert_results_table("## MSE per period", eval::results::periods_rows(report));
+    assert_results_table(
+        "## Recovery after each change",
+        eval::results::recovery_rows(report),
+    );
+}
+
+#[test]
+fn docs_results_md_is_what_capstan_results_prints() {
+    let printed = eval::results::markdown(results());
+    if printed != RESULTS {
+        let first = printed
+            .lines()
+            .zip(RESULTS.lines())
+            .position(|(a, b)| a != b)
+            .unwrap_or(printed.lines().count().min(RESULTS.lines().count()));
+        panic!(
+            "docs/results.md differs from what `capstan results` prints from line {}: \
+             {:?} against {:?}; run `capstan results > docs/results.md`",
+            first + 1,
+            RESULTS.lines().nth(first),
+            printed.lines().nth(first)
+        );
     }
-    assert_readme_table("Mean MSE per cell", means);
-    let anova = report
-        .anova
-        .iter()
-        .flat_map(|a| {
-            a.effects.iter().map(|e| {
-                vec![
-                    a.tool.to_string(),
-                    e.effect.to_string(),
-                    format!("F({:.0}, {:.0}) = {:.1}", e.df_effect, e.df_error, e.f),
-                    p_value(e.p),
-                ]
-            })
-        })
-        .collect();
-    assert_readme_table("Two-way mixed ANOVA per tool", anova);
-    let per_period = |cell: &dyn Fn(&PeriodSummary) -> Option<String>| {
-        Scheme::ALL
-            .map(|scheme| {
-                let mut cells = vec![scheme.name().to_string()];
-                cells.extend(
-                    report
-                        .periods
-                        .iter()
-                        .filter(|p| p.scheme == scheme)
-                        .filter_map(cell),
-                );
-                cells
-            })
-            .to_vec()
-    };
-    assert_readme_table(
-        "MSE per period, mean / median in mm^2",
-        per_period(&|p| Some(format!("{:.4} / {:.4}", p.mean_mse_mm2, p.median_mse_mm2))),
-    );
-    assert_readme_table(
-        "and the share of runs that took more than 2 s:",
-        per_period(&|p| {
-            p.recovery.as_ref().map(|r| {
-                format!(
-                    "{:.2} / {:.2}, {:.0} %",
-                    r.median_s,
-                    r.p90_s,
-                    100.0 * r.share_multi_second
-                )
-            })
-        }),
-    );
+}
+
+/// The table after `marker` in `doc`, as written.
+fn table_text<'a>(doc: &'a str, marker: &str) -> Vec<&'a str> {
+    let start = doc
+        .find(marker)
+        .unwrap_or_else(|| panic!("no {marker:?} in {}", &doc[..doc.len().min(40)]));
+    doc[start..]
+        .lines()
+        .skip_while(|l| !l.starts_with('|'))
+        .take_while(|l| l.starts_with('|'))
+        .collect()
+}
+
+#[test]
+fn the_readme_s_result_tables_are_those_of_docs_results_md() {
+    for (readme, results) in [
+        ("### The paper's experiment", "## The paper's experiment"),
+        ("### The full study", "Mean MSE per cell"),
+    ] {
+        assert_eq!(
+            table_text(README, readme),
+            table_text(RESULTS, results),
+            "the README's table after {readme:?} is not docs/results.md's"
+        );
+    }
 }

@@ -124,10 +124,11 @@ fn short(service: &str) -> &str {
     service.strip_prefix("capstan/").unwrap_or(service)
 }
 
-/// The processes and the topics between them as a mermaid flowchart: the
-/// picture in the README. Only publish-subscribe topics are drawn (events
-/// and request-response services go with them), and the logger, which
-/// reads every topic, is drawn once, not with an edge from each.
+/// The processes and the services between them as a mermaid flowchart: the
+/// picture in the README. Topics are solid arrows from publisher to
+/// subscriber, request-response services dotted from client to server;
+/// events go with the topics they announce. The logger, which reads every
+/// topic, gets an edge only from a topic nobody else reads.
 pub fn mermaid() -> String {
     let all: Vec<&Process> = PROCESSES.iter().chain([&CLI]).collect();
     let mut out = String::from("flowchart LR\n");
@@ -139,7 +140,7 @@ pub fn mermaid() -> String {
         for w in writers {
             let readers = all
                 .iter()
-                .filter(|p| p.name != "logger" && p.reads.contains(topic));
+                .filter(|p| p.name != "logger" && p.name != w.name && p.reads.contains(topic));
             let mut any = false;
             for r in readers {
                 out.push_str(&format!(
@@ -159,7 +160,43 @@ pub fn mermaid() -> String {
             }
         }
     }
+    for service in REQUEST_RESPONSE {
+        let servers = all.iter().filter(|p| p.writes.contains(&service));
+        for server in servers {
+            for client in all.iter().filter(|p| p.reads.contains(&service)) {
+                out.push_str(&format!(
+                    "  {} -. {} .-> {}\n",
+                    id(client.name),
+                    short(service),
+                    id(server.name)
+                ));
+            }
+        }
+    }
     out
+}
+
+/// The request-response services, drawn dotted from client to server.
+const REQUEST_RESPONSE: [&str; 4] = [
+    MOTOR_LEASE.name,
+    CONTROLLER_SWITCH.name,
+    SIM_I2C.name,
+    SIM_FAULT.name,
+];
+
+/// The processes as a markdown table, in start order: the README's.
+pub fn table() -> String {
+    let mut out = String::from("| process | does |\n| --- | --- |\n");
+    for p in PROCESSES.iter().chain([&CLI]) {
+        out.push_str(&format!("| `{}` | {} |\n", p.name, p.does));
+    }
+    out
+}
+
+/// What the README shows of the graph, between its markers: the picture
+/// and the table (`capstan graph` prints it).
+pub fn readme_section() -> String {
+    format!("```mermaid\n{}```\n\n{}", mermaid(), table())
 }
 
 fn id(name: &str) -> String {

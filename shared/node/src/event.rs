@@ -1,8 +1,8 @@
 //! Waiting for an iceoryx2 event to the microsecond. `Listener::timed_wait`
 //! waits on a socket receive timeout (`SO_RCVTIMEO`), which Linux counts in
-//! scheduler ticks: motor-io's 0.6 ms answer window lasted 4-8 ms on this
-//! kernel (measured), enough to put a dead controller's hold past 20 ms.
-//! `ppoll` on the listener's descriptor keeps the high-resolution timer.
+//! scheduler ticks: too coarse for motor-io's sub-millisecond answer
+//! window, and a dead controller's hold would come late. `ppoll` on the
+//! listener's descriptor keeps the high-resolution timer.
 
 use iceoryx2::port::listener::Listener;
 use iceoryx2::prelude::{ipc, FileDescriptorBased};
@@ -63,8 +63,7 @@ mod tests {
     #[test]
     fn a_short_wait_without_notification_ends_near_its_timeout() {
         let (_node, _event, listener) = ports("t");
-        // The best of a few, so a busy machine does not decide the test;
-        // through `timed_wait` the best was 6.2 ms here.
+        // The best of a few, so a busy machine does not decide the test.
         let best = (0..20)
             .map(|_| {
                 let start = Instant::now();

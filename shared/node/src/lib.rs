@@ -12,12 +12,14 @@ pub mod config;
 pub mod domain;
 pub mod event;
 pub mod realtime;
+pub mod shell;
 pub mod signals;
 pub mod systemd;
 
 pub use config::{load_toml, parse_in_range, ConfigError, RangeError};
 pub use domain::{Domain, DomainError};
 pub use realtime::{Realtime, RealtimeError};
+pub use shell::{Core, Pace, Ports, Process};
 pub use systemd::Watchdog;
 
 use iceoryx2::prelude::*;
@@ -92,8 +94,7 @@ impl Ticker {
 /// Waits `cycle` on `node`; false once SIGTERM or SIGINT asked the process
 /// to stop, on this call and every later one. Any other signal that cuts
 /// the sleep short (SIGCONT after a SIGSTOP, a debugger) is no request to
-/// stop. (A live experiment whose processes were stopped for 95 ms and
-/// continued used to end with "interrupted".)
+/// stop: a process stopped and continued goes on.
 pub fn keep_running(node: &Node<ipc::Service>, cycle: std::time::Duration) -> bool {
     if !signals::stop_requested() {
         // Fails only when a signal cut the sleep short: the latch says why.

@@ -1,0 +1,172 @@
+//! The one shape of a Capstan process: a pure core, stepped by one generic
+//! shell. The core is a step function from this cycle's inputs and the
+//! time to its outputs, with no I/O, clock or iceoryx2 inside; the ports
+//! read every input before the step and write every output after it
+//! (ros2_control's read/update/write, copper-rs's one `process()`). The
+//! shell does what every process needs around that: readiness, the
+//! watchdog, the stop signals and the wait between cycles, so a change of
+//! the wait strategy touches this file alone.
+
+use crate::Ticker;
+use iceoryx2::node::Node;
+use iceoryx2::port::listener::{Listener, ListenerWaitError};
+use iceoryx2::service::ipc::Service as Ipc;
+use std::time::Duration;
+
+/// A process's pure core.
+pub trait Core {
+    /// Everything the core reads in one cycle.
+    type Inputs;
+    /// Everything it decides in one cycle.
+    type Outputs;
+
+    /// One cycle at CLOCK_MONOTONIC `now_ns`. No I/O, no clock, no waiting:
+    /// the same inputs and time give the same outputs.
+    fn step(&mut self, now_ns: u64, inputs: &Self::Inputs, outputs: &mut Self::Outputs);
+}
+
+/// A process's side of iceoryx2 (or of any other I/O): reads fill one
+/// cycle's inputs, writes send one cycle's outputs. No decisions here.
+pub trait Ports<C: Core> {
+    /// Fills `inputs` with everything that arrived since the last cycle.
+    fn read(&mut self, inputs: &mut C::Inputs);
+    /// Sends what the core decided.
+    fn write(&mut self, outputs: &C::Outputs);
+}
+
+/// How the shell waits between cycles.
+#[derive(Debug, Clone, Copy)]
+pub enum Pace {
+    /// Every period, on absolute deadlines (a late cycle starts afresh).
+    Every(Duration),
+}
+
+/// A core, its ports and buffers for one cycle's inputs and outputs, made
+/// once so a cycle allocates nothing.
+pub struct Process<C: Core, P: Ports<C>> {
+    pub core: C,
+    pub ports: P,
+    pub inputs: C::Inputs,
+    pub outputs: C::Outputs,
+}
+
+impl<C: Core, P: Ports<C>> Process<C, P> {
+    /// One cycle: read every input, step, write every output.
+    pub fn cycle(&mut self, now_ns: u64) {
+        self.ports.read(&mut self.inputs);
+        self.core.step(now_ns, &self.inputs, &mut self.outputs);
+        self.ports.write(&self.outputs);
+    }
+
+    /// Tells systemd the process is ready, then runs a cycle at every
+    /// `pace` until SIGTERM or SIGINT, feeding the watchdog from the loop
+    /// (a hung loop stops feeding it, and systemd restarts the process).
+    pub fn run(&mut self, node: &Node<Ipc>, pace: Pace) {
+        crate::systemd::notify_ready();
+        let mut watchdog = crate::Watchdog::from_env();
+        let Pace::Every(period) = pace;
+        let mut ticker = Ticker::new(period);
+        while crate::keep_running(node, Duration::ZERO) {
+            self.cycle(crate::monotonic_ns());
+            watchdog.tick();
+            ticker.wait();
+        }
+    }
+}
+
+/// How a process paced by another's event (the controller, woken by each
+/// `motor/state`) runs: a cycle per wake-up, until SIGTERM or SIGINT.
+pub struct OnEvent {
+    /// What the event announces, for the log ("motor/state").
+    pub announces: &'static str,
+    /// No wake-up for this long: say so once (the loop and the watchdog
+    /// go on).
+    pub silence: Duration,
+    /// Cycles before the allocation audit counts (start-up allocates).
+    pub audit_warmup_cycles: u64,
+}
+
+impl OnEvent {
+    /// Tells systemd the process is ready, then runs `cycle` at every
+    /// notification of `event`; `cycle` says how many samples it
+    /// published, which the allocation audit takes off its count.
+    pub fn run<E: From<WaitError>>(
+        &self,
+        node: &Node<Ipc>,
+        event: &Listener<Ipc>,
+        mut cycle: impl FnMut() -> Result<u64, E>,
+    ) -> Result<(), E> {
+        crate::systemd::notify_ready();
+        let mut watchdog = crate::Watchdog::from_env();
+        let mut audit = crate::alloc::AllocationAudit::new(self.audit_warmup_cycles);
+        let mut silent = false;
+        while crate::keep_running(node, Duration::ZERO) {
+            let woken = match event.timed_wait(|_| {}, self.silence) {
+                Ok(n) => n,
+                // A signal: `keep_running` says whether it asked us to stop.
+                Err(ListenerWaitError::InterruptSignal) => continue,
+                Err(e) => return Err(WaitError(format!("{e:?}")).into()),
+            };
+            if woken > 0 {
+                audit.begin();
+                let published = cycle()?;
+                audit.end(published);
+                silent = false;
+            } else if !silent {
+                tracing::warn!("no {} for {:?}", self.announces, self.silence);
+                silent = true;
+            }
+            watchdog.tick();
+        }
+        audit.log();
+        Ok(())
+    }
+}
+
+/// Waiting on an event failed (not a signal, which only ends the wait).
+#[derive(Debug, thiserror::Error)]
+#[error("waiting for the event that paces this process: {0}")]
+pub struct WaitError(String);
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Counts what it read and says so; the ports record the order.
+    struct Count(u64);
+    impl Core for Count {
+        type Inputs = Vec<u64>;
+        type Outputs = Vec<u64>;
+        fn step(&mut self, now_ns: u64, inputs: &Vec<u64>, outputs: &mut Vec<u64>) {
+            self.0 += inputs.len() as u64;
+            outputs.clear();
+            outputs.push(self.0 * 1000 + now_ns);
+        }
+    }
+
+    #[derive(Default)]
+    struct Log(Vec<String>);
+    impl Ports<Count> for Log {
+        fn read(&mut self, inputs: &mut Vec<u64>) {
+            self.0.push("read".into());
+            inputs.clear();
+            inputs.extend([1, 2]);
+        }
+        fn write(&mut self, outputs: &Vec<u64>) {
+            self.0.push(format!("write {outputs:?}"));
+        }
+    }
+
+    #[test]
+    fn a_cycle_reads_everything_then_steps_then_writes_everything() {
+        let mut p = Process {
+            core: Count(0),
+            ports: Log::default(),
+            inputs: vec![],
+            outputs: vec![],
+        };
+        p.cycle(7);
+        p.cycle(8);
+        assert_eq!(p.ports.0, ["read", "write [2007]", "read", "write [4008]"]);
+    }
+}
