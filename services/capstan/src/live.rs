@@ -596,9 +596,9 @@ fn request_switch(
                 (_, msgs::SwitchReply::NEEDS_SENSING) => {
                     bail!("{scheme} needs ads/shape, which this system does not publish yet")
                 }
-                (_, msgs::SwitchReply::UNSAFE) => bail!(
-                    "{who} refused: {scheme} is known to be unsafe on the live system (README, \"The live system\")"
-                ),
+                (_, msgs::SwitchReply::UNSAFE) => {
+                    bail!("{who} refused: {scheme} is known to be unsafe on the live system")
+                }
                 (_, r) => bail!("{who} refused (reason {r})"),
             };
         }

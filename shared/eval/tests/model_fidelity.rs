@@ -3,7 +3,7 @@
 //! paper's (2), an exponential transition to the branch, leaves a structural
 //! error because the sheath has a sharp capstan dead zone; the straight
 //! transition (exponent 0) that identification may choose removes most of
-//! it. The README quotes these figures.
+//! it. docs/architecture.md quotes these figures.
 
 use control::reference::{RandomSmoothReference, ReferenceShape};
 use models::identify::{fit_hysteresis, fit_hysteresis_among};

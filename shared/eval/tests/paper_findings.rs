@@ -75,7 +75,7 @@ fn the_experiment_orders_the_schemes_as_the_paper_does_on_every_seed() {
         }
         // Mixed never leaves the 0.5 mm band long. Adaptive's seconds after
         // a change come only after 45 -> 180 deg, and not on every seed
-        // (README, "What does not, and why"): that is not asserted here.
+        // (docs/paper.md, "What does not, and why"): that is not asserted here.
         let longest = |m: &Metrics| m.recovery_s.iter().copied().fold(0.0, f64::max);
         assert!(
             longest(mixed) <= 0.1,

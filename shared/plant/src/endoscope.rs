@@ -230,7 +230,7 @@ mod calibration_tests {
 
     #[test]
     fn nominal_lost_motion_has_the_documented_magnitudes() {
-        // README: about 0.7 mm at 45 deg, 2 mm at 160 deg, 5.5 mm at 450 deg.
+        // docs/architecture.md, "The plant": about 0.7 mm at 45 deg, 2 mm at 160 deg, 5.5 mm at 450 deg.
         let (a, b, c) = (
             lost_motion_m(45.0),
             lost_motion_m(160.0),
