@@ -26,16 +26,21 @@ fn all_alive(status: &serde_json::Value) -> bool {
     })
 }
 
-/// Whether every topic's publishers and subscribers, as `status` finds them
-/// on the running system, are the processes the system graph says; the
-/// first that is not, if any.
-fn differs_from_the_graph(status: &serde_json::Value) -> Option<String> {
-    let topics: HashMap<&str, &serde_json::Value> = status["topics"]
+/// `status`'s topics by name.
+fn topics_of(status: &serde_json::Value) -> HashMap<&str, &serde_json::Value> {
+    status["topics"]
         .as_array()
         .unwrap()
         .iter()
         .map(|t| (t["topic"].as_str().unwrap(), t))
-        .collect();
+        .collect()
+}
+
+/// Whether every topic's publishers and subscribers, as `status` finds them
+/// on the running system, are the processes the system graph says; the
+/// first that is not, if any.
+fn differs_from_the_graph(status: &serde_json::Value) -> Option<String> {
+    let topics = topics_of(status);
     let processes = |key: &str, topic: &str| -> Vec<String> {
         let mut names: Vec<String> = topics[topic][key]
             .as_array()
@@ -101,12 +106,7 @@ fn up_brings_every_service_up_and_the_log_holds_every_topic_without_gaps() {
         );
         std::thread::sleep(Duration::from_millis(200));
     };
-    let topics: HashMap<&str, &serde_json::Value> = status["topics"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|t| (t["topic"].as_str().unwrap(), t))
-        .collect();
+    let topics = topics_of(&status);
     let live = [
         "capstan/motor/state",
         "capstan/motor/command",
