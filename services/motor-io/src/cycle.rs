@@ -88,12 +88,15 @@ impl MotorIo {
 
     /// `motor/state` for this cycle's frame, and its event.
     fn publish(&self, state: &BoardState, read_ns: u64) -> bool {
-        let lease = self.guard.lease().unwrap_or_default();
-        let mut message =
-            link::motor_state(self.seq, read_ns, state, self.report.io_flags(), lease);
-        self.link.stamp_counters(&mut message);
-        GuardReport::stamp(&mut message, &self.guard);
-        self.timing.stamp(&mut message);
+        let message = crate::state::motor_state(&crate::state::CycleReport {
+            seq: self.seq,
+            read_ns,
+            board: state,
+            link: self.link.stats(),
+            guard: &self.guard,
+            report: &self.report,
+            timing: &self.timing,
+        });
         let published = node::alloc::in_ipc(|| self.ports.states.send_copy(message).is_ok());
         let _ = node::alloc::in_ipc(|| self.ports.state_ready.notify());
         published

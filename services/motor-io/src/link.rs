@@ -39,14 +39,6 @@ impl BoardLink {
         self.decoder.stats()
     }
 
-    /// Puts the link's error counters into a `motor/state` sample.
-    pub fn stamp_counters(&self, m: &mut msgs::MotorState) {
-        let s = self.decoder.stats();
-        let rejected = s.crc_errors + s.malformed + s.oversize + s.payload_errors;
-        m.link_rejected_frames = u32::try_from(rejected).unwrap_or(u32::MAX);
-        m.link_lost_frames = u32::try_from(s.lost).unwrap_or(u32::MAX);
-    }
-
     /// The next state frame; `None` when the board stayed silent for the
     /// read timeout. Stale frames queued behind the newest are dropped.
     pub fn next_state(&mut self) -> Result<Option<BoardState>> {
@@ -113,42 +105,6 @@ pub fn to_guard(cmd: &msgs::MotorCommand) -> guard::Command {
             tension_ff_n: a.tension_ff_n,
         }),
     }
-}
-
-pub fn motor_state(
-    seq: u64,
-    sample_time_ns: u64,
-    s: &BoardState,
-    io_flags: u8,
-    lease: guard::Lease,
-) -> msgs::MotorState {
-    let mut m = msgs::MotorState {
-        header: msgs::Header {
-            seq,
-            sample_time_ns,
-        },
-        board_time_us: s.board_time_us,
-        ack_seq: s.ack_seq,
-        board_flags: s.flags.0,
-        io_flags,
-        lease_instance_id: lease.instance_id,
-        lease_epoch: lease.epoch,
-        ..Default::default()
-    };
-    for (out, a) in m.axes.iter_mut().zip(&s.axes) {
-        *out = msgs::MotorAxisState {
-            chi_in_m: scale::chi_in_m(i64::from(a.encoder_count)),
-            t_in_n: scale::t_in_n(i32::from(a.torque_count)),
-            encoder_count: i64::from(a.encoder_count),
-            torque_count: i32::from(a.torque_count),
-            status: a.status.0,
-            mode: AxisMode::Position as u8,
-            // Stamped from the guard by the caller.
-            setpoint_m: 0.0,
-            tension_ff_n: 0.0,
-        };
-    }
-    m
 }
 
 /// A count for the wire's 32 bits: the guard has clamped the position, so

@@ -9,6 +9,7 @@ mod cycle;
 mod link;
 mod ports;
 mod report;
+mod state;
 
 use anyhow::{Context, Result};
 use clap::Parser;

@@ -1,8 +1,6 @@
 //! What `motor/state` says of the loop itself: its timing, and what the
 //! guard did with the lease holder's commands.
 
-use guard::CommandGuard;
-
 /// What `motor/state` reports of the loop's own timing.
 #[derive(Debug, Default)]
 pub struct LoopTiming {
@@ -19,9 +17,14 @@ impl LoopTiming {
         self.missed_answers = self.missed_answers.saturating_add(u32::from(!answered));
     }
 
-    pub fn stamp(&self, m: &mut msgs::MotorState) {
-        m.last_answer_ns = self.last_answer_ns;
-        m.missed_answers = self.missed_answers;
+    /// The last cycle's frame-in to command-out time, ns.
+    pub fn last_answer_ns(&self) -> u32 {
+        self.last_answer_ns
+    }
+
+    /// Cycles sent without the holder's answer so far.
+    pub fn missed_answers(&self) -> u32 {
+        self.missed_answers
     }
 }
 
@@ -54,16 +57,6 @@ impl GuardReport {
         flag(self.holding, msgs::MotorState::HOLDING)
             | flag(self.rejecting, msgs::MotorState::REJECTING)
     }
-
-    pub fn stamp(m: &mut msgs::MotorState, guard: &CommandGuard) {
-        let stats = guard.stats();
-        let invalid = stats.rejected_non_finite + stats.rejected_out_of_envelope;
-        m.rejected_commands = u32::try_from(invalid).unwrap_or(u32::MAX);
-        for (axis, setpoint) in m.axes.iter_mut().zip(guard.setpoints()) {
-            axis.setpoint_m = setpoint.position_m;
-            axis.tension_ff_n = setpoint.tension_ff_n;
-        }
-    }
 }
 
 #[cfg(test)]
@@ -75,9 +68,7 @@ mod tests {
         let mut t = LoopTiming::default();
         t.answered(1_000, 301_000, true);
         t.answered(2_000_000, 2_650_000, false);
-        let mut m = msgs::MotorState::default();
-        t.stamp(&mut m);
-        assert_eq!((m.last_answer_ns, m.missed_answers), (650_000, 1));
+        assert_eq!((t.last_answer_ns(), t.missed_answers()), (650_000, 1));
         // A stalled cycle saturates rather than wraps; a clock step back is 0.
         t.answered(0, u64::MAX, true);
         assert_eq!(t.last_answer_ns, u32::MAX);
