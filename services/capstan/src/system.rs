@@ -329,3 +329,38 @@ pub fn run_dir(domain: &str) -> PathBuf {
         .join("capstan")
         .join(domain)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn spec(dir: &Path) -> Spec {
+        Spec {
+            domain: "graph-test".into(),
+            scheme: Scheme::Mixed,
+            seed: 1,
+            scenario: None,
+            epoch_ns: 1,
+            run_dir: dir.into(),
+            log: Some(dir.join("run.mcap")),
+            service_logs: None,
+            calibration: None,
+            bench: None,
+        }
+    }
+
+    #[test]
+    fn every_process_of_the_graph_has_a_command_line() {
+        let dir = std::env::temp_dir().join(format!("capstan-graph-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let spec = spec(&dir);
+        for process in &msgs::graph::PROCESSES {
+            let args = spec.args(process.name).unwrap();
+            assert!(args.is_some(), "{} would not start", process.name);
+        }
+        let without_log = Spec { log: None, ..spec };
+        assert_eq!(without_log.args("logger").unwrap(), None);
+        assert!(without_log.args("gateway").is_err(), "an unknown process");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
