@@ -12,10 +12,7 @@
 //! bumpless (`Controller::take_over`). The adaptive and mixed schemes
 //! refuse to start, or to be switched to, until `ads/shape` exists.
 
-mod cycle;
 mod ports;
-mod reference_history;
-mod role;
 mod startup;
 
 use anyhow::{Context, Result};
@@ -67,7 +64,7 @@ fn main() -> Result<()> {
     let name = msgs::InstanceName::parse(&args.instance)?;
     let domain = args.service.domain()?;
     let node = node::open_node(&domain, "controller")?;
-    let ports = ports::Ports::open(&node)?;
+    let ports = ports::Ports::open(&node, name)?;
     if args.scheme.needs_shape() {
         startup::wait_for_sensing(
             &node,
@@ -76,26 +73,24 @@ fn main() -> Result<()> {
         )
         .with_context(|| format!("scheme {}", args.scheme))?;
     }
-    let scenario = setup::Scenario::load(args.scenario.as_deref())?;
-    let cal = startup::load_calibration(args.calibration.as_deref(), &scenario)?;
-    let gains = setup::gains::shipped_gains()?;
-    let mut cycle = cycle::Cycle::new(
+    let identity = motor_path::Identity {
         name,
-        !args.standby,
+        primary: !args.standby,
+    };
+    let core = startup::core(
+        identity,
         args.scheme,
-        cal,
-        gains,
-        scenario.control_period_s,
-    )
-    .with_shape_rate(scenario.ads.rate_hz);
-
+        args.scenario.as_deref(),
+        args.calibration.as_deref(),
+    )?;
+    let mut process = node::Process::new(core, ports);
     tracing::info!(instance = %name, scheme = %args.scheme, standby = args.standby, domain = %domain, "controller ready");
     let pace = node::shell::OnEvent {
         announces: "motor/state (is motor-io running?)",
         silence: STATE_DEADLINE,
         audit_warmup_cycles: AUDIT_WARMUP_CYCLES,
     };
-    pace.run(&node, &ports.motor.state_ready, || cycle.run(&ports))?;
+    pace.run(&node, &mut process, |p| &p.motor.state_ready)?;
     tracing::info!("controller stopping");
     Ok(())
 }

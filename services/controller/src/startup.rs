@@ -1,7 +1,9 @@
 //! What the controller does once, before its loop: wait for the sensing a
-//! scheme needs, and load the calibration that fits the scenario.
+//! scheme needs, and build its core on the calibration that fits the
+//! scenario.
 
 use anyhow::{bail, Result};
+use std::path::Path;
 use std::time::Duration;
 
 /// Waits for the first healthy `ads/shape` sample.
@@ -24,9 +26,29 @@ pub fn wait_for_sensing(
     bail!("needs ads/shape, and no healthy sample arrived within {timeout:?}: is the ads service running?")
 }
 
+/// The core running `scheme` in the scenario, on its calibration file and
+/// the shipped gains.
+pub fn core(
+    identity: motor_path::Identity,
+    scheme: control::Scheme,
+    scenario: Option<&Path>,
+    calibration: Option<&Path>,
+) -> Result<motor_path::ControllerCore> {
+    let scenario = setup::Scenario::load(scenario)?;
+    let schemes = control::Schemes {
+        cal: load_calibration(calibration, &scenario)?,
+        gains: setup::gains::shipped_gains()?,
+    };
+    let running = schemes.build(scheme);
+    let period_s = scenario.control_period_s;
+    let core =
+        motor_path::ControllerCore::new(identity, schemes, running, period_s, node::monotonic_ns());
+    Ok(core.with_shape_rate(scenario.ads.rate_hz))
+}
+
 /// The calibration file, checked against the scenario's endoscope and tool.
-pub fn load_calibration(
-    path: Option<&std::path::Path>,
+fn load_calibration(
+    path: Option<&Path>,
     scenario: &setup::Scenario,
 ) -> Result<control::Calibration> {
     use setup::CalibrationFile;

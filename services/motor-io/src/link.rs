@@ -90,23 +90,6 @@ impl BoardLink {
     }
 }
 
-pub fn positions_m(state: &BoardState) -> [f64; 2] {
-    [0, 1].map(|d| scale::chi_in_m(i64::from(state.axes[d].encoder_count)))
-}
-
-pub fn to_guard(cmd: &msgs::MotorCommand) -> guard::Command {
-    guard::Command {
-        from: guard::Lease {
-            instance_id: cmd.instance_id,
-            epoch: cmd.lease_epoch,
-        },
-        axes: cmd.axes.map(|a| guard::AxisSetpoint {
-            position_m: a.position_m,
-            tension_ff_n: a.tension_ff_n,
-        }),
-    }
-}
-
 /// A count for the wire's 32 bits: the guard has clamped the position, so
 /// this only keeps a wrap from ever reaching the board.
 fn saturating_i32(count: i64) -> i32 {

@@ -8,8 +8,6 @@ mod config;
 mod cycle;
 mod link;
 mod ports;
-mod report;
-mod state;
 
 use anyhow::{Context, Result};
 use clap::Parser;

@@ -1,8 +1,6 @@
-//! motor-io's iceoryx2 ports, opened once at start, and what it serves on
-//! them: the lease and the commands.
+//! motor-io's iceoryx2 ports, opened once at start.
 
 use anyhow::Result;
-use guard::{CommandGuard, Lease};
 use iceoryx2::port::{
     listener::Listener, notifier::Notifier, publisher::Publisher, server::Server,
     subscriber::Subscriber,
@@ -20,8 +18,6 @@ pub struct Ports {
     /// A command was published.
     pub command_ready: Listener<Ipc>,
     leases: Server<Ipc, msgs::LeaseRequest, (), msgs::LeaseGrant, ()>,
-    /// Leases granted so far: each grant's epoch.
-    lease_epoch: u64,
 }
 
 impl Ports {
@@ -32,41 +28,22 @@ impl Ports {
             commands: msgs::subscriber(node, service::MOTOR_COMMAND)?,
             command_ready: msgs::listener(node, service::MOTOR_COMMAND_READY)?,
             leases: msgs::server(node, service::MOTOR_LEASE)?,
-            lease_epoch: 0,
         })
     }
 
-    /// Grants the lease to every requester in turn: the last one holds it.
-    pub fn serve_leases(&mut self, guard: &mut CommandGuard) {
+    /// Answers every lease request with what `grant` decides.
+    pub fn serve_leases(&mut self, mut grant: impl FnMut(u64) -> msgs::LeaseGrant) {
         while let Ok(Some(request)) = self.leases.receive() {
-            self.lease_epoch += 1;
-            let lease = Lease {
-                instance_id: request.instance_id,
-                epoch: self.lease_epoch,
-            };
-            guard.grant(lease);
-            tracing::info!(
-                instance = lease.instance_id,
-                epoch = lease.epoch,
-                "lease granted"
-            );
-            let _ = request.send_copy(msgs::LeaseGrant {
-                instance_id: lease.instance_id,
-                lease_epoch: lease.epoch,
-            });
+            let _ = request.send_copy(grant(request.instance_id));
         }
     }
 
-    /// Hands every received command to the guard; true once the lease
-    /// holder's answer to state sample `seq` was accepted.
-    pub fn take_commands(&self, guard: &mut CommandGuard, now_s: f64, seq: u64) -> bool {
+    /// Hands every received command to `take`; true once it said one was
+    /// this cycle's answer.
+    pub fn take_commands(&self, mut take: impl FnMut(&msgs::MotorCommand) -> bool) -> bool {
         let mut answered = false;
         while let Ok(Some(sample)) = self.commands.receive() {
-            match guard.accept(now_s, &crate::link::to_guard(&sample)) {
-                Ok(()) => answered |= sample.state_seq == seq,
-                // Counted, reported in `motor/state`, logged per episode.
-                Err(why) => tracing::debug!("command refused: {why}"),
-            }
+            answered |= take(&sample);
         }
         answered
     }

@@ -4,7 +4,7 @@
 use anyhow::{Context, Result};
 use board::emulator::{BoardLogic, Drive};
 use board::scale;
-use board::{AxisState, BoardState, FrameDecoder, Message, MAX_WIRE};
+use board::{BoardState, FrameDecoder, Message, MAX_WIRE};
 use plant::{AxisCommand, Rig, Truth};
 use serialport::{SerialPort, TTYPort};
 use std::io::{ErrorKind, Read, Write};
@@ -248,15 +248,7 @@ impl BoardLink {
 
     fn send_state(&mut self, now_us: u32, board: &plant::BoardReading) {
         self.seq = self.seq.wrapping_add(1);
-        let mut axes = [AxisState::default(); board::AXES];
-        for (a, r) in axes.iter_mut().zip(&board.axes) {
-            a.encoder_count =
-                r.encoder_count
-                    .clamp(i64::from(i32::MIN), i64::from(i32::MAX)) as i32;
-            a.torque_count =
-                r.torque_count
-                    .clamp(i32::from(i16::MIN), i32::from(i16::MAX)) as i16;
-        }
+        let axes = board.frame_axes();
         let msg = Message::State(BoardState {
             seq: self.seq,
             board_time_us: now_us,

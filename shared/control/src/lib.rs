@@ -178,6 +178,20 @@ pub fn build(scheme: Scheme, cal: &Calibration, gains: &Gains) -> Box<dyn Contro
     Box::new(Holding { scheme, last: None })
 }
 
+/// What every scheme is built from: what a scheme switched in at runtime
+/// is built from too.
+#[derive(Debug, Clone)]
+pub struct Schemes {
+    pub cal: Calibration,
+    pub gains: Gains,
+}
+
+impl Schemes {
+    pub fn build(&self, scheme: Scheme) -> Box<dyn Controller> {
+        build(scheme, &self.cal, &self.gains)
+    }
+}
+
 /// A non-finite input never makes a non-finite command, for every scheme
 /// in one place: a cycle whose proximal readings or reference are not
 /// finite, or whose command comes out non-finite, repeats the last good

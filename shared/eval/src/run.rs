@@ -1,14 +1,14 @@
 //! One run of one scheme on the simulated rig: the offline, faster than real
-//! time counterpart of the live system. Only this evaluation code touches
-//! the plant's truth; the controller gets [`Measurements`] built from the
-//! board and ADS readings.
+//! time counterpart of the live system, on the live motor path's own cores.
+//! Only this evaluation code touches the plant's truth; the controller
+//! gets the board's frames and the ADS samples, as live.
 
 use crate::scenario::{Scenario, Sensing};
 use crate::sensing::ImuSensing;
-use control::{
-    Calibration, Command, Controller, Gains, Handover, Measurements, Proximal, Reference, Scheme,
-    Shape, Travel, DOFS,
-};
+use board::BoardState;
+use control::{Calibration, Command, Controller, Gains, Reference, Scheme, Schemes};
+use motor_path::controller::{Inputs, Outputs};
+use motor_path::{ControllerCore, Identity, MotorIoCore};
 use plant::{AxisCommand, Endoscope, RigOutput, RigScenario};
 
 /// What a run leaves for metrics and plots, one row per control cycle.
@@ -51,147 +51,196 @@ impl Trace {
     }
 }
 
-/// What the controller may see of one rig step.
-pub fn measurements(out: &RigOutput) -> Measurements {
-    Measurements {
-        time_s: out.truth.time_s,
-        proximal: out.board.axes.map(|a| Proximal {
-            chi_in_m: a.chi_in_m(),
-            t_in_n: a.t_in_n(),
-        }),
-        shape: out.ads.map(|a| Shape {
-            sample_time_s: a.sample_time_s,
-            theta_rad: a.theta_rad,
-            phi_l_rad: a.phi_l_rad,
-        }),
-        configuration: None,
-    }
-}
+/// The instance the offline loop runs as.
+const INSTANCE: &str = "offline";
 
-/// `motor-io`'s command guard (limits, slew rate, finite checks) between
-/// the controller and the board offline too, so offline runs see what the
-/// live motor path does to a command.
-pub struct OfflineGuard(guard::CommandGuard);
-
-impl OfflineGuard {
-    const LEASE: guard::Lease = guard::Lease {
-        instance_id: 1,
-        epoch: 1,
-    };
-
-    pub fn new() -> Self {
-        let mut g = guard::CommandGuard::new(guard::Limits::default(), [0.0; 2]);
-        g.grant(Self::LEASE);
-        Self(g)
-    }
-
-    /// What the board is told at `time_s` when the controller sent `cmd`.
-    pub fn apply(&mut self, time_s: f64, cmd: &Command, dt_s: f64) -> [AxisCommand; 2] {
-        let command = guard::Command {
-            from: Self::LEASE,
-            axes: cmd.axes.map(|a| guard::AxisSetpoint {
-                position_m: a.position_m,
-                tension_ff_n: a.tension_ff_n,
-            }),
-        };
-        // A refused (non-finite) command leaves the guard holding, as live.
-        let _ = self.0.accept(time_s, &command);
-        self.0.output(time_s, dt_s).axes.map(|a| AxisCommand {
-            position_m: a.position_m,
-            tension_ff_n: a.tension_ff_n,
-        })
-    }
-}
-
-impl Default for OfflineGuard {
-    fn default() -> Self {
-        Self::new()
-    }
-}
-
-/// The rig, sensed as the scenario says, behind the offline command guard,
-/// one control cycle at a time: what every offline run steps, and what the
-/// tests that switch schemes mid-run drive.
-pub struct GuardedRig {
+/// The live motor path on the in-process rig, one board cycle at a time:
+/// the board's frame goes through `motor-io`'s core, the controller's
+/// core answers it, and the answer passes `motor-io`'s command guard to
+/// the board, as in the live system. What every offline run steps, and
+/// what the tests that switch schemes mid-run drive.
+pub struct RigLoop {
     rig: plant::Rig,
     /// The emulated modules when the scenario senses through them; else
     /// the rig's own ADS measurement model.
     imu: Option<ImuSensing>,
-    guard: OfflineGuard,
-    command: Command,
-    /// Each tendon's measured path, for a scheme switched in.
-    travel: [Travel; DOFS],
+    motor: MotorIoCore,
+    controller: ControllerCore,
+    inputs: Inputs,
+    outputs: Outputs,
+    /// What the board is told for the next step.
+    board: [AxisCommand; 2],
+    /// The controller asked for the lease: `motor-io` answers next cycle.
+    lease_asked: bool,
+    /// The controller's last `motor/command`, which it sees again live.
+    sent: Option<msgs::MotorCommand>,
+    switch: Option<Scheme>,
+    name: msgs::InstanceName,
     dt_s: f64,
 }
 
-impl GuardedRig {
-    /// The rig's clock starts `schedule_delay_s` before scenario time 0.
+impl RigLoop {
+    /// `controller` runs on `endoscope`, switched on request to one of
+    /// `schemes`. The rig's clock starts `schedule_delay_s` before
+    /// scenario time 0.
     pub fn new(
         scenario: &Scenario,
         endoscope: Endoscope,
         seed: u64,
         schedule_delay_s: f64,
+        schemes: &Schemes,
+        controller: Box<dyn Controller>,
     ) -> Self {
         let schedule = scenario.schedule().delayed(schedule_delay_s);
+        let name = msgs::InstanceName::parse(INSTANCE).expect("a valid constant name");
+        let identity = Identity {
+            name,
+            primary: true,
+        };
+        let dt_s = scenario.control_period_s;
+        let core = ControllerCore::new(identity, schemes.clone(), controller, dt_s, 0)
+            .with_shape_rate(scenario.ads.rate_hz);
         Self {
             rig: plant::Rig::new(endoscope, schedule, scenario.ads_params(), seed),
             imu: (scenario.ads.sensing == Sensing::Imu).then(|| ImuSensing::new(scenario, seed)),
-            guard: OfflineGuard::new(),
-            command: Command::default(),
-            travel: Default::default(),
-            dt_s: scenario.control_period_s,
+            motor: MotorIoCore::new(guard::Limits::default()),
+            controller: core,
+            inputs: Inputs::default(),
+            outputs: Outputs::default(),
+            board: [AxisCommand::default(); 2],
+            lease_asked: false,
+            sent: None,
+            switch: None,
+            name,
+            dt_s,
         }
     }
 
-    /// One cycle: the last command through the guard to the board, then
-    /// `controller`'s next from what that step measured, toward the
-    /// reference at the rig's time. Returns the step and that reference.
-    pub fn step(
-        &mut self,
-        controller: &mut dyn Controller,
-        reference_at: impl FnOnce(f64) -> Reference,
-    ) -> (RigOutput, Reference) {
-        let dt = self.dt_s;
-        let board = self.guard.apply(self.rig.time_s(), &self.command, dt);
-        let mut out = self.rig.step(board, dt);
+    /// One cycle: the board's command drives the rig one period, and the
+    /// frame it sampled is answered toward the reference at the rig's
+    /// time. Returns the step and that reference.
+    pub fn step(&mut self, reference_at: impl FnOnce(f64) -> Reference) -> (RigOutput, Reference) {
+        let mut out = self.rig.step(self.board, self.dt_s);
         if let Some(imu) = &mut self.imu {
             out.ads = imu.sense(&out.truth);
         }
-        let reference = reference_at(out.truth.time_s);
-        let m = Measurements {
-            configuration: self.imu.as_mut().and_then(ImuSensing::take_configuration),
-            ..measurements(&out)
+        let time_s = out.truth.time_s;
+        let reference = reference_at(time_s);
+        let now_ns = nanoseconds(time_s);
+        let frame = BoardState {
+            board_time_us: (time_s * 1e6).round() as u64 as u32,
+            axes: out.board.frame_axes(),
+            ..BoardState::default()
         };
-        for (t, p) in self.travel.iter_mut().zip(&m.proximal) {
-            t.observe(p.chi_in_m);
+        self.motor.on_frame(&frame);
+        self.inputs.clear();
+        if std::mem::take(&mut self.lease_asked) {
+            self.inputs.lease_grant = Some(self.motor.grant(self.controller_id()));
         }
-        self.command = controller.step(&m, &reference, dt);
+        self.inputs.state = Some(self.motor.state(now_ns, &frame, Default::default()));
+        self.read_sensing(&out, now_ns, &reference);
+        self.controller
+            .cycle(now_ns, &self.inputs, &mut self.outputs);
+        self.lease_asked = self.outputs.request_lease;
+        self.sent = self.outputs.command;
+        let answered = self
+            .sent
+            .is_some_and(|c| self.motor.take_command(time_s, &c));
+        self.board = self
+            .motor
+            .answer(time_s, self.dt_s)
+            .axes
+            .map(|a| AxisCommand {
+                position_m: a.position_m,
+                tension_ff_n: a.tension_ff_n,
+            });
+        self.motor.sent(now_ns, now_ns, answered);
         (out, reference)
     }
 
-    /// The controller's last command.
-    pub fn command(&self) -> &Command {
-        &self.command
-    }
-
-    /// What a scheme switched in now takes over.
-    pub fn handover(&self) -> Handover {
-        Handover {
-            command: self.command,
-            travel: self.travel,
+    /// What arrives for the controller besides the state: the reference,
+    /// the ADS sample and the change detector's view, its own last
+    /// command, and a switch request.
+    fn read_sensing(&mut self, out: &RigOutput, now_ns: u64, reference: &Reference) {
+        let header = msgs::Header {
+            seq: self.motor.seq(),
+            sample_time_ns: now_ns,
+        };
+        self.inputs.references.push_newest(msgs::Reference {
+            header,
+            chi_ref_m: reference.chi_ref_m,
+            chi_ref_rate_m_per_s: reference.chi_ref_rate_m_per_s,
+            run_epoch_ns: 0,
+        });
+        self.inputs.shape = out.ads.map(|a| msgs::AdsShape {
+            header: msgs::Header {
+                sample_time_ns: nanoseconds(a.sample_time_s),
+                ..header
+            },
+            theta_rad: a.theta_rad,
+            phi_l_rad: a.phi_l_rad,
+            failed_modules: 0,
+        });
+        let configuration = self.imu.as_mut().and_then(ImuSensing::take_configuration);
+        self.inputs.configuration = configuration.map(|c| msgs::ConfigState {
+            header,
+            phi_l_rad: c.phi_l_rad,
+            settled: u8::from(!c.changing),
+            ..Default::default()
+        });
+        if let Some(c) = self.sent {
+            self.inputs.observed_commands.push_newest(c);
+        }
+        if let Some(scheme) = self.switch.take() {
+            let _ = self.inputs.switches.try_push(msgs::SwitchRequest {
+                instance_id: self.controller_id(),
+                scheme: Scheme::ALL.iter().position(|&s| s == scheme).unwrap_or(0) as u8,
+                take_lease: 0,
+            });
         }
     }
+
+    fn controller_id(&self) -> u64 {
+        self.name.id()
+    }
+
+    /// Asks the controller to switch to `scheme` at the next cycle, as
+    /// `capstan switch` does.
+    pub fn switch_to(&mut self, scheme: Scheme) {
+        self.switch = Some(scheme);
+    }
+
+    /// The scheme running.
+    pub fn scheme(&self) -> Scheme {
+        self.controller.scheme()
+    }
+
+    /// The controller's last command.
+    pub fn command(&self) -> Command {
+        self.controller.last_command().unwrap_or_default()
+    }
+
+    /// How the last switch request was answered (`None`: none this cycle).
+    pub fn switch_reply(&self) -> Option<msgs::SwitchReply> {
+        self.outputs.switch_replies.first().copied().flatten()
+    }
+}
+
+/// CLOCK_MONOTONIC of the offline loop: the rig's time, in whole ns.
+fn nanoseconds(time_s: f64) -> u64 {
+    (time_s * 1e9).round().max(0.0) as u64
 }
 
 /// Runs `controller` on `endoscope` through the scenario.
 pub fn run_controller(
     scenario: &Scenario,
     endoscope: Endoscope,
-    controller: &mut dyn Controller,
+    schemes: &Schemes,
+    controller: Box<dyn Controller>,
     seed: u64,
 ) -> Trace {
     let refs = scenario.references(seed);
-    run_with_reference(scenario, endoscope, controller, seed, |t| {
+    run_with_reference(scenario, endoscope, schemes, controller, seed, |t| {
         let r = refs.each_ref().map(|r| r.at(t));
         Reference {
             chi_ref_m: r.map(|x| x.0),
@@ -212,14 +261,15 @@ pub const PRE_ROLL_S: f64 = 1.0;
 pub fn run_with_reference(
     scenario: &Scenario,
     endoscope: Endoscope,
-    controller: &mut dyn Controller,
+    schemes: &Schemes,
+    controller: Box<dyn Controller>,
     seed: u64,
     reference_at: impl Fn(f64) -> Reference,
 ) -> Trace {
     let dt = scenario.control_period_s;
     let steps = (scenario.duration_s / dt).round() as usize;
     let pre_steps = (PRE_ROLL_S / dt).round() as usize;
-    let mut rig = GuardedRig::new(scenario, endoscope, seed, PRE_ROLL_S);
+    let mut rig = RigLoop::new(scenario, endoscope, seed, PRE_ROLL_S, schemes, controller);
     let mut trace = Trace {
         time_s: Vec::with_capacity(steps),
         chi_ref_m: Vec::with_capacity(steps),
@@ -234,7 +284,7 @@ pub fn run_with_reference(
     };
     for k in 0..pre_steps + steps {
         let rolling = k < pre_steps;
-        let (out, reference) = rig.step(controller, |t| {
+        let (out, reference) = rig.step(|t| {
             if rolling {
                 held
             } else {
@@ -264,6 +314,9 @@ pub fn run_scheme(
     scheme: Scheme,
     seed: u64,
 ) -> Trace {
-    let mut controller = control::build(scheme, cal, gains);
-    run_controller(scenario, endoscope, controller.as_mut(), seed)
+    let schemes = Schemes {
+        cal: cal.clone(),
+        gains: *gains,
+    };
+    run_controller(scenario, endoscope, &schemes, schemes.build(scheme), seed)
 }

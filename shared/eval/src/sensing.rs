@@ -1,10 +1,9 @@
 //! Offline runs sense the shape the way the live system does: the truth
 //! shape drives the emulated MPU-9250 modules (`imu-sim`, the register
 //! maps `rig-sim` serves), the `imu` driver reads them and the `ads`
-//! pipeline fuses them at 200 Hz, and the samples reach the schemes at the
-//! scenario's rate by the live controller's own rule
-//! ([`control::shape_rate::ShapeRate`]). The measurement model stays
-//! available (`[ads] sensing = "model"`).
+//! pipeline fuses them at 200 Hz, and the samples go to the controller's
+//! core, which hands them to the schemes at the scenario's rate as live.
+//! The measurement model stays available (`[ads] sensing = "model"`).
 
 use crate::scenario::Scenario;
 use ads::pipeline::{Pipeline, PipelineConfig};
@@ -35,11 +34,10 @@ pub(crate) struct ImuSensing {
     bus: SharedSimBus,
     pipeline: Pipeline<SharedSimBus>,
     next_sample_s: f64,
-    handed: control::shape_rate::ShapeRate,
     /// Samples read and not yet delivered: when each is due (scenario
-    /// `[ads] delivery_s` after its read), what the schemes get of it, and
-    /// the change detector's view after it.
-    on_the_way: VecDeque<(f64, Option<plant::AdsSample>, control::Configuration)>,
+    /// `[ads] delivery_s` after its read), the healthy sample, and the
+    /// change detector's view after it.
+    on_the_way: VecDeque<(f64, plant::AdsSample, control::Configuration)>,
     delivery_s: f64,
     warmed_up: bool,
     /// The change detector on every healthy sample, as the
@@ -73,7 +71,6 @@ impl ImuSensing {
             bus,
             pipeline,
             next_sample_s: 0.0,
-            handed: control::shape_rate::ShapeRate::new(scenario.ads.rate_hz),
             on_the_way: VecDeque::new(),
             delivery_s: scenario.ads.delivery_s,
             warmed_up: false,
@@ -82,7 +79,7 @@ impl ImuSensing {
         }
     }
 
-    /// A fused sample when one is delivered and handed on, as live:
+    /// The newest fused sample delivered by `truth`'s time, as live:
     /// healthy samples only.
     pub(crate) fn sense(&mut self, truth: &plant::Truth) -> Option<plant::AdsSample> {
         let t = truth.time_s;
@@ -96,13 +93,13 @@ impl ImuSensing {
             }
             self.on_the_way.pop_front();
             self.configuration = Some(configuration);
-            handed = sample.or(handed);
+            handed = Some(sample);
         }
         handed
     }
 
     /// The bus read and fusion of the sample due at `truth`'s time, put on
-    /// its way; the change detector and the hand-on rule see it as live.
+    /// its way; the change detector sees it as live.
     fn read(&mut self, truth: &plant::Truth) {
         let t = truth.time_s;
         let period_s = 1.0 / FUSION_RATE_HZ;
@@ -124,11 +121,11 @@ impl ImuSensing {
             phi_l_rad: self.detector.current_rad(s.phi_l_rad),
             changing: self.detector.phase() == detect::Phase::Changing,
         };
-        let sample = self.handed.admit(stamp_s).then_some(plant::AdsSample {
+        let sample = plant::AdsSample {
             sample_time_s: stamp_s,
             theta_rad: s.theta_rad,
             phi_l_rad: s.phi_l_rad,
-        });
+        };
         self.on_the_way
             .push_back((t + self.delivery_s, sample, configuration));
     }
@@ -179,7 +176,7 @@ mod tests {
         let instant = handed(0.0);
         assert!(
             instant.len() >= 5,
-            "{} samples in 0.5 s at 12 Hz",
+            "{} samples in 0.5 s at 200 Hz",
             instant.len()
         );
         let late = handed(0.0017);

@@ -5,7 +5,7 @@
 
 use control::{Reference, Scheme};
 use eval::experiment::calibration_for;
-use eval::run::{run_with_reference, GuardedRig};
+use eval::run::{run_with_reference, RigLoop};
 use eval::RigScenario;
 use eval::Scenario;
 
@@ -18,15 +18,16 @@ fn every_scheme_holds_a_resting_reference_without_winding_up() {
         .to_vec();
     let cal = calibration_for(&scenario).unwrap();
     let gains = eval::tune::shipped_gains().unwrap();
+    let schemes = control::Schemes { cal, gains };
     for rest_mm in [0.0, 4.0] {
         for scheme in Scheme::ALL {
-            let mut c = control::build(scheme, &cal, &gains);
+            let c = schemes.build(scheme);
             let rest = Reference {
                 chi_ref_m: [rest_mm * 1e-3; 2],
                 chi_ref_rate_m_per_s: [0.0; 2],
             };
             let trace =
-                run_with_reference(&scenario, scenario.endoscope(), c.as_mut(), 3, |_| rest);
+                run_with_reference(&scenario, scenario.endoscope(), &schemes, c, 3, |_| rest);
             let late = trace.time_s.iter().position(|&t| t > 5.0).unwrap();
             let worst_in_mm = trace.chi_in_m[late..]
                 .iter()
@@ -84,17 +85,28 @@ fn a_scheme_switched_in_at_rest_brings_the_tip_to_the_reference() {
         (Scheme::Feedback, Scheme::Feedforward),
         (Scheme::Feedforward, Scheme::Mixed),
     ] {
-        let mut rig = GuardedRig::new(&scenario, scenario.endoscope(), 4, 0.0);
-        let mut active = control::build(from, &cal, &gains);
+        let schemes = control::Schemes {
+            cal: cal.clone(),
+            gains,
+        };
+        let mut rig = RigLoop::new(
+            &scenario,
+            scenario.endoscope(),
+            4,
+            0.0,
+            &schemes,
+            schemes.build(from),
+        );
         let mut tip_at_switch_mm = 0.0;
         let mut worst_late_mm = 0.0f64;
         for k in 0..8000 {
             if k == 5000 {
-                let mut next = control::build(to, &cal, &gains);
-                next.take_over(&rig.handover());
-                active = next;
+                rig.switch_to(to);
             }
-            let (out, _) = rig.step(active.as_mut(), reference);
+            let (out, _) = rig.step(reference);
+            if k == 5000 {
+                assert_eq!(rig.scheme(), to, "{from} -> {to}: {:?}", rig.switch_reply());
+            }
             let tip_mm = out.truth.chi_out_m[0]
                 .abs()
                 .max(out.truth.chi_out_m[1].abs())

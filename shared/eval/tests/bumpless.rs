@@ -4,7 +4,7 @@
 
 use control::{Reference, Scheme};
 use eval::experiment::calibration_for;
-use eval::run::GuardedRig;
+use eval::run::RigLoop;
 use eval::scenario::Sensing;
 use eval::RigScenario;
 use eval::Scenario;
@@ -33,21 +33,36 @@ fn switches_are_bumpless(scenario: &Scenario) {
     };
     for from in Scheme::ALL {
         for to in Scheme::ALL.into_iter().filter(|&s| s != from) {
-            let mut rig = GuardedRig::new(scenario, scenario.endoscope(), 5, 0.0);
-            let mut active = control::build(from, &cal, &gains);
+            let schemes = control::Schemes {
+                cal: cal.clone(),
+                gains,
+            };
+            let mut rig = RigLoop::new(
+                scenario,
+                scenario.endoscope(),
+                5,
+                0.0,
+                &schemes,
+                schemes.build(from),
+            );
             for _ in 0..3000 {
-                rig.step(active.as_mut(), reference);
+                rig.step(reference);
             }
-            let handover = rig.handover();
-            let last = handover.command;
-            let mut next = control::build(to, &cal, &gains);
-            next.take_over(&handover);
-            active = next;
+            let last = rig.command();
+            rig.switch_to(to);
             let mut errors = vec![];
             let mut positions = vec![last.axes.map(|a| a.position_m)];
             for k in 0..3000 {
-                let (out, r) = rig.step(active.as_mut(), reference);
-                let cmd = *rig.command();
+                let (out, r) = rig.step(reference);
+                if k == 0 {
+                    assert_eq!(
+                        rig.scheme(),
+                        to,
+                        "{sensing:?}: {from} -> {to}: {:?}",
+                        rig.switch_reply()
+                    );
+                }
+                let cmd = rig.command();
                 positions.push(cmd.axes.map(|a| a.position_m));
                 if k == 0 {
                     for (a, b) in cmd.axes.iter().zip(&last.axes) {

@@ -30,8 +30,9 @@ fn track(scheme: Scheme, phi_l_deg: f64) -> (f64, f64) {
     let s = fixed(phi_l_deg);
     let cal = calibration_for(&s).unwrap();
     let gains = eval::tune::shipped_gains().unwrap();
-    let mut c = control::build(scheme, &cal, &gains);
-    let t = run_with_reference(&s, s.endoscope(), c.as_mut(), 3, sine);
+    let schemes = control::Schemes { cal, gains };
+    let c = schemes.build(scheme);
+    let t = run_with_reference(&s, s.endoscope(), &schemes, c, 3, sine);
     let rows: Vec<usize> = (0..t.time_s.len()).filter(|&i| t.time_s[i] > 5.0).collect();
     let rms = |f: &dyn Fn(usize) -> f64| {
         (rows.iter().map(|&i| f(i).powi(2)).sum::<f64>() / rows.len() as f64).sqrt() * 1e3

@@ -54,24 +54,28 @@ impl<F: FnMut(&Reference) -> bool + Send> Controller for Paced<F> {
 }
 
 /// Each scheme's MSE on the paper's scenario, paced by `pace()`.
-fn mse_paced<F: FnMut(&Reference) -> bool + Send>(pace: impl Fn() -> F) -> Vec<(Scheme, f64)> {
+fn mse_paced<F: FnMut(&Reference) -> bool + Send + 'static>(
+    pace: impl Fn() -> F,
+) -> Vec<(Scheme, f64)> {
     let scenario = Scenario::paper();
     let cal = calibration_for(&scenario).unwrap();
     let gains = eval::tune::shipped_gains().unwrap();
+    let schemes = control::Schemes { cal, gains };
     let endoscope = scenario.endoscope();
     let onsets = scenario.change_onsets_s();
     Scheme::ALL
         .into_iter()
         .map(|scheme| {
-            let mut c = Paced {
-                inner: control::build(scheme, &cal, &gains),
+            let c = Paced {
+                inner: schemes.build(scheme),
                 runs: pace(),
                 held_s: 0.0,
                 shape: None,
                 configuration: None,
                 last: Command::default(),
             };
-            let trace = eval::run::run_controller(&scenario, endoscope, &mut c, 1);
+            let c = Box::new(c);
+            let trace = eval::run::run_controller(&scenario, endoscope, &schemes, c, 1);
             (scheme, metrics(&trace, &onsets).mse_mm2)
         })
         .collect()

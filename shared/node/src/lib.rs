@@ -8,6 +8,7 @@
 //! on. SIGABRT (systemd's watchdog) ends it at once ([`signals`]).
 
 pub mod alloc;
+mod bounded;
 pub mod config;
 pub mod domain;
 pub mod event;
@@ -16,6 +17,7 @@ pub mod shell;
 pub mod signals;
 pub mod systemd;
 
+pub use bounded::Bounded;
 pub use config::{load_toml, parse_in_range, ConfigError, RangeError};
 pub use domain::{Domain, DomainError};
 pub use realtime::{Realtime, RealtimeError};

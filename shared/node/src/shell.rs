@@ -7,6 +7,7 @@
 //! watchdog, the stop signals and the wait between cycles, so a change of
 //! the wait strategy touches this file alone.
 
+pub use crate::Bounded;
 use crate::Ticker;
 use iceoryx2::node::Node;
 use iceoryx2::port::listener::{Listener, ListenerWaitError};
@@ -32,6 +33,11 @@ pub trait Ports<C: Core> {
     fn read(&mut self, inputs: &mut C::Inputs);
     /// Sends what the core decided.
     fn write(&mut self, outputs: &C::Outputs);
+    /// Samples the last write sent: the allocation audit does not count
+    /// what iceoryx2 allocates for them.
+    fn published(&self) -> u64 {
+        0
+    }
 }
 
 /// How the shell waits between cycles.
@@ -48,6 +54,21 @@ pub struct Process<C: Core, P: Ports<C>> {
     pub ports: P,
     pub inputs: C::Inputs,
     pub outputs: C::Outputs,
+}
+
+impl<C: Core, P: Ports<C>> Process<C, P>
+where
+    C::Inputs: Default,
+    C::Outputs: Default,
+{
+    pub fn new(core: C, ports: P) -> Self {
+        Self {
+            core,
+            ports,
+            inputs: Default::default(),
+            outputs: Default::default(),
+        }
+    }
 }
 
 impl<C: Core, P: Ports<C>> Process<C, P> {
@@ -87,30 +108,30 @@ pub struct OnEvent {
 }
 
 impl OnEvent {
-    /// Tells systemd the process is ready, then runs `cycle` at every
-    /// notification of `event`; `cycle` says how many samples it
-    /// published, which the allocation audit takes off its count.
-    pub fn run<E: From<WaitError>>(
+    /// Tells systemd the process is ready, then runs a cycle of
+    /// `process` at every notification of the listener `event` picks from
+    /// its ports.
+    pub fn run<C: Core, P: Ports<C>>(
         &self,
         node: &Node<Ipc>,
-        event: &Listener<Ipc>,
-        mut cycle: impl FnMut() -> Result<u64, E>,
-    ) -> Result<(), E> {
+        process: &mut Process<C, P>,
+        event: impl Fn(&P) -> &Listener<Ipc>,
+    ) -> Result<(), WaitError> {
         crate::systemd::notify_ready();
         let mut watchdog = crate::Watchdog::from_env();
         let mut audit = crate::alloc::AllocationAudit::new(self.audit_warmup_cycles);
         let mut silent = false;
         while crate::keep_running(node, Duration::ZERO) {
-            let woken = match event.timed_wait(|_| {}, self.silence) {
+            let woken = match event(&process.ports).timed_wait(|_| {}, self.silence) {
                 Ok(n) => n,
                 // A signal: `keep_running` says whether it asked us to stop.
                 Err(ListenerWaitError::InterruptSignal) => continue,
-                Err(e) => return Err(WaitError(format!("{e:?}")).into()),
+                Err(e) => return Err(WaitError(format!("{e:?}"))),
             };
             if woken > 0 {
                 audit.begin();
-                let published = cycle()?;
-                audit.end(published);
+                process.cycle(crate::monotonic_ns());
+                audit.end(process.ports.published());
                 silent = false;
             } else if !silent {
                 tracing::warn!("no {} for {:?}", self.announces, self.silence);

@@ -28,6 +28,23 @@ pub struct BoardReading {
     pub axes: [AxisReading; 2],
 }
 
+impl BoardReading {
+    /// The axes of the board's state frame: the counts in the frame's
+    /// widths, saturated rather than wrapped (the unused third axis reads 0).
+    pub fn frame_axes(&self) -> [board::AxisState; board::AXES] {
+        let mut axes = [board::AxisState::default(); board::AXES];
+        for (a, r) in axes.iter_mut().zip(&self.axes) {
+            a.encoder_count =
+                r.encoder_count
+                    .clamp(i64::from(i32::MIN), i64::from(i32::MAX)) as i32;
+            a.torque_count =
+                r.torque_count
+                    .clamp(i32::from(i16::MIN), i32::from(i16::MAX)) as i16;
+        }
+        axes
+    }
+}
+
 /// Ground truth, for evaluation only.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Truth {

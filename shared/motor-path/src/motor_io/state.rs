@@ -1,7 +1,7 @@
 //! `motor/state`, built in one place from everything one cycle knows: the
 //! board's frame, the link's counters, the guard and the loop's timing.
 
-use crate::report::{GuardReport, LoopTiming};
+use super::report::{GuardReport, LoopTiming};
 use board::{scale, AxisMode, BoardState, DecodeStats};
 use guard::CommandGuard;
 
