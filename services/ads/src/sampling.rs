@@ -28,14 +28,12 @@ pub fn run<D: I2c>(
     let shapes = msgs::publisher::<msgs::AdsShape>(node, msgs::service::ADS_SHAPE)?;
     let raw = msgs::publisher::<msgs::AdsImu>(node, msgs::service::ADS_IMU)?;
     let mut ticker = node::Ticker::new(Duration::from_secs_f64(1.0 / rate_hz));
-    let mut watchdog = node::Watchdog::from_env();
-    node::systemd::notify_ready();
     tracing::info!(rate_hz, "ads ready");
     let (mut seq, mut last_failed) = (0u64, 0u8);
     let mut last_ns = None;
     let age_ns = (pipeline.motion_age_s() * 1e9) as u64;
     let save_every = (rate_hz.round() as u64).max(1);
-    while node::keep_running(node, Duration::ZERO) {
+    node::shell::run_loop::<std::convert::Infallible>(node, || {
         let read_ns = node::monotonic_ns();
         // The gyro is integrated over the time that really passed: a late
         // cycle must not shrink the motion it saw.
@@ -65,9 +63,9 @@ pub fn run<D: I2c>(
         if let Some(file) = state.as_mut().filter(|_| seq % save_every == 0) {
             file.save(read_ns, pipeline.learnt_biases());
         }
-        watchdog.tick();
         ticker.wait();
-    }
+        Ok(node::shell::Pass::Cycled(2))
+    })?;
     tracing::info!(samples = seq, "ads stopping");
     Ok(())
 }

@@ -52,9 +52,6 @@ struct Args {
 #[global_allocator]
 static ALLOCATOR: node::alloc::CountingAllocator = node::alloc::CountingAllocator;
 
-/// Cycles before the allocation audit starts counting (start-up allocates).
-const AUDIT_WARMUP_CYCLES: u64 = 2000;
-
 /// No `motor/state` for this long: say so (the loop and the watchdog go on).
 const STATE_DEADLINE: Duration = Duration::from_millis(100);
 
@@ -88,7 +85,6 @@ fn main() -> Result<()> {
     let pace = node::shell::OnEvent {
         announces: "motor/state (is motor-io running?)",
         silence: STATE_DEADLINE,
-        audit_warmup_cycles: AUDIT_WARMUP_CYCLES,
     };
     pace.run(&node, &mut process, |p| &p.motor.state_ready)?;
     tracing::info!("controller stopping");

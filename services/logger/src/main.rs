@@ -66,13 +66,11 @@ fn main() -> Result<()> {
         .spawn(move || writer::write_all(log, rx, flush_every))
         .context("starting the writer thread")?;
 
-    node::systemd::notify_ready();
-    let mut watchdog = node::Watchdog::from_env();
     tracing::info!(file = %path.display(), domain = %domain, "logger ready");
     let mut seqs = vec![SeqTracker::default(); taps.len()];
     let mut dropped = 0u64;
     let mut last_report = Instant::now();
-    while node::keep_running(&node, POLL) {
+    node::shell::run_loop(&node, || {
         let log_time_ns = receive::wall_clock_ns();
         for (channel, (t, seq)) in taps.iter_mut().zip(&mut seqs).enumerate() {
             receive::drain(t.as_mut(), channel, seq, log_time_ns, &tx, &mut dropped)?;
@@ -81,8 +79,11 @@ fn main() -> Result<()> {
             receive::report(&taps, &seqs, dropped);
             last_report = Instant::now();
         }
-        watchdog.tick();
-    }
+        Ok::<_, anyhow::Error>(match node::keep_running(&node, POLL) {
+            true => node::shell::Pass::Cycled(0),
+            false => node::shell::Pass::Stop,
+        })
+    })?;
     receive::report(&taps, &seqs, dropped);
     drop(tx);
     let written = writer

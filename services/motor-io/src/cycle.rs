@@ -2,11 +2,12 @@
 //! `motor/state` out, the lease holder's answer awaited briefly, and the
 //! guarded command sent to the board in the same cycle.
 
-use crate::link::BoardLink;
+use crate::link::Port;
 use crate::ports::Ports;
 use board::BoardState;
 use guard::Limits;
 use motor_path::MotorIoCore;
+use node::shell::Pass;
 use std::time::{Duration, Instant};
 
 /// How long a cycle waits for the command answering its state sample: well
@@ -15,31 +16,48 @@ const ANSWER_WINDOW: Duration = Duration::from_micros(600);
 
 pub struct MotorIo {
     ports: Ports,
-    pub link: BoardLink,
+    pub port: Port,
     core: MotorIoCore,
     last_cycle: Option<Instant>,
     start: Instant,
 }
 
 impl MotorIo {
-    pub fn new(ports: Ports, link: BoardLink, limits: Limits) -> Self {
+    pub fn new(ports: Ports, port: Port, limits: Limits) -> Self {
         Self {
             ports,
-            link,
+            port,
             core: MotorIoCore::new(limits),
             last_cycle: None,
             start: Instant::now(),
         }
     }
 
-    /// Carries on over a reopened link.
-    pub fn relink(&mut self, link: BoardLink) {
-        (self.link, self.last_cycle) = (link, None);
-        self.core.relinked();
+    /// One pass of the loop: the next frame answered, or the board's
+    /// silence waited out, or the lost link reopened (the next frame then
+    /// restarts the guard where the tendons are, holding).
+    pub fn pass(&mut self, node: &node::IpcNode) -> Pass {
+        let Some(link) = self.port.link() else {
+            if self.port.reopen(node) {
+                self.last_cycle = None;
+                self.core.relinked();
+            }
+            return Pass::Idle;
+        };
+        match link.next_state() {
+            Ok(Some(frame)) => Pass::Cycled(u64::from(self.cycle(&frame))),
+            // Read timeout: the board is silent. The loop itself is alive.
+            Ok(None) => Pass::Idle,
+            // The board relaxes on its own heartbeat timeout meanwhile.
+            Err(e) => {
+                self.port.lose(&e);
+                Pass::Idle
+            }
+        }
     }
 
     /// Answers one state frame; whether its `motor/state` sample went out.
-    pub fn cycle(&mut self, frame: &BoardState) -> bool {
+    fn cycle(&mut self, frame: &BoardState) -> bool {
         let dt = self
             .last_cycle
             .replace(Instant::now())
@@ -48,10 +66,14 @@ impl MotorIo {
         let core = &mut self.core;
         self.ports.serve_leases(|id| core.grant(id));
         let read_ns = node::monotonic_ns();
-        let published = self.publish(self.core.state(read_ns, frame, self.link.stats()));
+        let Some(link) = self.port.link() else {
+            return false;
+        };
+        let stats = link.stats();
+        let published = self.publish(self.core.state(read_ns, frame, stats));
         let answered = self.await_answer();
         let out = self.core.answer(self.now_s(), dt);
-        if let Err(e) = self.link.send_command(&out) {
+        if let Some(Err(e)) = self.port.link().map(|l| l.send_command(&out)) {
             // The next read fails too and reconnects.
             tracing::warn!("writing to the board: {e:#}");
         }

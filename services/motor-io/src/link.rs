@@ -1,11 +1,10 @@
-//! The serial side: frames in and out, and the conversions between board
-//! counts and SI units.
+//! The serial side: frames in and out (the codec converts between the
+//! board's counts and SI units).
 
 use anyhow::{Context, Result};
-use board::scale;
-use board::{AxisMode, AxisSetpoint, BoardState, FrameDecoder, Message, MAX_WIRE};
+use board::{AxisOrder, BoardState, FrameDecoder, Message, MAX_WIRE};
 use std::io::ErrorKind;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 /// A read waits at most this long for the board (it sends every 1 ms).
@@ -64,17 +63,10 @@ impl BoardLink {
 
     pub fn send_command(&mut self, out: &guard::Output) -> Result<()> {
         self.seq = self.seq.wrapping_add(1);
-        let mut axes = [AxisSetpoint::default(); board::AXES];
+        // The third axis is not used: unpowered.
+        let mut axes = [AxisOrder::Off; board::AXES];
         for (a, o) in axes.iter_mut().zip(&out.axes) {
-            *a = AxisSetpoint {
-                mode: AxisMode::Position,
-                value: saturating_i32(scale::encoder_count(o.position_m)),
-                // The guard has clamped it; saturate rather than wrap.
-                load_ff_mn: (o.tension_ff_n * 1e3)
-                    .round()
-                    .clamp(f64::from(i16::MIN), f64::from(i16::MAX))
-                    as i16,
-            };
+            *a = AxisOrder::Position(*o);
         }
         let mut bytes = [0u8; MAX_WIRE];
         let n = board::encode(
@@ -90,44 +82,67 @@ impl BoardLink {
     }
 }
 
-/// A count for the wire's 32 bits: the guard has clamped the position, so
-/// this only keeps a wrap from ever reaching the board.
-fn saturating_i32(count: i64) -> i32 {
-    count.clamp(i64::from(i32::MIN), i64::from(i32::MAX)) as i32
-}
-
 /// How often a lost link is tried again.
 const RECONNECT_EVERY: Duration = Duration::from_millis(100);
 
-/// Reopens the board's port every [`RECONNECT_EVERY`] until it opens, the
-/// watchdog fed meanwhile (the loop is alive, only the board is not: a
-/// restart would not help, and systemd would give up after a few);
-/// `None` when told to stop.
-pub fn reconnect(
-    node: &iceoryx2::node::Node<iceoryx2::service::ipc::Service>,
-    port: &std::path::Path,
+/// The board's port, open or being reopened: a pulled cable or a lost
+/// adapter is retried every [`RECONNECT_EVERY`] while the loop (and the
+/// watchdog) goes on; the board is what is gone, and a restart of this
+/// process would not help (systemd would give up after a few).
+pub struct Port {
+    path: PathBuf,
     baud: u32,
-    watchdog: &mut node::Watchdog,
-) -> Option<BoardLink> {
-    let since = Instant::now();
-    for attempt in 1u64.. {
+    link: Option<BoardLink>,
+    /// When the link was lost, and how many reopenings were tried since.
+    lost: Option<(Instant, u64)>,
+}
+
+impl Port {
+    pub fn open(path: &Path, baud: u32) -> Result<Self> {
+        Ok(Self {
+            path: path.to_path_buf(),
+            baud,
+            link: Some(BoardLink::open(path, baud)?),
+            lost: None,
+        })
+    }
+
+    /// The link while it is up.
+    pub fn link(&mut self) -> Option<&mut BoardLink> {
+        self.link.as_mut()
+    }
+
+    /// The link failed (`why`): reopen it from the next attempt on.
+    pub fn lose(&mut self, why: &anyhow::Error) {
+        tracing::warn!("the board's link failed ({why:#}); reconnecting");
+        self.link = None;
+        self.lost = Some((Instant::now(), 0));
+    }
+
+    /// One reopening, after waiting [`RECONNECT_EVERY`]; true once the
+    /// link is back. False also when told to stop while waiting.
+    pub fn reopen(&mut self, node: &node::IpcNode) -> bool {
+        let (since, attempts) = self.lost.get_or_insert((Instant::now(), 0));
         if !node::keep_running(node, RECONNECT_EVERY) {
-            return None;
+            return false;
         }
-        watchdog.tick();
-        match BoardLink::open(port, baud) {
+        *attempts += 1;
+        match BoardLink::open(&self.path, self.baud) {
             Ok(l) => {
                 tracing::info!(
                     after_s = since.elapsed().as_secs_f64(),
-                    attempt,
+                    attempt = *attempts,
                     "the board's link is back"
                 );
-                return Some(l);
+                (self.link, self.lost) = (Some(l), None);
+                true
             }
             // Once a second, not every attempt.
-            Err(e) if attempt % 10 == 1 => tracing::warn!("{e:#}; trying again"),
-            Err(_) => {}
+            Err(e) if *attempts % 10 == 1 => {
+                tracing::warn!("{e:#}; trying again");
+                false
+            }
+            Err(_) => false,
         }
     }
-    None
 }

@@ -10,10 +10,9 @@ fn command(instance_id: u64, lease_epoch: u64, position_m: f64) -> msgs::MotorCo
     msgs::MotorCommand {
         instance_id,
         lease_epoch,
-        axes: [msgs::MotorAxisCommand {
+        axes: [msgs::AxisSetpoint {
             position_m,
             tension_ff_n: 0.0,
-            mode: msgs::AxisMode::Position as u8,
         }; msgs::DOFS],
         ..Default::default()
     }

@@ -5,7 +5,7 @@ use anyhow::{Context, Result};
 use board::emulator::{BoardLogic, Drive};
 use board::scale;
 use board::{BoardState, FrameDecoder, Message, MAX_WIRE};
-use plant::{AxisCommand, Rig, Truth};
+use plant::{AxisSetpoint, Rig, Truth};
 use serialport::{SerialPort, TTYPort};
 use std::io::{ErrorKind, Read, Write};
 use std::path::{Path, PathBuf};
@@ -226,7 +226,7 @@ impl BoardLink {
         }
     }
 
-    fn axis_command(&mut self, drive: Drive, dof: usize) -> AxisCommand {
+    fn axis_command(&mut self, drive: Drive, dof: usize) -> AxisSetpoint {
         let position_m = match drive {
             Drive::Position(counts) => scale::chi_in_m(i64::from(counts)),
             // The simulated servo is a position servo: rest is at pre-tension.
@@ -240,7 +240,7 @@ impl BoardLink {
             Drive::Position(_) => f64::from(self.logic.load_ff_mn()[dof]) * 1e-3,
             _ => 0.0,
         };
-        AxisCommand {
+        AxisSetpoint {
             position_m,
             tension_ff_n,
         }

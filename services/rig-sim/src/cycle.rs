@@ -13,7 +13,7 @@ const MAX_STEP: Duration = Duration::from_millis(50);
 /// The shortest plant step: the cycle after a late one comes at once.
 const MIN_STEP: Duration = Duration::from_micros(200);
 
-/// The board's cycles, until SIGTERM or SIGINT.
+/// The board's cycles on the shell's loop, until SIGTERM or SIGINT.
 pub fn run(
     node: &Node,
     scenario: &setup::Scenario,
@@ -22,12 +22,11 @@ pub fn run(
     link: &mut board_link::BoardLink,
     sensors: &mut i2c_server::SimulatedAds,
 ) {
-    let mut watchdog = node::Watchdog::from_env();
     let start = Instant::now();
     let mut ticker = node::Ticker::new(PERIOD);
     let mut seq = 0u64;
     let mut plant_clock = Duration::ZERO;
-    while node::keep_running(node, Duration::ZERO) {
+    let _ = node::shell::run_loop::<std::convert::Infallible>(node, || {
         let now = start.elapsed();
         let dt_s = advance(&mut plant_clock, now).as_secs_f64();
         if let Some(epoch_ns) = ports.runs.as_mut().and_then(|r| r.poll()) {
@@ -44,9 +43,9 @@ pub fn run(
             ports::truth_sample(seq, node::monotonic_ns(), run_epoch_ns, &t),
             link,
         );
-        watchdog.tick();
         ticker.wait();
-    }
+        Ok(node::shell::Pass::Cycled(1))
+    });
 }
 
 /// The plant's step to `now`: the time that really passed since

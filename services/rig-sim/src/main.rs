@@ -66,7 +66,6 @@ fn main() -> Result<()> {
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
     let i2c = sensors.serve(domain.clone(), std::sync::Arc::clone(&stop));
     tracing::info!(link = %args.link.display(), domain = %domain, "rig-sim ready");
-    node::systemd::notify_ready();
     cycle::run(
         &node,
         &scenario,

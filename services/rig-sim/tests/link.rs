@@ -2,7 +2,7 @@
 //! configured path, follows position commands, relaxes when they stop,
 //! serves a client that comes back, and exits cleanly on SIGTERM.
 
-use board::{AxisMode, AxisSetpoint, FrameDecoder, Message, AXES, MAX_WIRE};
+use board::{AxisOrder, AxisSetpoint, FrameDecoder, Message, AXES, MAX_WIRE};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 use testkit::Proc;
@@ -37,11 +37,10 @@ fn exchange(
             seq = seq.wrapping_add(1);
             let msg = Message::Command {
                 seq,
-                axes: [AxisSetpoint {
-                    mode: AxisMode::Position,
-                    value: counts,
-                    load_ff_mn: 0,
-                }; AXES],
+                axes: [AxisOrder::Position(AxisSetpoint {
+                    position_m: board::scale::chi_in_m(i64::from(counts)),
+                    tension_ff_n: 0.0,
+                }); AXES],
             };
             let n = board::encode(&msg, &mut out);
             port.write_all(&out[..n]).unwrap();

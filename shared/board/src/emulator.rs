@@ -3,7 +3,9 @@
 //! pre-tension when no valid command or heartbeat has arrived for
 //! [`HEARTBEAT_TIMEOUT_US`]. `rig-sim` wraps it around the truth plant.
 
-use crate::message::{AxisMode, AxisSetpoint, BoardFlags, Message, AXES};
+use crate::message::{BoardFlags, Message, AXES};
+use crate::scale;
+use crate::setpoint::AxisOrder;
 
 /// No valid command or heartbeat for this long: relax.
 pub const HEARTBEAT_TIMEOUT_US: u32 = 50_000;
@@ -22,7 +24,7 @@ pub enum Drive {
 
 #[derive(Debug, Clone)]
 pub struct BoardLogic {
-    setpoints: [AxisSetpoint; AXES],
+    orders: [AxisOrder; AXES],
     last_valid_us: Option<u32>,
     ack_seq: u16,
     timed_out: bool,
@@ -38,7 +40,7 @@ impl BoardLogic {
     /// At power-up the board waits, relaxed, for its first command.
     pub fn new() -> Self {
         Self {
-            setpoints: [AxisSetpoint::default(); AXES],
+            orders: [AxisOrder::default(); AXES],
             last_valid_us: None,
             ack_seq: 0,
             timed_out: true,
@@ -49,7 +51,7 @@ impl BoardLogic {
     pub fn receive(&mut self, now_us: u32, msg: &Message) {
         match *msg {
             Message::Command { seq, axes } => {
-                self.setpoints = axes;
+                self.orders = axes;
                 self.ack_seq = seq;
                 self.last_valid_us = Some(now_us);
             }
@@ -70,12 +72,16 @@ impl BoardLogic {
         if self.timed_out {
             return out;
         }
-        for ((d, s), hold) in out.iter_mut().zip(&self.setpoints).zip(hold_at) {
-            *d = match s.mode {
-                AxisMode::Off => Drive::Off,
-                AxisMode::Hold => Drive::Position(hold),
-                AxisMode::Position => Drive::Position(s.value),
-                AxisMode::Tension => Drive::Tension(s.value),
+        for ((d, order), hold) in out.iter_mut().zip(&self.orders).zip(hold_at) {
+            *d = match *order {
+                AxisOrder::Off => Drive::Off,
+                AxisOrder::Hold => Drive::Position(hold),
+                AxisOrder::Position(s) => {
+                    Drive::Position(counts(scale::encoder_count(s.position_m)))
+                }
+                AxisOrder::Tension { tension_n } => {
+                    Drive::Tension(counts((tension_n * 1e3).round() as i64))
+                }
             };
         }
         out
@@ -85,8 +91,11 @@ impl BoardLogic {
     /// position mode under a live heartbeat (a relaxed or holding axis
     /// feeds nothing forward).
     pub fn load_ff_mn(&self) -> [i16; AXES] {
-        self.setpoints.map(|s| match (self.timed_out, s.mode) {
-            (false, AxisMode::Position) => s.load_ff_mn,
+        self.orders.map(|order| match (self.timed_out, order) {
+            (false, AxisOrder::Position(s)) => (s.tension_ff_n * 1e3)
+                .round()
+                .clamp(f64::from(i16::MIN), f64::from(i16::MAX))
+                as i16,
             _ => 0,
         })
     }
@@ -104,6 +113,11 @@ impl BoardLogic {
     }
 }
 
+/// The firmware's counts are 32 bits wide.
+fn counts(v: i64) -> i32 {
+    v.clamp(i64::from(i32::MIN), i64::from(i32::MAX)) as i32
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -111,11 +125,10 @@ mod tests {
     fn position(seq: u16, counts: i32) -> Message {
         Message::Command {
             seq,
-            axes: [AxisSetpoint {
-                mode: AxisMode::Position,
-                value: counts,
-                load_ff_mn: 0,
-            }; AXES],
+            axes: [AxisOrder::Position(crate::AxisSetpoint {
+                position_m: scale::chi_in_m(i64::from(counts)),
+                tension_ff_n: 0.0,
+            }); AXES],
         }
     }
 
@@ -152,9 +165,11 @@ mod tests {
         let mut b = BoardLogic::new();
         let mut cmd = position(1, 500);
         if let Message::Command { axes, .. } = &mut cmd {
-            axes[0].load_ff_mn = 2_500;
-            axes[1].mode = AxisMode::Hold;
-            axes[1].load_ff_mn = 2_500;
+            if let AxisOrder::Position(s) = &mut axes[0] {
+                s.tension_ff_n = 2.5;
+            }
+            // A holding axis has no feed-forward to carry.
+            axes[1] = AxisOrder::Hold;
         }
         b.receive(0, &cmd);
         b.drive(1_000, [0; AXES]);
@@ -168,11 +183,7 @@ mod tests {
         let mut b = BoardLogic::new();
         let hold = Message::Command {
             seq: 3,
-            axes: [AxisSetpoint {
-                mode: AxisMode::Hold,
-                value: 0,
-                load_ff_mn: 0,
-            }; AXES],
+            axes: [AxisOrder::Hold; AXES],
         };
         b.receive(u32::MAX - 10, &hold);
         assert_eq!(

@@ -2,6 +2,9 @@
 //! (little endian). Every frame on the wire is
 //! `COBS(kind u8, seq u16, payload, crc16 u16) 0x00`.
 
+use crate::scale;
+use crate::setpoint::{AxisOrder, AxisSetpoint};
+
 /// Motor axes on the board: DOF-1 and DOF-2 bending, and a third axis.
 pub const AXES: usize = 3;
 
@@ -40,14 +43,65 @@ impl AxisMode {
     }
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub struct AxisSetpoint {
-    pub mode: AxisMode,
-    /// Encoder counts (position mode) or millinewtons (tension mode).
-    pub value: i32,
-    /// Position mode: the tendon load above pre-tension the servo feeds
-    /// forward, millinewtons (+/-32.7 N; the mixed scheme's tension signal).
-    pub load_ff_mn: i16,
+/// One axis of a command frame as the wire has it: the mode, the value
+/// (encoder counts in position mode, millinewtons in tension mode) and, in
+/// position mode, the load fed forward in millinewtons (+/-32.7 N).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct WireAxis {
+    mode: AxisMode,
+    value: i32,
+    load_ff_mn: i16,
+}
+
+impl WireAxis {
+    /// The order in counts: saturated, never wrapped (the guard has clamped
+    /// what it passes; this only keeps a wrap from reaching the board).
+    fn of(order: &AxisOrder) -> Self {
+        let (mode, value, load_ff_mn) = match *order {
+            AxisOrder::Off => (AxisMode::Off, 0, 0),
+            AxisOrder::Hold => (AxisMode::Hold, 0, 0),
+            AxisOrder::Position(s) => (
+                AxisMode::Position,
+                saturate_i32(scale::encoder_count(s.position_m)),
+                millinewtons_i16(s.tension_ff_n),
+            ),
+            AxisOrder::Tension { tension_n } => (
+                AxisMode::Tension,
+                saturate_i32((tension_n * 1e3).round() as i64),
+                0,
+            ),
+        };
+        Self {
+            mode,
+            value,
+            load_ff_mn,
+        }
+    }
+
+    fn order(&self) -> AxisOrder {
+        match self.mode {
+            AxisMode::Off => AxisOrder::Off,
+            AxisMode::Hold => AxisOrder::Hold,
+            AxisMode::Position => AxisOrder::Position(AxisSetpoint {
+                position_m: scale::chi_in_m(i64::from(self.value)),
+                tension_ff_n: f64::from(self.load_ff_mn) * 1e-3,
+            }),
+            AxisMode::Tension => AxisOrder::Tension {
+                tension_n: f64::from(self.value) * 1e-3,
+            },
+        }
+    }
+}
+
+fn saturate_i32(v: i64) -> i32 {
+    v.clamp(i64::from(i32::MIN), i64::from(i32::MAX)) as i32
+}
+
+fn millinewtons_i16(n: f64) -> i16 {
+    // A NaN saturates to 0 here; the guard never passes one.
+    (n * 1e3)
+        .round()
+        .clamp(f64::from(i16::MIN), f64::from(i16::MAX)) as i16
 }
 
 /// Board-level status bits.
@@ -94,13 +148,10 @@ pub struct BoardState {
     pub axes: [AxisState; AXES],
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Message {
-    /// PC -> board: setpoints for every axis.
-    Command {
-        seq: u16,
-        axes: [AxisSetpoint; AXES],
-    },
+    /// PC -> board: an order for every axis.
+    Command { seq: u16, axes: [AxisOrder; AXES] },
     /// PC -> board: alive, nothing to change.
     Heartbeat { seq: u16 },
     /// Board -> PC: one sample.
@@ -127,7 +178,8 @@ impl Message {
     pub(crate) fn write_payload(&self, out: &mut [u8]) -> usize {
         match self {
             Message::Command { axes, .. } => {
-                for (chunk, a) in out.chunks_exact_mut(7).zip(axes) {
+                for (chunk, order) in out.chunks_exact_mut(7).zip(axes) {
+                    let a = WireAxis::of(order);
                     chunk[0] = a.mode as u8;
                     chunk[1..5].copy_from_slice(&a.value.to_le_bytes());
                     chunk[5..7].copy_from_slice(&a.load_ff_mn.to_le_bytes());
@@ -207,14 +259,17 @@ pub(crate) fn parse(kind: u8, seq: u16, payload: &[u8]) -> Result<Message, Paylo
     match kind {
         KIND_COMMAND => {
             expect(COMMAND_PAYLOAD)?;
-            let mut axes = [AxisSetpoint::default(); AXES];
+            let mut axes = [AxisOrder::default(); AXES];
             for (axis, (a, chunk)) in axes.iter_mut().zip(payload.chunks_exact(7)).enumerate() {
-                a.mode = AxisMode::from_u8(chunk[0]).ok_or(PayloadError::BadMode {
-                    axis,
-                    value: chunk[0],
-                })?;
-                a.value = le_i32(&chunk[1..5]);
-                a.load_ff_mn = i16::from_le_bytes([chunk[5], chunk[6]]);
+                let wire = WireAxis {
+                    mode: AxisMode::from_u8(chunk[0]).ok_or(PayloadError::BadMode {
+                        axis,
+                        value: chunk[0],
+                    })?,
+                    value: le_i32(&chunk[1..5]),
+                    load_ff_mn: i16::from_le_bytes([chunk[5], chunk[6]]),
+                };
+                *a = wire.order();
             }
             Ok(Message::Command { seq, axes })
         }

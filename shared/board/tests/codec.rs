@@ -7,22 +7,17 @@ use rand_chacha::ChaCha8Rng;
 fn command(seq: u16) -> Message {
     Message::Command {
         seq,
+        // On the wire's grid (whole counts, whole millinewtons), so a
+        // round trip gives back the very values.
         axes: [
-            AxisSetpoint {
-                mode: AxisMode::Position,
-                value: -123_456,
-                load_ff_mn: -1_234,
+            AxisOrder::Position(AxisSetpoint {
+                position_m: scale::chi_in_m(-123_456),
+                tension_ff_n: f64::from(-1_234i16) * 1e-3,
+            }),
+            AxisOrder::Tension {
+                tension_n: f64::from(9_500) * 1e-3,
             },
-            AxisSetpoint {
-                mode: AxisMode::Tension,
-                value: 9_500,
-                load_ff_mn: 32_767,
-            },
-            AxisSetpoint {
-                mode: AxisMode::Off,
-                value: 0,
-                load_ff_mn: 0,
-            },
+            AxisOrder::Off,
         ],
     }
 }

@@ -18,10 +18,17 @@ fn random_message(rng: &mut ChaCha8Rng) -> Message {
         torque_count: rng.gen(),
         status: AxisStatus(rng.gen()),
     };
-    let setpoint = |rng: &mut ChaCha8Rng| AxisSetpoint {
-        mode: AxisMode::from_u8(rng.gen_range(0..4)).unwrap_or(AxisMode::Off),
-        value: rng.gen(),
-        load_ff_mn: rng.gen(),
+    // Orders on the wire's grid (whole counts and millinewtons).
+    let setpoint = |rng: &mut ChaCha8Rng| match rng.gen_range(0..4) {
+        0 => AxisOrder::Off,
+        1 => AxisOrder::Hold,
+        2 => AxisOrder::Position(AxisSetpoint {
+            position_m: scale::chi_in_m(i64::from(rng.gen::<i32>())),
+            tension_ff_n: f64::from(rng.gen::<i16>()) * 1e-3,
+        }),
+        _ => AxisOrder::Tension {
+            tension_n: f64::from(rng.gen::<i32>()) * 1e-3,
+        },
     };
     match rng.gen_range(0..3) {
         0 => Message::State(BoardState {

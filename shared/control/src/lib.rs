@@ -76,13 +76,9 @@ pub struct Reference {
     pub chi_ref_rate_m_per_s: [f64; DOFS],
 }
 
-/// What one axis of the motor board is told.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
-pub struct AxisSetpoint {
-    pub position_m: f64,
-    /// Expected tendon load above pre-tension, fed forward by the servo.
-    pub tension_ff_n: f64,
-}
+/// What one axis of the motor board is told: the one set-point type from
+/// here to the wire.
+pub use board::AxisSetpoint;
 
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct Command {
@@ -91,9 +87,7 @@ pub struct Command {
 
 impl Command {
     pub fn is_finite(&self) -> bool {
-        self.axes
-            .iter()
-            .all(|a| a.position_m.is_finite() && a.tension_ff_n.is_finite())
+        self.axes.iter().all(AxisSetpoint::is_finite)
     }
 }
 

@@ -6,7 +6,7 @@ use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use eval::experiment::calibration_for;
 use eval::RigScenario;
 use eval::Scenario;
-use plant::{AxisCommand, Rig};
+use plant::{AxisSetpoint, Rig};
 
 fn controller_steps(c: &mut Criterion) {
     let scenario = Scenario::paper();
@@ -59,7 +59,7 @@ fn plant_step(c: &mut Criterion) {
             k += 1;
             let x = 4e-3 + 3e-3 * (k as f64 * 1e-3).sin();
             black_box(rig.step(
-                [AxisCommand {
+                [AxisSetpoint {
                     position_m: x,
                     tension_ff_n: 0.0,
                 }; 2],

@@ -10,7 +10,7 @@ use control::{Calibration, DofCalibration};
 use models::identify::{self, ElongationSample, IdentifyError, TensionSample};
 use models::servo::{self, ServoModel, ServoSample, StepRecord};
 use models::{CapstanModel, Direction};
-use plant::{AdsParams, AxisCommand, ConfigSchedule, Endoscope, EndoscopeKind, Rig, Tool};
+use plant::{AdsParams, AxisSetpoint, ConfigSchedule, Endoscope, EndoscopeKind, Rig, Tool};
 
 #[derive(Debug, thiserror::Error)]
 pub enum CalibrationError {
@@ -93,7 +93,7 @@ impl Bench for OfflineBench {
         };
         for k in 0..n {
             let time_s = k as f64 * DT_S;
-            let command = AxisCommand {
+            let command = AxisSetpoint {
                 position_m: setpoint_m(time_s),
                 tension_ff_n: 0.0,
             };

@@ -9,7 +9,7 @@ use board::BoardState;
 use control::{Calibration, Command, Controller, Gains, Reference, Scheme, Schemes};
 use motor_path::controller::{Inputs, Outputs};
 use motor_path::{ControllerCore, Identity, MotorIoCore};
-use plant::{AxisCommand, Endoscope, RigOutput, RigScenario};
+use plant::{AxisSetpoint, Endoscope, RigOutput, RigScenario};
 
 /// What a run leaves for metrics and plots, one row per control cycle.
 #[derive(Debug, Clone, Default)]
@@ -69,7 +69,7 @@ pub struct RigLoop {
     inputs: Inputs,
     outputs: Outputs,
     /// What the board is told for the next step.
-    board: [AxisCommand; 2],
+    board: [AxisSetpoint; 2],
     /// The controller asked for the lease: `motor-io` answers next cycle.
     lease_asked: bool,
     /// The controller's last `motor/command`, which it sees again live.
@@ -107,7 +107,7 @@ impl RigLoop {
             controller: core,
             inputs: Inputs::default(),
             outputs: Outputs::default(),
-            board: [AxisCommand::default(); 2],
+            board: [AxisSetpoint::default(); 2],
             lease_asked: false,
             sent: None,
             switch: None,
@@ -146,14 +146,7 @@ impl RigLoop {
         let answered = self
             .sent
             .is_some_and(|c| self.motor.take_command(time_s, &c));
-        self.board = self
-            .motor
-            .answer(time_s, self.dt_s)
-            .axes
-            .map(|a| AxisCommand {
-                position_m: a.position_m,
-                tension_ff_n: a.tension_ff_n,
-            });
+        self.board = self.motor.answer(time_s, self.dt_s).axes;
         self.motor.sent(now_ns, now_ns, answered);
         (out, reference)
     }

@@ -7,7 +7,7 @@
 
 use control::reference::{RandomSmoothReference, ReferenceShape};
 use models::identify::{fit_hysteresis, fit_hysteresis_among};
-use plant::{AdsParams, AxisCommand, ConfigSchedule, Endoscope, EndoscopeKind, Rig, Tool};
+use plant::{AdsParams, AxisSetpoint, ConfigSchedule, Endoscope, EndoscopeKind, Rig, Tool};
 
 /// Proximal and distal truth of DOF 0 under a random smooth input, 100 Hz.
 fn truth_sweep() -> (Vec<f64>, Vec<f64>) {
@@ -31,7 +31,7 @@ fn truth_sweep() -> (Vec<f64>, Vec<f64>) {
     );
     let (mut u, mut y) = (vec![], vec![]);
     for k in 0..30_000 {
-        let cmd = AxisCommand {
+        let cmd = AxisSetpoint {
             position_m: input.at(k as f64 * 1e-3).0,
             tension_ff_n: 0.0,
         };

@@ -115,11 +115,7 @@ pub struct Lease {
     pub epoch: u64,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct AxisSetpoint {
-    pub position_m: f64,
-    pub tension_ff_n: f64,
-}
+pub use board::AxisSetpoint;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Command {

@@ -3,9 +3,7 @@
 //! `motor/command` and its event out, and the `motor/lease` client.
 
 use crate::{client, listener, notifier, publisher, service, subscriber, PortError};
-use crate::{
-    AxisMode, Header, LeaseGrant, LeaseRequest, MotorAxisCommand, MotorCommand, MotorState,
-};
+use crate::{AxisSetpoint, Header, LeaseGrant, LeaseRequest, MotorCommand, MotorState};
 use iceoryx2::node::Node;
 use iceoryx2::pending_response::PendingResponse;
 use iceoryx2::port::{client::Client, listener::Listener, notifier::Notifier};
@@ -102,10 +100,9 @@ pub fn position_command(
     sample_time_ns: u64,
     positions_m: [f64; crate::DOFS],
 ) -> MotorCommand {
-    let axis = |position_m| MotorAxisCommand {
+    let axis = |position_m| AxisSetpoint {
         position_m,
         tension_ff_n: 0.0,
-        mode: AxisMode::Position as u8,
     };
     MotorCommand {
         header: Header {

@@ -114,23 +114,15 @@ impl MotorState {
 /// the two never disagree on a value.
 pub use board::AxisMode;
 
-#[derive(
-    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
-)]
-#[repr(C)]
-pub struct MotorAxisCommand {
-    pub position_m: f64,
-    /// Expected tendon load above pre-tension, fed forward by the servo.
-    pub tension_ff_n: f64,
-    /// See [`AxisMode`].
-    pub mode: u8,
-}
+/// One axis of `motor/command`: the set-point type from the controller to
+/// the wire (always a position order; `motor-io` holds the rest).
+pub use board::AxisSetpoint;
 
 /// `motor/command`: from the controller instance that holds the lease.
 #[derive(
     Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
 )]
-#[type_name("capstan.MotorCommand.v1")]
+#[type_name("capstan.MotorCommand.v2")]
 #[repr(C)]
 pub struct MotorCommand {
     pub header: Header,
@@ -140,7 +132,7 @@ pub struct MotorCommand {
     pub lease_epoch: u64,
     /// The `motor/state` sample this command answers.
     pub state_seq: u64,
-    pub axes: [MotorAxisCommand; DOFS],
+    pub axes: [AxisSetpoint; DOFS],
 }
 
 /// `motor/lease` request: a controller instance asks to command.

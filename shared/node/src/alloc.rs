@@ -102,12 +102,21 @@ impl AllocationAudit {
         r.published += published;
     }
 
+    /// The pass begun last ran no cycle (its wait timed out): not counted.
+    pub fn cancel(&mut self) {
+        self.begun = None;
+    }
+
     pub fn result(&self) -> AuditResult {
         self.result
     }
 
-    /// Logs `allocation audit steady_cycles=N own=K ipc=I published=P`.
+    /// Logs `allocation audit steady_cycles=N own=K ipc=I published=P`,
+    /// when the process counts its allocations at all.
     pub fn log(&self) {
+        if allocations() == 0 {
+            return; // no `CountingAllocator`: nothing was counted
+        }
         let r = self.result;
         tracing::info!(
             steady_cycles = r.steady_cycles,

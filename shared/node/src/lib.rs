@@ -24,6 +24,9 @@ pub use realtime::{Realtime, RealtimeError};
 pub use shell::{Core, Pace, Ports, Process};
 pub use systemd::Watchdog;
 
+/// The iceoryx2 node every process opens.
+pub type IpcNode = iceoryx2::node::Node<iceoryx2::service::ipc::Service>;
+
 use iceoryx2::prelude::*;
 use std::path::PathBuf;
 

@@ -79,20 +79,55 @@ impl<C: Core, P: Ports<C>> Process<C, P> {
         self.ports.write(&self.outputs);
     }
 
-    /// Tells systemd the process is ready, then runs a cycle at every
-    /// `pace` until SIGTERM or SIGINT, feeding the watchdog from the loop
-    /// (a hung loop stops feeding it, and systemd restarts the process).
+    /// Runs a cycle at every `pace` on the shell's loop ([`run_loop`]).
     pub fn run(&mut self, node: &Node<Ipc>, pace: Pace) {
-        crate::systemd::notify_ready();
-        let mut watchdog = crate::Watchdog::from_env();
         let Pace::Every(period) = pace;
         let mut ticker = Ticker::new(period);
-        while crate::keep_running(node, Duration::ZERO) {
+        let _ = run_loop::<std::convert::Infallible>(node, || {
             self.cycle(crate::monotonic_ns());
-            watchdog.tick();
+            let published = self.ports.published();
             ticker.wait();
-        }
+            Ok(Pass::Cycled(published))
+        });
     }
+}
+
+/// What one pass of a process's loop did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Pass {
+    /// A cycle ran and published this many samples (the allocation audit
+    /// does not count what iceoryx2 allocates for them).
+    Cycled(u64),
+    /// Nothing came to cycle on: the wait timed out, the loop is alive.
+    Idle,
+    /// Stop: told to by a signal seen inside the pass.
+    Stop,
+}
+
+/// Cycles before the allocation audit counts: start-up allocates.
+pub const AUDIT_WARMUP_CYCLES: u64 = 2000;
+
+/// The loop every process runs: tells systemd it is ready, then runs
+/// `pass` (which waits as its pace says, and cycles) until SIGTERM or
+/// SIGINT. Each pass feeds the watchdog (a hung loop stops feeding it,
+/// and systemd restarts the process); each cycle after the first
+/// [`AUDIT_WARMUP_CYCLES`] is inside the allocation audit, which is
+/// logged at the end.
+pub fn run_loop<E>(node: &Node<Ipc>, mut pass: impl FnMut() -> Result<Pass, E>) -> Result<(), E> {
+    crate::systemd::notify_ready();
+    let mut watchdog = crate::Watchdog::from_env();
+    let mut audit = crate::alloc::AllocationAudit::new(AUDIT_WARMUP_CYCLES);
+    while crate::keep_running(node, Duration::ZERO) {
+        audit.begin();
+        match pass()? {
+            Pass::Cycled(published) => audit.end(published),
+            Pass::Idle => audit.cancel(),
+            Pass::Stop => break,
+        }
+        watchdog.tick();
+    }
+    audit.log();
+    Ok(())
 }
 
 /// How a process paced by another's event (the controller, woken by each
@@ -103,44 +138,35 @@ pub struct OnEvent {
     /// No wake-up for this long: say so once (the loop and the watchdog
     /// go on).
     pub silence: Duration,
-    /// Cycles before the allocation audit counts (start-up allocates).
-    pub audit_warmup_cycles: u64,
 }
 
 impl OnEvent {
-    /// Tells systemd the process is ready, then runs a cycle of
-    /// `process` at every notification of the listener `event` picks from
-    /// its ports.
+    /// Runs a cycle of `process` at every notification of the listener
+    /// `event` picks from its ports, on the shell's loop ([`run_loop`]).
     pub fn run<C: Core, P: Ports<C>>(
         &self,
         node: &Node<Ipc>,
         process: &mut Process<C, P>,
         event: impl Fn(&P) -> &Listener<Ipc>,
     ) -> Result<(), WaitError> {
-        crate::systemd::notify_ready();
-        let mut watchdog = crate::Watchdog::from_env();
-        let mut audit = crate::alloc::AllocationAudit::new(self.audit_warmup_cycles);
         let mut silent = false;
-        while crate::keep_running(node, Duration::ZERO) {
+        run_loop(node, || {
             let woken = match event(&process.ports).timed_wait(|_| {}, self.silence) {
                 Ok(n) => n,
-                // A signal: `keep_running` says whether it asked us to stop.
-                Err(ListenerWaitError::InterruptSignal) => continue,
+                // A signal: the loop asks `keep_running` whether to stop.
+                Err(ListenerWaitError::InterruptSignal) => return Ok(Pass::Idle),
                 Err(e) => return Err(WaitError(format!("{e:?}"))),
             };
-            if woken > 0 {
-                audit.begin();
-                process.cycle(crate::monotonic_ns());
-                audit.end(process.ports.published());
-                silent = false;
-            } else if !silent {
-                tracing::warn!("no {} for {:?}", self.announces, self.silence);
-                silent = true;
+            if woken == 0 {
+                if !std::mem::replace(&mut silent, true) {
+                    tracing::warn!("no {} for {:?}", self.announces, self.silence);
+                }
+                return Ok(Pass::Idle);
             }
-            watchdog.tick();
-        }
-        audit.log();
-        Ok(())
+            silent = false;
+            process.cycle(crate::monotonic_ns());
+            Ok(Pass::Cycled(process.ports.published()))
+        })
     }
 }
 

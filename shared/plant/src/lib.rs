@@ -14,7 +14,8 @@ pub mod schedule;
 pub mod sensors;
 
 pub use ads::{AdsParams, AdsSample};
+pub use board::AxisSetpoint;
 pub use endoscope::{Endoscope, EndoscopeKind, Subject, Tool, MAX_BATCH_SEED};
-pub use rig::{AxisCommand, BenchReading, BoardReading, Rig, RigOutput, Truth};
+pub use rig::{BenchReading, BoardReading, Rig, RigOutput, Truth};
 pub use scenario::RigScenario;
 pub use schedule::{ConfigChange, ConfigSchedule};

@@ -14,13 +14,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
-/// What the motor board is told per axis.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct AxisCommand {
-    pub position_m: f64,
-    /// Expected tendon load above pre-tension, fed forward by the servo.
-    pub tension_ff_n: f64,
-}
+use board::AxisSetpoint;
 
 /// The motor board's report: both axes, sampled at the step.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -127,7 +121,7 @@ impl Rig {
     }
 
     /// Advances the rig by `dt_s` under the board commands.
-    pub fn step(&mut self, commands: [AxisCommand; 2], dt_s: f64) -> RigOutput {
+    pub fn step(&mut self, commands: [AxisSetpoint; 2], dt_s: f64) -> RigOutput {
         self.time_s += dt_s;
         let phi_l = self.schedule.phi_l_rad(self.time_s);
         for (dof, cmd) in commands.into_iter().enumerate() {
@@ -202,7 +196,7 @@ mod tests {
                 .map(|k| {
                     let x = 4e-3 * (k as f64 * 1e-3).sin();
                     r.step(
-                        [AxisCommand {
+                        [AxisSetpoint {
                             position_m: x,
                             tension_ff_n: 0.0,
                         }; 2],
@@ -221,7 +215,7 @@ mod tests {
         let mut r = rig(90.0);
         for _ in 0..500 {
             r.step(
-                [AxisCommand {
+                [AxisSetpoint {
                     position_m: 3e-3,
                     tension_ff_n: 0.0,
                 }; 2],
@@ -229,7 +223,7 @@ mod tests {
             );
         }
         let before = r.step(
-            [AxisCommand {
+            [AxisSetpoint {
                 position_m: 3e-3,
                 tension_ff_n: 0.0,
             }; 2],
@@ -238,7 +232,7 @@ mod tests {
         let mut last = before;
         for _ in 0..100 {
             last = r.step(
-                [AxisCommand {
+                [AxisSetpoint {
                     position_m: f64::NAN,
                     tension_ff_n: f64::INFINITY,
                 }; 2],
@@ -256,7 +250,7 @@ mod tests {
             for k in 0..6000 {
                 let x = 4e-3 + 3e-3 * (std::f64::consts::TAU * 0.3 * k as f64 * 1e-3).sin();
                 let o = r.step(
-                    [AxisCommand {
+                    [AxisSetpoint {
                         position_m: x,
                         tension_ff_n: 0.0,
                     }; 2],

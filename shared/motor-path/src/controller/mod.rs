@@ -288,12 +288,7 @@ impl ControllerCore {
             c.instance_id == state.lease_instance_id && c.lease_epoch == state.lease_epoch
         });
         if let Some(c) = holder {
-            self.holder_command = Some(Command {
-                axes: c.axes.map(|a| AxisSetpoint {
-                    position_m: a.position_m,
-                    tension_ff_n: a.tension_ff_n,
-                }),
-            });
+            self.holder_command = Some(Command { axes: c.axes });
         }
     }
 
@@ -338,11 +333,7 @@ impl ControllerCore {
             instance_id: self.name.id(),
             lease_epoch: self.role.epoch(),
             state_seq: state.header.seq,
-            axes: cmd.axes.map(|a| msgs::MotorAxisCommand {
-                position_m: a.position_m,
-                tension_ff_n: a.tension_ff_n,
-                mode: msgs::AxisMode::Position as u8,
-            }),
+            axes: cmd.axes,
         }
     }
 

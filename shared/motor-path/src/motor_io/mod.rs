@@ -138,9 +138,6 @@ fn to_guard(cmd: &msgs::MotorCommand) -> guard::Command {
             instance_id: cmd.instance_id,
             epoch: cmd.lease_epoch,
         },
-        axes: cmd.axes.map(|a| guard::AxisSetpoint {
-            position_m: a.position_m,
-            tension_ff_n: a.tension_ff_n,
-        }),
+        axes: cmd.axes,
     }
 }
