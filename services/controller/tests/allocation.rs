@@ -8,11 +8,7 @@
 
 use std::path::Path;
 use std::time::{Duration, Instant};
-use testkit::Proc;
-
-fn binary(name: &str) -> std::path::PathBuf {
-    testkit::sibling_binary(env!("CARGO_BIN_EXE_controller"), name)
-}
+use testkit::{LiveRig, Start};
 
 /// `(steady_cycles, own, ipc, published)` from a service's log.
 fn audit(log: &Path) -> (u64, u64, u64, u64) {
@@ -62,26 +58,20 @@ fn until_cycles(domain: &str, cycles: u64, limit: Duration) {
 
 #[test]
 fn motor_io_and_controller_loops_allocate_nothing_after_start_up() {
-    let tag = format!("al{}", std::process::id());
-    let dir = testkit::scratch_dir(&tag);
-    let link = dir.join("board.tty");
-    let link_s = link.to_string_lossy().to_string();
-    let d = ["--domain", tag.as_str()];
-    let rig = Proc::spawn(&binary("rig-sim"), &[&d[..], &["--link", &link_s]].concat());
-    testkit::wait_for_path(&link, "rig-sim");
-    let io_log = dir.join("motor-io.log");
-    let io = Proc::spawn_logged(
-        &binary("motor-io"),
-        &[&d[..], &["--port", &link_s]].concat(),
-        &io_log,
+    let rig = LiveRig::system(
+        env!("CARGO_BIN_EXE_controller"),
+        "al",
+        None,
+        &[
+            Start::new("rig-sim", &[]),
+            Start::new("motor-io", &[]),
+            Start::new("reference", &[]),
+            Start::new("controller", &[]),
+        ],
     );
-    let reference = Proc::spawn(&binary("reference"), &d);
-    let controller_log = dir.join("controller.log");
-    let controller = Proc::spawn_logged(&binary("controller"), &d, &controller_log);
-    until_cycles(&tag, STEADY_FROM + 2000, Duration::from_secs(60));
-    for p in [controller, io, reference, rig] {
-        assert!(p.terminate().success());
-    }
+    until_cycles(&rig.domain, STEADY_FROM + 2000, Duration::from_secs(60));
+    let (io_log, controller_log) = (rig.log("motor-io"), rig.log("controller"));
+    let _dir = rig.stop();
     for (name, log) in [("motor-io", &io_log), ("controller", &controller_log)] {
         let (cycles, own, ipc, published) = audit(log);
         eprintln!(

@@ -9,7 +9,7 @@
 use std::path::PathBuf;
 use std::sync::{Mutex, MutexGuard};
 use std::time::{Duration, Instant};
-use testkit::Proc;
+use testkit::{LiveRig, Proc, Start};
 
 /// One rig at a time: the tests time holds in milliseconds, and three rigs
 /// side by side (18 processes, six of them spinning at 1 kHz, on this
@@ -27,9 +27,9 @@ fn id(name: &str) -> u64 {
 
 /// rig-sim, motor-io, reference, logger, and the two instances.
 struct Rig {
-    procs: Vec<(&'static str, Proc)>,
+    live: LiveRig,
     log: PathBuf,
-    /// Last: removed after the processes stop.
+    /// The log's folder, removed after the processes stop.
     _dir: testkit::ScratchDir,
     /// Held until the rig is gone.
     _alone: MutexGuard<'static, ()>,
@@ -42,42 +42,45 @@ impl Rig {
             .lock()
             .unwrap_or_else(|poisoned| poisoned.into_inner());
         let dir = testkit::scratch_dir(tag);
-        let link = dir.join("board.tty");
-        let link_s = link.to_string_lossy().to_string();
         let log = dir.join("run.mcap");
-        let d = ["--domain", tag];
-        let mut procs = vec![];
-        let rig_args = [&d[..], &["--link", &link_s]].concat();
-        procs.push(("rig-sim", Proc::spawn(&binary("rig-sim"), &rig_args)));
-        testkit::wait_for_path(&link, "rig-sim");
-        let io_args = [&d[..], &["--port", &link_s]].concat();
-        procs.push(("motor-io", Proc::spawn(&binary("motor-io"), &io_args)));
-        procs.push(("reference", Proc::spawn(&binary("reference"), &d)));
         let log_s = log.to_string_lossy().to_string();
-        let logger_args = [&d[..], &["--out", &log_s]].concat();
-        procs.push(("logger", Proc::spawn(&binary("logger"), &logger_args)));
-        let primary = [&d[..], &["--instance", "primary"]].concat();
-        procs.push(("primary", Proc::spawn(&binary("controller"), &primary)));
-        let standby = [&d[..], &["--instance", "standby", "--standby"]].concat();
-        procs.push(("standby", Proc::spawn(&binary("controller"), &standby)));
+        let live = LiveRig::system(
+            env!("CARGO_BIN_EXE_controller"),
+            tag,
+            None,
+            &[
+                Start::new("rig-sim", &[]),
+                Start::new("motor-io", &[]),
+                Start::new("reference", &[]),
+                Start::new("logger", &["--out", &log_s]),
+                Start::labelled("controller", "primary", &["--instance", "primary"]),
+                Start::labelled(
+                    "controller",
+                    "standby",
+                    &["--instance", "standby", "--standby"],
+                ),
+            ],
+        );
         Self {
-            procs,
+            live,
             log,
             _dir: dir,
             _alone: alone,
         }
     }
 
+    /// The rig's iceoryx2 domain.
+    fn domain(&self) -> String {
+        self.live.domain.clone()
+    }
+
     fn take(&mut self, name: &str) -> Proc {
-        let i = self.procs.iter().position(|(n, _)| *n == name).unwrap();
-        self.procs.remove(i).1
+        self.live.take(name)
     }
 
     /// Stops everything (the logger finishes its file) and reads the log.
-    fn stop_and_read(mut self) -> Vec<(String, serde_json::Value)> {
-        while let Some((name, p)) = self.procs.pop() {
-            assert!(p.terminate().success(), "{name} did not stop cleanly");
-        }
+    fn stop_and_read(self) -> Vec<(String, serde_json::Value)> {
+        let _dir = self.live.stop();
         let bytes = std::fs::read(&self.log).unwrap();
         mcap_log::read(&bytes)
             .unwrap()
@@ -131,6 +134,7 @@ fn holding(v: &serde_json::Value) -> bool {
 fn a_sigkilled_primary_holds_the_tendon_within_20_ms_and_the_standby_takes_over() {
     let tag = format!("fo{}", std::process::id());
     let mut rig = Rig::start(&tag);
+    let tag = rig.domain();
     wait_for_holder(&tag, "primary", Duration::from_secs(15));
     std::thread::sleep(Duration::from_secs(1));
     rig.take("primary").kill();
@@ -168,6 +172,7 @@ fn a_sigkilled_primary_holds_the_tendon_within_20_ms_and_the_standby_takes_over(
 fn a_planned_handover_is_seamless() {
     let tag = format!("ho{}", std::process::id());
     let rig = Rig::start(&tag);
+    let tag = rig.domain();
     wait_for_holder(&tag, "primary", Duration::from_secs(15));
     std::thread::sleep(Duration::from_millis(500));
     testkit::succeed(std::process::Command::new(binary("capstan")).args([
@@ -240,6 +245,7 @@ fn a_holder_sending_invalid_commands_is_held_and_a_healthy_instance_takes_over()
     for kind in ["nan", "absurd"] {
         let tag = format!("bad{kind}{}", std::process::id());
         let rig = Rig::start(&tag);
+        let tag = rig.domain();
         wait_for_holder(&tag, "primary", Duration::from_secs(15));
         std::thread::sleep(Duration::from_millis(500));
         let out = testkit::succeed(

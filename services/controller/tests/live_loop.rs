@@ -5,7 +5,7 @@
 use std::path::PathBuf;
 use std::process::Command;
 use std::time::{Duration, Instant};
-use testkit::Proc;
+use testkit::{LiveRig, Start};
 
 fn binary(name: &str) -> PathBuf {
     testkit::sibling_binary(env!("CARGO_BIN_EXE_controller"), name)
@@ -32,18 +32,18 @@ fn ads_schemes_refuse_to_start_without_ads_shape() {
 
 #[test]
 fn feedback_drives_the_proximal_end_along_the_reference() {
-    let tag = format!("l{}", std::process::id());
-    let dir = testkit::scratch_dir("live");
-    let link = dir.join("board.tty");
-    let link_s = link.to_string_lossy().to_string();
-    let rig = Proc::spawn(&binary("rig-sim"), &["--domain", &tag, "--link", &link_s]);
-    testkit::wait_for_path(&link, "rig-sim");
-    let io = Proc::spawn(&binary("motor-io"), &["--domain", &tag, "--port", &link_s]);
-    let reference = Proc::spawn(&binary("reference"), &["--domain", &tag, "--seed", "3"]);
-    let controller = Proc::spawn(
-        &binary("controller"),
-        &["--domain", &tag, "--scheme", "feedback"],
+    let rig = LiveRig::system(
+        env!("CARGO_BIN_EXE_controller"),
+        "l",
+        None,
+        &[
+            Start::new("rig-sim", &[]),
+            Start::new("motor-io", &[]),
+            Start::new("reference", &["--seed", "3"]),
+            Start::new("controller", &["--scheme", "feedback"]),
+        ],
     );
+    let tag = rig.domain.clone();
 
     let node = node::open_node(&node::Domain::new(&tag).unwrap(), "test-observer").unwrap();
     let truth = msgs::subscriber::<msgs::Truth>(&node, msgs::service::TRUTH).unwrap();
@@ -172,7 +172,5 @@ fn feedback_drives_the_proximal_end_along_the_reference() {
         "after the switch the tip tracks better: feedforward {feedforward_distal} mm vs feedback {feedback_distal} mm"
     );
 
-    for p in [controller, reference, io, rig] {
-        assert!(p.terminate().success());
-    }
+    rig.stop();
 }

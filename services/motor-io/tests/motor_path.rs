@@ -4,7 +4,7 @@
 //! silent, `motor-io` holds; a lost board link is reopened.
 
 use std::time::{Duration, Instant};
-use testkit::Proc;
+use testkit::{LiveRig, Start};
 
 fn command(instance_id: u64, lease_epoch: u64, position_m: f64) -> msgs::MotorCommand {
     msgs::MotorCommand {
@@ -20,19 +20,13 @@ fn command(instance_id: u64, lease_epoch: u64, position_m: f64) -> msgs::MotorCo
 
 #[test]
 fn only_the_lease_holder_moves_the_tendon_and_silence_holds() {
-    let tag = format!("m{}", std::process::id());
-    let dir = testkit::scratch_dir("motorpath");
-    let link = dir.join("board.tty");
-    let link_s = link.to_string_lossy().to_string();
-    let rig = Proc::spawn(
-        &testkit::sibling_binary(env!("CARGO_BIN_EXE_motor-io"), "rig-sim"),
-        &["--domain", &tag, "--link", &link_s],
+    let mut rig = LiveRig::system(
+        env!("CARGO_BIN_EXE_motor-io"),
+        "m",
+        None,
+        &[Start::new("rig-sim", &[]), Start::new("motor-io", &[])],
     );
-    testkit::wait_for_path(&link, "rig-sim");
-    let io = Proc::spawn(
-        std::path::Path::new(env!("CARGO_BIN_EXE_motor-io")),
-        &["--domain", &tag, "--port", &link_s],
-    );
+    let tag = rig.domain.clone();
 
     let node = node::open_node(&node::Domain::new(&tag).unwrap(), "test-controller").unwrap();
     let states = msgs::subscriber::<msgs::MotorState>(&node, msgs::service::MOTOR_STATE).unwrap();
@@ -114,33 +108,24 @@ fn only_the_lease_holder_moves_the_tendon_and_silence_holds() {
         "motor-io keeps the board alive"
     );
 
-    assert!(io.terminate().success());
-    assert!(rig.terminate().success());
+    assert!(rig.take("motor-io").terminate().success());
+    rig.stop();
 }
 
 /// The whole motor path with the real controller: rig-sim (with `rig_args`),
 /// motor-io, reference and a feedback controller.
-fn start_loop(tag: &str, rig_args: &[&str]) -> (testkit::ScratchDir, Vec<Proc>, Proc) {
-    let dir = testkit::scratch_dir(tag);
-    let link = dir.join("board.tty");
-    let link_s = link.to_string_lossy().to_string();
-    let bin = |n| testkit::sibling_binary(env!("CARGO_BIN_EXE_motor-io"), n);
-    let d = ["--domain", tag];
-    let rig = Proc::spawn(
-        &bin("rig-sim"),
-        &[&d[..], &["--link", &link_s], rig_args].concat(),
-    );
-    testkit::wait_for_path(&link, "rig-sim");
-    let io = Proc::spawn(
-        std::path::Path::new(env!("CARGO_BIN_EXE_motor-io")),
-        &[&d[..], &["--port", &link_s]].concat(),
-    );
-    let others = vec![
-        rig,
-        Proc::spawn(&bin("reference"), &d),
-        Proc::spawn(&bin("controller"), &d),
-    ];
-    (dir, others, io)
+fn start_loop(tag: &str, rig_args: &[&str]) -> LiveRig {
+    LiveRig::system(
+        env!("CARGO_BIN_EXE_motor-io"),
+        tag,
+        None,
+        &[
+            Start::new("rig-sim", rig_args),
+            Start::new("motor-io", &[]),
+            Start::new("reference", &[]),
+            Start::new("controller", &[]),
+        ],
+    )
 }
 
 /// Collects truth and state for `span`.
@@ -193,8 +178,8 @@ fn wait_until_commanding(tag: &str) {
 
 #[test]
 fn sigkill_of_motor_io_makes_the_emulated_board_relax_the_tendons() {
-    let tag = format!("k{}", std::process::id());
-    let (_dir, others, io) = start_loop(&tag, &[]);
+    let mut rig = start_loop("k", &[]);
+    let tag = rig.domain.clone();
     wait_until_commanding(&tag);
     let (truth, _) = watch(&tag, Duration::from_millis(1500));
     let pulled_m = truth.last().unwrap().chi_in_m[0];
@@ -202,23 +187,21 @@ fn sigkill_of_motor_io_makes_the_emulated_board_relax_the_tendons() {
         pulled_m > 1e-3,
         "the reference pulls the tendon: {pulled_m} m"
     );
-    io.kill();
+    rig.kill("motor-io");
     let (truth, _) = watch(&tag, Duration::from_millis(800));
     let relaxed_m = truth.last().unwrap().chi_in_m[0];
     assert!(
         relaxed_m < 0.3 * pulled_m,
         "relaxed toward rest: {relaxed_m} m after {pulled_m} m"
     );
-    for p in others {
-        assert!(p.terminate().success());
-    }
+    rig.stop();
 }
 
 #[test]
 fn a_corrupt_byte_stream_is_survived_and_counted() {
-    let tag = format!("c{}", std::process::id());
     // 5 % of the board's frames with a flipped bit.
-    let (_dir, others, io) = start_loop(&tag, &["--line-noise-per-mille", "50"]);
+    let mut rig = start_loop("c", &["--line-noise-per-mille", "50"]);
+    let tag = rig.domain.clone();
     wait_until_commanding(&tag);
     let (truth, states) = watch(&tag, Duration::from_secs(2));
     let first = states.first().unwrap();
@@ -259,20 +242,19 @@ fn a_corrupt_byte_stream_is_survived_and_counted() {
     let span = truth.iter().map(|t| t.chi_in_m[0]).fold(f64::MIN, f64::max)
         - truth.iter().map(|t| t.chi_in_m[0]).fold(f64::MAX, f64::min);
     assert!(span > 0.2e-3, "proximal end moved {span} m");
+    let io = rig.take("motor-io");
     assert!(io.terminate().success(), "motor-io survived the noise");
-    for p in others {
-        assert!(p.terminate().success());
-    }
+    rig.stop();
 }
 
 #[test]
 fn a_lost_board_link_is_reopened_and_the_loop_resumes_without_a_restart() {
-    let tag = format!("r{}", std::process::id());
-    let (dir, mut others, io) = start_loop(&tag, &[]);
+    let mut rig = start_loop("r", &[]);
+    let tag = rig.domain.clone();
     wait_until_commanding(&tag);
     // The board vanishes (its pseudo-terminal with it), as a pulled cable
     // or an unplugged adapter.
-    others.remove(0).kill();
+    rig.kill("rig-sim");
     let (_, during) = watch(&tag, Duration::from_millis(500));
     assert!(
         during.len() < 10,
@@ -280,11 +262,7 @@ fn a_lost_board_link_is_reopened_and_the_loop_resumes_without_a_restart() {
         during.len()
     );
     // It comes back on the same path.
-    let link = dir.join("board.tty");
-    let rig = Proc::spawn(
-        &testkit::sibling_binary(env!("CARGO_BIN_EXE_motor-io"), "rig-sim"),
-        &["--domain", &tag, "--link", &link.to_string_lossy()],
-    );
+    rig.start_one(Start::new("rig-sim", &[]));
     let (_, after) = watch(&tag, Duration::from_secs(3));
     // The new board's clock starts afresh: where it went back is the first
     // state after the link came back (a new subscriber is also handed the
@@ -295,17 +273,15 @@ fn a_lost_board_link_is_reopened_and_the_loop_resumes_without_a_restart() {
         .map_or(0, |i| i + 1);
     let after = &after[back..];
     holds_then_obeys(after);
+    let io = rig.take("motor-io");
     assert!(io.terminate().success(), "motor-io stayed up throughout");
-    assert!(rig.terminate().success());
-    for p in others {
-        assert!(p.terminate().success());
-    }
+    rig.stop();
 }
 
 #[test]
 fn a_pulled_serial_cable_is_survived_in_process_holding_until_a_fresh_command() {
-    let tag = format!("u{}", std::process::id());
-    let (_dir, others, io) = start_loop(&tag, &[]);
+    let mut rig = start_loop("u", &[]);
+    let tag = rig.domain.clone();
     wait_until_commanding(&tag);
     let capstan = testkit::sibling_binary(env!("CARGO_BIN_EXE_motor-io"), "capstan");
     let pull = ["fault", "serial", "--unplug-ms", "500", "--domain", &tag];
@@ -328,8 +304,7 @@ fn a_pulled_serial_cable_is_survived_in_process_holding_until_a_fresh_command() 
     );
     holds_then_obeys(after);
     eprintln!("the link was out {gap_s:.3} s");
+    let io = rig.take("motor-io");
     assert!(io.terminate().success(), "motor-io stayed up throughout");
-    for p in others {
-        assert!(p.terminate().success());
-    }
+    rig.stop();
 }

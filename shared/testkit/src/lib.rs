@@ -140,14 +140,47 @@ pub fn scratch_dir(tag: &str) -> ScratchDir {
     ScratchDir(dir)
 }
 
-/// A live simulated system in its own iceoryx2 domain: `rig-sim` with the
-/// board on a pseudo-terminal, then `motor-io`, `reference` and whatever
-/// else a test starts, each with `--domain`. [`LiveRig::stop`] stops them
-/// in reverse order and insists each exited cleanly.
+/// One process a test starts: its name in the system graph
+/// (`msgs::graph`), a label naming this instance (two controllers), and
+/// the arguments of its own beyond what [`LiveRig`] gives every process.
+#[derive(Debug, Clone, Copy)]
+pub struct Start<'a> {
+    pub process: &'a str,
+    pub label: &'a str,
+    pub args: &'a [&'a str],
+}
+
+impl<'a> Start<'a> {
+    pub fn new(process: &'a str, args: &'a [&'a str]) -> Self {
+        Self {
+            process,
+            label: process,
+            args,
+        }
+    }
+
+    pub fn labelled(process: &'a str, label: &'a str, args: &'a [&'a str]) -> Self {
+        Self {
+            process,
+            label,
+            args,
+        }
+    }
+}
+
+/// A live simulated system in its own iceoryx2 domain, its processes
+/// started in the system graph's order (`msgs::graph::PROCESSES`), each
+/// with `--domain`: `rig-sim` with the board on a pseudo-terminal (and the
+/// scenario), `motor-io` on it, `reference` on the scenario.
+/// [`LiveRig::stop`] stops them in reverse order and insists each exited
+/// cleanly.
 pub struct LiveRig {
     own_binary: String,
     pub domain: String,
-    procs: Vec<(String, Proc)>,
+    /// Each process's label, the process and its log.
+    procs: Vec<(String, Proc, PathBuf)>,
+    link: PathBuf,
+    scenario: Option<PathBuf>,
     /// Last, so it is removed after the processes are stopped.
     pub dir: ScratchDir,
 }
@@ -156,50 +189,118 @@ impl LiveRig {
     /// Starts the rig on `scenario_toml` (a scenario file's text) with
     /// `rig_args` added, and `motor-io` and `reference` behind it.
     pub fn start(own_binary: &str, tag: &str, scenario_toml: &str, rig_args: &[&str]) -> Self {
+        Self::system(
+            own_binary,
+            tag,
+            Some(scenario_toml),
+            &[
+                Start::new("rig-sim", rig_args),
+                Start::new("motor-io", &[]),
+                Start::new("reference", &[]),
+            ],
+        )
+    }
+
+    /// Starts `processes` in the system graph's start order, on
+    /// `scenario_toml` (default: the paper's scenario).
+    pub fn system(
+        own_binary: &str,
+        tag: &str,
+        scenario_toml: Option<&str>,
+        processes: &[Start],
+    ) -> Self {
         let domain = format!("{tag}{}", std::process::id());
         let dir = scratch_dir(&domain);
-        let scenario = dir.join("scenario.toml");
-        std::fs::write(&scenario, scenario_toml).expect("writing the scenario");
-        let link = dir.join("board.tty");
+        let scenario = scenario_toml.map(|text| {
+            let path = dir.join("scenario.toml");
+            std::fs::write(&path, text).expect("writing the scenario");
+            path
+        });
         let mut rig = Self {
             own_binary: own_binary.to_string(),
             domain,
             procs: vec![],
+            link: dir.join("board.tty"),
+            scenario,
             dir,
         };
-        let (link_s, scenario_s) = (link.to_string_lossy(), scenario.to_string_lossy());
-        rig.add(
-            "rig-sim",
-            &[&["--link", &link_s, "--scenario", &scenario_s], rig_args].concat(),
-        );
-        wait_for_path(&link, "rig-sim");
-        rig.add("motor-io", &["--port", &link_s]);
-        rig.add("reference", &["--scenario", &scenario_s]);
+        let mut ordered = processes.to_vec();
+        ordered.sort_by_key(|s| start_rank(s.process));
+        for s in ordered {
+            rig.start_one(s);
+        }
         rig
+    }
+
+    /// Starts one more process of the graph, after those running.
+    pub fn start_one(&mut self, s: Start) {
+        let link = self.link.to_string_lossy().to_string();
+        let scenario = self
+            .scenario
+            .as_ref()
+            .map(|p| p.to_string_lossy().to_string());
+        let mut args: Vec<&str> = match s.process {
+            "rig-sim" => vec!["--link", &link],
+            "motor-io" => vec!["--port", &link],
+            _ => vec![],
+        };
+        if let (Some(path), "rig-sim" | "reference") = (&scenario, s.process) {
+            args.extend(["--scenario", path.as_str()]);
+        }
+        args.extend(s.args);
+        self.add_labelled(s.process, s.label, &args);
+        if s.process == "rig-sim" {
+            wait_for_path(&self.link, "rig-sim");
+        }
+    }
+
+    /// The board's pseudo-terminal.
+    pub fn link(&self) -> &Path {
+        &self.link
     }
 
     /// Starts the service binary `name` (beside the test's) in the domain.
     pub fn add(&mut self, name: &str, args: &[&str]) {
-        let binary = sibling_binary(&self.own_binary, name);
-        let log = self.dir.join(format!("{name}-{}.log", self.procs.len()));
-        let all = [&["--domain", self.domain.as_str()], args].concat();
-        self.procs
-            .push((name.to_string(), Proc::spawn_logged(&binary, &all, &log)));
+        self.add_labelled(name, name, args);
     }
 
-    /// SIGKILLs the newest process started as `name`.
-    pub fn kill(&mut self, name: &str) {
-        let i = self
-            .procs
+    fn add_labelled(&mut self, name: &str, label: &str, args: &[&str]) {
+        let binary = sibling_binary(&self.own_binary, name);
+        let log = self.dir.join(format!("{label}-{}.log", self.procs.len()));
+        let all = [&["--domain", self.domain.as_str()], args].concat();
+        let proc = Proc::spawn_logged(&binary, &all, &log);
+        self.procs.push((label.to_string(), proc, log));
+    }
+
+    /// Where the newest process started as `label` logs.
+    pub fn log(&self, label: &str) -> PathBuf {
+        let (_, _, log) = &self.procs[self.index(label)];
+        log.clone()
+    }
+
+    fn index(&self, label: &str) -> usize {
+        self.procs
             .iter()
-            .rposition(|(n, _)| n == name)
-            .unwrap_or_else(|| panic!("{name} is not running"));
-        self.procs.remove(i).1.kill();
+            .rposition(|(n, _, _)| n == label)
+            .unwrap_or_else(|| panic!("{label} is not running"))
+    }
+
+    /// Takes the newest process started as `label` out of the rig.
+    pub fn take(&mut self, label: &str) -> Proc {
+        let i = self.index(label);
+        self.procs.remove(i).1
+    }
+
+    /// SIGKILLs the newest process started as `label`.
+    pub fn kill(&mut self, label: &str) {
+        self.take(label).kill();
     }
 
     /// Stops every process, newest first, and checks each exited cleanly.
-    pub fn stop(mut self) {
-        while let Some((name, p)) = self.procs.pop() {
+    /// The scratch directory (the logs, the board's link) is handed back:
+    /// it is removed when the caller drops it.
+    pub fn stop(mut self) -> ScratchDir {
+        while let Some((name, p, _)) = self.procs.pop() {
             let status = p.terminate();
             assert!(
                 status.success(),
@@ -207,5 +308,15 @@ impl LiveRig {
                 self.dir.display()
             );
         }
+        self.dir
     }
+}
+
+/// Where `process` starts in the system graph; a name the graph lacks is
+/// the test's mistake.
+fn start_rank(process: &str) -> usize {
+    msgs::graph::PROCESSES
+        .iter()
+        .position(|p| p.name == process)
+        .unwrap_or_else(|| panic!("{process} is not a process of the system graph"))
 }
