@@ -52,8 +52,8 @@ pub fn run(
 /// `plant_clock`, which it advances, so the plant (and the schedule) keeps
 /// pace with the wall after a late cycle. A step [`MIN_STEP`] lengthened
 /// is repaid by the next: rounded up on its own, each cycle right after a
-/// late one ran the plant ahead, 90 ms in the first 10 s of a run on a
-/// loaded host, and the configuration change began before its time.
+/// late one would run the plant ahead of the wall, and the configuration
+/// changes would begin before their time.
 fn advance(plant_clock: &mut Duration, now: Duration) -> Duration {
     let behind = now.saturating_sub(*plant_clock);
     let step = behind.clamp(MIN_STEP, MAX_STEP);

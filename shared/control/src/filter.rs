@@ -4,9 +4,8 @@
 //!
 //! Each step says how long it was: a live cycle may run late (the board's
 //! clock says by how much), and a filter discretised once at the nominal
-//! 1 ms stretched its time constant with the cycle. At 250 Hz the
-//! feedback scheme's 30 ms `Fp` acted as 120 ms, and the loop oscillated
-//! by +-5 mm (seen live on a loaded host, reproduced offline).
+//! period would stretch its time constant with the cycle, and the loop it
+//! sits in would oscillate.
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SecondOrderFilter {

@@ -70,9 +70,9 @@ pub struct PositionLoop {
 
 /// The servo on its way to a target that jumped (a dead zone crossed by a
 /// model's inverse): its distance to the target is the traverse's, not lag
-/// to correct. Proportional action on it drove the set-point past the
-/// target (1.1 mm at 250 Hz, 1.7 mm live after an 18 ms stall) and the
-/// servo past it, the tip landing beyond the reference on the far branch.
+/// to correct. Proportional action on it would drive the set-point past
+/// the target and the servo past it, the tip landing beyond the reference
+/// on the far branch.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Traverse {
     /// The direction the target jumped in.
@@ -246,9 +246,8 @@ impl PositionLoop {
             // (a target that jumped across a dead zone, a start far from
             // the tendon), the servo traverses or a take-over fades from
             // the replaced command, the lag is theirs, not the servo's;
-            // integrating it overshot by up to 2 mm and left the tendon on
-            // the other branch (a live mixed run switched in at rest: max
-            // 0.25 mm instead of 0.09).
+            // integrating it would overshoot and leave the tendon on the
+            // other branch of its backlash.
             self.integral_m = integral_before_m;
         }
         limited

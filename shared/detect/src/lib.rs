@@ -26,7 +26,7 @@ pub struct DetectorParams {
     /// For this long after settling, the settled value follows with the
     /// shorter `young_tau_s`: after a fast move the ADS's fused heading
     /// still converges by a degree or two over a second or so, which a
-    /// slow follower would mistake for a new change (seen live).
+    /// slow follower would mistake for a new change.
     pub young_s: f64,
     pub young_tau_s: f64,
 }

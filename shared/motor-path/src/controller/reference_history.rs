@@ -3,9 +3,8 @@
 //! controller runs it (`motor-io` read the frame late, the machine
 //! stalled); by then the newest reference sample is that much newer. The
 //! last samples are kept so the cycle interpolates at its own time,
-//! rather than carrying the newest one far back, which turned each late
-//! frame into a jump through the schemes' rate terms (2-4 mm kicks, seen
-//! live).
+//! rather than carrying the newest one far back, which would turn each
+//! late frame into a jump through the schemes' rate terms.
 
 use control::Reference;
 
