@@ -1,18 +1,14 @@
-//! The emulated motor board: the pseudo-terminal, the protocol's board side
-//! and the plant it drives.
+//! The emulated motor board's wire: the pseudo-terminal, its frames in and
+//! out, a pulled cable and a noisy line. The board's logic and the plant it
+//! drives are the core's (`rig.rs`).
 
 use anyhow::{Context, Result};
-use board::emulator::{BoardLogic, Drive};
-use board::scale;
 use board::{BoardState, FrameDecoder, Message, MAX_WIRE};
-use plant::{AxisSetpoint, Rig, Truth};
+use node::Bounded;
 use serialport::{SerialPort, TTYPort};
 use std::io::{ErrorKind, Read, Write};
 use std::path::{Path, PathBuf};
 use std::time::Duration;
-
-/// The longest single plant step: the board's servo period.
-const SUB_STEP_S: f64 = 1e-3;
 
 /// What went wrong on the link, for the log at exit.
 #[derive(Debug, Default, Clone, Copy)]
@@ -21,7 +17,6 @@ pub struct LinkStats {
     pub bad_frames_in: u64,
     /// State frames dropped because nobody read the port.
     pub frames_dropped: u64,
-    pub tension_mode_refused: u64,
     /// State frames the line-noise fault knob corrupted on purpose.
     pub frames_corrupted: u64,
     /// Times the client went away and a fresh pseudo-terminal replaced the
@@ -65,12 +60,8 @@ pub struct BoardLink {
     master: Option<TTYPort>,
     unplugged_until: Option<Duration>,
     link: PathBuf,
-    rig: Rig,
-    logic: BoardLogic,
     decoder: FrameDecoder,
-    seq: u16,
     stats: LinkStats,
-    encoder: [i64; 2],
     noise: Option<LineNoise>,
     /// A client has written to this pseudo-terminal: when it goes, the
     /// next one gets a fresh pair.
@@ -94,18 +85,14 @@ fn attach(link: &Path) -> Result<TTYPort> {
 
 impl BoardLink {
     /// Creates the PTY pair and points `link` at its slave.
-    pub fn open(link: &Path, rig: Rig) -> Result<Self> {
+    pub fn open(link: &Path) -> Result<Self> {
         let master = attach(link)?;
         Ok(Self {
             master: Some(master),
             unplugged_until: None,
             link: link.into(),
-            rig,
-            logic: BoardLogic::new(),
             decoder: FrameDecoder::new(),
-            seq: 0,
             stats: LinkStats::default(),
-            encoder: [0; 2],
             noise: None,
             client_seen: false,
         })
@@ -114,16 +101,6 @@ impl BoardLink {
     pub fn with_line_noise(mut self, noise: LineNoise) -> Self {
         self.noise = (noise.per_mille > 0).then_some(noise);
         self
-    }
-
-    /// The bench instruments' reading of the plant as it is now.
-    pub fn bench_reading(&mut self) -> plant::BenchReading {
-        self.rig.bench_reading()
-    }
-
-    /// See [`Rig::rerun`].
-    pub fn rerun(&mut self, schedule: &plant::ConfigSchedule, in_s: f64) {
-        self.rig.rerun(schedule, in_s);
     }
 
     pub fn stats(&self) -> LinkStats {
@@ -160,29 +137,14 @@ impl BoardLink {
         }
     }
 
-    /// One board period of `dt_s`: read commands, drive the plant, send a
-    /// state frame. A period longer than [`SUB_STEP_S`] (the process was
-    /// late) is stepped in sub-steps, so the plant's time keeps pace with
-    /// the wall: the emulated IMUs feel the motion at the rate it really
-    /// had, and the schedule stays on the scenario's epoch.
-    pub fn cycle(&mut self, now: Duration, dt_s: f64) -> Truth {
-        let now_us = now.as_micros() as u32;
+    /// The frames that came from the client since the last read, into
+    /// `messages` (the cable plugged back first, when its time is due).
+    pub fn read(&mut self, now: Duration, messages: &mut Bounded<Message>) {
         self.replug_when_due(now);
-        self.read_commands(now_us);
-        let hold = self.encoder.map(|c| c as i32);
-        let drives = self.logic.drive(now_us, [hold[0], hold[1], 0]);
-        let commands = [0, 1].map(|d| self.axis_command(drives[d], d));
-        let steps = (dt_s / SUB_STEP_S).ceil().max(1.0);
-        for _ in 1..steps as usize {
-            self.rig.step(commands, dt_s / steps);
-        }
-        let out = self.rig.step(commands, dt_s / steps);
-        self.encoder = out.board.axes.map(|a| a.encoder_count);
-        self.send_state(now_us, &out.board);
-        out.truth
+        self.read_commands(messages);
     }
 
-    fn read_commands(&mut self, now_us: u32) {
+    fn read_commands(&mut self, messages: &mut Bounded<Message>) {
         let mut buf = [0u8; 1024];
         loop {
             let Some(master) = self.master.as_mut() else {
@@ -192,11 +154,11 @@ impl BoardLink {
                 Ok(0) => break,
                 Ok(n) => {
                     self.client_seen = true;
-                    let (logic, stats) = (&mut self.logic, &mut self.stats);
+                    let stats = &mut self.stats;
                     self.decoder.push_all(&buf[..n], |r| match r {
                         Ok(msg) => {
                             stats.frames_in += 1;
-                            logic.receive(now_us, &msg);
+                            messages.push_newest(msg);
                         }
                         Err(_) => stats.bad_frames_in += 1,
                     });
@@ -226,36 +188,9 @@ impl BoardLink {
         }
     }
 
-    fn axis_command(&mut self, drive: Drive, dof: usize) -> AxisSetpoint {
-        let position_m = match drive {
-            Drive::Position(counts) => scale::chi_in_m(i64::from(counts)),
-            // The simulated servo is a position servo: rest is at pre-tension.
-            Drive::Relax | Drive::Off => 0.0,
-            Drive::Tension(_) => {
-                self.stats.tension_mode_refused += 1;
-                scale::chi_in_m(self.encoder[dof])
-            }
-        };
-        let tension_ff_n = match drive {
-            Drive::Position(_) => f64::from(self.logic.load_ff_mn()[dof]) * 1e-3,
-            _ => 0.0,
-        };
-        AxisSetpoint {
-            position_m,
-            tension_ff_n,
-        }
-    }
-
-    fn send_state(&mut self, now_us: u32, board: &plant::BoardReading) {
-        self.seq = self.seq.wrapping_add(1);
-        let axes = board.frame_axes();
-        let msg = Message::State(BoardState {
-            seq: self.seq,
-            board_time_us: now_us,
-            ack_seq: self.logic.ack_seq(),
-            flags: self.logic.flags(),
-            axes,
-        });
+    /// Sends one state frame (through the line's noise, when it has any).
+    pub fn send(&mut self, frame: &BoardState) {
+        let msg = Message::State(*frame);
         let mut out = [0u8; MAX_WIRE];
         let n = board::encode(&msg, &mut out);
         if let Some(noise) = &mut self.noise {

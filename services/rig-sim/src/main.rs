@@ -6,13 +6,18 @@
 //! `sim/i2c` transactions the `ads` service sends.
 
 mod board_link;
-mod cycle;
 mod i2c_server;
 mod ports;
+mod rig;
 
 use anyhow::Result;
 use clap::Parser;
+use plant::RigScenario;
 use std::path::PathBuf;
+use std::time::Duration;
+
+/// The board's period.
+const PERIOD: Duration = Duration::from_millis(1);
 
 #[derive(Parser)]
 #[command(name = "rig-sim", about = "The simulated endoscope rig")]
@@ -58,23 +63,21 @@ fn main() -> Result<()> {
     let domain = args.service.domain()?;
     let node = node::open_node(&domain, "rig-sim")?;
     let bench = args.bench_length_m.zip(args.bench_phi_l_deg);
-    let mut ports = ports::Ports::open(&node, bench.is_some(), epoch_ns)?;
-    let rig = cycle::rig(&scenario, bench, epoch_ns, args.seed);
+    let rig = rig::rig(&scenario, bench, epoch_ns, args.seed);
+    let start_ns = node::monotonic_ns();
+    let core = rig::RigCore::new(rig, scenario.schedule(), bench.is_some(), start_ns);
     let noise = board_link::LineNoise::new(args.line_noise_per_mille, args.seed);
-    let mut link = board_link::BoardLink::open(&args.link, rig)?.with_line_noise(noise);
-    let mut sensors = i2c_server::SimulatedAds::new(args.seed);
+    let link = board_link::BoardLink::open(&args.link)?.with_line_noise(noise);
+    let sensors = i2c_server::SimulatedAds::new(args.seed);
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
     let i2c = sensors.serve(domain.clone(), std::sync::Arc::clone(&stop));
+    let ports = ports::Ports::open(&node, bench.is_some(), epoch_ns, link, sensors, start_ns)?;
+    let mut process = node::Process::new(core, ports);
     tracing::info!(link = %args.link.display(), domain = %domain, "rig-sim ready");
-    cycle::run(
-        &node,
-        &scenario,
-        epoch_ns,
-        &mut ports,
-        &mut link,
-        &mut sensors,
-    );
-    tracing::info!(stats = ?link.stats(), "rig-sim stopping");
+    process.run(&node, node::Pace::Every(PERIOD));
+    let link = process.ports.link;
+    let refused = process.core.tension_mode_refused;
+    tracing::info!(stats = ?link.stats(), tension_mode_refused = refused, "rig-sim stopping");
     stop.store(true, std::sync::atomic::Ordering::Relaxed);
     match i2c.join() {
         Ok(Err(e)) => tracing::error!("the simulated I2C bus failed: {e:#}"),
