@@ -6,6 +6,7 @@
 //! answers again.
 
 mod modules;
+mod ports;
 mod sampling;
 mod state_file;
 
@@ -13,6 +14,7 @@ use ads::pipeline::{Pipeline, PipelineConfig};
 use anyhow::{Context, Result};
 use clap::Parser;
 use modules::drivers;
+use state_file::StateFile;
 use std::path::PathBuf;
 use std::time::Duration;
 
@@ -63,21 +65,38 @@ fn main() -> Result<()> {
         modules: modules::module_calibration(args.calibration.as_deref())?,
         ..PipelineConfig::default()
     };
-    let settings = sampling::Settings {
-        rate_hz: args.rate_hz,
-        state: args.state.clone(),
-    };
     match &args.i2c {
         Some(path) => {
             let drivers = drivers(|| {
                 linux_embedded_hal::I2cdev::new(path)
                     .with_context(|| format!("opening the I2C bus {}", path.display()))
             })?;
-            sampling::run(&node, Pipeline::new(drivers, config), &settings)
+            run(&node, Pipeline::new(drivers, config), &args)
         }
         None => {
             let drivers = drivers(|| Ok(ipc_i2c::IpcI2c::open(&node, Duration::from_millis(20))?))?;
-            sampling::run(&node, Pipeline::new(drivers, config), &settings)
+            run(&node, Pipeline::new(drivers, config), &args)
         }
     }
+}
+
+/// The sampling core on `pipeline`'s modules, at the configured rate.
+fn run<D: embedded_hal::i2c::I2c>(
+    node: &node::IpcNode,
+    mut pipeline: Pipeline<D>,
+    args: &Args,
+) -> Result<()> {
+    let state = args
+        .state
+        .as_deref()
+        .map(|p| StateFile::resume(p, &mut pipeline));
+    let core = sampling::Sampling::new(pipeline, args.rate_hz);
+    let mut process = node::Process::new(core, ports::Ports::open(node, state)?);
+    tracing::info!(rate_hz = args.rate_hz, "ads ready");
+    process.run(
+        node,
+        node::Pace::Every(Duration::from_secs_f64(1.0 / args.rate_hz)),
+    );
+    tracing::info!(samples = process.core.samples(), "ads stopping");
+    Ok(())
 }

@@ -1,73 +1,86 @@
-//! The sampling loop: the modules read and fused at the configured rate,
-//! `ads/shape` and `ads/imu` published, what they learnt saved.
+//! ads's core: the modules read through their drivers (generic over the
+//! bus, as embedded-hal drivers are: a Linux bus or the simulated rig's),
+//! fused once a period, each sample stamped with when the modules moved
+//! so; and what they learnt handed out once a second.
 
 use crate::modules::StdDelay;
-use crate::state_file::StateFile;
+use ads::fusion::LearntBias;
 use ads::pipeline::Pipeline;
-use anyhow::Result;
 use embedded_hal::i2c::I2c;
-use std::path::PathBuf;
-use std::time::Duration;
 
-/// What the loop needs of the command line.
-pub struct Settings {
-    pub rate_hz: f64,
-    pub state: Option<PathBuf>,
+/// What one period decides.
+#[derive(Debug, Default)]
+pub struct Outputs {
+    pub shape: msgs::AdsShape,
+    /// Every raw reading, for the log.
+    pub imu: msgs::AdsImu,
+    /// What the modules have learnt, once a second: to keep for a restart.
+    pub learnt: Option<(u64, [Option<LearntBias>; 3])>,
 }
 
-pub fn run<D: I2c>(
-    node: &iceoryx2::node::Node<iceoryx2::service::ipc::Service>,
-    mut pipeline: Pipeline<D>,
-    args: &Settings,
-) -> Result<()> {
-    let rate_hz = args.rate_hz;
-    let mut state = args
-        .state
-        .as_deref()
-        .map(|path| StateFile::resume(path, &mut pipeline));
-    let shapes = msgs::publisher::<msgs::AdsShape>(node, msgs::service::ADS_SHAPE)?;
-    let raw = msgs::publisher::<msgs::AdsImu>(node, msgs::service::ADS_IMU)?;
-    let mut ticker = node::Ticker::new(Duration::from_secs_f64(1.0 / rate_hz));
-    tracing::info!(rate_hz, "ads ready");
-    let (mut seq, mut last_failed) = (0u64, 0u8);
-    let mut last_ns = None;
-    let age_ns = (pipeline.motion_age_s() * 1e9) as u64;
-    let save_every = (rate_hz.round() as u64).max(1);
-    node::shell::run_loop::<std::convert::Infallible>(node, || {
-        let read_ns = node::monotonic_ns();
+pub struct Sampling<D: I2c> {
+    pipeline: Pipeline<D>,
+    rate_hz: f64,
+    seq: u64,
+    last_failed: u8,
+    last_ns: Option<u64>,
+    /// How far the fused motion lags the read (the gyro filter's delay).
+    age_ns: u64,
+    save_every: u64,
+}
+
+impl<D: I2c> Sampling<D> {
+    pub fn new(pipeline: Pipeline<D>, rate_hz: f64) -> Self {
+        Self {
+            age_ns: (pipeline.motion_age_s() * 1e9) as u64,
+            pipeline,
+            rate_hz,
+            seq: 0,
+            last_failed: 0,
+            last_ns: None,
+            save_every: (rate_hz.round() as u64).max(1),
+        }
+    }
+
+    pub fn samples(&self) -> u64 {
+        self.seq
+    }
+}
+
+impl<D: I2c> node::Core for Sampling<D> {
+    type Inputs = ();
+    type Outputs = Outputs;
+
+    fn step(&mut self, read_ns: u64, _: &(), out: &mut Outputs) {
         // The gyro is integrated over the time that really passed: a late
         // cycle must not shrink the motion it saw.
-        let elapsed_s = last_ns.map_or(1.0 / rate_hz, |l: u64| {
+        let elapsed_s = self.last_ns.map_or(1.0 / self.rate_hz, |l| {
             read_ns.saturating_sub(l) as f64 * 1e-9
         });
-        last_ns = Some(read_ns);
-        let s = pipeline.sample(&mut StdDelay, elapsed_s);
-        // Stamped with when the modules moved so, not when they were read.
-        let sample_time_ns = read_ns.saturating_sub(age_ns);
-        if s.failed_modules != last_failed {
+        self.last_ns = Some(read_ns);
+        let s = self.pipeline.sample(&mut StdDelay, elapsed_s);
+        if s.failed_modules != self.last_failed {
             log_health(&s);
-            last_failed = s.failed_modules;
+            self.last_failed = s.failed_modules;
         }
-        seq += 1;
+        self.seq += 1;
+        // Stamped with when the modules moved so, not when they were read.
         let header = msgs::Header {
-            seq,
-            sample_time_ns,
+            seq: self.seq,
+            sample_time_ns: read_ns.saturating_sub(self.age_ns),
         };
-        let _ = raw.send_copy(imu_message(header, &s));
-        let _ = shapes.send_copy(msgs::AdsShape {
+        out.imu = imu_message(header, &s);
+        out.shape = msgs::AdsShape {
             header,
             theta_rad: s.theta_rad,
             phi_l_rad: s.phi_l_rad,
             failed_modules: s.failed_modules,
-        });
-        if let Some(file) = state.as_mut().filter(|_| seq % save_every == 0) {
-            file.save(read_ns, pipeline.learnt_biases());
-        }
-        ticker.wait();
-        Ok(node::shell::Pass::Cycled(2))
-    })?;
-    tracing::info!(samples = seq, "ads stopping");
-    Ok(())
+        };
+        out.learnt = self
+            .seq
+            .is_multiple_of(self.save_every)
+            .then(|| (read_ns, self.pipeline.learnt_biases()));
+    }
 }
 
 /// Which modules failed, and why (a module still warming up has no fault).

@@ -5,6 +5,7 @@
 //! Gaps in each publisher's sequence numbers are counted and reported.
 
 mod config;
+mod logbook;
 mod receive;
 mod writer;
 
@@ -13,8 +14,8 @@ use clap::Parser;
 use mcap_log::Channel;
 use std::path::PathBuf;
 use std::sync::mpsc::sync_channel;
-use std::time::{Duration, Instant, SystemTime};
-use tap::{Open, SeqTracker};
+use std::time::{Duration, SystemTime};
+use tap::Open;
 
 #[derive(Parser)]
 #[command(name = "logger", about = "Writes every topic to an MCAP file")]
@@ -29,7 +30,6 @@ struct Args {
 /// How often the subscribers are drained: well inside their 64-sample
 /// buffers at 1 kHz.
 const POLL: Duration = Duration::from_millis(2);
-const REPORT_EVERY: Duration = Duration::from_secs(10);
 
 fn main() -> Result<()> {
     node::init_tracing();
@@ -40,7 +40,7 @@ fn main() -> Result<()> {
     };
     let domain = args.service.domain()?;
     let node = node::open_node(&domain, "logger")?;
-    let mut taps = msgs::service::TOPICS
+    let taps = msgs::service::TOPICS
         .iter()
         .map(|t| tap::open(&node, t, Open::OrCreate))
         .collect::<Result<Vec<_>, _>>()?;
@@ -67,25 +67,21 @@ fn main() -> Result<()> {
         .context("starting the writer thread")?;
 
     tracing::info!(file = %path.display(), domain = %domain, "logger ready");
-    let mut seqs = vec![SeqTracker::default(); taps.len()];
-    let mut dropped = 0u64;
-    let mut last_report = Instant::now();
+    let core = logbook::Logbook::new(taps.len(), node::monotonic_ns());
+    let mut process = node::Process::new(core, receive::Ports::new(taps, tx));
     node::shell::run_loop(&node, || {
-        let log_time_ns = receive::wall_clock_ns();
-        for (channel, (t, seq)) in taps.iter_mut().zip(&mut seqs).enumerate() {
-            receive::drain(t.as_mut(), channel, seq, log_time_ns, &tx, &mut dropped)?;
+        process.cycle(node::monotonic_ns());
+        if let Some(e) = process.ports.failure.take() {
+            return Err(e);
         }
-        if last_report.elapsed() >= REPORT_EVERY {
-            receive::report(&taps, &seqs, dropped);
-            last_report = Instant::now();
-        }
-        Ok::<_, anyhow::Error>(match node::keep_running(&node, POLL) {
+        Ok(match node::keep_running(&node, POLL) {
             true => node::shell::Pass::Cycled(0),
             false => node::shell::Pass::Stop,
         })
     })?;
-    receive::report(&taps, &seqs, dropped);
-    drop(tx);
+    process.ports.report(process.core.counts());
+    // The queue closes: the writer finishes the file.
+    drop(process);
     let written = writer
         .join()
         .map_err(|_| anyhow::anyhow!("the writer thread panicked"))??;

@@ -1,66 +1,91 @@
-//! The receiving side: every topic's samples onto the writer's queue, with
-//! each publisher's gaps counted.
+//! The logger's ports: every topic's samples drained, their bytes onto
+//! the writer's queue (a full queue costs the sample, counted), what
+//! arrived handed to the core, and its reports logged.
 
+use crate::logbook::{Arrival, Inputs, Logbook, Outputs};
 use crate::writer::Record;
-use anyhow::Result;
-use std::sync::mpsc::TrySendError;
+use std::sync::mpsc::{SyncSender, TrySendError};
 use std::time::SystemTime;
 use tap::{SeqTracker, Tap};
 
-/// Moves one topic's buffered samples to the writer's queue.
-pub fn drain(
-    t: &mut dyn Tap,
-    channel: usize,
-    seq: &mut SeqTracker,
-    log_time_ns: u64,
-    tx: &std::sync::mpsc::SyncSender<Record>,
-    dropped: &mut u64,
-) -> Result<()> {
-    t.drain(&mut |r| {
-        let missing = seq.observe(r.publisher, r.header.seq);
-        if missing > 0 {
+pub struct Ports {
+    taps: Vec<Box<dyn Tap>>,
+    tx: SyncSender<Record>,
+    /// This poll's samples, until the write hands them to the queue.
+    staged: Vec<Record>,
+    dropped: u64,
+    /// A topic that could not be read: the logger stops with it.
+    pub failure: Option<tap::TapError>,
+}
+
+impl Ports {
+    pub fn new(taps: Vec<Box<dyn Tap>>, tx: SyncSender<Record>) -> Self {
+        Self {
+            taps,
+            tx,
+            staged: vec![],
+            dropped: 0,
+            failure: None,
+        }
+    }
+
+    /// Logs every topic's counts, and the samples the queue dropped.
+    pub fn report(&self, seqs: &[SeqTracker]) {
+        for (t, s) in self.taps.iter().zip(seqs) {
+            if s.received() > 0 {
+                tracing::info!(
+                    topic = t.topic(),
+                    received = s.received(),
+                    lost = s.lost(),
+                    gaps = s.gaps(),
+                    "topic"
+                );
+            }
+        }
+        if self.dropped > 0 {
             tracing::warn!(
-                topic = t_name(channel),
-                missing,
-                at_seq = r.header.seq,
-                "gap"
-            );
-        }
-        let record = Record {
-            channel,
-            seq: r.header.seq,
-            log_time_ns,
-            publish_time_ns: r.header.sample_time_ns,
-            json: r.json.to_vec(),
-        };
-        if let Err(TrySendError::Full(_)) = tx.try_send(record) {
-            *dropped += 1;
-        }
-    })?;
-    Ok(())
-}
-
-fn t_name(channel: usize) -> &'static str {
-    msgs::service::TOPICS.get(channel).copied().unwrap_or("?")
-}
-
-pub fn report(taps: &[Box<dyn Tap>], seqs: &[SeqTracker], dropped: u64) {
-    for (t, s) in taps.iter().zip(seqs) {
-        if s.received() > 0 {
-            tracing::info!(
-                topic = t.topic(),
-                received = s.received(),
-                lost = s.lost(),
-                gaps = s.gaps(),
-                "topic"
+                dropped = self.dropped,
+                "messages dropped: the disk is slower than the topics"
             );
         }
     }
-    if dropped > 0 {
-        tracing::warn!(
-            dropped,
-            "messages dropped: the disk is slower than the topics"
-        );
+}
+
+impl node::Ports<Logbook> for Ports {
+    fn read(&mut self, inputs: &mut Inputs) {
+        inputs.arrivals.clear();
+        let log_time_ns = wall_clock_ns();
+        for (channel, t) in self.taps.iter_mut().enumerate() {
+            let staged = &mut self.staged;
+            let drained = t.drain(&mut |r| {
+                inputs.arrivals.push(Arrival {
+                    channel,
+                    publisher: r.publisher,
+                    seq: r.header.seq,
+                });
+                staged.push(Record {
+                    channel,
+                    seq: r.header.seq,
+                    log_time_ns,
+                    publish_time_ns: r.header.sample_time_ns,
+                    json: r.json.to_vec(),
+                });
+            });
+            if let Err(e) = drained {
+                self.failure.get_or_insert(e);
+            }
+        }
+    }
+
+    fn write(&mut self, out: &Outputs) {
+        for record in self.staged.drain(..) {
+            if let Err(TrySendError::Full(_)) = self.tx.try_send(record) {
+                self.dropped += 1;
+            }
+        }
+        if let Some(seqs) = &out.report {
+            self.report(seqs);
+        }
     }
 }
 
