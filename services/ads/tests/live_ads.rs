@@ -80,7 +80,7 @@ fn record() -> (Recording, Pace) {
 }
 
 #[test]
-fn ads_runs_at_200_hz_within_1_deg_of_theta_and_3_deg_of_phi_l() {
+fn ads_set_to_200_hz_delivers_at_least_100_hz_within_1_deg_of_theta_and_3_deg_of_phi_l() {
     let kept = pace::repeat_until_kept(&"the ADS recording", MAX_RIG_GAP_S, |_| {
         Ok::<_, Infallible>(record())
     })

@@ -60,6 +60,10 @@ fn outage(
         "{what}: tip within {before_mm:.3} mm before, {during_mm:.3} mm during, {after_mm:.3} mm after; \
          loss flagged after {flagged_s:.2} s, ADS taken back after {back_s:.2} s"
     );
+    assert!(
+        before_mm < 1.0,
+        "{what}: tip {before_mm} mm off the reference before the outage"
+    );
     assert!(flagged_s < 0.5, "{what}: loss flagged after {flagged_s} s");
     assert!(
         during_mm < 1.0,

@@ -1,5 +1,5 @@
 //! Allocation discipline: once started, the `motor-io` and `controller`
-//! loops allocate nothing of their own per cycle. Both binaries count
+//! loops allocate nothing of their own per cycle, whichever scheme runs. Both binaries count
 //! allocations (a counting global allocator) and log, when they stop, the
 //! count over their steady cycles: their own, and iceoryx2's apart (0.10
 //! allocates a small shared state per published sample inside
@@ -58,33 +58,42 @@ fn until_cycles(domain: &str, cycles: u64, limit: Duration) {
 
 #[test]
 fn motor_io_and_controller_loops_allocate_nothing_after_start_up() {
-    let rig = LiveRig::system(
-        env!("CARGO_BIN_EXE_controller"),
-        "al",
-        None,
-        &[
-            Start::new("rig-sim", &[]),
-            Start::new("motor-io", &[]),
-            Start::new("reference", &[]),
-            Start::new("controller", &[]),
-        ],
-    );
-    until_cycles(&rig.domain, STEADY_FROM + 2000, Duration::from_secs(60));
-    let (io_log, controller_log) = (rig.log("motor-io"), rig.log("controller"));
-    let _dir = rig.stop();
-    for (name, log) in [("motor-io", &io_log), ("controller", &controller_log)] {
-        let (cycles, own, ipc, published) = audit(log);
-        eprintln!(
-            "{name}: {own} own allocations, {ipc} in iceoryx2 for {published} published samples, in {cycles} steady cycles"
+    // Every scheme: adaptive and mixed on the ADS and the change detector.
+    for scheme in ["feedback", "feedforward", "adaptive", "mixed"] {
+        let rig = LiveRig::system(
+            env!("CARGO_BIN_EXE_controller"),
+            "al",
+            None,
+            &[
+                Start::new("rig-sim", &[]),
+                Start::new("motor-io", &[]),
+                Start::new("ads", &[]),
+                Start::new("change-detector", &[]),
+                Start::new("reference", &[]),
+                Start::new("controller", &["--scheme", scheme]),
+            ],
         );
-        assert!(cycles > 1000, "{name}: only {cycles} steady cycles");
-        assert!(
-            published >= cycles,
-            "{name}: published {published} in {cycles} cycles"
-        );
-        assert_eq!(
-            own, 0,
-            "{name}: {own} allocations of its own in {cycles} cycles"
-        );
+        // The ADS schemes start once the ADS flows: a margin for their warm-up.
+        until_cycles(&rig.domain, STEADY_FROM + 4000, Duration::from_secs(60));
+        let (io_log, controller_log) = (rig.log("motor-io"), rig.log("controller"));
+        let _dir = rig.stop();
+        for (name, log) in [("motor-io", &io_log), ("controller", &controller_log)] {
+            let (cycles, own, ipc, published) = audit(log);
+            eprintln!(
+                "{scheme}: {name}: {own} own allocations, {ipc} in iceoryx2 for {published} published samples, in {cycles} steady cycles"
+            );
+            assert!(
+                cycles > 1000,
+                "{scheme}: {name}: only {cycles} steady cycles"
+            );
+            assert!(
+                published >= cycles,
+                "{scheme}: {name}: published {published} in {cycles} cycles"
+            );
+            assert_eq!(
+                own, 0,
+                "{scheme}: {name}: {own} allocations of its own in {cycles} cycles"
+            );
+        }
     }
 }

@@ -216,14 +216,16 @@ impl MixedDof {
     }
 
     /// Learns from one ADS sample: the distal integral always, the static
-    /// refinement only in full sliding and when `adapt`.
-    fn observe(&mut self, sample_time_s: f64, theta_rad: f64, phi_l_rad: f64, adapt: bool) {
+    /// refinement only in full sliding and when `adapt`. False when the
+    /// sample was no use (not finite, or older than what is kept): the
+    /// model did not change.
+    fn observe(&mut self, sample_time_s: f64, theta_rad: f64, phi_l_rad: f64, adapt: bool) -> bool {
         let Some(obs) = self.distal.observe(sample_time_s, theta_rad, |_| true) else {
-            return;
+            return false;
         };
         self.branch = self.branch.of_evidence(obs.slide_toward_reference());
         if !(adapt && obs.regressor.sliding) {
-            return;
+            return true;
         }
         let dir = obs.regressor.dir;
         // Residual in input space, in millimetres.
@@ -236,6 +238,7 @@ impl MixedDof {
             (self.compliance_scale + g.gamma_compliance * e * residual / norm).clamp(0.5, 2.0);
         self.offset_m =
             (self.offset_m + g.gamma_offset * residual / norm * 1e-3).clamp(-3e-3, 3e-3);
+        true
     }
 }
 
@@ -301,8 +304,10 @@ impl Controller for Mixed {
         let adapt = m.time_s - self.last_move_s > ADAPT_HOLDOFF_S;
         let mut cmd = Command::default();
         for (d, dof) in self.dofs.iter_mut().enumerate() {
-            if let Some(s) = &m.shape {
-                dof.observe(s.sample_time_s, s.theta_rad[d], self.phi_l_rad, adapt);
+            let used = m.shape.is_some_and(|s| {
+                dof.observe(s.sample_time_s, s.theta_rad[d], self.phi_l_rad, adapt)
+            });
+            if used {
                 dof.position.model_updated();
             }
             cmd.axes[d] = dof.step(

@@ -61,20 +61,20 @@ const CHILD: &str = "CAPSTAN_SIGNALS_CHILD";
 fn child(mode: &str) -> std::process::Command {
     let mut command = std::process::Command::new(std::env::current_exe().unwrap());
     command
-        .args(["--exact", "child_with_a_node", "--nocapture"])
+        .args(["--exact", "child_with_a_node", "--ignored", "--nocapture"])
         .args(["--test-threads", "1"])
         .env(CHILD, mode);
     command
 }
 
-/// In a child process only: opens a node and runs a service's loop for up
-/// to 5 s; "abort" first aborts itself as systemd's watchdog would (SIGABRT
-/// from outside), "loop" says "ready" and waits for its parent's signals.
+/// Not a test of its own: the child process the tests above start. It
+/// opens a node and runs a service's loop for up to 5 s; "abort" first
+/// aborts itself as systemd's watchdog would (SIGABRT from outside),
+/// "loop" says "ready" and waits for its parent's signals.
 #[test]
+#[ignore = "the other tests' child process, run by them with --ignored"]
 fn child_with_a_node() {
-    let Some(mode) = std::env::var_os(CHILD) else {
-        return;
-    };
+    let mode = std::env::var_os(CHILD).expect("run as a child, with CAPSTAN_SIGNALS_CHILD set");
     // No core file in the test's folder.
     let none = libc::rlimit {
         rlim_cur: 0,
