@@ -524,8 +524,7 @@ fn record(
         }
         while let Ok(Some(s)) = runs.bench.states.receive() {
             let time_s = node::scenario_time_s(epoch_ns, s.header.sample_time_ns);
-            let timed_out = s.board_flags & board::BoardFlags::HEARTBEAT_TIMEOUT != 0;
-            if timed_out && (0.0..duration_s).contains(&time_s) {
+            if eval::pace::board_timed_out(s.board_flags, time_s, duration_s) {
                 tally.pace.board_timeouts += 1;
             }
         }

@@ -34,13 +34,15 @@ struct Gathered {
     runs: BTreeMap<u64, RunSamples>,
     /// Active controllers' reports: monotonic time, scheme code.
     active: Vec<(u64, u8)>,
+    /// `motor/state`: monotonic time and the board's flags.
+    states: Vec<(u64, u8)>,
     /// Messages of the read topics whose JSON did not parse, per topic.
     unreadable: BTreeMap<String, u64>,
 }
 
 impl Gathered {
     fn add(&mut self, topic: &str, json: &[u8]) {
-        use msgs::service::{CONTROLLER_STATUS, REFERENCE, TRUTH};
+        use msgs::service::{CONTROLLER_STATUS, MOTOR_STATE, REFERENCE, TRUTH};
         let ok = if topic == TRUTH.name {
             serde_json::from_slice::<msgs::Truth>(json)
                 .map(|t| self.truth(t))
@@ -52,6 +54,10 @@ impl Gathered {
         } else if topic == CONTROLLER_STATUS.name {
             serde_json::from_slice::<msgs::ControllerStatus>(json)
                 .map(|s| self.status(s))
+                .is_ok()
+        } else if topic == MOTOR_STATE.name {
+            serde_json::from_slice::<msgs::MotorState>(json)
+                .map(|s| self.states.push((s.header.sample_time_ns, s.board_flags)))
                 .is_ok()
         } else {
             true
@@ -87,6 +93,15 @@ impl Gathered {
         }
     }
 
+    /// The board cycles of the run at `epoch_ns` that timed out, by the
+    /// live experiment's rule.
+    fn board_timeouts(&self, epoch_ns: u64, duration_s: f64) -> u64 {
+        let timed_out = |&&(t_ns, flags): &&(u64, u8)| {
+            pace::board_timed_out(flags, node::scenario_time_s(epoch_ns, t_ns), duration_s)
+        };
+        self.states.iter().filter(timed_out).count() as u64
+    }
+
     /// The scheme the active controller reported most often within
     /// `[from_ns, to_ns)`, and whether another one was reported too.
     fn scheme_between(&self, from_ns: u64, to_ns: u64) -> (Option<Scheme>, bool) {
@@ -119,6 +134,9 @@ pub struct RunReport {
     pub truth_share: f64,
     /// Scenario time of the last logged sample, s.
     pub logged_to_s: f64,
+    /// Board cycles that timed out during the run (the controller fell
+    /// silent): such a run is disturbed, as the live experiment counts it.
+    pub board_timeouts: u64,
     /// `None` if the run was cut short or had no reference logged.
     pub metrics: Option<Metrics>,
     #[serde(skip)]
@@ -145,6 +163,7 @@ fn score(g: &Gathered, duration_s: f64, onsets_s: &[f64]) -> Vec<RunReport> {
                 truth_samples: trace.time_s.len(),
                 truth_share: trace.time_s.len() as f64 / (span_s * TRUTH_RATE_HZ),
                 logged_to_s,
+                board_timeouts: g.board_timeouts(epoch_ns, duration_s),
                 metrics: whole.then(|| metrics(&trace, onsets_s)),
                 trace,
             }
@@ -312,9 +331,10 @@ fn kept_per_scheme(runs: &[RunReport], duration_s: f64) -> Vec<(Scheme, &Trace)>
                 .iter()
                 .filter(|r| r.scheme == Some(s) && r.metrics.is_some())
                 .collect();
-            let paces = whole
-                .iter()
-                .map(|r| Pace::of(r.trace.time_s.iter().copied(), duration_s));
+            let paces = whole.iter().map(|r| {
+                Pace::of(r.trace.time_s.iter().copied(), duration_s)
+                    .with_board_timeouts(r.board_timeouts)
+            });
             let kept = pace::kept_index(paces, MAX_RUN_GAP_S)?;
             Some((s, &whole[kept].trace))
         })
@@ -450,6 +470,48 @@ mod tests {
     }
 
     #[test]
+    fn a_run_with_board_timeouts_is_not_kept_as_the_live_experiment_would_not() {
+        let state = |t_s: f64, flags: u8| {
+            let s = msgs::MotorState {
+                header: header(t_s),
+                board_flags: flags,
+                ..Default::default()
+            };
+            serde_json::to_string(&s).unwrap()
+        };
+        // Board cycles timed out in the run (a commander silent), and one
+        // before its time 0, which is no part of it.
+        let mut g = run(2.0);
+        for k in 0..40 {
+            let flags = board::BoardFlags::HEARTBEAT_TIMEOUT;
+            g.add(
+                msgs::service::MOTOR_STATE.name,
+                state(0.5 + k as f64 * 1e-3, flags).as_bytes(),
+            );
+        }
+        g.add(
+            msgs::service::MOTOR_STATE.name,
+            state(-0.5, board::BoardFlags::HEARTBEAT_TIMEOUT).as_bytes(),
+        );
+        let disturbed = score(&g, 2.0, &[]).remove(0);
+        assert_eq!(disturbed.board_timeouts, 40);
+        // Both in real time by their samples; the later one timed out, so
+        // the earlier is the last undisturbed run, the one kept.
+        let calm = whole_run(1, disturbed.trace.time_s.clone());
+        let runs = [
+            calm,
+            RunReport {
+                run: 2,
+                ..disturbed
+            },
+        ];
+        let kept = kept_per_scheme(&runs, 2.0);
+        let trace = kept[0].1 as *const Trace;
+        let run = runs.iter().find(|r| std::ptr::eq(&r.trace, trace)).unwrap();
+        assert_eq!(run.run, 1, "kept the run whose board timed out");
+    }
+
+    #[test]
     fn a_run_cut_short_is_listed_not_scored() {
         let runs = score(&run(1.5), 2.0, &[]);
         assert!(runs[0].metrics.is_none());
@@ -479,7 +541,7 @@ mod tests {
             msgs::service::TRUTH.name,
             truth(0.5, f64::NAN).replace("NaN", "x").as_bytes(),
         );
-        g.add("capstan/motor/state", b"not json, not read");
+        g.add(msgs::service::ADS_IMU.name, b"not json, not read");
         assert_eq!(g.unreadable.get(msgs::service::TRUTH.name), Some(&2));
         assert_eq!(g.unreadable.len(), 1);
         assert!(score(&g, 2.0, &[])[0].metrics.is_some());

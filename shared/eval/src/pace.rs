@@ -34,6 +34,14 @@ pub struct Pace {
     pub missed_share: f64,
 }
 
+/// Whether a `motor/state` sample with `board_flags`, at scenario time
+/// `time_s` of a run of `duration_s`, is a board cycle of that run timed
+/// out: the one rule the live experiment and `capstan report` count by.
+pub fn board_timed_out(board_flags: u8, time_s: f64, duration_s: f64) -> bool {
+    board::BoardFlags(board_flags).has(board::BoardFlags::HEARTBEAT_TIMEOUT)
+        && (0.0..duration_s).contains(&time_s)
+}
+
 impl Pace {
     /// The pace of samples stamped `times_s` (ascending) over `duration_s`.
     pub fn of(times_s: impl IntoIterator<Item = f64>, duration_s: f64) -> Self {
@@ -91,6 +99,21 @@ impl Pace {
             .then(self.share.total_cmp(&other.share))
             .then(other.largest_gap_s.total_cmp(&self.largest_gap_s));
         order == Ordering::Greater
+    }
+}
+
+impl Pace {
+    /// What a disturbed recording's pace says happened: a commander that
+    /// fell silent (a crashed or restarted controller) times the board
+    /// out, which a slow machine alone does not.
+    pub fn cause(&self) -> &'static str {
+        if self.board_timeouts > 0 {
+            "the board timed out: its commander fell silent (a controller or motor-io crashed or restarted)"
+        } else if self.missed_share > 0.0 {
+            "the commander answered the board late"
+        } else {
+            "the machine did not keep real time"
+        }
     }
 }
 
@@ -165,7 +188,7 @@ pub fn repeat_until_kept<T, E>(
         if pace.kept(max_gap_s) {
             break;
         }
-        eprintln!("{what}: {pace} (the machine did not keep real time)");
+        eprintln!("{what}: {pace} ({})", pace.cause());
     }
     let attempts = made.len() as u32;
     let i = kept_index(made.iter().map(|(_, p)| *p), max_gap_s).expect("ATTEMPTS > 0");
@@ -187,6 +210,23 @@ pub fn repeat_until_kept<T, E>(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_timed_out_board_is_blamed_on_its_silent_commander_not_the_machine() {
+        let steady = Pace::of((1..=1000).map(|k| k as f64 * 1e-3), 1.0);
+        assert!(steady.cause().contains("real time"));
+        let crashed = steady.with_board_timeouts(50);
+        assert!(
+            crashed.cause().contains("commander fell silent"),
+            "{}",
+            crashed.cause()
+        );
+        let late = Pace {
+            missed_share: 0.01,
+            ..steady
+        };
+        assert!(late.cause().contains("late"), "{}", late.cause());
+    }
 
     #[test]
     fn pace_counts_samples_and_finds_the_longest_gap() {
