@@ -564,9 +564,7 @@ fn switch_request(scheme: Option<Scheme>, instance: Option<&str>) -> Result<msgs
     };
     Ok(msgs::SwitchRequest {
         instance_id,
-        scheme: scheme.map_or(msgs::SwitchRequest::KEEP_SCHEME, |s| {
-            Scheme::ALL.iter().position(|&x| x == s).unwrap_or(0) as u8
-        }),
+        scheme: scheme.map_or(msgs::SwitchRequest::KEEP_SCHEME, Scheme::code),
         take_lease: u8::from(instance.is_some()),
     })
 }

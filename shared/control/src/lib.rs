@@ -109,6 +109,12 @@ impl Scheme {
         Scheme::Mixed,
     ];
 
+    /// Its place in [`Scheme::ALL`]: the code `controller/switch` and
+    /// `controller/status` carry (`Scheme::ALL[code]` reads it back).
+    pub fn code(self) -> u8 {
+        self as u8
+    }
+
     /// Adaptive and mixed learn from the angle-detecting system's samples.
     pub fn needs_shape(self) -> bool {
         matches!(self, Self::Adaptive | Self::Mixed)
@@ -232,6 +238,14 @@ fn inputs_finite(m: &Measurements, r: &Reference) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_scheme_s_code_is_its_place_in_all() {
+        for (k, s) in Scheme::ALL.into_iter().enumerate() {
+            assert_eq!(usize::from(s.code()), k);
+            assert_eq!(Scheme::ALL[usize::from(s.code())], s);
+        }
+    }
 
     /// Answers its first cycle well and every later one with NaN.
     struct FailsAfterOne {

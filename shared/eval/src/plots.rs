@@ -35,7 +35,7 @@ const COLOURS: [RGBColor; 4] = [
 
 /// The colour `s` is drawn in, in every figure.
 pub fn colour(s: Scheme) -> RGBColor {
-    COLOURS[Scheme::ALL.iter().position(|&x| x == s).unwrap_or(0)]
+    COLOURS[usize::from(s.code())]
 }
 
 type TimeChart<'a, 'b> =

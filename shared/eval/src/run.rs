@@ -187,7 +187,7 @@ impl RigLoop {
         if let Some(scheme) = self.switch.take() {
             let _ = self.inputs.switches.try_push(msgs::SwitchRequest {
                 instance_id: self.controller_id(),
-                scheme: Scheme::ALL.iter().position(|&s| s == scheme).unwrap_or(0) as u8,
+                scheme: scheme.code(),
                 take_lease: 0,
             });
         }

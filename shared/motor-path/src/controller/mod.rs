@@ -348,7 +348,7 @@ impl ControllerCore {
             instance_id: self.name.id(),
             instance_name: self.name,
             lease_epoch: self.role.epoch(),
-            scheme: Scheme::ALL.iter().position(|&s| s == kind).unwrap_or(0) as u8,
+            scheme: kind.code(),
             active: u8::from(self.role.is_active()),
             sensing: u8::from(sensing),
         }
