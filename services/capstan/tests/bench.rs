@@ -1,7 +1,9 @@
 //! `capstan bench` end to end: each benchmark runs its real processes and
 //! reports every figure it promises. Timing is not judged here (the
-//! machine is shared; BENCHMARKS.md has the figures), only that each was
-//! measured: samples arrived, none was lost, the JSON is complete.
+//! machine is shared; BENCHMARKS.md has the figures) beyond bounds no
+//! working loop comes near: that each figure was measured, of the samples
+//! it names, on one clock, and that the figures derived from others agree
+//! with them.
 
 use std::process::Command;
 
@@ -22,12 +24,47 @@ fn bench(args: &[&str], json: &std::path::Path) -> serde_json::Value {
     serde_json::from_slice(&std::fs::read(json).unwrap()).unwrap()
 }
 
-fn summary_is_whole(s: &serde_json::Value, what: &str) {
+/// A distribution of `samples` measured latencies or deviations: every
+/// figure there, none of them zero where a wait was timed (a missing stamp
+/// reads as 0), and none as long as a second, which a sample of a 1 kHz
+/// loop only shows when stamped on another clock or in other units.
+fn summary_is_whole(s: &serde_json::Value, what: &str, samples: std::ops::RangeInclusive<u64>) {
+    let at = |key: &str| {
+        s[key]
+            .as_u64()
+            .unwrap_or_else(|| panic!("{what}: no {key} in {s}"))
+    };
+    assert!(
+        samples.contains(&at("samples")),
+        "{what}: not {samples:?} samples in {s}"
+    );
     for key in ["p50_ns", "p99_ns", "p999_ns", "max_ns"] {
-        assert!(s[key].as_u64().is_some(), "{what}: no {key} in {s}");
+        assert!(at(key) < 1_000_000_000, "{what}: {key} in {s}");
     }
-    assert!(s["p50_ns"].as_u64() <= s["p99_ns"].as_u64(), "{what}: {s}");
-    assert!(s["p99_ns"].as_u64() <= s["max_ns"].as_u64(), "{what}: {s}");
+    assert!(s["mean_ns"].as_f64().unwrap() > 0.0, "{what}: {s}");
+}
+
+/// A latency: no message arrives in the instant it was sent.
+fn latency_is_whole(s: &serde_json::Value, what: &str, samples: std::ops::RangeInclusive<u64>) {
+    summary_is_whole(s, what, samples);
+    assert!(s["p50_ns"].as_u64() > Some(0), "{what}: {s}");
+}
+
+/// The loop's own figures: a period deviation for each cycle seen, a
+/// frame-to-command time for each or a missed deadline, and its period
+/// within 1 ms of 1 ms in at least half its cycles.
+fn loop_is_whole(report: &serde_json::Value, what: &str) {
+    let cycles = report["cycles"].as_u64().unwrap();
+    let misses = report["deadline_misses"].as_u64().unwrap();
+    let jitter = &report["period_jitter"];
+    summary_is_whole(jitter, what, cycles..=cycles);
+    assert!(
+        jitter["p50_ns"].as_u64() < Some(1_000_000),
+        "{what}: {jitter}"
+    );
+    let unseen = report["unseen_samples"].as_u64().unwrap();
+    let answered = cycles.saturating_sub(misses)..=cycles + 1 + unseen;
+    latency_is_whole(&report["frame_to_command"], what, answered);
 }
 
 /// The 1 kHz loop ran through its window, not stopping early: at least a
@@ -67,12 +104,34 @@ fn ipc_measures_every_transport_and_the_path_through_the_processes() {
     for t in transports {
         let name = t["transport"].as_str().unwrap();
         assert_eq!(t["lost"], 0, "{name} lost samples");
-        assert_eq!(t["one_way"]["samples"], 300, "{name}");
-        summary_is_whole(&t["one_way"], name);
+        latency_is_whole(&t["one_way"], name, 300..=300);
     }
-    assert!(report["ratios"]["unix_socket_p99_over_iceoryx2_event_p99"].is_f64());
+    // The ratios are of the figures above.
+    let p = |i: usize, key: &str| transports[i]["one_way"][key].as_u64().unwrap() as f64;
+    let ratios = &report["ratios"];
+    for (ratio, of) in [
+        (
+            "unix_socket_p50_over_iceoryx2_event_p50",
+            p(2, "p50_ns") / p(0, "p50_ns"),
+        ),
+        (
+            "unix_socket_p99_over_iceoryx2_event_p99",
+            p(2, "p99_ns") / p(0, "p99_ns"),
+        ),
+        (
+            "pipe_p50_over_iceoryx2_event_p50",
+            p(3, "p50_ns") / p(0, "p50_ns"),
+        ),
+        (
+            "pipe_p99_over_iceoryx2_event_p99",
+            p(3, "p99_ns") / p(0, "p99_ns"),
+        ),
+    ] {
+        let r = ratios[ratio].as_f64().unwrap();
+        assert!((r - of).abs() < 1e-9 * of, "{ratio}: {r}, not {of}");
+    }
     let path = &report["frame_to_command"];
-    summary_is_whole(&path["frame_to_command"], "frame to command");
+    loop_is_whole(path, "frame to command");
     ran_through(path, 2.0);
     assert_eq!(
         report["payload_bytes"].as_u64().unwrap() as usize,
@@ -90,17 +149,29 @@ fn loop_reports_each_setup_and_every_process() {
         .map(|s| s["setup"].as_str().unwrap())
         .collect();
     assert_eq!(names, ["default", "fifo", "hog", "fifo+hog"]);
+    let cpus = report["machine"]["cpus"].as_f64().unwrap();
     for s in setups {
         let name = s["setup"].as_str().unwrap();
         ran_through(s, 1.0);
-        summary_is_whole(&s["period_jitter"], name);
-        summary_is_whole(&s["frame_to_command"], name);
-        assert!(s["deadline_misses"].is_u64(), "{name}");
+        loop_is_whole(s, name);
         let processes = s["processes"].as_array().unwrap();
-        assert_eq!(processes.len(), 7, "{name}: {processes:?}");
+        let names: Vec<&str> = processes
+            .iter()
+            .map(|p| p["name"].as_str().unwrap())
+            .collect();
+        assert_eq!(
+            names,
+            msgs::graph::process_names().collect::<Vec<_>>(),
+            "{name}"
+        );
         for p in processes {
             assert!(p["rss_kib"].as_u64().unwrap() > 0, "{name}: {p}");
-            assert!(p["cpu_percent"].as_f64().unwrap() >= 0.0, "{name}: {p}");
+            let cpu = p["cpu_percent"].as_f64().unwrap();
+            assert!(cpu <= 100.0 * cpus, "{name}: {p}");
+            // The processes that work every 1 ms cannot have used none.
+            if ["rig-sim", "motor-io", "controller"].contains(&p["name"].as_str().unwrap()) {
+                assert!(cpu > 0.0, "{name}: {p}");
+            }
         }
     }
 }

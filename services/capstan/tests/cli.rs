@@ -45,6 +45,45 @@ fn temp(name: &str) -> (testkit::ScratchDir, std::path::PathBuf) {
     (dir, path)
 }
 
+/// Whether `a` and `b` agree to `rel` of their size.
+fn close(a: f64, b: f64, rel: f64) -> bool {
+    (a - b).abs() <= rel * a.abs().max(b.abs())
+}
+
+/// A scheme's figures are of one run of the paper's four equal periods:
+/// the MSE is their periods' mean (to the sample a period boundary moves),
+/// no error is below the root of the mean square, and each recovery lies
+/// within the run.
+fn scheme_figures_agree(s: &serde_json::Value, duration_s: f64) {
+    let name = &s["name"];
+    let periods: Vec<f64> = s["period_mse_mm2"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p.as_f64().unwrap())
+        .collect();
+    assert_eq!(periods.len(), 4, "{name}");
+    let (mse, max) = (
+        s["mse_mm2"].as_f64().unwrap(),
+        s["max_abs_error_mm"].as_f64().unwrap(),
+    );
+    let mean = periods.iter().sum::<f64>() / 4.0;
+    assert!(
+        mse > 0.0 && close(mse, mean, 1e-3),
+        "{name}: MSE {mse}, periods' mean {mean}"
+    );
+    assert!(
+        max >= mse.sqrt(),
+        "{name}: max error {max} mm under the RMS"
+    );
+    let recovery = s["recovery_s"].as_array().unwrap();
+    assert_eq!(recovery.len(), 3, "{name}");
+    for r in recovery {
+        let r = r.as_f64().unwrap();
+        assert!((0.0..=duration_s).contains(&r), "{name}: recovery {r} s");
+    }
+}
+
 #[test]
 fn default_scenario_round_trips_through_the_cli() {
     let out = capstan(&["scenario", "default"]);
@@ -115,10 +154,7 @@ fn experiment_json_has_every_scheme_and_is_bit_identical_across_runs() {
         .collect();
     assert_eq!(names, ["feedback", "feedforward", "adaptive", "mixed"]);
     for s in schemes {
-        assert_eq!(s["period_mse_mm2"].as_array().unwrap().len(), 4);
-        assert_eq!(s["recovery_s"].as_array().unwrap().len(), 3);
-        assert!(s["mse_mm2"].as_f64().unwrap() >= 0.0);
-        assert!(s["max_abs_error_mm"].as_f64().unwrap() >= 0.0);
+        scheme_figures_agree(s, v["scenario"]["duration_s"].as_f64().unwrap());
     }
     // Figures 11-14 draw one scheme each, figure 15 all four.
     for (n, name) in names.iter().enumerate() {
@@ -170,7 +206,21 @@ fn small_study_writes_every_cell_and_the_anova() {
     let periods = v["periods"].as_array().unwrap();
     assert_eq!(periods.len(), 4 * 4);
     for p in periods {
-        assert!(p["mean_mse_mm2"].as_f64().unwrap() >= 0.0);
+        let of_cells: Vec<f64> = cells
+            .iter()
+            .filter(|c| c["scheme"] == p["scheme"])
+            .map(|c| {
+                c["period_mse_mm2"][p["period"].as_u64().unwrap() as usize]
+                    .as_f64()
+                    .unwrap()
+            })
+            .collect();
+        assert_eq!(of_cells.len(), 4 * 3, "{p}");
+        let mean = of_cells.iter().sum::<f64>() / of_cells.len() as f64;
+        assert!(
+            close(p["mean_mse_mm2"].as_f64().unwrap(), mean, 1e-9),
+            "{p}: cells' mean {mean}"
+        );
         let r = &p["recovery"];
         if p["period"] == 0 {
             assert!(r.is_null());

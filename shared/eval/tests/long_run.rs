@@ -5,7 +5,6 @@
 
 use control::Scheme;
 use eval::experiment::calibration_for;
-use eval::metrics::metrics;
 use eval::run::{run_scheme, Trace};
 use eval::scenario::Change;
 use eval::RigScenario;
@@ -46,6 +45,21 @@ fn window_mse(trace: &Trace, from_s: f64, to_s: f64) -> f64 {
         / rows.len() as f64
 }
 
+/// The largest tip error (mm) of either DOF in `[from_s, to_s)`.
+fn window_max_mm(trace: &Trace, from_s: f64, to_s: f64) -> f64 {
+    (0..trace.time_s.len())
+        .filter(|&i| (from_s..to_s).contains(&trace.time_s[i]))
+        .flat_map(|i| {
+            (0..2).map(move |d| (trace.chi_ref_m[i][d] - trace.chi_out_m[i][d]).abs() * 1e3)
+        })
+        .fold(0.0, f64::max)
+}
+
+/// Each cycle of the schedule against the first: the same changes, another
+/// stretch of the random reference, so not equal. Over the six cycles on
+/// seed 1 no scheme's cycle MSE came above 1.6 times its first cycle's, nor
+/// its max error above 2.7 times (mixed: 0.084 mm in the first, 0.22 in the
+/// third); a drifting law grows from cycle to cycle without bound.
 #[test]
 fn no_scheme_drifts_over_six_cycles_of_the_schedule() {
     let scenario = repeated_schedule();
@@ -54,23 +68,27 @@ fn no_scheme_drifts_over_six_cycles_of_the_schedule() {
     let gains = eval::tune::shipped_gains().unwrap();
     for scheme in Scheme::ALL {
         let trace = run_scheme(&scenario, scenario.endoscope(), &cal, &gains, scheme, 1);
-        let m = metrics(&trace, &scenario.change_onsets_s());
-        let first = window_mse(&trace, 0.0, CYCLE_S);
-        let last = window_mse(&trace, scenario.duration_s - CYCLE_S, scenario.duration_s);
-        eprintln!(
-            "{scheme}: first cycle {first:.4} mm^2, last {last:.4}, max {:.3} mm",
-            m.max_abs_error_mm
-        );
-        // Another stretch of the random reference, so not equal; a drifting
-        // law grows without bound.
-        assert!(
-            last < 2.0 * first + 0.01,
-            "{scheme}: MSE {first} mm^2 in the first cycle, {last} in the last"
-        );
-        assert!(
-            m.max_abs_error_mm < 3.0,
-            "{scheme}: max error {} mm",
-            m.max_abs_error_mm
-        );
+        let cycles: Vec<(f64, f64)> = (0..CYCLES)
+            .map(|k| {
+                let from_s = k as f64 * CYCLE_S;
+                let to_s = from_s + CYCLE_S;
+                (
+                    window_mse(&trace, from_s, to_s),
+                    window_max_mm(&trace, from_s, to_s),
+                )
+            })
+            .collect();
+        eprintln!("{scheme}: (MSE mm^2, max mm) per cycle {cycles:.5?}");
+        let (first_mse, first_max) = cycles[0];
+        for (k, &(mse, max)) in cycles.iter().enumerate().skip(1) {
+            assert!(
+                mse < 2.0 * first_mse,
+                "{scheme}: MSE {mse} mm^2 in cycle {k}, {first_mse} in the first"
+            );
+            assert!(
+                max < 3.5 * first_max,
+                "{scheme}: max error {max} mm in cycle {k}, {first_max} in the first"
+            );
+        }
     }
 }
