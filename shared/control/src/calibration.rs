@@ -40,7 +40,7 @@ impl Calibration {
     pub fn from_toml(text: &str) -> Result<Self, FieldError> {
         let c: Calibration = toml::from_str(text)
             .map_err(|e| FieldError::Parse(e.to_string()).within("calibration"))?;
-        c.validate()?;
+        c.validate().map_err(|e| e.within("calibration"))?;
         Ok(c)
     }
 
@@ -48,14 +48,15 @@ impl Calibration {
         toml::to_string_pretty(self).expect("a calibration always serialises")
     }
 
-    /// Every number finite and physical, every table well formed.
+    /// Every number finite and physical, every table well formed. The
+    /// error names the field by its path in this table (`dofs[1].servo.damping`).
     pub fn validate(&self) -> Result<(), FieldError> {
         let angle = |name: &str, v: f64| check_range(name, v, 0.0..=20.0);
         angle("feedforward_phi_l_rad", self.feedforward_phi_l_rad)?;
         angle("adaptive_phi_l_rad", self.adaptive_phi_l_rad)?;
         for (d, dof) in self.dofs.iter().enumerate() {
             dof.validate()
-                .map_err(|e| e.field_in(&format!("dofs[{d}]")).within("calibration"))?;
+                .map_err(|e| e.field_in(&format!("dofs[{d}]")))?;
         }
         Ok(())
     }
@@ -64,19 +65,12 @@ impl Calibration {
 impl DofCalibration {
     fn validate(&self) -> Result<(), FieldError> {
         let l = &self.lookup;
-        LookupTable::new(l.theta_rad.clone(), l.chi_out_m.clone(), l.t_out_n.clone())
-            .map_err(|e| FieldError::invalid("lookup", e.to_string()))?;
-        if let Some(v) = l
-            .chi_out_m
-            .iter()
-            .chain(&l.t_out_n)
-            .find(|v| !v.is_finite())
-        {
-            return Err(FieldError::invalid(
-                "lookup",
-                format!("{v} is not a finite value"),
-            ));
-        }
+        LookupTable::new(l.theta_rad.clone(), l.chi_out_m.clone(), l.t_out_n.clone()).map_err(
+            |e| {
+                let field = e.field().map_or("lookup".into(), |f| format!("lookup.{f}"));
+                FieldError::invalid(field, e.to_string())
+            },
+        )?;
         let s = &self.servo;
         check_range("servo.natural_hz", s.natural_hz, servo::NATURAL_HZ_RANGE)?;
         check_range("servo.damping", s.damping, servo::DAMPING_RANGE)?;
@@ -95,16 +89,26 @@ impl DofCalibration {
         ] {
             check_range(&format!("{name}.c"), h.c, 0.0..=10.0)?;
             check_range(&format!("{name}.alpha_per_m"), h.alpha_per_m, 0.0..=1e9)?;
-            check_range(&format!("{name}.beta"), h.beta, -10.0..=10.0)?;
+            // A positive beta turns the loop inside out: the tendon would
+            // move back after each reversal.
+            check_range(&format!("{name}.beta"), h.beta, -10.0..=0.0)?;
             check_range(&format!("{name}.offset_m"), h.offset_m, -0.1..=0.1)?;
             let exponent = h.transition_exponent;
             check_range(&format!("{name}.transition_exponent"), exponent, 0.0..=1.0)?;
+            for (field, v) in [("c", h.c), ("alpha_per_m", h.alpha_per_m)] {
+                if v == 0.0 {
+                    return Err(FieldError::invalid(
+                        format!("{name}.{field}"),
+                        "0: expected above 0",
+                    ));
+                }
+            }
             if !h.is_valid() {
                 return Err(FieldError::invalid(
                     name,
                     format!(
-                        "beta {} with alpha_per_m {} and c {} is a gap wider than a full dead zone",
-                        h.beta, h.alpha_per_m, h.c
+                        "beta {} with alpha_per_m {}, c {} and transition_exponent {} is a gap wider than a full dead zone",
+                        h.beta, h.alpha_per_m, h.c, h.transition_exponent
                     ),
                 ));
             }

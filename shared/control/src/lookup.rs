@@ -12,14 +12,34 @@ pub struct LookupTable {
     pub t_out_n: Vec<f64>,
 }
 
-#[derive(Debug, thiserror::Error, PartialEq)]
+/// What is wrong with a table's columns; [`LookupError::field`] says where.
+#[derive(Debug, Clone, thiserror::Error, PartialEq)]
 pub enum LookupError {
-    #[error("lookup table: columns differ in length ({0}, {1}, {2})")]
+    #[error("lookup table: columns differ in length (theta_rad {0}, chi_out_m {1}, t_out_n {2})")]
     Ragged(usize, usize, usize),
     #[error("lookup table: need at least 2 rows, got {0}")]
     TooShort(usize),
     #[error("lookup table: theta must increase strictly (row {0})")]
     NotIncreasing(usize),
+    #[error("lookup table: {column}[{row}] is {value}, not a finite value")]
+    NotFinite {
+        column: &'static str,
+        row: usize,
+        value: f64,
+    },
+}
+
+impl LookupError {
+    /// The column or entry the error is about (`theta_rad[4]`); `None`
+    /// for the table as a whole.
+    pub fn field(&self) -> Option<String> {
+        match self {
+            Self::Ragged(..) => None,
+            Self::TooShort(_) => Some("theta_rad".into()),
+            Self::NotIncreasing(row) => Some(format!("theta_rad[{row}]")),
+            Self::NotFinite { column, row, .. } => Some(format!("{column}[{row}]")),
+        }
+    }
 }
 
 impl LookupTable {
@@ -28,6 +48,11 @@ impl LookupTable {
         chi_out_m: Vec<f64>,
         t_out_n: Vec<f64>,
     ) -> Result<Self, LookupError> {
+        let columns = [
+            ("theta_rad", &theta_rad),
+            ("chi_out_m", &chi_out_m),
+            ("t_out_n", &t_out_n),
+        ];
         if theta_rad.len() != chi_out_m.len() || theta_rad.len() != t_out_n.len() {
             return Err(LookupError::Ragged(
                 theta_rad.len(),
@@ -37,6 +62,11 @@ impl LookupTable {
         }
         if theta_rad.len() < 2 {
             return Err(LookupError::TooShort(theta_rad.len()));
+        }
+        for (column, values) in columns {
+            if let Some((row, &value)) = values.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+                return Err(LookupError::NotFinite { column, row, value });
+            }
         }
         if let Some(i) = theta_rad
             .windows(2)
@@ -106,9 +136,24 @@ mod tests {
             LookupTable::new(vec![0.0, 0.0], vec![0.0; 2], vec![0.0; 2]),
             Err(LookupError::NotIncreasing(1))
         );
-        assert!(matches!(
-            LookupTable::new(vec![0.0], vec![], vec![]),
-            Err(LookupError::Ragged(..))
-        ));
+        let ragged = LookupTable::new(vec![0.0], vec![0.0; 2], vec![0.0; 2]).unwrap_err();
+        assert_eq!(
+            (ragged.clone(), ragged.field()),
+            (LookupError::Ragged(1, 2, 2), None)
+        );
+        assert_eq!(
+            LookupTable::new(vec![0.0, 1.0], vec![0.0, f64::NAN], vec![0.0; 2])
+                .unwrap_err()
+                .field()
+                .as_deref(),
+            Some("chi_out_m[1]")
+        );
+        assert_eq!(
+            LookupTable::new(vec![0.0, 2.0, 1.0], vec![0.0; 3], vec![0.0; 3])
+                .unwrap_err()
+                .field()
+                .as_deref(),
+            Some("theta_rad[2]")
+        );
     }
 }

@@ -43,7 +43,9 @@ impl CalibrationFile {
         let f: CalibrationFile = toml::from_str(text)
             .map_err(|e| FieldError::Parse(e.to_string()).within("calibration"))?;
         f.ads.validate()?;
-        f.calibration.validate()?;
+        f.calibration
+            .validate()
+            .map_err(|e| e.field_in("calibration").within("calibration"))?;
         Ok(f)
     }
 

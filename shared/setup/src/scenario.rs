@@ -216,12 +216,20 @@ impl Scenario {
         let c = &self.configuration;
         let mut earliest_s = 0.0;
         for (i, ch) in c.changes.iter().enumerate() {
-            let change = |field, value, range| {
+            let change = |field, value, range, by| {
                 let name = format!("configuration.changes[{i}].{field}");
-                control::check_range(&name, value, range).map_err(|e| e.within("scenario"))
+                control::check_range(&name, value, range)
+                    .map_err(|e| bounded(e, by).within("scenario"))
             };
-            change("at_s", ch.at_s, earliest_s..=self.duration_s)?;
-            change("to_phi_l_deg", ch.to_phi_l_deg, PHI_L_DEG)?;
+            let after = match i {
+                0 => "duration_s".to_string(),
+                _ => format!(
+                    "configuration.changes[{}].at_s + configuration.transition_s and duration_s",
+                    i - 1
+                ),
+            };
+            change("at_s", ch.at_s, earliest_s..=self.duration_s, Some(&after))?;
+            change("to_phi_l_deg", ch.to_phi_l_deg, PHI_L_DEG, None)?;
             earliest_s = ch.at_s + c.transition_s;
         }
         Ok(())
@@ -328,7 +336,8 @@ impl Scenario {
                         "highest distal displacement, mm",
                         r.max_mm,
                         r.min_mm + 0.1..=15.0,
-                    ),
+                    )
+                    .bounded_by("reference.min_mm"),
                     Entry::number(
                         "min_segment_s",
                         "shortest segment between waypoints, s",
@@ -340,13 +349,15 @@ impl Scenario {
                         "longest segment between waypoints, s",
                         r.max_segment_s,
                         r.min_segment_s..=60.0,
-                    ),
+                    )
+                    .bounded_by("reference.min_segment_s"),
                     Entry::number(
                         "min_step_mm",
                         "smallest move between waypoints, mm",
                         r.min_step_mm,
                         0.0..=r.max_mm - r.min_mm,
-                    ),
+                    )
+                    .bounded_by("reference.max_mm - reference.min_mm"),
                 ],
             },
             Table {
@@ -463,6 +474,9 @@ struct Entry {
     comment: &'static str,
     value: String,
     number: Option<(f64, RangeInclusive<f64>)>,
+    /// The other fields the range follows from, named in the error: a
+    /// bound the user did not write is found by what set it.
+    bounded_by: Option<&'static str>,
 }
 
 impl Entry {
@@ -477,6 +491,7 @@ impl Entry {
             comment,
             value: format!("{value:?}"),
             number: Some((value, range)),
+            bounded_by: None,
         }
     }
 
@@ -486,6 +501,14 @@ impl Entry {
             comment,
             value,
             number: None,
+            bounded_by: None,
+        }
+    }
+
+    fn bounded_by(self, fields: &'static str) -> Self {
+        Self {
+            bounded_by: Some(fields),
+            ..self
         }
     }
 
@@ -498,7 +521,27 @@ impl Entry {
             Some(t) => format!("{t}.{}", self.key),
             None => self.key.to_string(),
         };
-        control::check_range(&name, v, range).map_err(|e| e.within("scenario"))
+        control::check_range(&name, v, range)
+            .map_err(|e| bounded(e, self.bounded_by).within("scenario"))
+    }
+}
+
+/// `error`, saying which fields its range follows from.
+fn bounded(error: FieldError, by: Option<&str>) -> FieldError {
+    match (error, by) {
+        (
+            FieldError::OutOfRange {
+                field,
+                value,
+                min,
+                max,
+            },
+            Some(by),
+        ) => FieldError::invalid(
+            field,
+            format!("{value} is outside [{min}, {max}], a range set by {by}"),
+        ),
+        (error, _) => error,
     }
 }
 
