@@ -24,6 +24,11 @@ fn bench(args: &[&str], json: &std::path::Path) -> serde_json::Value {
     serde_json::from_slice(&std::fs::read(json).unwrap()).unwrap()
 }
 
+/// The `key` of each entry of a report's list, in order.
+fn names<'a>(entries: &'a [serde_json::Value], key: &str) -> Vec<&'a str> {
+    entries.iter().map(|e| e[key].as_str().unwrap()).collect()
+}
+
 /// A distribution of `samples` measured latencies or deviations: every
 /// figure there, none of them zero where a wait was timed (a missing stamp
 /// reads as 0), and none as long as a second, which a sample of a 1 kHz
@@ -93,12 +98,8 @@ fn ipc_measures_every_transport_and_the_path_through_the_processes() {
         &dir.join("ipc.json"),
     );
     let transports = report["transports"].as_array().unwrap();
-    let names: Vec<&str> = transports
-        .iter()
-        .map(|t| t["transport"].as_str().unwrap())
-        .collect();
     assert_eq!(
-        names,
+        names(transports, "transport"),
         ["iceoryx2-event", "iceoryx2-poll", "unix-socket", "pipe"]
     );
     for t in transports {
@@ -144,23 +145,18 @@ fn loop_reports_each_setup_and_every_process() {
     let dir = testkit::scratch_dir("bench-loop");
     let report = bench(&["loop", "--seconds", "1"], &dir.join("loop.json"));
     let setups = report["setups"].as_array().unwrap();
-    let names: Vec<&str> = setups
-        .iter()
-        .map(|s| s["setup"].as_str().unwrap())
-        .collect();
-    assert_eq!(names, ["default", "fifo", "hog", "fifo+hog"]);
+    assert_eq!(
+        names(setups, "setup"),
+        ["default", "fifo", "hog", "fifo+hog"]
+    );
     let cpus = report["machine"]["cpus"].as_f64().unwrap();
     for s in setups {
         let name = s["setup"].as_str().unwrap();
         ran_through(s, 1.0);
         loop_is_whole(s, name);
         let processes = s["processes"].as_array().unwrap();
-        let names: Vec<&str> = processes
-            .iter()
-            .map(|p| p["name"].as_str().unwrap())
-            .collect();
         assert_eq!(
-            names,
+            names(processes, "name"),
             msgs::graph::process_names().collect::<Vec<_>>(),
             "{name}"
         );
