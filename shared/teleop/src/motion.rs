@@ -30,6 +30,24 @@ pub struct Limits {
     pub stale_after_s: f64,
 }
 
+impl Limits {
+    /// The defaults for a workspace of `min_mm..=max_mm`: full deflection
+    /// moves the tip at 3 mm/s (rate) or by 3 mm (position), within 10 mm/s
+    /// and 50 mm/s^2, about what the paper's reference asks of the tip
+    /// (it stays inside the mixed scheme's tracking); input silent for
+    /// 0.25 s while deflected pauses.
+    pub fn for_workspace(min_mm: f64, max_mm: f64) -> Self {
+        Self {
+            rate_mm_per_s: 3.0,
+            position_range_mm: 3.0,
+            max_speed_mm_per_s: 10.0,
+            max_accel_mm_per_s2: 50.0,
+            workspace_mm: (min_mm, max_mm),
+            stale_after_s: 0.25,
+        }
+    }
+}
+
 /// Why the tip holds this cycle.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Hold {
