@@ -9,6 +9,7 @@
 //! position mode, inside velocity, acceleration and workspace limits.
 
 pub mod js_event;
+pub mod keys;
 pub mod mapping;
 pub mod master;
 pub mod motion;
