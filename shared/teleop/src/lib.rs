@@ -8,6 +8,7 @@
 //! re-centre the stick, and motion scaled from deflection in a rate or a
 //! position mode, inside velocity, acceleration and workspace limits.
 
+pub mod device;
 pub mod js_event;
 pub mod keys;
 pub mod mapping;
