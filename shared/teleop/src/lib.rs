@@ -9,6 +9,7 @@
 //! position mode, inside velocity, acceleration and workspace limits.
 
 pub mod device;
+pub mod evdev;
 pub mod js_event;
 pub mod keys;
 pub mod mapping;
