@@ -10,6 +10,7 @@
 
 pub mod device;
 pub mod evdev;
+pub mod holds;
 pub mod js_event;
 pub mod keys;
 pub mod mapping;
