@@ -39,7 +39,7 @@ case "$profile" in
 esac
 [ "$(id -u)" -eq 0 ] || { echo "install.sh: must run as root" >&2; exit 1; }
 
-services=(motor-io ads change-detector reference controller logger)
+services=(motor-io ads change-detector reference teleop controller logger)
 binaries=("${services[@]}" capstan)
 [ "$profile" = sim ] && binaries+=(rig-sim)
 for b in "${binaries[@]}"; do
@@ -71,6 +71,8 @@ etc="$root/etc/capstan"
 
 # The user and group the services run as; i2c owns the I2C buses (udev).
 in_root getent group i2c >/dev/null || in_root groupadd --system i2c
+# input owns the master device (udev), for the hardware profile's teleop.
+in_root getent group input >/dev/null || in_root groupadd --system input
 in_root getent group capstan >/dev/null || in_root groupadd --system capstan
 if ! in_root getent passwd capstan >/dev/null; then
   in_root useradd --system --gid capstan --no-create-home --home-dir /nonexistent \

@@ -11,6 +11,7 @@ mod replay;
 mod report;
 mod system;
 mod target;
+mod teleop;
 
 use anyhow::Result;
 use clap::{Parser, Subcommand};
@@ -115,6 +116,14 @@ enum Command {
         /// The controller instance that takes over (started with `--instance NAME`).
         #[arg(long)]
         instance: Option<String>,
+        #[command(flatten)]
+        target: target::Target,
+    },
+    /// Teleoperation's state: enable it (the tip follows the master device
+    /// while its deadman is held), disable it, or read it.
+    Teleop {
+        #[arg(value_enum)]
+        action: teleop::Action,
         #[command(flatten)]
         target: target::Target,
     },
@@ -289,6 +298,7 @@ fn main() -> Result<()> {
             instance,
             target,
         } => live::switch(scheme, instance.as_deref(), &target.domain()?),
+        Command::Teleop { action, target } => teleop::command(action, &target.domain()?),
         Command::Report {
             logs,
             scenario,

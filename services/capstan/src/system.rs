@@ -41,6 +41,21 @@ impl Spec {
         self.run_dir.join("board.tty")
     }
 
+    /// The simulated master device: a FIFO that a simulated master (the
+    /// operator experiment's) writes `js_event`s to, as the kernel writes
+    /// them to `/dev/input/jsN`. Until one does, teleop's device is absent.
+    pub fn master_device(&self) -> PathBuf {
+        self.run_dir.join("master.fifo")
+    }
+
+    fn teleop_args(&self) -> Result<Vec<String>> {
+        let fifo = self.master_device();
+        make_fifo(&fifo)?;
+        let mut args = strings(["--device", &fifo.to_string_lossy()]);
+        args.extend(self.scenario_args());
+        Ok(args)
+    }
+
     fn link_arg(&self) -> String {
         self.link().to_string_lossy().into_owned()
     }
@@ -130,6 +145,7 @@ impl Spec {
             }
             "change-detector" => vec![],
             "reference" => self.reference_args(),
+            "teleop" => self.teleop_args()?,
             "logger" => match &self.log {
                 Some(log) => strings(["--out", &log.to_string_lossy()]),
                 None => return Ok(None),
@@ -145,6 +161,22 @@ impl Spec {
         args.extend(self.calibration_args());
         args
     }
+}
+
+/// A FIFO at `path`, unless one is there.
+fn make_fifo(path: &std::path::Path) -> Result<()> {
+    use std::os::unix::fs::FileTypeExt;
+    if std::fs::metadata(path).is_ok_and(|m| m.file_type().is_fifo()) {
+        return Ok(());
+    }
+    let c = std::ffi::CString::new(path.as_os_str().as_encoded_bytes())
+        .with_context(|| format!("{}: a path with a NUL", path.display()))?;
+    // SAFETY: `c` is a valid NUL-terminated path for the call's duration.
+    if unsafe { libc::mkfifo(c.as_ptr(), 0o660) } != 0 {
+        return Err(std::io::Error::last_os_error())
+            .with_context(|| format!("making the master device's FIFO {}", path.display()));
+    }
+    Ok(())
 }
 
 fn strings<const N: usize>(args: [&str; N]) -> Vec<String> {

@@ -1,6 +1,7 @@
 //! `reference`: the paper's random smooth reference per DOF (seeded, the
 //! same as the offline experiment's) or a CSV trajectory, published on
-//! `reference` at 1 kHz.
+//! `reference` at 1 kHz; or, while a teleop process holds the
+//! `reference/lease`, the operator's.
 
 use anyhow::{Context, Result};
 use clap::Parser;
@@ -24,6 +25,8 @@ struct Args {
     epoch: node::EpochArgs,
 }
 
+mod arbiter;
+mod core;
 mod generator;
 mod ports;
 
@@ -45,12 +48,10 @@ fn main() -> Result<()> {
         None => Source::Random(scenario.references(args.seed)),
     };
     let epoch_ns = args.epoch.epoch_ns();
-    let mut process = node::Process {
-        core: Generator::new(source, epoch_ns),
-        ports: ports::Ports::open(&node, epoch_ns)?,
-        inputs: None,
-        outputs: msgs::Reference::default(),
-    };
+    let mut process = node::Process::new(
+        core::ReferenceCore::new(Generator::new(source, epoch_ns)),
+        ports::Ports::open(&node, epoch_ns)?,
+    );
     tracing::info!(seed = args.seed, "reference ready");
     process.run(&node, node::Pace::Every(PERIOD));
     Ok(())

@@ -22,7 +22,7 @@ pub struct Process {
 }
 
 /// The processes, in the order they start (each needs only those before).
-pub const PROCESSES: [Process; 7] = [
+pub const PROCESSES: [Process; 8] = [
     Process {
         name: "rig-sim",
         does: "the simulated endoscope rig: truth plant, board on a pseudo-terminal, IMU register maps",
@@ -57,9 +57,17 @@ pub const PROCESSES: [Process; 7] = [
     },
     Process {
         name: "reference",
-        does: "the desired tip displacement per DOF",
-        writes: &[REFERENCE.name],
-        reads: &[EXPERIMENT_RUN.name],
+        does: "the desired tip displacement per DOF: generated, or the operator's while teleop holds the lease",
+        writes: &[REFERENCE.name, REFERENCE_LEASE.name],
+        reads: &[EXPERIMENT_RUN.name, OPERATOR_REFERENCE.name],
+        on_bench: false,
+        simulated_only: false,
+    },
+    Process {
+        name: "teleop",
+        does: "the master device's input as the operator's reference: CRTK states, deadman, clutch",
+        writes: &[OPERATOR_REFERENCE.name, TELEOP_STATE.name, TELEOP_COMMAND.name],
+        reads: &[REFERENCE.name, REFERENCE_LEASE.name],
         on_bench: false,
         simulated_only: false,
     },
@@ -104,6 +112,7 @@ pub const CLI: Process = Process {
         CONTROLLER_SWITCH.name,
         SIM_FAULT.name,
         CONTROLLER_STATUS.name,
+        TELEOP_COMMAND.name,
     ],
     on_bench: false,
     simulated_only: false,
@@ -177,11 +186,13 @@ pub fn mermaid() -> String {
 }
 
 /// The request-response services, drawn dotted from client to server.
-const REQUEST_RESPONSE: [&str; 4] = [
+const REQUEST_RESPONSE: [&str; 6] = [
     MOTOR_LEASE.name,
     CONTROLLER_SWITCH.name,
     SIM_I2C.name,
     SIM_FAULT.name,
+    REFERENCE_LEASE.name,
+    TELEOP_COMMAND.name,
 ];
 
 /// The processes as a markdown table, in start order: the README's.

@@ -347,6 +347,87 @@ pub struct Reference {
     pub run_epoch_ns: u64,
 }
 
+/// `teleop/reference`: the operator's reference, which `reference`
+/// forwards as the system's while the sender holds its lease.
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
+)]
+#[type_name("capstan.OperatorReference.v1")]
+#[repr(C)]
+pub struct OperatorReference {
+    pub header: Header,
+    pub chi_ref_m: [f64; DOFS],
+    pub chi_ref_rate_m_per_s: [f64; DOFS],
+    /// The sender and its `reference/lease` grant.
+    pub instance_id: u64,
+    pub lease_epoch: u64,
+    /// When the newest input event this reference follows arrived,
+    /// CLOCK_MONOTONIC ns (0: none yet).
+    pub input_ns: u64,
+}
+
+/// `teleop/state`: where teleoperation stands, after CRTK.
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
+)]
+#[type_name("capstan.TeleopState.v1")]
+#[repr(C)]
+pub struct TeleopState {
+    pub header: Header,
+    /// 0 DISABLED, 1 ENABLED, 2 PAUSED, 3 FAULT.
+    pub state: u8,
+    /// 0 rate, 1 position.
+    pub mode: u8,
+    /// Why the tip holds: 0 it may move, 1 disabled, 2 the deadman is
+    /// released, 3 the clutch is held, 4 stale input, 5 the device is gone.
+    pub hold: u8,
+    /// The limits that held the reference back: 1 speed, 2 acceleration,
+    /// 4 the workspace.
+    pub limited: u8,
+    pub deadman: u8,
+    pub clutch: u8,
+    /// 1 while this process's reference is the system's (it holds the
+    /// `reference/lease`).
+    pub leading: u8,
+    pub deflection: [f64; DOFS],
+    pub reference_m: [f64; DOFS],
+    /// Device bytes that began no event, skipped.
+    pub skipped_bytes: u64,
+    /// When the newest input event arrived, CLOCK_MONOTONIC ns (0: none).
+    pub input_ns: u64,
+}
+
+/// `teleop/command` request: `capstan teleop enable|disable|status`.
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
+)]
+#[type_name("capstan.TeleopCommand.v1")]
+#[repr(C)]
+pub struct TeleopCommand {
+    /// [`TeleopCommand::STATUS`], [`TeleopCommand::ENABLE`] or
+    /// [`TeleopCommand::DISABLE`].
+    pub command: u8,
+}
+
+impl TeleopCommand {
+    pub const STATUS: u8 = 0;
+    pub const ENABLE: u8 = 1;
+    pub const DISABLE: u8 = 2;
+}
+
+/// `teleop/command` response: the state after the command.
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
+)]
+#[type_name("capstan.TeleopReply.v1")]
+#[repr(C)]
+pub struct TeleopReply {
+    /// As [`TeleopState::state`].
+    pub state: u8,
+    /// 1 carried out, 0 refused (enable while the device is gone).
+    pub accepted: u8,
+}
+
 /// `ads/shape`: bending angles and the accumulated angle of the tube.
 #[derive(
     Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
@@ -526,11 +607,21 @@ pub mod service {
         TRUTH: Truth = "capstan/truth/state";
         BENCH_READING: BenchReading = "capstan/bench/reading";
         EXPERIMENT_RUN: RunStart = "capstan/experiment/run";
+        TELEOP_STATE: TeleopState = "capstan/teleop/state";
+        OPERATOR_REFERENCE: OperatorReference = "capstan/teleop/reference";
     }
 
     /// Who may command the motors.
     pub const MOTOR_LEASE: RequestResponse<LeaseRequest, LeaseGrant> =
         RequestResponse::new("capstan/motor/lease");
+    /// Whose reference is the system's: the generator's, or a teleop
+    /// process's while it holds this lease (a request for instance 0
+    /// gives it back).
+    pub const REFERENCE_LEASE: RequestResponse<LeaseRequest, LeaseGrant> =
+        RequestResponse::new("capstan/reference/lease");
+    /// Enable, disable or read teleoperation.
+    pub const TELEOP_COMMAND: RequestResponse<TeleopCommand, TeleopReply> =
+        RequestResponse::new("capstan/teleop/command");
     /// Switch the running scheme.
     pub const CONTROLLER_SWITCH: RequestResponse<SwitchRequest, SwitchReply> =
         RequestResponse::new("capstan/controller/switch");
@@ -620,6 +711,8 @@ stamped!(
     Truth: run_epoch_ns;
     BenchReading;
     RunStart: epoch_ns;
+    TeleopState: input_ns;
+    OperatorReference: input_ns;
 );
 
 /// Quality of service, all in one place.

@@ -124,6 +124,16 @@ impl Motion {
         }
     }
 
+    /// Puts the reference at `start_mm` (within the workspace), at rest:
+    /// while another source leads, teleoperation follows the system's
+    /// reference, so taking over moves nothing.
+    pub fn rebase(&mut self, start_mm: [f64; DOFS]) {
+        let (lo, hi) = self.limits.workspace_mm;
+        self.reference_mm = start_mm.map(|x| x.clamp(lo, hi));
+        self.velocity_mm_per_s = [0.0; DOFS];
+        self.anchor = None;
+    }
+
     pub fn state(&self) -> OperatingState {
         self.state
     }
@@ -168,6 +178,19 @@ impl Motion {
             mode: self.mode,
             hold,
             limited,
+        }
+    }
+
+    /// The reference as it stands, without a cycle passing: what a process
+    /// that does not lead reports.
+    pub fn snapshot(&self, master: &Master) -> Step {
+        Step {
+            reference_mm: self.reference_mm,
+            rate_mm_per_s: self.velocity_mm_per_s,
+            state: self.state,
+            mode: self.mode,
+            hold: self.hold(master),
+            limited: LimitHit::default(),
         }
     }
 

@@ -1,0 +1,66 @@
+//! `capstan teleop enable|disable|status`: the operator's commands to the
+//! teleop process, answered with the CRTK state after them.
+
+use anyhow::{bail, Context, Result};
+use std::time::{Duration, Instant};
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+pub enum Action {
+    /// ENABLED: the tip follows the master device while the deadman is held.
+    Enable,
+    /// DISABLED: the tip holds, and the generated reference takes over again.
+    Disable,
+    /// Print the state.
+    Status,
+}
+
+/// The CRTK name of a `teleop/state` state code.
+pub fn state_name(code: u8) -> &'static str {
+    match code {
+        0 => "DISABLED",
+        1 => "ENABLED",
+        2 => "PAUSED",
+        3 => "FAULT",
+        _ => "UNKNOWN",
+    }
+}
+
+pub fn command(action: Action, domain: &node::Domain) -> Result<()> {
+    let command = match action {
+        Action::Enable => msgs::TeleopCommand::ENABLE,
+        Action::Disable => msgs::TeleopCommand::DISABLE,
+        Action::Status => msgs::TeleopCommand::STATUS,
+    };
+    let node = crate::live::observer(domain, "capstan-teleop")?;
+    let reply = ask(&node, command).with_context(|| format!("in domain {domain}"))?;
+    let state = state_name(reply.state);
+    if reply.accepted == 0 {
+        bail!(
+            "teleop refused: it is {state} (the master device is gone: reconnect it, then enable)"
+        );
+    }
+    println!("{state}");
+    Ok(())
+}
+
+/// Sends `command` and waits up to 2 s for teleop's reply.
+fn ask(
+    node: &iceoryx2::node::Node<iceoryx2::prelude::ipc::Service>,
+    command: u8,
+) -> Result<msgs::TeleopReply> {
+    let client = msgs::client::<msgs::TeleopCommand, msgs::TeleopReply>(
+        node,
+        msgs::service::TELEOP_COMMAND,
+    )?;
+    let pending = client
+        .send_copy(msgs::TeleopCommand { command })
+        .map_err(|e| anyhow::anyhow!("sending the teleop command: {e:?}"))?;
+    let deadline = Instant::now() + Duration::from_secs(2);
+    while Instant::now() < deadline {
+        if let Ok(Some(reply)) = pending.receive() {
+            return Ok(*reply);
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    bail!("teleop did not answer within 2 s: is it running?")
+}

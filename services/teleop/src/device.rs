@@ -1,0 +1,66 @@
+//! The master device on a thread of its own: a device read blocks until
+//! the operator moves, so the control loop takes what it read through a
+//! channel and never waits on the device.
+
+use crate::core::{DeviceNews, CHUNK_BYTES};
+use std::ops::ControlFlow;
+use std::path::PathBuf;
+use std::sync::mpsc::{sync_channel, Receiver, SyncSender, TrySendError};
+use std::time::Duration;
+
+/// How often a device that is gone is looked for again.
+const RETRY: Duration = Duration::from_millis(100);
+/// News waiting for the loop; a full channel drops bytes (counted in the
+/// log), never the loss or the return.
+const QUEUE: usize = 256;
+
+/// Hands `news` to the loop: bytes are dropped (and counted) when it is
+/// behind, a loss or a return waits for room.
+fn deliver(tx: &SyncSender<DeviceNews>, news: DeviceNews, dropped: &mut u64) -> ControlFlow<()> {
+    match tx.try_send(news) {
+        Ok(()) => ControlFlow::Continue(()),
+        Err(TrySendError::Full(DeviceNews::Bytes(..))) => {
+            *dropped += 1;
+            tracing::warn!(
+                dropped = *dropped,
+                "the loop is behind: device bytes dropped"
+            );
+            ControlFlow::Continue(())
+        }
+        Err(TrySendError::Full(news)) => match tx.send(news) {
+            Ok(()) => ControlFlow::Continue(()),
+            Err(_) => ControlFlow::Break(()),
+        },
+        Err(TrySendError::Disconnected(_)) => ControlFlow::Break(()),
+    }
+}
+
+/// Starts reading the joystick device (or FIFO) at `path`.
+pub fn spawn(path: PathBuf) -> std::io::Result<Receiver<DeviceNews>> {
+    let (tx, rx) = sync_channel(QUEUE);
+    std::thread::Builder::new()
+        .name("master-device".into())
+        .spawn(move || {
+            let mut device = path.clone();
+            let mut dropped = 0u64;
+            teleop::device::pump(&mut device, RETRY, std::thread::sleep, |link| match link {
+                teleop::device::Link::Opened => {
+                    tracing::info!(device = %path.display(), "opened");
+                    deliver(&tx, DeviceNews::Opened, &mut dropped)
+                }
+                teleop::device::Link::Bytes(b) => {
+                    for piece in b.chunks(CHUNK_BYTES) {
+                        let mut chunk = [0u8; CHUNK_BYTES];
+                        chunk[..piece.len()].copy_from_slice(piece);
+                        deliver(&tx, DeviceNews::Bytes(chunk, piece.len()), &mut dropped)?;
+                    }
+                    ControlFlow::Continue(())
+                }
+                teleop::device::Link::Lost(e) => {
+                    tracing::warn!(device = %path.display(), "lost: {e}");
+                    deliver(&tx, DeviceNews::Lost, &mut dropped)
+                }
+            });
+        })?;
+    Ok(rx)
+}
