@@ -15,14 +15,8 @@ pub enum Action {
 }
 
 /// The CRTK name of a `teleop/state` state code.
-pub fn state_name(code: u8) -> &'static str {
-    match code {
-        0 => "DISABLED",
-        1 => "ENABLED",
-        2 => "PAUSED",
-        3 => "FAULT",
-        _ => "UNKNOWN",
-    }
+fn state_name(code: u8) -> &'static str {
+    ::teleop::OperatingState::from_code(code).map_or("UNKNOWN", ::teleop::OperatingState::crtk)
 }
 
 pub fn command(action: Action, domain: &node::Domain) -> Result<()> {

@@ -151,7 +151,7 @@ impl TeleopCore {
             },
         };
         let _ = out.replies.try_push(TeleopReply {
-            state: state_code(self.motion.state()),
+            state: self.motion.state().code(),
             accepted: u8::from(accepted),
         });
     }
@@ -206,7 +206,7 @@ impl TeleopCore {
                 seq: self.seq,
                 sample_time_ns: now_ns,
             },
-            state: state_code(step.state),
+            state: step.state.code(),
             mode: u8::from(step.mode == Mode::Position),
             hold: hold_code(step.hold),
             limited: u8::from(step.limited.speed)
@@ -267,16 +267,6 @@ impl node::Core for TeleopCore {
             input_ns: self.input_ns,
         });
         out.state = self.state_message(now_ns, &step);
-    }
-}
-
-/// As [`TeleopState::state`].
-pub fn state_code(s: OperatingState) -> u8 {
-    match s {
-        OperatingState::Disabled => 0,
-        OperatingState::Enabled => 1,
-        OperatingState::Paused => 2,
-        OperatingState::Fault => 3,
     }
 }
 

@@ -42,6 +42,23 @@ impl OperatingState {
         }
     }
 
+    /// The code `teleop/state` and `teleop/command` carry (`msgs::TeleopState::state`).
+    pub fn code(self) -> u8 {
+        match self {
+            Self::Disabled => 0,
+            Self::Enabled => 1,
+            Self::Paused => 2,
+            Self::Fault => 3,
+        }
+    }
+
+    /// The state a code names, if any.
+    pub fn from_code(code: u8) -> Option<Self> {
+        [Self::Disabled, Self::Enabled, Self::Paused, Self::Fault]
+            .into_iter()
+            .find(|s| s.code() == code)
+    }
+
     /// The state after `command`.
     pub fn on(self, command: Command) -> Result<Self, Refused> {
         match (self, command) {
@@ -83,5 +100,13 @@ mod tests {
         assert_eq!(Paused.on(Command::Enable), Ok(Enabled));
         assert_eq!(Paused.on(Command::Disable), Ok(Disabled));
         assert_eq!(Enabled.device_back(), Enabled);
+    }
+
+    #[test]
+    fn codes_name_each_state_once() {
+        for s in [Disabled, Enabled, Paused, Fault] {
+            assert_eq!(OperatingState::from_code(s.code()), Some(s));
+        }
+        assert_eq!(OperatingState::from_code(4), None);
     }
 }
