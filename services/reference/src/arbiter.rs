@@ -94,6 +94,7 @@ impl Arbiter {
                     (Some(o), _) => Reference {
                         chi_ref_m: o.chi_ref_m,
                         chi_ref_rate_m_per_s: o.chi_ref_rate_m_per_s,
+                        input_ns: o.input_ns,
                         ..*generated
                     },
                     (None, Some(last)) => Reference {
@@ -152,6 +153,7 @@ mod tests {
             chi_ref_m: [x_m, x_m],
             chi_ref_rate_m_per_s: [0.001, 0.001],
             run_epoch_ns: 1,
+            input_ns: 0,
         }
     }
 
@@ -165,7 +167,7 @@ mod tests {
             chi_ref_rate_m_per_s: [0.0; 2],
             instance_id: grant.instance_id,
             lease_epoch: grant.lease_epoch,
-            input_ns: 0,
+            input_ns: at_ns - MS / 2,
         }
     }
 
@@ -184,11 +186,9 @@ mod tests {
         assert_eq!(a.choose(10 * MS, &g, Some(&stranger)).chi_ref_m, [3e-3; 2]);
         let grant = a.request(7, 10 * MS, &g);
         let holder = operator(11 * MS, 4e-3, grant);
-        assert_eq!(
-            a.choose(11 * MS, &generated(11 * MS, 3e-3), Some(&holder))
-                .chi_ref_m,
-            [4e-3; 2]
-        );
+        let chosen = a.choose(11 * MS, &generated(11 * MS, 3e-3), Some(&holder));
+        assert_eq!(chosen.chi_ref_m, [4e-3; 2]);
+        assert_eq!(chosen.input_ns, holder.input_ns, "its input can be timed");
         // The holder asking again keeps its epoch.
         assert_eq!(a.request(7, 11 * MS, &g), grant);
         // Another asks and is granted: the first's samples no longer count.

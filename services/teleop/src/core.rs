@@ -23,7 +23,12 @@ const LEASE_RETRY_CYCLES: u32 = 100;
 #[derive(Debug, Clone, Copy)]
 pub enum DeviceNews {
     Opened,
-    Bytes([u8; CHUNK_BYTES], usize),
+    /// Bytes read at CLOCK_MONOTONIC `read_ns`: when the input arrived.
+    Bytes {
+        bytes: [u8; CHUNK_BYTES],
+        len: usize,
+        read_ns: u64,
+    },
     Lost,
 }
 
@@ -113,11 +118,15 @@ impl TeleopCore {
                 tracing::info!("master device open");
                 self.motion.device_back();
             }
-            DeviceNews::Bytes(bytes, n) => {
+            DeviceNews::Bytes {
+                bytes,
+                len,
+                read_ns,
+            } => {
                 let (master, mapping) = (&mut self.master, &self.mapping);
                 self.decoder
-                    .push(&bytes[..*n], |e| master.apply(e, mapping, now_s));
-                self.input_ns = now_ns;
+                    .push(&bytes[..*len], |e| master.apply(e, mapping, now_s));
+                self.input_ns = *read_ns;
             }
             DeviceNews::Lost => {
                 tracing::warn!("master device lost: the tip holds");
@@ -208,7 +217,7 @@ impl TeleopCore {
             },
             state: step.state.code(),
             mode: u8::from(step.mode == Mode::Position),
-            hold: hold_code(step.hold),
+            hold: Hold::code(step.hold),
             limited: u8::from(step.limited.speed)
                 | u8::from(step.limited.accel) << 1
                 | u8::from(step.limited.workspace) << 2,
@@ -267,17 +276,5 @@ impl node::Core for TeleopCore {
             input_ns: self.input_ns,
         });
         out.state = self.state_message(now_ns, &step);
-    }
-}
-
-/// As [`TeleopState::hold`].
-fn hold_code(h: Option<Hold>) -> u8 {
-    match h {
-        None => 0,
-        Some(Hold::Disabled) => 1,
-        Some(Hold::Deadman) => 2,
-        Some(Hold::Clutch) => 3,
-        Some(Hold::Stale) => 4,
-        Some(Hold::Fault) => 5,
     }
 }

@@ -19,7 +19,7 @@ const QUEUE: usize = 256;
 fn deliver(tx: &SyncSender<DeviceNews>, news: DeviceNews, dropped: &mut u64) -> ControlFlow<()> {
     match tx.try_send(news) {
         Ok(()) => ControlFlow::Continue(()),
-        Err(TrySendError::Full(DeviceNews::Bytes(..))) => {
+        Err(TrySendError::Full(DeviceNews::Bytes { .. })) => {
             *dropped += 1;
             tracing::warn!(
                 dropped = *dropped,
@@ -49,10 +49,16 @@ pub fn spawn(path: PathBuf) -> std::io::Result<Receiver<DeviceNews>> {
                     deliver(&tx, DeviceNews::Opened, &mut dropped)
                 }
                 teleop::device::Link::Bytes(b) => {
+                    let read_ns = node::monotonic_ns();
                     for piece in b.chunks(CHUNK_BYTES) {
-                        let mut chunk = [0u8; CHUNK_BYTES];
-                        chunk[..piece.len()].copy_from_slice(piece);
-                        deliver(&tx, DeviceNews::Bytes(chunk, piece.len()), &mut dropped)?;
+                        let mut bytes = [0u8; CHUNK_BYTES];
+                        bytes[..piece.len()].copy_from_slice(piece);
+                        let news = DeviceNews::Bytes {
+                            bytes,
+                            len: piece.len(),
+                            read_ns,
+                        };
+                        deliver(&tx, news, &mut dropped)?;
                     }
                     ControlFlow::Continue(())
                 }

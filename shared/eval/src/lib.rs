@@ -6,6 +6,7 @@ pub mod metrics;
 pub mod pace;
 pub mod run;
 pub mod sensing;
+pub mod session;
 
 pub use metrics::Metrics;
 pub use plant::RigScenario;

@@ -112,6 +112,7 @@ pub fn position_command(
         instance_id: from.0,
         lease_epoch: from.1,
         state_seq: state.header.seq,
+        input_ns: 0,
         axes: positions_m.map(axis),
     }
 }

@@ -68,7 +68,7 @@ pub struct MotorAxisState {
 #[derive(
     Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
 )]
-#[type_name("capstan.MotorState.v5")]
+#[type_name("capstan.MotorState.v6")]
 #[repr(C)]
 pub struct MotorState {
     pub header: Header,
@@ -97,6 +97,12 @@ pub struct MotorState {
     /// Since `motor-io` started: the lease holder's commands refused as
     /// invalid (non-finite, or far outside the stroke).
     pub rejected_commands: u32,
+    /// For the newest operator input a command frame followed
+    /// ([`MotorState::input_ns`]): from the input's arrival in `teleop` to
+    /// the first frame written that followed it, ns.
+    pub input_to_wire_ns: u32,
+    /// When that input arrived, CLOCK_MONOTONIC ns (0: none yet).
+    pub input_ns: u64,
     pub axes: [MotorAxisState; DOFS],
 }
 
@@ -122,7 +128,7 @@ pub use board::AxisSetpoint;
 #[derive(
     Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
 )]
-#[type_name("capstan.MotorCommand.v2")]
+#[type_name("capstan.MotorCommand.v3")]
 #[repr(C)]
 pub struct MotorCommand {
     pub header: Header,
@@ -132,6 +138,9 @@ pub struct MotorCommand {
     pub lease_epoch: u64,
     /// The `motor/state` sample this command answers.
     pub state_seq: u64,
+    /// The operator input the reference it tracks follows, as
+    /// [`Reference::input_ns`].
+    pub input_ns: u64,
     pub axes: [AxisSetpoint; DOFS],
 }
 
@@ -336,7 +345,7 @@ impl Default for I2cResponse {
 #[derive(
     Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
 )]
-#[type_name("capstan.Reference.v2")]
+#[type_name("capstan.Reference.v3")]
 #[repr(C)]
 pub struct Reference {
     pub header: Header,
@@ -345,6 +354,10 @@ pub struct Reference {
     /// Time 0 of the run this sample belongs to (see [`RunStart`]),
     /// CLOCK_MONOTONIC ns.
     pub run_epoch_ns: u64,
+    /// When the operator input this sample follows arrived, CLOCK_MONOTONIC
+    /// ns (0: the generator's, no operator's), so the input's way to the
+    /// motors can be timed.
+    pub input_ns: u64,
 }
 
 /// `teleop/reference`: the operator's reference, which `reference`
@@ -701,9 +714,9 @@ macro_rules! stamped {
 }
 
 stamped!(
-    MotorState;
-    MotorCommand;
-    Reference: run_epoch_ns;
+    MotorState: input_ns;
+    MotorCommand: input_ns;
+    Reference: run_epoch_ns, input_ns;
     AdsShape;
     AdsImu;
     ConfigState: onset_time_ns;

@@ -16,6 +16,7 @@ pub mod keys;
 pub mod mapping;
 pub mod master;
 pub mod motion;
+pub mod replay;
 pub mod state;
 pub mod trace;
 

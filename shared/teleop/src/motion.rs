@@ -62,6 +62,43 @@ pub enum Hold {
     Fault,
 }
 
+impl Hold {
+    const ALL: [Self; 5] = [
+        Self::Disabled,
+        Self::Deadman,
+        Self::Clutch,
+        Self::Stale,
+        Self::Fault,
+    ];
+
+    /// The wire code of `teleop/state`'s `hold`: 0 for none, then from 1
+    /// in the order declared.
+    pub fn code(hold: Option<Self>) -> u8 {
+        hold.map_or(0, |h| {
+            1 + Self::ALL.iter().position(|a| *a == h).unwrap_or(0) as u8
+        })
+    }
+
+    /// The hold a code names: `Ok(None)` for 0, `Err` for no hold at all.
+    pub fn from_code(code: u8) -> Result<Option<Self>, u8> {
+        match code {
+            0 => Ok(None),
+            c => Self::ALL.get(usize::from(c) - 1).map(|h| Some(*h)).ok_or(c),
+        }
+    }
+
+    /// As an operator reads it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Disabled => "disabled",
+            Self::Deadman => "deadman",
+            Self::Clutch => "clutch",
+            Self::Stale => "stale",
+            Self::Fault => "fault",
+        }
+    }
+}
+
 /// Which limits held the reference back this cycle.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct LimitHit {
@@ -287,6 +324,15 @@ mod tests {
     use super::*;
 
     const DT: f64 = 0.001;
+
+    #[test]
+    fn hold_codes_read_back_and_an_unknown_code_is_refused() {
+        for h in [None].into_iter().chain(Hold::ALL.map(Some)) {
+            assert_eq!(Hold::from_code(Hold::code(h)), Ok(h));
+        }
+        assert_eq!(Hold::code(Some(Hold::Deadman)), 2, "the wire's numbering");
+        assert_eq!(Hold::from_code(6), Err(6));
+    }
 
     fn limits() -> Limits {
         Limits {

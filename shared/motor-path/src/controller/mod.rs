@@ -164,7 +164,8 @@ impl ControllerCore {
         let cmd = self.scheme.step(&m, &reference, dt_s);
         self.last_command = Some(cmd);
         if commanding {
-            out.command = Some(self.command(state, &cmd));
+            let input_ns = self.references.input_ns_at(cycle_time_ns);
+            out.command = Some(self.command(state, &cmd, input_ns));
         }
     }
 
@@ -323,7 +324,12 @@ impl ControllerCore {
     }
 
     /// `motor/command` answering `state`; the ports stamp it when sent.
-    fn command(&mut self, state: &msgs::MotorState, cmd: &Command) -> msgs::MotorCommand {
+    fn command(
+        &mut self,
+        state: &msgs::MotorState,
+        cmd: &Command,
+        input_ns: u64,
+    ) -> msgs::MotorCommand {
         self.seq += 1;
         msgs::MotorCommand {
             header: msgs::Header {
@@ -333,6 +339,7 @@ impl ControllerCore {
             instance_id: self.name.id(),
             lease_epoch: self.role.epoch(),
             state_seq: state.header.seq,
+            input_ns,
             axes: cmd.axes,
         }
     }

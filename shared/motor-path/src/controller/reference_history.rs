@@ -66,23 +66,41 @@ impl ReferenceHistory {
     /// gap); past the newest, carried along its rate; none before the
     /// first sample.
     pub fn at(&self, t_ns: u64) -> Option<Reference> {
+        Some(match self.around(t_ns)? {
+            (a, Some(b)) => interpolated(a, b, t_ns),
+            (r, None) => carried(r, t_ns),
+        })
+    }
+
+    /// When the operator input that the reference at `t_ns` follows
+    /// arrived (0: none): the newest sample [`ReferenceHistory::at`] reads.
+    pub fn input_ns_at(&self, t_ns: u64) -> u64 {
+        self.around(t_ns)
+            .map_or(0, |(a, b)| b.unwrap_or(a).input_ns)
+    }
+
+    /// The samples read at `t_ns`: the newest at or before it and the
+    /// next, if kept; the oldest alone before it.
+    fn around(&self, t_ns: u64) -> Option<(&msgs::Reference, Option<&msgs::Reference>)> {
         let k = (0..self.len)
             .rev()
             .find(|&k| self.get(k).header.sample_time_ns <= t_ns);
         match k {
-            Some(k) if k + 1 < self.len => {
-                let (a, b) = (self.get(k), self.get(k + 1));
-                let span = (b.header.sample_time_ns - a.header.sample_time_ns) as f64;
-                let w = (t_ns - a.header.sample_time_ns) as f64 / span;
-                let mix = |x: [f64; 2], y: [f64; 2]| [0, 1].map(|d| x[d] + w * (y[d] - x[d]));
-                Some(Reference {
-                    chi_ref_m: mix(a.chi_ref_m, b.chi_ref_m),
-                    chi_ref_rate_m_per_s: mix(a.chi_ref_rate_m_per_s, b.chi_ref_rate_m_per_s),
-                })
-            }
-            Some(k) => Some(carried(self.get(k), t_ns)),
-            None => (self.len > 0).then(|| carried(self.get(0), t_ns)),
+            Some(k) if k + 1 < self.len => Some((self.get(k), Some(self.get(k + 1)))),
+            Some(k) => Some((self.get(k), None)),
+            None => (self.len > 0).then(|| (self.get(0), None)),
         }
+    }
+}
+
+/// Between `a` and `b`, linearly at `t_ns`.
+fn interpolated(a: &msgs::Reference, b: &msgs::Reference, t_ns: u64) -> Reference {
+    let span = (b.header.sample_time_ns - a.header.sample_time_ns) as f64;
+    let w = (t_ns - a.header.sample_time_ns) as f64 / span;
+    let mix = |x: [f64; 2], y: [f64; 2]| [0, 1].map(|d| x[d] + w * (y[d] - x[d]));
+    Reference {
+        chi_ref_m: mix(a.chi_ref_m, b.chi_ref_m),
+        chi_ref_rate_m_per_s: mix(a.chi_ref_rate_m_per_s, b.chi_ref_rate_m_per_s),
     }
 }
 
@@ -111,6 +129,7 @@ mod tests {
             chi_ref_m: [3e-3 * t_s, 0.0],
             chi_ref_rate_m_per_s: [3e-3, 0.0],
             run_epoch_ns: 0,
+            input_ns: t_ns / 2,
         }
     }
 
@@ -124,6 +143,10 @@ mod tests {
         // 1.0625 s and motor-io read 36 ms late.
         let got = h.at(1_062_500_000).unwrap().chi_ref_m[0];
         assert!((got - 3e-3 * 1.0625).abs() < 1e-12, "{got}");
+        // It follows the input of the sample after: the newest it reads.
+        assert_eq!(h.input_ns_at(1_062_500_000), 1_063_000_000 / 2);
+        assert_eq!(h.input_ns_at(2_000_000_000), 1_099_000_000 / 2);
+        assert_eq!(ReferenceHistory::default().input_ns_at(5), 0);
     }
 
     #[test]
@@ -139,6 +162,7 @@ mod tests {
                 chi_ref_m: [-2.0 * t_s * t_s, 0.0],
                 chi_ref_rate_m_per_s: [-4.0 * t_s, 0.0],
                 run_epoch_ns: 0,
+                input_ns: 0,
             }
         };
         let mut h = ReferenceHistory::default();

@@ -23,6 +23,8 @@ pub struct MotorIoCore {
     fresh_link: bool,
     report: GuardReport,
     timing: LoopTiming,
+    /// The operator input the last accepted command followed (0: none).
+    command_input_ns: u64,
 }
 
 impl MotorIoCore {
@@ -38,6 +40,7 @@ impl MotorIoCore {
                 rejecting: false,
             },
             timing: LoopTiming::default(),
+            command_input_ns: 0,
         }
     }
 
@@ -94,7 +97,10 @@ impl MotorIoCore {
     /// holder's answer to this cycle's state.
     pub fn take_command(&mut self, now_s: f64, command: &msgs::MotorCommand) -> bool {
         match self.guard.accept(now_s, &to_guard(command)) {
-            Ok(()) => command.state_seq == self.seq,
+            Ok(()) => {
+                self.command_input_ns = command.input_ns;
+                command.state_seq == self.seq
+            }
             // Counted, reported in `motor/state`, logged per episode.
             Err(why) => {
                 tracing::debug!("command refused: {why}");
@@ -115,6 +121,7 @@ impl MotorIoCore {
     /// at `written_ns`, with or without the holder's answer.
     pub fn sent(&mut self, read_ns: u64, written_ns: u64, answered: bool) {
         self.timing.answered(read_ns, written_ns, answered);
+        self.timing.wired(self.command_input_ns, written_ns);
     }
 
     /// The last state sample's number.

@@ -6,6 +6,10 @@
 pub struct LoopTiming {
     last_answer_ns: u32,
     missed_answers: u32,
+    /// The newest operator input a written frame followed, and the time
+    /// from its arrival to the first such frame.
+    input_ns: u64,
+    input_to_wire_ns: u32,
 }
 
 impl LoopTiming {
@@ -15,6 +19,22 @@ impl LoopTiming {
         let ns = written_ns.saturating_sub(read_ns);
         self.last_answer_ns = u32::try_from(ns).unwrap_or(u32::MAX);
         self.missed_answers = self.missed_answers.saturating_add(u32::from(!answered));
+    }
+
+    /// A frame written at `written_ns` followed the operator input that
+    /// arrived at `input_ns` (0: none); the first frame to follow an input
+    /// times its way to the wire.
+    pub fn wired(&mut self, input_ns: u64, written_ns: u64) {
+        if input_ns != 0 && input_ns != self.input_ns {
+            self.input_ns = input_ns;
+            let ns = written_ns.saturating_sub(input_ns);
+            self.input_to_wire_ns = u32::try_from(ns).unwrap_or(u32::MAX);
+        }
+    }
+
+    /// The newest input a frame followed (0: none) and its time to the wire.
+    pub fn input_to_wire(&self) -> (u64, u32) {
+        (self.input_ns, self.input_to_wire_ns)
     }
 
     /// The last cycle's frame-in to command-out time, ns.
@@ -74,5 +94,17 @@ mod tests {
         assert_eq!(t.last_answer_ns, u32::MAX);
         t.answered(5, 1, true);
         assert_eq!((t.last_answer_ns, t.missed_answers), (0, 1));
+    }
+
+    #[test]
+    fn an_input_is_timed_by_the_first_frame_that_follows_it() {
+        let mut t = LoopTiming::default();
+        t.wired(0, 5_000);
+        assert_eq!(t.input_to_wire(), (0, 0), "no input yet");
+        t.wired(1_000, 1_801_000);
+        t.wired(1_000, 2_801_000);
+        assert_eq!(t.input_to_wire(), (1_000, 1_800_000), "the first frame's");
+        t.wired(3_000_000, 3_400_000);
+        assert_eq!(t.input_to_wire(), (3_000_000, 400_000));
     }
 }

@@ -45,6 +45,8 @@ pub fn motor_state(c: &CycleReport) -> msgs::MotorState {
         rejected_commands: count(stats.rejected_non_finite + stats.rejected_out_of_envelope),
         last_answer_ns: c.timing.last_answer_ns(),
         missed_answers: c.timing.missed_answers(),
+        input_ns: c.timing.input_to_wire().0,
+        input_to_wire_ns: c.timing.input_to_wire().1,
         ..Default::default()
     };
     let setpoints = c.guard.setpoints();
