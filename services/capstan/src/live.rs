@@ -318,17 +318,17 @@ const BETWEEN_RUNS: Duration = Duration::from_millis(4000);
 const SWITCH_BEFORE: Duration = Duration::from_millis(1750);
 
 /// What `capstan experiment --live` listens and talks to.
-struct Bench {
-    node: iceoryx2::node::Node<Ipc>,
-    truth: Subscriber<Ipc, msgs::Truth, ()>,
-    references: Subscriber<Ipc, msgs::Reference, ()>,
+pub(crate) struct Bench {
+    pub node: iceoryx2::node::Node<Ipc>,
+    pub truth: Subscriber<Ipc, msgs::Truth, ()>,
+    pub references: Subscriber<Ipc, msgs::Reference, ()>,
     /// For the board's heartbeat timeouts during a run.
-    states: Subscriber<Ipc, msgs::MotorState, ()>,
+    pub states: Subscriber<Ipc, msgs::MotorState, ()>,
     runs: iceoryx2::port::publisher::Publisher<Ipc, msgs::RunStart, ()>,
 }
 
 impl Bench {
-    fn open(domain: &node::Domain) -> Result<Self> {
+    pub(crate) fn open(domain: &node::Domain) -> Result<Self> {
         let node = observer(domain, "capstan-experiment")?;
         Ok(Self {
             truth: msgs::subscriber(&node, msgs::service::TRUTH)?,
@@ -342,13 +342,13 @@ impl Bench {
 
 /// The experiment's runs on one system: ours, or one we attached to (whose
 /// every run is announced, as it did not start on our epoch).
-struct Runs<'a> {
-    system: Option<&'a mut System>,
-    bench: &'a mut Bench,
+pub(crate) struct Runs<'a> {
+    pub system: Option<&'a mut System>,
+    pub bench: &'a mut Bench,
     /// Time 0 of the run under way or next.
-    epoch_ns: u64,
+    pub epoch_ns: u64,
     /// Runs recorded so far.
-    count: u64,
+    pub count: u64,
 }
 
 impl Runs<'_> {
@@ -385,19 +385,8 @@ impl Runs<'_> {
         seed: u64,
         duration_s: f64,
     ) -> Result<(Trace, TruthTally)> {
-        if self.count > 0 || self.system.is_none() {
-            self.announce()?;
-            self.wait_until(self.epoch_ns - SWITCH_BEFORE.as_nanos() as u64)?;
-            let request = switch_request(Some(scheme), None)?;
-            request_switch(&self.bench.node, request, "the active controller")?;
-        }
-        let now_ns = node::monotonic_ns();
-        if now_ns > self.epoch_ns {
-            bail!(
-                "run {}: {scheme} took over after its time 0",
-                self.count + 1
-            );
-        }
+        self.begin(scheme)?;
+        let now_ns = self.before_time_0(&format!("{scheme} took over"))?;
         eprintln!(
             "live {scheme} run {} of {duration_s} s, commanding {:.2} s before time 0...",
             self.count + 1,
@@ -407,6 +396,29 @@ impl Runs<'_> {
         let run = record(self, &refs, duration_s)?;
         self.count += 1;
         Ok(run)
+    }
+
+    /// Readies the next run for `scheme`: the first on the system as
+    /// started is; each later one is announced on `experiment/run`, with
+    /// the scheme switched in at rest before its time 0.
+    pub(crate) fn begin(&mut self, scheme: Scheme) -> Result<()> {
+        if self.count > 0 || self.system.is_none() {
+            self.announce()?;
+            self.wait_until(self.epoch_ns - SWITCH_BEFORE.as_nanos() as u64)?;
+            let request = switch_request(Some(scheme), None)?;
+            request_switch(&self.bench.node, request, "the active controller")?;
+        }
+        Ok(())
+    }
+
+    /// CLOCK_MONOTONIC now, or an error saying that `what` happened after
+    /// the run's time 0.
+    pub(crate) fn before_time_0(&self, what: &str) -> Result<u64> {
+        let now_ns = node::monotonic_ns();
+        if now_ns > self.epoch_ns {
+            bail!("run {}: {what} after its time 0", self.count + 1);
+        }
+        Ok(now_ns)
     }
 
     /// Announces the next run and waits until the reference and the rig
@@ -454,7 +466,7 @@ impl Runs<'_> {
     }
 
     /// 5 ms of waiting, unless a service exited or we were interrupted.
-    fn pause(&mut self) -> Result<()> {
+    pub(crate) fn pause(&mut self) -> Result<()> {
         if let Some(system) = self.system.as_deref_mut() {
             system.ensure_running("during the experiment")?;
         }

@@ -5,7 +5,9 @@ mod calibrate;
 mod fault;
 mod inspect;
 mod live;
+mod master;
 mod offline;
+mod operator;
 mod output;
 mod replay;
 mod report;
@@ -239,6 +241,18 @@ struct ExperimentArgs {
     /// uses; default offline: the offline protocol's, run at start).
     #[arg(long)]
     calibration: Option<PathBuf>,
+    /// Live: drive the tip through teleop with the simulated master
+    /// device replaying this operator trace (`time_s,x,y,deadman,clutch`;
+    /// `data/teleop/operator-trace.csv` ships), scored against the
+    /// reference teleop had the system publish.
+    #[arg(long, requires = "live", conflicts_with = "attach")]
+    operator: Option<PathBuf>,
+    /// Operator: unplug the master device this many seconds into each run.
+    #[arg(long, requires = "operator")]
+    unplug_at: Option<f64>,
+    /// Operator: for this long before it is plugged back (s).
+    #[arg(long, requires = "unplug_at", default_value_t = 1.0)]
+    unplug_for: f64,
     #[command(flatten)]
     outputs: Outputs,
 }
@@ -348,6 +362,17 @@ fn experiment(a: ExperimentArgs) -> Result<()> {
         log: a.log,
         calibration: a.calibration,
     };
+    if let Some(trace) = &a.operator {
+        let plan = operator::OperatorPlan {
+            trace,
+            duration_s: a.duration,
+            unplug: a.unplug_at.map(|at_s| master::Unplug {
+                at_s,
+                for_s: a.unplug_for,
+            }),
+        };
+        return operator::experiment(&args, &schemes, &plan, &a.outputs);
+    }
     live::experiment(&args, &schemes, a.duration, attached.as_ref(), &a.outputs)
 }
 

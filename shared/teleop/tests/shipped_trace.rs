@@ -1,8 +1,9 @@
 //! The shipped operator trace (`data/teleop/operator-trace.csv`) through
 //! the whole core, as the `teleop` process will run it: its events as bytes
 //! through the decoder, the master's state, the motion at 1 kHz. The
-//! reference moves, holds still through every deadman release and clutch,
-//! and never reaches the workspace's edge.
+//! reference moves, holds still through every deadman release (two of
+//! them in a hurry, the stick still deflected) and clutch, and never
+//! reaches the workspace's edge.
 
 use teleop::{Command, Hold, JsDecoder, Limits, Mapping, Master, Mode, Motion, OperatorTrace};
 
@@ -23,7 +24,7 @@ fn the_shipped_trace_drives_holds_and_stays_inside_the_workspace() {
     let (mut decoder, mut master) = (JsDecoder::default(), Master::default());
     let mut next = 0;
     let mut last: Option<teleop::Step> = None;
-    let (mut holds, mut travelled_mm) = (vec![], 0.0);
+    let (mut holds, mut travelled_mm, mut released_moving) = (vec![], 0.0, 0);
     for k in 0..=(duration_s * 1e3) as usize {
         let t = k as f64 * 1e-3;
         while next < events.len() && events[next].0 <= t {
@@ -42,6 +43,7 @@ fn the_shipped_trace_drives_holds_and_stays_inside_the_workspace() {
             }
             if let (Some(hold), None) = (step.hold, prev.hold) {
                 holds.push(hold);
+                released_moving += usize::from(hold == Hold::Deadman && master.deflected());
             }
             travelled_mm += (0..2)
                 .map(|d| (step.reference_mm[d] - prev.reference_mm[d]).abs())
@@ -57,6 +59,10 @@ fn the_shipped_trace_drives_holds_and_stays_inside_the_workspace() {
         "{holds:?}"
     );
     assert_eq!(count(Hold::Stale), 0, "{holds:?}");
+    assert!(
+        released_moving >= 2,
+        "deadman releases with the stick still deflected: {released_moving}"
+    );
     assert!(
         travelled_mm > 15.0,
         "the operator moved the tip {travelled_mm} mm"

@@ -6,7 +6,7 @@ mod control_loop;
 mod host;
 mod ipc;
 mod probe;
-mod summary;
+pub(crate) mod summary;
 
 use crate::live::{self, LiveArgs};
 use crate::system::{self, System};
