@@ -53,6 +53,8 @@ fn main() -> Result<()> {
         ports::Ports::open(&node, epoch_ns)?,
     );
     tracing::info!(seed = args.seed, "reference ready");
-    process.run(&node, node::Pace::Every(PERIOD));
+    // The operator's samples are forwarded as they come, not at the next
+    // period: each would otherwise wait up to a period on its way.
+    process.run_woken(&node, PERIOD, |p| &p.operator_ready);
     Ok(())
 }

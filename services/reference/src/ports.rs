@@ -14,6 +14,8 @@ pub struct Ports {
     pub runs: msgs::run::RunFollower,
     references: Publisher<Ipc, msgs::Reference, ()>,
     operator: Subscriber<Ipc, msgs::OperatorReference, ()>,
+    /// Wakes the loop when the operator's reference arrives.
+    pub operator_ready: iceoryx2::port::listener::Listener<Ipc>,
     leases: Server<Ipc, msgs::LeaseRequest, (), msgs::LeaseGrant, ()>,
     /// This cycle's lease requests, answered in its write.
     open_requests: Vec<LeaseRequest>,
@@ -25,6 +27,7 @@ impl Ports {
             runs: msgs::run::RunFollower::open(node, epoch_ns)?,
             references: msgs::publisher(node, service::REFERENCE)?,
             operator: msgs::subscriber(node, service::OPERATOR_REFERENCE)?,
+            operator_ready: msgs::listener(node, service::OPERATOR_REFERENCE_READY)?,
             leases: msgs::server(node, service::REFERENCE_LEASE)?,
             open_requests: Vec::with_capacity(crate::core::REQUESTS_PER_CYCLE),
         })

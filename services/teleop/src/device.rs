@@ -3,7 +3,10 @@
 //! channel and never waits on the device.
 
 use crate::core::{DeviceNews, CHUNK_BYTES};
+use std::io::{Read, Write};
 use std::ops::ControlFlow;
+use std::os::fd::AsRawFd;
+use std::os::unix::net::UnixStream;
 use std::path::PathBuf;
 use std::sync::mpsc::{sync_channel, Receiver, SyncSender, TrySendError};
 use std::time::Duration;
@@ -16,7 +19,14 @@ const QUEUE: usize = 256;
 
 /// Hands `news` to the loop: bytes are dropped (and counted) when it is
 /// behind, a loss or a return waits for room.
-fn deliver(tx: &SyncSender<DeviceNews>, news: DeviceNews, dropped: &mut u64) -> ControlFlow<()> {
+fn deliver(to: &Waking, news: DeviceNews, dropped: &mut u64) -> ControlFlow<()> {
+    let flow = send(&to.tx, news, dropped);
+    // A full socket is a wake-up already pending.
+    let _ = (&to.wake).write(&[1]);
+    flow
+}
+
+fn send(tx: &SyncSender<DeviceNews>, news: DeviceNews, dropped: &mut u64) -> ControlFlow<()> {
     match tx.try_send(news) {
         Ok(()) => ControlFlow::Continue(()),
         Err(TrySendError::Full(DeviceNews::Bytes { .. })) => {
@@ -35,9 +45,28 @@ fn deliver(tx: &SyncSender<DeviceNews>, news: DeviceNews, dropped: &mut u64) -> 
     }
 }
 
-/// Starts reading the joystick device (or FIFO) at `path`.
-pub fn spawn(path: PathBuf) -> std::io::Result<Receiver<DeviceNews>> {
+/// The loop's side of the thread's wake-up: readable when news was sent.
+pub struct Ready(UnixStream);
+
+impl node::shell::Wake for Ready {
+    fn fd(&self) -> std::os::fd::RawFd {
+        self.0.as_raw_fd()
+    }
+
+    fn clear(&self) {
+        let mut buf = [0u8; 64];
+        while matches!((&self.0).read(&mut buf), Ok(n) if n > 0) {}
+    }
+}
+
+/// Starts reading the joystick device (or FIFO) at `path`; the loop
+/// takes the news from the channel, woken by [`Ready`].
+pub fn spawn(path: PathBuf) -> std::io::Result<(Receiver<DeviceNews>, Ready)> {
     let (tx, rx) = sync_channel(QUEUE);
+    let (wake, ready) = UnixStream::pair()?;
+    wake.set_nonblocking(true)?;
+    ready.set_nonblocking(true)?;
+    let tx = Waking { tx, wake };
     std::thread::Builder::new()
         .name("master-device".into())
         .spawn(move || {
@@ -68,5 +97,11 @@ pub fn spawn(path: PathBuf) -> std::io::Result<Receiver<DeviceNews>> {
                 }
             });
         })?;
-    Ok(rx)
+    Ok((rx, Ready(ready)))
+}
+
+/// The channel's sender, with the wake-up sent after each news.
+struct Waking {
+    tx: SyncSender<DeviceNews>,
+    wake: UnixStream,
 }

@@ -67,6 +67,7 @@ fn main() -> Result<()> {
         ports::Ports::open(&node, news)?,
     );
     tracing::info!(device = %args.device.display(), "teleop ready: DISABLED");
-    process.run(&node, node::Pace::Every(PERIOD));
+    // The device's input is taken as it comes, not at the next period.
+    process.run_woken(&node, PERIOD, |p| &p.device_ready);
     Ok(())
 }

@@ -17,8 +17,11 @@ type PendingGrant = PendingResponse<Ipc, msgs::LeaseRequest, (), msgs::LeaseGran
 
 pub struct Ports {
     device: Receiver<DeviceNews>,
+    /// Readable when the device's thread sent news.
+    pub device_ready: crate::device::Ready,
     references: Subscriber<Ipc, msgs::Reference, ()>,
     operator: Publisher<Ipc, msgs::OperatorReference, ()>,
+    operator_ready: iceoryx2::port::notifier::Notifier<Ipc>,
     states: Publisher<Ipc, msgs::TeleopState, ()>,
     commands: Server<Ipc, msgs::TeleopCommand, (), msgs::TeleopReply, ()>,
     open_commands: Vec<CommandRequest>,
@@ -27,11 +30,16 @@ pub struct Ports {
 }
 
 impl Ports {
-    pub fn open(node: &Node<Ipc>, device: Receiver<DeviceNews>) -> Result<Self, msgs::PortError> {
+    pub fn open(
+        node: &Node<Ipc>,
+        (device, device_ready): (Receiver<DeviceNews>, crate::device::Ready),
+    ) -> Result<Self, msgs::PortError> {
         Ok(Self {
             device,
+            device_ready,
             references: msgs::subscriber(node, service::REFERENCE)?,
             operator: msgs::publisher(node, service::OPERATOR_REFERENCE)?,
+            operator_ready: msgs::notifier(node, service::OPERATOR_REFERENCE_READY)?,
             states: msgs::publisher(node, service::TELEOP_STATE)?,
             commands: msgs::server(node, service::TELEOP_COMMAND)?,
             open_commands: Vec::with_capacity(COMMANDS_PER_CYCLE),
@@ -83,7 +91,9 @@ impl node::Ports<TeleopCore> for Ports {
             }
         }
         if let Some(o) = outputs.operator {
-            let _ = self.operator.send_copy(o);
+            if self.operator.send_copy(o).is_ok() {
+                let _ = self.operator_ready.notify();
+            }
         }
         if let Some(s) = outputs.state {
             let _ = self.states.send_copy(s);

@@ -652,6 +652,9 @@ pub mod service {
     pub const MOTOR_STATE_READY: Event = Event::new("capstan/motor/state/ready");
     /// A `sim/i2c` request is waiting.
     pub const SIM_I2C_REQUEST: Event = Event::new("capstan/sim/i2c/request");
+    /// `teleop` published a `teleop/reference` sample. `reference` wakes
+    /// on it, so the operator's input does not wait for its next cycle.
+    pub const OPERATOR_REFERENCE_READY: Event = Event::new("capstan/teleop/reference/ready");
     /// A controller published a `motor/command` sample. `motor-io` waits on
     /// it to send the answer to a state in the same board cycle.
     pub const MOTOR_COMMAND_READY: Event = Event::new("capstan/motor/command/ready");

@@ -12,10 +12,22 @@ use std::time::Duration;
 /// what arrived; true if one did. An interrupted or failed wait counts as
 /// none: the caller's loop decides from its own clock.
 pub fn wait_for(listener: &Listener<ipc::Service>, timeout: Duration) -> bool {
+    // SAFETY: the descriptor is only read for this call, while `listener`
+    // (its owner) is borrowed.
+    let fd = unsafe { listener.file_descriptor().native_handle() };
+    if !wait_readable(fd, timeout) {
+        return false;
+    }
+    let mut woken = false;
+    let _ = listener.try_wait(|_| woken = true);
+    woken
+}
+
+/// Waits up to `timeout`, to the microsecond, until `fd` is readable;
+/// false if it did not become so (or the wait was interrupted).
+pub fn wait_readable(fd: std::os::fd::RawFd, timeout: Duration) -> bool {
     let mut poll = libc::pollfd {
-        // SAFETY: the descriptor is only read for this call, while
-        // `listener` (its owner) is borrowed.
-        fd: unsafe { listener.file_descriptor().native_handle() },
+        fd,
         events: libc::POLLIN,
         revents: 0,
     };
@@ -24,13 +36,7 @@ pub fn wait_for(listener: &Listener<ipc::Service>, timeout: Duration) -> bool {
         tv_nsec: libc::c_long::from(timeout.subsec_nanos() as i32),
     };
     // SAFETY: one valid `pollfd`, a valid `timespec`, no signal mask.
-    let ready = unsafe { libc::ppoll(&mut poll, 1, &timeout, std::ptr::null()) };
-    if ready <= 0 {
-        return false;
-    }
-    let mut woken = false;
-    let _ = listener.try_wait(|_| woken = true);
-    woken
+    unsafe { libc::ppoll(&mut poll, 1, &timeout, std::ptr::null()) > 0 }
 }
 
 #[cfg(test)]

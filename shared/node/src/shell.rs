@@ -47,6 +47,27 @@ pub enum Pace {
     Every(Duration),
 }
 
+/// What may wake a periodic process before its next cycle is due: input
+/// that should not wait up to a period (the operator's). A descriptor
+/// that turns readable, and how to take what made it so.
+pub trait Wake {
+    fn fd(&self) -> std::os::fd::RawFd;
+    /// Consumes what made the descriptor readable.
+    fn clear(&self);
+}
+
+impl Wake for Listener<Ipc> {
+    fn fd(&self) -> std::os::fd::RawFd {
+        use iceoryx2::prelude::FileDescriptorBased;
+        // SAFETY: only polled while the listener, its owner, is alive.
+        unsafe { self.file_descriptor().native_handle() }
+    }
+
+    fn clear(&self) {
+        let _ = self.try_wait(|_| {});
+    }
+}
+
 /// A core, its ports and buffers for one cycle's inputs and outputs, made
 /// once so a cycle allocates nothing.
 pub struct Process<C: Core, P: Ports<C>> {
@@ -89,6 +110,57 @@ impl<C: Core, P: Ports<C>> Process<C, P> {
             ticker.wait();
             Ok(Pass::Cycled(published))
         });
+    }
+}
+
+impl<C: Core, P: Ports<C>> Process<C, P> {
+    /// Runs a cycle every `period` on absolute deadlines, and one more at
+    /// once whenever the [`Wake`] that `wake` picks from the ports turns
+    /// readable, on the shell's loop ([`run_loop`]).
+    pub fn run_woken(
+        &mut self,
+        node: &Node<Ipc>,
+        period: Duration,
+        wake: impl Fn(&P) -> &dyn Wake,
+    ) {
+        let mut deadlines = Deadlines::new(period);
+        let _ = run_loop::<std::convert::Infallible>(node, || {
+            self.cycle(crate::monotonic_ns());
+            let published = self.ports.published();
+            deadlines.wait(wake(&self.ports));
+            Ok(Pass::Cycled(published))
+        });
+    }
+}
+
+/// A period's absolute deadlines, and the wait until the next one or an
+/// earlier wake-up.
+struct Deadlines {
+    period: Duration,
+    next: std::time::Instant,
+}
+
+impl Deadlines {
+    fn new(period: Duration) -> Self {
+        Self {
+            period,
+            next: std::time::Instant::now(),
+        }
+    }
+
+    /// Waits until the next deadline, or until `wake` turns readable
+    /// (true; what woke it is consumed). A cycle woken early leaves the
+    /// deadline where it was; a late one starts afresh, as the ticker's do.
+    fn wait(&mut self, wake: &dyn Wake) -> bool {
+        let now = std::time::Instant::now();
+        if now >= self.next {
+            self.next = (self.next + self.period).max(now);
+        }
+        let woken = crate::event::wait_readable(wake.fd(), self.next - now);
+        if woken {
+            wake.clear();
+        }
+        woken
     }
 }
 
@@ -202,6 +274,40 @@ mod tests {
         fn write(&mut self, outputs: &Vec<u64>) {
             self.0.push(format!("write {outputs:?}"));
         }
+    }
+
+    impl Wake for std::os::unix::net::UnixStream {
+        fn fd(&self) -> std::os::fd::RawFd {
+            std::os::fd::AsRawFd::as_raw_fd(self)
+        }
+        fn clear(&self) {
+            let mut buf = [0u8; 8];
+            let _ = std::io::Read::read(&mut &*self, &mut buf);
+        }
+    }
+
+    #[test]
+    fn a_wake_up_cuts_the_wait_short_and_keeps_the_deadline() {
+        let (waker, woken) = std::os::unix::net::UnixStream::pair().unwrap();
+        let mut d = Deadlines::new(Duration::from_millis(200));
+        let start = std::time::Instant::now();
+        assert!(!d.wait(&woken), "nothing woke the first wait");
+        assert!(start.elapsed() >= Duration::from_millis(200));
+        let deadline = d.next;
+        std::io::Write::write_all(&mut &waker, &[1]).unwrap();
+        let early = std::time::Instant::now();
+        assert!(d.wait(&woken));
+        assert!(
+            early.elapsed() < Duration::from_millis(150),
+            "woken at once"
+        );
+        assert_eq!(
+            d.next,
+            deadline + Duration::from_millis(200),
+            "the next period's"
+        );
+        assert!(!d.wait(&woken), "the wake-up was consumed");
+        assert!(std::time::Instant::now() >= deadline + Duration::from_millis(200));
     }
 
     #[test]
