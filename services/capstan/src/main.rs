@@ -364,7 +364,7 @@ fn experiment(a: ExperimentArgs) -> Result<()> {
     };
     if let Some(trace) = &a.operator {
         let plan = operator::OperatorPlan {
-            trace,
+            trace: Some(trace),
             duration_s: a.duration,
             unplug: a.unplug_at.map(|at_s| master::Unplug {
                 at_s,

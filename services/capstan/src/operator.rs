@@ -24,10 +24,20 @@ use teleop::OperatingState;
 
 /// What the operator experiment is asked to do besides the schemes.
 pub struct OperatorPlan<'a> {
-    pub trace: &'a Path,
+    /// The operator trace (`None`: the shipped one).
+    pub trace: Option<&'a Path>,
     /// Seconds of the trace to run (default: all of it).
     pub duration_s: Option<f64>,
     pub unplug: Option<Unplug>,
+}
+
+impl OperatorPlan<'_> {
+    /// The trace, as messages name it.
+    pub fn label(&self) -> String {
+        self.trace.map_or("the shipped operator trace".into(), |p| {
+            p.display().to_string()
+        })
+    }
 }
 
 /// One scheme's kept run.
@@ -66,7 +76,7 @@ pub fn experiment(
     };
     println!(
         "live, driven by {} for {duration_s} s per scheme:",
-        plan.trace.display()
+        plan.label()
     );
     print!("{}", table(&report));
     for (run, result) in runs.iter().zip(&report.schemes) {
@@ -80,10 +90,12 @@ pub fn experiment(
 
 /// The trace as the simulated master plays it, and how much of it runs.
 pub fn load_replay(plan: &OperatorPlan) -> Result<(Replay, f64)> {
-    let text = std::fs::read_to_string(plan.trace)
-        .with_context(|| format!("reading the operator trace {}", plan.trace.display()))?;
-    let trace =
-        teleop::OperatorTrace::parse(&text).with_context(|| plan.trace.display().to_string())?;
+    let text = match plan.trace {
+        Some(path) => std::fs::read_to_string(path)
+            .with_context(|| format!("reading the operator trace {}", path.display()))?,
+        None => teleop::trace::SHIPPED_CSV.to_string(),
+    };
+    let trace = teleop::OperatorTrace::parse(&text).with_context(|| plan.label())?;
     // The teleop process reads the gamepad mapping by default.
     let replay = Replay::new(&trace, &teleop::Mapping::generic_gamepad());
     let length_s = replay.duration_s();
@@ -413,7 +425,7 @@ fn json(
         .collect();
     serde_json::json!({
         "mode": "live-operator",
-        "trace": plan.trace,
+        "trace": plan.label(),
         "duration_s": duration_s,
         "unplug": plan.unplug.map(|u| serde_json::json!({"at_s": u.at_s, "for_s": u.for_s})),
         "scenario": report.scenario,

@@ -36,6 +36,10 @@ pub enum TraceError {
 
 const COLUMNS: [&str; 5] = ["time_s", "x", "y", "deadman", "clutch"];
 
+/// The trace that ships, `data/teleop/operator-trace.csv`: about 60 s of
+/// reaching moves with pauses, clutching and deadman releases.
+pub const SHIPPED_CSV: &str = include_str!("../../../data/teleop/operator-trace.csv");
+
 impl OperatorTrace {
     pub fn parse(text: &str) -> Result<Self, TraceError> {
         let mut lines = text

@@ -9,11 +9,7 @@ use teleop::{Command, Hold, JsDecoder, Limits, Mapping, Master, Mode, Motion, Op
 
 #[test]
 fn the_shipped_trace_drives_holds_and_stays_inside_the_workspace() {
-    let path = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../data/teleop/operator-trace.csv"
-    );
-    let trace = OperatorTrace::parse(&std::fs::read_to_string(path).unwrap()).unwrap();
+    let trace = OperatorTrace::parse(teleop::trace::SHIPPED_CSV).unwrap();
     let duration_s = trace.rows.last().unwrap().time_s;
     assert!((55.0..=65.0).contains(&duration_s), "{duration_s} s");
     let mapping = Mapping::generic_gamepad();

@@ -7,6 +7,7 @@ mod host;
 mod ipc;
 mod probe;
 pub(crate) mod summary;
+mod teleop;
 
 use crate::live::{self, LiveArgs};
 use crate::system::{self, System};
@@ -27,6 +28,10 @@ pub enum BenchCommand {
     /// latency, deadline misses, CPU and memory per process; with and
     /// without SCHED_FIFO, with and without a CPU hog.
     Loop(control_loop::LoopArgs),
+    /// An operator input's way to the motors: from its arrival in teleop
+    /// to the first command frame written that follows it, on the live
+    /// system driven by the simulated master device.
+    Teleop(teleop::TeleopArgs),
     /// The sending side of `bench ipc` (started by it).
     #[command(hide = true)]
     IpcPeer(ipc::PeerArgs),
@@ -39,6 +44,7 @@ pub fn run(command: &BenchCommand) -> Result<()> {
     match command {
         BenchCommand::Ipc(args) => ipc::run(args),
         BenchCommand::Loop(args) => control_loop::run(args),
+        BenchCommand::Teleop(args) => teleop::run(args),
         BenchCommand::IpcPeer(args) => ipc::peer(args),
         BenchCommand::Hog(args) => control_loop::hog(args),
     }
