@@ -245,7 +245,8 @@ struct ExperimentArgs {
     /// device replaying this operator trace (`time_s,x,y,deadman,clutch`;
     /// `data/teleop/operator-trace.csv` ships), scored against the
     /// reference teleop had the system publish.
-    #[arg(long, requires = "live", conflicts_with = "attach")]
+    /// Offline: the same trace through the teleop core in this process.
+    #[arg(long, conflicts_with = "attach")]
     operator: Option<PathBuf>,
     /// Operator: unplug the master device this many seconds into each run.
     #[arg(long, requires = "operator")]
@@ -339,6 +340,20 @@ fn main() -> Result<()> {
 }
 
 fn experiment(a: ExperimentArgs) -> Result<()> {
+    if let (BenchKind::Offline, Some(trace)) = (a.place.kind(), &a.operator) {
+        if a.unplug_at.is_some() {
+            anyhow::bail!(
+                "--unplug-at: the offline operator experiment has no device to unplug; add --live"
+            );
+        }
+        return offline::operator(
+            trace,
+            a.scenario.as_deref(),
+            a.seed,
+            a.calibration.as_deref(),
+            &a.outputs,
+        );
+    }
     if matches!(a.place.kind(), BenchKind::Offline) {
         return offline::experiment(
             a.scenario.as_deref(),

@@ -25,6 +25,16 @@ pub fn load_scenario(path: Option<&Path>) -> Result<Scenario> {
     Ok(Scenario::load(path)?)
 }
 
+/// The calibration file given, or the offline protocol's on `scenario`.
+fn load_calibration(path: Option<&Path>, scenario: &Scenario) -> Result<control::Calibration> {
+    Ok(match path {
+        Some(p) => {
+            eval::calibration_file::CalibrationFile::load_checked(Some(p), scenario)?.calibration
+        }
+        None => calibration_for(scenario)?,
+    })
+}
+
 pub fn experiment(
     scenario: Option<&Path>,
     seed: u64,
@@ -34,12 +44,7 @@ pub fn experiment(
     out.check_writable()?;
     let scenario = load_scenario(scenario)?;
     let gains = load_gains(out.gains.as_deref())?;
-    let cal = match calibration {
-        Some(p) => {
-            eval::calibration_file::CalibrationFile::load_checked(Some(p), &scenario)?.calibration
-        }
-        None => calibration_for(&scenario)?,
-    };
+    let cal = load_calibration(calibration, &scenario)?;
     let (report, traces) = run_experiment(&scenario, &cal, &gains, seed);
     print!("{}", table(&report));
     if let Some(p) = &out.json {
@@ -50,6 +55,55 @@ pub fn experiment(
         for p in eval::plots::experiment_figures(dir, &pairs)? {
             eprintln!("wrote {}", p.display());
         }
+    }
+    Ok(())
+}
+
+/// `capstan experiment --offline --operator TRACE`: the four schemes on
+/// the operator's trace through the teleop core, as docs/results.md has it.
+pub fn operator(
+    trace: &Path,
+    scenario: Option<&Path>,
+    seed: u64,
+    calibration: Option<&Path>,
+    out: &Outputs,
+) -> Result<()> {
+    out.check_writable()?;
+    let text = std::fs::read_to_string(trace)
+        .with_context(|| format!("reading the operator trace {}", trace.display()))?;
+    let parsed =
+        teleop::OperatorTrace::parse(&text).with_context(|| trace.display().to_string())?;
+    let scenario = load_scenario(scenario)?;
+    let gains = load_gains(out.gains.as_deref())?;
+    let cal = load_calibration(calibration, &scenario)?;
+    let r = eval::operator::run_operator(&parsed, &scenario, &cal, &gains, seed);
+    print!("{}", table(&r.experiment));
+    for (s, holds) in r.experiment.schemes.iter().zip(&r.holds) {
+        let worst = holds.iter().map(|h| h.drift_mm).fold(0.0, f64::max);
+        println!(
+            "{}: RMS {:.3} mm; {} holds, the largest drift {worst:.4} mm",
+            s.name,
+            s.metrics.mse_mm2.sqrt(),
+            holds.len()
+        );
+    }
+    if let Some(p) = &out.json {
+        let holds: serde_json::Map<_, _> = r
+            .experiment
+            .schemes
+            .iter()
+            .zip(&r.holds)
+            .map(|(s, h)| (s.name.to_string(), serde_json::json!(h)))
+            .collect();
+        let value = serde_json::json!({
+            "mode": "offline-operator",
+            "trace": trace,
+            "scenario": r.experiment.scenario,
+            "seed": seed,
+            "schemes": r.experiment.schemes,
+            "teleop": { "holds_by_scheme": holds },
+        });
+        write_json(p, &value)?;
     }
     Ok(())
 }

@@ -3,6 +3,7 @@
 
 pub mod calibrate;
 pub mod metrics;
+pub mod operator;
 pub mod pace;
 pub mod run;
 pub mod sensing;

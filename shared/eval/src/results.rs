@@ -6,6 +6,7 @@
 use crate::calibrate::CalibrationError;
 use crate::experiment::{calibration_for, run_experiment, ExperimentReport};
 use crate::metrics::Metrics;
+use crate::operator::{run_operator, OperatorReport};
 use crate::study::{run_study, PeriodSummary, StudyError, StudyPlan, StudyReport};
 use crate::Scenario;
 use control::{Gains, Scheme};
@@ -27,6 +28,8 @@ pub struct Results {
     pub ads_100hz: ExperimentReport,
     /// The full study.
     pub study: StudyReport,
+    /// The shipped operator trace, seed 1.
+    pub operator: OperatorReport,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -37,6 +40,8 @@ pub enum ResultsError {
     Calibration(#[from] CalibrationError),
     #[error(transparent)]
     Study(#[from] StudyError),
+    #[error(transparent)]
+    Trace(#[from] teleop::TraceError),
 }
 
 /// The paper's 20 subjects x 3 trials.
@@ -53,7 +58,9 @@ pub fn gather(tick: &(dyn Fn() + Sync)) -> Result<Results, ResultsError> {
     let paper = SEEDS
         .map(|seed| run_experiment(&scenario, &cal, &gains, seed).0)
         .collect();
+    let trace = teleop::OperatorTrace::parse(teleop::trace::SHIPPED_CSV)?;
     Ok(Results {
+        operator: run_operator(&trace, &scenario, &cal, &gains, 1),
         paper,
         ads_100hz: ads_100hz()?,
         study: run_study(STUDY_PLAN, &gains, tick)?,
@@ -86,7 +93,48 @@ pub fn markdown(r: &Results) -> String {
     out.push_str(&periods_table(&r.study));
     section(&mut out, "Recovery after each change", RECOVERY_TEXT);
     out.push_str(&recovery_table(&r.study));
+    section(
+        &mut out,
+        "Teleoperated: the shipped operator trace",
+        OPERATOR_TEXT,
+    );
+    out.push_str(&experiment_table(&r.operator.experiment));
+    out.push('\n');
+    out.push_str(&holds_table(&r.operator));
     out
+}
+
+const OPERATOR_TEXT: &str = "`capstan experiment --offline --operator \
+data/teleop/operator-trace.csv` (60 s of reaching moves, two clutches and four deadman \
+releases, two of them with the stick still deflected, through the teleop core in rate mode; \
+the tube as in the paper's experiment, its changes at 10, 20 and 30 s). Scored against the \
+operator's reference; below, how still each scheme kept the tip through the holds: the tip's \
+largest distance from where it was when a hold began.";
+
+fn holds_table(r: &OperatorReport) -> String {
+    let rows: Vec<Vec<String>> = r
+        .experiment
+        .schemes
+        .iter()
+        .zip(&r.holds)
+        .map(|(s, holds)| {
+            let worst = holds
+                .iter()
+                .filter(|h| h.drift_mm > 0.0)
+                .max_by(|a, b| a.drift_mm.total_cmp(&b.drift_mm));
+            vec![
+                s.name.to_string(),
+                format!("{:.3}", s.metrics.mse_mm2.sqrt()),
+                holds.len().to_string(),
+                worst.map_or("0".into(), |h| format!("{:.4}", h.drift_mm)),
+                worst.map_or("-".into(), |h| format!("{} at {:.1} s", h.kind, h.at_s)),
+            ]
+        })
+        .collect();
+    table(
+        &["scheme", "RMS (mm)", "holds", "largest drift (mm)", "in"],
+        &rows,
+    )
 }
 
 const HEADER: &str = "# Results\n\n\

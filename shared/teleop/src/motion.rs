@@ -146,14 +146,13 @@ pub struct Motion {
 
 impl Motion {
     /// Teleoperation DISABLED, the reference at `start_mm` (the tip's, so
-    /// that taking over does not move it), within the workspace.
+    /// that taking over does not move it; see [`Motion::rebase`]).
     pub fn new(limits: Limits, mode: Mode, start_mm: [f64; DOFS]) -> Self {
-        let (lo, hi) = limits.workspace_mm;
         Self {
             limits,
             mode,
             state: OperatingState::Disabled,
-            reference_mm: start_mm.map(|x| x.clamp(lo, hi)),
+            reference_mm: start_mm,
             velocity_mm_per_s: [0.0; DOFS],
             anchor: None,
             deadman_was_held: false,
@@ -161,12 +160,12 @@ impl Motion {
         }
     }
 
-    /// Puts the reference at `start_mm` (within the workspace), at rest:
-    /// while another source leads, teleoperation follows the system's
-    /// reference, so taking over moves nothing.
+    /// Puts the reference at `start_mm`, at rest: while another source
+    /// leads, teleoperation follows the system's reference, so taking over
+    /// moves nothing. Outside the workspace too (the generator starts at
+    /// the straight tip, below it): the stick then moves it only inward.
     pub fn rebase(&mut self, start_mm: [f64; DOFS]) {
-        let (lo, hi) = self.limits.workspace_mm;
-        self.reference_mm = start_mm.map(|x| x.clamp(lo, hi));
+        self.reference_mm = start_mm;
         self.velocity_mm_per_s = [0.0; DOFS];
         self.anchor = None;
     }
@@ -267,13 +266,16 @@ impl Motion {
     /// Moves the reference one cycle toward what the stick asks for.
     fn advance(&mut self, master: &Master, dt_s: f64) -> LimitHit {
         let l = self.limits;
-        let (lo, hi) = l.workspace_mm;
         let anchor = *self.anchor.get_or_insert(Anchor {
             reference_mm: self.reference_mm,
             deflection: master.deflection,
         });
         let mut hit = LimitHit::default();
         for d in 0..DOFS {
+            // The workspace, widened to a reference taken over outside it:
+            // the reference moves inward from there, never further out.
+            let here = self.reference_mm[d];
+            let (lo, hi) = (l.workspace_mm.0.min(here), l.workspace_mm.1.max(here));
             let position_error = (self.mode == Mode::Position).then(|| {
                 let offset = (master.deflection[d] - anchor.deflection[d]) * l.position_range_mm;
                 let target = anchor.reference_mm[d] + offset;
@@ -465,6 +467,30 @@ mod tests {
         let steps = run(&mut m, 0.0, 200, |t| master(1.0, true, false, t));
         assert!(steps.last().unwrap().limited.speed);
         assert!(steps.iter().all(|s| s.rate_mm_per_s[0] <= 20.0));
+    }
+
+    #[test]
+    fn a_reference_taken_over_outside_the_workspace_stays_and_moves_only_inward() {
+        // The generator's straight tip, 0 mm, below the workspace's 1 mm.
+        let mut m = enabled(Mode::Rate);
+        m.rebase([0.0, 12.0]);
+        let still = run(&mut m, 0.0, 10, |t| master(0.0, true, false, t));
+        assert_eq!(
+            still.last().unwrap().reference_mm,
+            [0.0, 12.0],
+            "no jump in"
+        );
+        let out = run(&mut m, 0.01, 100, |t| master(-1.0, true, false, t));
+        assert_eq!(out.last().unwrap().reference_mm[0], 0.0, "not further out");
+        assert!(out.last().unwrap().limited.workspace);
+        let inward = run(&mut m, 0.11, 1000, |t| master(1.0, true, false, t));
+        let x = inward.last().unwrap().reference_mm[0];
+        assert!((1.0..=11.0).contains(&x), "moved in: {x}");
+        let back = run(&mut m, 1.11, 2000, |t| master(-1.0, true, false, t));
+        assert!(
+            back.iter().all(|s| s.reference_mm[0] >= 1.0),
+            "and stays in"
+        );
     }
 
     #[test]
