@@ -199,7 +199,7 @@ fn one_run(
         until_s: duration_s,
         unplug,
     })?;
-    let (log, timeouts) = record(runs, teleop, duration_s)?;
+    let (mut log, timeouts) = record(runs, teleop, duration_s)?;
     let played = Instant::now() + Duration::from_secs(2);
     let outcome = loop {
         match master.finished() {

@@ -12,6 +12,7 @@ use control::Scheme;
 use eval::metrics::{metrics, Metrics};
 use eval::pace::{self, Pace};
 use eval::run::Trace;
+use eval::session::SessionLog;
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -38,11 +39,13 @@ struct Gathered {
     states: Vec<(u64, u8)>,
     /// Messages of the read topics whose JSON did not parse, per topic.
     unreadable: BTreeMap<String, u64>,
+    /// What teleoperated sessions are scored from.
+    session: SessionLog,
 }
 
 impl Gathered {
     fn add(&mut self, topic: &str, json: &[u8]) {
-        use msgs::service::{CONTROLLER_STATUS, MOTOR_STATE, REFERENCE, TRUTH};
+        use msgs::service::{CONTROLLER_STATUS, MOTOR_STATE, REFERENCE, TELEOP_STATE, TRUTH};
         let ok = if topic == TRUTH.name {
             serde_json::from_slice::<msgs::Truth>(json)
                 .map(|t| self.truth(t))
@@ -57,7 +60,14 @@ impl Gathered {
                 .is_ok()
         } else if topic == MOTOR_STATE.name {
             serde_json::from_slice::<msgs::MotorState>(json)
-                .map(|s| self.states.push((s.header.sample_time_ns, s.board_flags)))
+                .map(|s| {
+                    self.states.push((s.header.sample_time_ns, s.board_flags));
+                    self.session.motor(&s);
+                })
+                .is_ok()
+        } else if topic == TELEOP_STATE.name {
+            serde_json::from_slice::<msgs::TeleopState>(json)
+                .map(|s| self.session.teleop(&s))
                 .is_ok()
         } else {
             true
@@ -68,6 +78,7 @@ impl Gathered {
     }
 
     fn truth(&mut self, t: msgs::Truth) {
+        self.session.truth(&t);
         if t.run_epoch_ns == 0 {
             return;
         }
@@ -79,6 +90,7 @@ impl Gathered {
     }
 
     fn reference(&mut self, r: msgs::Reference) {
+        self.session.reference(&r);
         if r.run_epoch_ns == 0 {
             return;
         }
@@ -236,12 +248,15 @@ pub fn report(
         anyhow::bail!("{}: no run's truth/state in the log", names(logs));
     }
     print!("{}", runs_text(&runs, duration_s));
+    let sessions = teleop_sessions(&mut gathered.session);
+    print!("{}", sessions_text(&sessions));
     if let Some(p) = json {
         let value = serde_json::json!({
             "logs": files,
             "duration_s": duration_s,
             "scenario": scenario,
             "runs": runs,
+            "teleop_sessions": sessions,
         });
         write_json(p, &value)?;
     }
@@ -251,6 +266,67 @@ pub fn report(
         }
     }
     Ok(())
+}
+
+/// A stretch the operator led the reference, scored.
+#[derive(Debug, Clone, Serialize)]
+pub struct TeleopSession {
+    pub session: usize,
+    pub from_ns: u64,
+    pub duration_s: f64,
+    pub truth_samples: usize,
+    /// Against the reference the system published; `None` without truth.
+    pub rms_mm: Option<f64>,
+    pub holds: Vec<eval::session::HoldScore>,
+    pub states: Vec<eval::session::StateChange>,
+    /// Input event to command frame written, ns.
+    pub input_to_wire: Option<crate::bench::summary::Summary>,
+}
+
+/// Each stretch `teleop/state` says teleop led the system's reference.
+fn teleop_sessions(log: &mut SessionLog) -> Vec<TeleopSession> {
+    log.leading_spans()
+        .into_iter()
+        .enumerate()
+        .map(|(k, (from_ns, to_ns))| {
+            let duration_s = (to_ns - from_ns) as f64 * 1e-9;
+            let s = log.score(from_ns, duration_s);
+            TeleopSession {
+                session: k + 1,
+                from_ns,
+                duration_s,
+                truth_samples: s.trace.time_s.len(),
+                rms_mm: (!s.trace.time_s.is_empty()).then(|| metrics(&s.trace, &[]).mse_mm2.sqrt()),
+                holds: s.holds,
+                states: s.states,
+                input_to_wire: crate::bench::summary::Summary::of(s.input_to_wire_ns),
+            }
+        })
+        .collect()
+}
+
+fn sessions_text(sessions: &[TeleopSession]) -> String {
+    let mut out = String::new();
+    for s in sessions {
+        let rms = s
+            .rms_mm
+            .map_or("no truth logged".into(), |r| format!("RMS {r:.3} mm"));
+        let drift = s.holds.iter().map(|h| h.drift_mm).fold(0.0, f64::max);
+        let wire = s.input_to_wire.map_or(String::new(), |w| {
+            format!(
+                "; input to wire p50 {:.2} ms, p99 {:.2} ms",
+                w.p50_ns as f64 * 1e-6,
+                w.p99_ns as f64 * 1e-6
+            )
+        });
+        out.push_str(&format!(
+            "teleop session {} ({:.1} s): {rms}; {} holds, the largest drift {drift:.3} mm{wire}\n",
+            s.session,
+            s.duration_s,
+            s.holds.len()
+        ));
+    }
+    out
 }
 
 /// Reads `log` into `g`; returns whether it ended cleanly. Says what it

@@ -27,7 +27,8 @@ fn an_operator_drives_the_tip_through_holds_and_an_unplug_with_the_mixed_scheme(
             .args(["--scheme", "mixed", "--duration", "30"])
             // At 5 s the stick is held over at 0.6: mid-move.
             .args(["--unplug-at", "5", "--unplug-for", "1"])
-            .args(["--json", &json.to_string_lossy()]),
+            .args(["--json", &json.to_string_lossy()])
+            .args(["--log", &dir.join("operator.mcap").to_string_lossy()]),
     );
     eprintln!("{}", String::from_utf8_lossy(&out.stdout));
     let report: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
@@ -80,4 +81,34 @@ fn an_operator_drives_the_tip_through_holds_and_an_unplug_with_the_mixed_scheme(
     let wire = &teleop["input_to_wire"];
     assert!(wire["samples"].as_u64().unwrap() > 2_000, "{wire}");
     assert!(wire["p99_us"].as_f64().unwrap() > 0.0, "{wire}");
+    // `capstan report` finds the session in the log and scores it as the
+    // experiment did: it spans the run (from the lease, before time 0, to
+    // the disable after it), so it has the same holds and near the RMS.
+    let scored = dir.join("report.json");
+    testkit::succeed(Command::new(CAPSTAN).args([
+        "report",
+        &dir.join("operator.mcap").to_string_lossy(),
+        "--json",
+        &scored.to_string_lossy(),
+    ]));
+    let scored: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&scored).unwrap()).unwrap();
+    let sessions = scored["teleop_sessions"].as_array().unwrap();
+    assert_eq!(sessions.len(), 1, "{sessions:?}");
+    let s = &sessions[0];
+    let duration_s = s["duration_s"].as_f64().unwrap();
+    assert!((30.0..35.0).contains(&duration_s), "{duration_s} s");
+    let reported: Vec<&str> = s["holds"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|h| h["kind"].as_str().unwrap())
+        .collect();
+    assert_eq!(reported, kinds, "the report's holds");
+    let report_rms = s["rms_mm"].as_f64().unwrap();
+    assert!(
+        (report_rms - rms_mm).abs() < 0.5 * rms_mm + 0.01,
+        "report {report_rms} mm, experiment {rms_mm} mm"
+    );
+    assert!(s["input_to_wire"]["samples"].as_u64().unwrap() > 2_000);
 }

@@ -13,7 +13,8 @@ use teleop::{Hold, OperatingState};
 pub struct SessionLog {
     truth: Vec<msgs::Truth>,
     references: Vec<(u64, [f64; 2])>,
-    teleop: Vec<(u64, u8, u8)>,
+    /// `teleop/state`: sent, state, hold, leading.
+    teleop: Vec<(u64, u8, u8, bool)>,
     /// Per operator input: its arrival and the time to the first frame
     /// written that followed it, ns.
     wire: Vec<(u64, u32)>,
@@ -69,7 +70,8 @@ impl SessionLog {
     }
 
     pub fn teleop(&mut self, s: &msgs::TeleopState) {
-        self.teleop.push((s.header.sample_time_ns, s.state, s.hold));
+        self.teleop
+            .push((s.header.sample_time_ns, s.state, s.hold, s.leading == 1));
     }
 
     /// A `motor/state`: the input it last timed, once per input.
@@ -80,13 +82,35 @@ impl SessionLog {
         }
     }
 
-    /// The session from CLOCK_MONOTONIC `epoch_ns` to `duration_s` after.
-    pub fn score(mut self, epoch_ns: u64, duration_s: f64) -> Session {
-        let time_s = |ns: u64| node_time_s(epoch_ns, ns);
-        let within = |ns: u64| (0.0..duration_s).contains(&time_s(ns));
+    /// The stretches teleop led the system's reference, as CLOCK_MONOTONIC
+    /// ns from its first `teleop/state` saying so to its last.
+    pub fn leading_spans(&mut self) -> Vec<(u64, u64)> {
+        self.sort();
+        let mut spans: Vec<(u64, u64)> = vec![];
+        let mut open: Option<(u64, u64)> = None;
+        for &(t, _, _, leading) in &self.teleop {
+            match (leading, open.as_mut()) {
+                (true, Some(span)) => span.1 = t,
+                (true, None) => open = Some((t, t)),
+                (false, Some(_)) => spans.extend(open.take()),
+                (false, None) => {}
+            }
+        }
+        spans.extend(open);
+        spans
+    }
+
+    fn sort(&mut self) {
         self.truth.sort_by_key(|t| t.header.sample_time_ns);
         self.references.sort_by_key(|r| r.0);
         self.teleop.sort_by_key(|s| s.0);
+    }
+
+    /// The session from CLOCK_MONOTONIC `epoch_ns` to `duration_s` after.
+    pub fn score(&mut self, epoch_ns: u64, duration_s: f64) -> Session {
+        let time_s = |ns: u64| node_time_s(epoch_ns, ns);
+        let within = |ns: u64| (0.0..duration_s).contains(&time_s(ns));
+        self.sort();
         let mut trace = Trace::default();
         let mut holds = Holds::default();
         let mut states = StateTrack::default();
@@ -100,7 +124,7 @@ impl SessionLog {
             let Some(chi_ref_m) = reference_at(&self.references, at_ns) else {
                 continue;
             };
-            while let Some(&(sent_ns, state, hold)) = teleop.next_if(|s| s.0 <= at_ns) {
+            while let Some(&(sent_ns, state, hold, _)) = teleop.next_if(|s| s.0 <= at_ns) {
                 states.take(time_s(sent_ns).max(0.0), state, hold);
             }
             let now_s = time_s(at_ns);
@@ -252,6 +276,24 @@ mod tests {
         let states: Vec<_> = s.states.iter().map(|c| c.state).collect();
         assert_eq!(states, ["ENABLED", "FAULT"]);
         assert_eq!(s.unknown_codes, 0);
+    }
+
+    #[test]
+    fn the_stretches_teleop_led_are_found() {
+        let mut log = SessionLog::default();
+        for (k, leading) in [0, 1, 1, 1, 0, 0, 1, 1].into_iter().enumerate() {
+            let mut s = teleop(EPOCH + k as u64 * MS, OperatingState::Enabled, None);
+            s.leading = leading;
+            log.teleop(&s);
+        }
+        let spans = log.leading_spans();
+        assert_eq!(
+            spans,
+            [
+                (EPOCH + MS, EPOCH + 3 * MS),
+                (EPOCH + 6 * MS, EPOCH + 7 * MS)
+            ]
+        );
     }
 
     #[test]
