@@ -238,6 +238,7 @@ fn the_readme_s_result_tables_are_those_of_docs_results_md() {
     for (readme, results) in [
         ("### The paper's experiment", "## The paper's experiment"),
         ("### The full study", "Mean MSE per cell"),
+        ("### Teleoperation", "| scheme | RMS (mm) | holds"),
     ] {
         assert_eq!(
             table_text(README, readme),
