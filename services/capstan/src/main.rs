@@ -4,6 +4,7 @@ mod bench;
 mod calibrate;
 mod fault;
 mod inspect;
+mod keys;
 mod live;
 mod master;
 mod offline;
@@ -124,8 +125,27 @@ enum Command {
     /// Teleoperation's state: enable it (the tip follows the master device
     /// while its deadman is held), disable it, or read it.
     Teleop {
-        #[arg(value_enum)]
-        action: teleop::Action,
+        #[arg(value_enum, required_unless_present_any = ["keys", "play"])]
+        action: Option<teleop::Action>,
+        /// Be the master device from this terminal: arrows, space for the
+        /// deadman, c clutch, m mode, q quits.
+        #[arg(long, conflicts_with_all = ["action", "play"])]
+        keys: bool,
+        /// Be the simulated master device, playing this operator trace.
+        #[arg(long, conflicts_with = "action")]
+        play: Option<PathBuf>,
+        /// With --play: from the start again at its end, until stopped.
+        #[arg(long, requires = "play")]
+        repeat: bool,
+        /// The FIFO the teleop process reads as its device [default: the
+        /// one `capstan up` makes for the domain, else the deployed
+        /// system's, /run/capstan/master.fifo].
+        #[arg(long)]
+        device: Option<PathBuf>,
+        /// With --keys: the teleop process's mapping (default: the
+        /// generic gamepad's, as the process's).
+        #[arg(long)]
+        mapping: Option<PathBuf>,
         #[command(flatten)]
         target: target::Target,
     },
@@ -313,7 +333,36 @@ fn main() -> Result<()> {
             instance,
             target,
         } => live::switch(scheme, instance.as_deref(), &target.domain()?),
-        Command::Teleop { action, target } => teleop::command(action, &target.domain()?),
+        Command::Teleop {
+            action,
+            keys,
+            play,
+            repeat,
+            device,
+            mapping,
+            target,
+        } => {
+            let domain = target.domain()?;
+            match (action, play) {
+                (Some(action), _) => teleop::command(action, &domain),
+                (None, Some(trace)) => {
+                    let trace: &std::path::Path = &trace;
+                    let device = teleop::master_device(device, &domain)?;
+                    let plan = operator::OperatorPlan {
+                        trace: Some(trace),
+                        duration_s: None,
+                        unplug: None,
+                    };
+                    let (replay, _) = operator::load_replay(&plan)?;
+                    master::play_forever(&device, replay, repeat)
+                }
+                (None, None) => {
+                    debug_assert!(keys);
+                    let device = teleop::master_device(device, &domain)?;
+                    keys::run(&device, &::teleop::Mapping::load(mapping.as_deref())?)
+                }
+            }
+        }
         Command::Report {
             logs,
             scenario,

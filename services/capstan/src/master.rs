@@ -129,10 +129,35 @@ fn play_run(fifo: &Path, mut device: File, replay: &mut Replay, play: Play) -> R
     Ok(device)
 }
 
+/// `capstan teleop --play TRACE`: the simulated master device as a
+/// process of its own (the sim deployment's), playing the trace from a
+/// second after the device opens, again and again with `repeat`. A teleop
+/// process that restarts is a reader gone: the device is opened again.
+pub fn play_forever(fifo: &Path, mut replay: Replay, repeat: bool) -> Result<()> {
+    loop {
+        let mut device = open(fifo)?;
+        device.write_all(&replay.opening_at(0.0))?;
+        eprintln!("playing to {}", fifo.display());
+        loop {
+            replay.rewind();
+            let start = Instant::now() + Duration::from_secs(1);
+            match replay::play(&mut device, &mut replay, start, f64::INFINITY) {
+                Ok(_) if repeat => continue,
+                Ok(_) => return Ok(()),
+                Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => {
+                    eprintln!("{}: the reader went away; opening it again", fifo.display());
+                    break;
+                }
+                Err(e) => return Err(e).context(format!("writing to {}", fifo.display())),
+            }
+        }
+    }
+}
+
 /// Opens the FIFO for writing once its reader has: a FIFO opened without
 /// a reader would block, so it is opened without blocking, retried, and
 /// then set to block, as a device's writes do.
-fn open(fifo: &Path) -> Result<File> {
+pub(crate) fn open(fifo: &Path) -> Result<File> {
     let deadline = Instant::now() + OPEN_WITHIN;
     loop {
         match std::fs::OpenOptions::new()

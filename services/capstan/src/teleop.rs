@@ -2,7 +2,31 @@
 //! teleop process, answered with the CRTK state after them.
 
 use anyhow::{bail, Context, Result};
+use std::path::PathBuf;
 use std::time::{Duration, Instant};
+
+/// The deployed system's master device FIFO (the sim profile makes it).
+const DEPLOYED_DEVICE: &str = "/run/capstan/master.fifo";
+
+/// The FIFO a teleop process reads: `given`, else the one `capstan up`
+/// made for `domain`, else the deployed one.
+pub fn master_device(given: Option<PathBuf>, domain: &node::Domain) -> Result<PathBuf> {
+    if let Some(path) = given {
+        return Ok(path);
+    }
+    use std::os::unix::fs::FileTypeExt;
+    let up = crate::system::run_dir(domain.name()).join("master.fifo");
+    let candidates = [up, PathBuf::from(DEPLOYED_DEVICE)];
+    let fifo = |p: &&PathBuf| std::fs::metadata(p).is_ok_and(|m| m.file_type().is_fifo());
+    match candidates.iter().find(fifo) {
+        Some(p) => Ok(p.clone()),
+        None => bail!(
+            "no master device FIFO at {} or {}: start the system (capstan up) or give --device",
+            candidates[0].display(),
+            candidates[1].display()
+        ),
+    }
+}
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
 pub enum Action {

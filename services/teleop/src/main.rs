@@ -44,14 +44,7 @@ enum ModeArg {
 fn main() -> Result<()> {
     node::init_tracing();
     let args = Args::parse();
-    let mapping = match &args.mapping {
-        Some(path) => {
-            let text = std::fs::read_to_string(path)
-                .with_context(|| format!("reading the mapping {}", path.display()))?;
-            teleop::Mapping::from_toml(&text).with_context(|| path.display().to_string())?
-        }
-        None => teleop::Mapping::generic_gamepad(),
-    };
+    let mapping = teleop::Mapping::load(args.mapping.as_deref())?;
     let scenario = setup::Scenario::load(args.scenario.as_deref())?;
     let r = &scenario.reference;
     let limits = teleop::Limits::for_workspace(r.min_mm, r.max_mm);

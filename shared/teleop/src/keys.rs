@@ -1,7 +1,8 @@
 //! Keyboard teleoperation in a terminal (`capstan teleop --keys`), for a
 //! developer with no device: key bytes from a raw-mode terminal become the
-//! `js_event`s of [`crate::Mapping::keyboard`], so the keyboard runs through the
-//! same master and motion as a stick.
+//! `js_event`s a device of the teleop process's mapping would send (the
+//! arrows its axes, space its deadman, `c` its clutch, `m` its mode), so
+//! the keyboard runs through the same master and motion as a stick.
 //!
 //! A terminal reports presses, never releases, and repeats only the last
 //! key held. So an arrow deflects its axis until [`ARROW_HOLD_S`] after its
@@ -10,7 +11,7 @@
 //! A deadman engaged with no key for [`DEADMAN_IDLE_S`] releases itself,
 //! so a developer who walks away leaves the tip held.
 
-use crate::{JsEvent, JsKind};
+use crate::{JsEvent, JsKind, Mapping};
 
 /// An arrow deflects its axis this long after its last press or repeat:
 /// longer than a terminal's repeat interval (about 33 ms), shorter than its
@@ -35,8 +36,12 @@ enum Key {
     Other,
 }
 
-#[derive(Debug, Default)]
+#[derive(Debug)]
 pub struct Keyboard {
+    /// The device the keys stand in for: its axes (x, y) with their
+    /// inversion, and its deadman, clutch and mode buttons.
+    axes: [(u8, bool); 2],
+    buttons: Buttons,
     escape: Vec<u8>,
     deadman: bool,
     clutch: bool,
@@ -45,7 +50,58 @@ pub struct Keyboard {
     last_key_s: f64,
 }
 
+#[derive(Debug, Clone, Copy)]
+struct Buttons {
+    deadman: u8,
+    clutch: u8,
+    mode: Option<u8>,
+}
+
+impl Default for Keyboard {
+    /// As [`Mapping::keyboard`]'s device.
+    fn default() -> Self {
+        Self::new(&Mapping::keyboard())
+    }
+}
+
 impl Keyboard {
+    /// Keys that send what a device read through `mapping` sends.
+    pub fn new(mapping: &Mapping) -> Self {
+        Self {
+            axes: [mapping.x, mapping.y].map(|a| (a.axis, a.invert)),
+            buttons: Buttons {
+                deadman: mapping.deadman_button,
+                clutch: mapping.clutch_button,
+                mode: mapping.mode_button,
+            },
+            escape: vec![],
+            deadman: false,
+            clutch: false,
+            arrows: [None; 2],
+            last_key_s: 0.0,
+        }
+    }
+
+    /// What a device reports on open: the axes centred, the buttons up.
+    pub fn opening(&self) -> Vec<JsEvent> {
+        let b = self.buttons;
+        let axes = self.axes.map(|(number, _)| axis_event(0.0, number, 0));
+        let buttons = [Some(b.deadman), Some(b.clutch), b.mode]
+            .into_iter()
+            .flatten()
+            .map(|n| button_event(0.0, n, false));
+        axes.into_iter()
+            .chain(buttons)
+            .map(|e| JsEvent { init: true, ..e })
+            .collect()
+    }
+
+    /// The event of `dof`'s axis at `value` (before the device's inversion).
+    fn axis(&self, now_s: f64, dof: u8, value: i16) -> JsEvent {
+        let (number, invert) = self.axes[usize::from(dof)];
+        axis_event(now_s, number, if invert { -value } else { value })
+    }
+
     /// Takes the bytes the terminal sent at `now_s`; calls `event` with the
     /// events they make (in the keyboard mapping's numbers).
     pub fn push(&mut self, bytes: &[u8], now_s: f64, mut event: impl FnMut(JsEvent)) {
@@ -57,19 +113,21 @@ impl Keyboard {
                     // Each repeat is an event, as a held stick's noise is,
                     // so a held key never reads as stale input.
                     self.arrows[usize::from(axis)] = Some((sign, now_s + ARROW_HOLD_S));
-                    event(axis_event(now_s, axis, sign * FULL));
+                    event(self.axis(now_s, axis, sign * FULL));
                 }
                 Key::Deadman => {
                     self.deadman = !self.deadman;
-                    event(button_event(now_s, BUTTON_DEADMAN, self.deadman));
+                    event(button_event(now_s, self.buttons.deadman, self.deadman));
                 }
                 Key::Clutch => {
                     self.clutch = !self.clutch;
-                    event(button_event(now_s, BUTTON_CLUTCH, self.clutch));
+                    event(button_event(now_s, self.buttons.clutch, self.clutch));
                 }
                 Key::Mode => {
-                    event(button_event(now_s, BUTTON_MODE, true));
-                    event(button_event(now_s, BUTTON_MODE, false));
+                    if let Some(mode) = self.buttons.mode {
+                        event(button_event(now_s, mode, true));
+                        event(button_event(now_s, mode, false));
+                    }
                 }
                 Key::Other => self.release_deadman(now_s, &mut event),
             }
@@ -83,7 +141,7 @@ impl Keyboard {
             if let Some((_, until_s)) = self.arrows[usize::from(axis)] {
                 if now_s >= until_s {
                     self.arrows[usize::from(axis)] = None;
-                    event(axis_event(now_s, axis, 0));
+                    event(self.axis(now_s, axis, 0));
                 }
             }
         }
@@ -95,7 +153,7 @@ impl Keyboard {
     fn release_deadman(&mut self, now_s: f64, event: &mut impl FnMut(JsEvent)) {
         if self.deadman {
             self.deadman = false;
-            event(button_event(now_s, BUTTON_DEADMAN, false));
+            event(button_event(now_s, self.buttons.deadman, false));
         }
     }
 
@@ -130,10 +188,6 @@ impl Keyboard {
         })
     }
 }
-
-const BUTTON_DEADMAN: u8 = 0;
-const BUTTON_CLUTCH: u8 = 1;
-const BUTTON_MODE: u8 = 2;
 
 fn axis_event(now_s: f64, number: u8, value: i16) -> JsEvent {
     JsEvent {
@@ -171,13 +225,19 @@ mod tests {
     }
 
     #[test]
-    fn the_numbers_are_the_keyboard_mappings() {
-        let m = mapping();
-        assert_eq!(
-            (m.deadman_button, m.clutch_button, m.mode_button),
-            (BUTTON_DEADMAN, BUTTON_CLUTCH, Some(BUTTON_MODE))
-        );
-        assert_eq!((m.x.axis, m.y.axis), (0, 1));
+    fn the_keys_send_what_a_gamepad_sends_for_its_mapping() {
+        let pad = Mapping::generic_gamepad();
+        let (mut k, mut m) = (Keyboard::new(&pad), Master::default());
+        let mut events = vec![];
+        k.push(b" \x1b[A", 0.0, |e| events.push(e));
+        for e in k.opening().into_iter().chain(events) {
+            m.apply(e, &pad, 0.0);
+        }
+        assert!(m.deadman, "its deadman button");
+        assert_eq!(m.deflection[1], 1.0, "up, through the pad's inverted y");
+        let init = k.opening();
+        assert!(init.iter().all(|e| e.init && e.value == 0));
+        assert_eq!(init.len(), 2 + 3, "two axes, three buttons");
     }
 
     #[test]

@@ -21,7 +21,7 @@ pub mod state;
 pub mod trace;
 
 pub use js_event::{JsDecoder, JsEvent, JsKind};
-pub use mapping::{AxisMap, Mapping, MappingError};
+pub use mapping::{AxisMap, Mapping, MappingError, MappingFileError};
 pub use master::Master;
 pub use motion::{Hold, Limits, Mode, Motion, Step};
 pub use state::{Command, OperatingState, Refused};

@@ -34,6 +34,15 @@ pub struct Mapping {
     pub mode_button: Option<u8>,
 }
 
+/// A mapping file that could not be read, or is wrong.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum MappingFileError {
+    #[error("reading the teleop mapping {file}: {reason}")]
+    Read { file: String, reason: String },
+    #[error("{file}: {error}")]
+    Invalid { file: String, error: MappingError },
+}
+
 /// What is wrong with a mapping file, by field.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum MappingError {
@@ -92,6 +101,19 @@ impl Mapping {
             clutch_button: 1,
             mode_button: Some(2),
         }
+    }
+
+    /// The mapping file at `path`, or the generic gamepad's without one.
+    pub fn load(path: Option<&std::path::Path>) -> Result<Self, MappingFileError> {
+        let Some(path) = path else {
+            return Ok(Self::generic_gamepad());
+        };
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|e| MappingFileError::Read {
+            file: file.clone(),
+            reason: e.to_string(),
+        })?;
+        Self::from_toml(&text).map_err(|error| MappingFileError::Invalid { file, error })
     }
 
     pub fn from_toml(text: &str) -> Result<Self, MappingError> {
