@@ -120,6 +120,11 @@ for u in "$here/systemd/$profile"/*.service; do
 done
 echo "$profile" > "$etc/profile"
 
+# The operator trace the sim profile's simulated master plays, and the
+# shipped device mappings.
+install -d -m 0755 "$root/usr/share/capstan/teleop"
+install -m 0644 "$here"/../data/teleop/* "$root/usr/share/capstan/teleop/"
+
 install -m 0644 "$here/udev/60-capstan.rules" "$root/usr/lib/udev/rules.d/"
 install -m 0644 "$here/../README.md" "$root/usr/share/doc/capstan/README.md"
 

@@ -30,7 +30,7 @@ elif [ -e "$units/capstan.target" ]; then
 fi
 rm -f "$units/capstan.target" "$units"/capstan-*.service
 rm -rf "$units/capstan-.service.d" "$units"/capstan-*.service.d
-rm -rf "$root/usr/lib/capstan" "$root/usr/share/doc/capstan"
+rm -rf "$root/usr/lib/capstan" "$root/usr/share/doc/capstan" "$root/usr/share/capstan"
 rm -f "$root/usr/bin/capstan" "$root/usr/lib/udev/rules.d/60-capstan.rules"
 if [ "$purge" -eq 1 ]; then
   rm -rf "$root/etc/capstan" "$root/var/log/capstan"

@@ -134,14 +134,19 @@ fn play_run(fifo: &Path, mut device: File, replay: &mut Replay, play: Play) -> R
 /// second after the device opens, again and again with `repeat`. A teleop
 /// process that restarts is a reader gone: the device is opened again.
 pub fn play_forever(fifo: &Path, mut replay: Replay, repeat: bool) -> Result<()> {
+    // Under systemd: READY once the device is open, the watchdog fed by
+    // each event written (the trace sends one every 10 ms or so).
+    let mut watchdog = node::Watchdog::from_env();
     loop {
         let mut device = open(fifo)?;
         device.write_all(&replay.opening_at(0.0))?;
+        node::systemd::notify_ready();
         eprintln!("playing to {}", fifo.display());
         loop {
             replay.rewind();
             let start = Instant::now() + Duration::from_secs(1);
-            match replay::play(&mut device, &mut replay, start, f64::INFINITY) {
+            let fed = || watchdog.tick();
+            match replay::play_with(&mut device, &mut replay, start, f64::INFINITY, fed) {
                 Ok(_) if repeat => continue,
                 Ok(_) => return Ok(()),
                 Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => {

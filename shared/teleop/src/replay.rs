@@ -70,7 +70,7 @@ impl Replay {
     }
 }
 
-/// Writes `replay`'s events from trace time `from_s` until `until_s`, each
+/// Writes `replay`'s events from where it stands until `until_s`, each
 /// at `start` plus its time, and returns the bytes written. A write error
 /// (the reader went away) ends it.
 pub fn play(
@@ -79,16 +79,28 @@ pub fn play(
     start: Instant,
     until_s: f64,
 ) -> std::io::Result<usize> {
-    let (mut bytes, mut written) = (Vec::new(), 0);
+    play_with(device, replay, start, until_s, || {})
+}
+
+/// [`play`], calling `written` after each write (a service's watchdog).
+pub fn play_with(
+    device: &mut impl Write,
+    replay: &mut Replay,
+    start: Instant,
+    until_s: f64,
+    mut written: impl FnMut(),
+) -> std::io::Result<usize> {
+    let (mut bytes, mut total) = (Vec::new(), 0);
     while let Some(at_s) = replay.next_at_s().filter(|&t| t < until_s) {
         let due = start + Duration::from_secs_f64(at_s.max(0.0));
         std::thread::sleep(due.saturating_duration_since(Instant::now()));
         bytes.clear();
         replay.due(at_s, &mut bytes);
         device.write_all(&bytes)?;
-        written += bytes.len();
+        total += bytes.len();
+        written();
     }
-    Ok(written)
+    Ok(total)
 }
 
 #[cfg(test)]

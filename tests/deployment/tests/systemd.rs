@@ -1,7 +1,8 @@
 //! Capstan deployed under real systemd (the sim profile) in a booted
 //! Debian container: the target comes up with every unit active, the units
 //! verify clean, their security exposure is printed and bounded, the paper's
-//! experiment runs on the deployed services and tracks, each service
+//! experiment runs on the deployed services and tracks, the simulated
+//! master device drives the tip through teleop once enabled, each service
 //! killed (SIGKILL) or hung (SIGSTOP, caught by the watchdog) is restarted
 //! by systemd with the system tracking again, motor-io holds within 20 ms
 //! of the controller's last command; then faults injected into the running
@@ -86,6 +87,7 @@ fn deployed_under_systemd_it_comes_up_tracks_and_survives_every_service_failing(
     // As an operator would, let the freshly booted system settle first.
     std::thread::sleep(Duration::from_secs(5));
     assert_tracks(&c, "deployed");
+    drives_through_teleop(&c);
 
     let mut silenced = survives_every_service_killed(&c);
     silenced.push(survives_a_hung_controller(&c));
@@ -102,6 +104,7 @@ fn deployed_under_systemd_it_comes_up_tracks_and_survives_every_service_failing(
 fn units_verify_clean_and_are_confined(c: &Container) {
     let units: Vec<String> = std::iter::once("capstan.target".to_string())
         .chain(process_names().map(unit))
+        .chain(std::iter::once(unit(SIMULATED_MASTER)))
         .map(|u| format!("/usr/lib/systemd/system/{u}"))
         .collect();
     let mut verify = vec!["systemd-analyze", "verify"];
@@ -112,7 +115,7 @@ fn units_verify_clean_and_are_confined(c: &Container) {
         out.status.success() && complaints.trim().is_empty(),
         "systemd-analyze verify: {complaints}"
     );
-    for s in process_names() {
+    for s in process_names().chain(std::iter::once(SIMULATED_MASTER)) {
         let path = format!("/usr/lib/systemd/system/{}", unit(s));
         let out = c.exec(&[
             "systemd-analyze",
@@ -127,6 +130,67 @@ fn units_verify_clean_and_are_confined(c: &Container) {
         eprintln!("security exposure of {}: {exposure:.1}", unit(s));
         assert!(exposure <= 4.5, "{}: exposure {exposure}:\n{text}", unit(s));
     }
+}
+
+/// The sim profile's simulated master device (not a process of the graph:
+/// it stands in for the operator's hand).
+const SIMULATED_MASTER: &str = "master-sim";
+
+/// The newest `teleop/state`, as `capstan echo` prints it.
+fn teleop_state(c: &Container) -> serde_json::Value {
+    serde_json::from_str(&capstan(c, &["echo", "teleop/state", "--count", "1"])).unwrap()
+}
+
+/// The sim profile's simulated master plays the shipped trace into
+/// teleop's FIFO: teleop is DISABLED with its device open and moves
+/// nothing; enabled, it leads the system's reference, which the trace
+/// moves; disabled, it gives the reference back.
+fn drives_through_teleop(c: &Container) {
+    assert!(
+        active(c, SIMULATED_MASTER),
+        "the simulated master device runs"
+    );
+    let last = teleop_state;
+    c.wait_until(
+        "teleop DISABLED, its device open",
+        Duration::from_secs(30),
+        || last(c)["state"] == 0,
+    );
+    assert_eq!(capstan(c, &["teleop", "enable"]).trim(), "ENABLED");
+    c.wait_until(
+        "teleop leading the reference",
+        Duration::from_secs(10),
+        || last(c)["leading"] == 1,
+    );
+    // The system's reference for 15 s (at 1 kHz): any 15 s of the looped
+    // trace holds moves.
+    let reference: Vec<[f64; 2]> = capstan(c, &["echo", "reference", "--count", "15000"])
+        .lines()
+        .map(|l| {
+            let r: serde_json::Value = serde_json::from_str(l).unwrap();
+            [0, 1].map(|d| r["chi_ref_m"][d].as_f64().unwrap())
+        })
+        .collect();
+    let path_mm: f64 = reference
+        .windows(2)
+        .map(|w| (0..2).map(|d| (w[1][d] - w[0][d]).abs()).sum::<f64>() * 1e3)
+        .sum();
+    eprintln!("teleop moved the system's reference {path_mm:.2} mm in 15 s");
+    assert!(path_mm > 0.5, "the trace drove the reference {path_mm} mm");
+    let now = last(c);
+    assert!(
+        now["leading"] == 1 && now["state"] == 1,
+        "still leading: {now}"
+    );
+    assert_eq!(capstan(c, &["teleop", "disable"]).trim(), "DISABLED");
+    c.wait_until(
+        "teleop gave the reference back",
+        Duration::from_secs(10),
+        || last(c)["leading"] == 0,
+    );
+    // The generated reference fades back in over 1.5 s before the next
+    // experiment scores against it.
+    std::thread::sleep(Duration::from_secs(2));
 }
 
 /// SIGKILL each service in turn: systemd restarts it and the system tracks
