@@ -7,7 +7,6 @@ use std::io::{Read, Write};
 use std::ops::ControlFlow;
 use std::os::fd::AsRawFd;
 use std::os::unix::net::UnixStream;
-use std::path::PathBuf;
 use std::sync::mpsc::{sync_channel, Receiver, SyncSender, TrySendError};
 use std::time::Duration;
 
@@ -59,9 +58,13 @@ impl node::shell::Wake for Ready {
     }
 }
 
-/// Starts reading the joystick device (or FIFO) at `path`; the loop
-/// takes the news from the channel, woken by [`Ready`].
-pub fn spawn(path: PathBuf) -> std::io::Result<(Receiver<DeviceNews>, Ready)> {
+/// Starts reading `device` (a joystick device or FIFO by its path, or an
+/// evdev device), named `name` in the log; the loop takes the news from
+/// the channel, woken by [`Ready`].
+pub fn spawn<O>(mut device: O, name: String) -> std::io::Result<(Receiver<DeviceNews>, Ready)>
+where
+    O: teleop::device::Open + Send + 'static,
+{
     let (tx, rx) = sync_channel(QUEUE);
     let (wake, ready) = UnixStream::pair()?;
     wake.set_nonblocking(true)?;
@@ -70,11 +73,10 @@ pub fn spawn(path: PathBuf) -> std::io::Result<(Receiver<DeviceNews>, Ready)> {
     std::thread::Builder::new()
         .name("master-device".into())
         .spawn(move || {
-            let mut device = path.clone();
             let mut dropped = 0u64;
             teleop::device::pump(&mut device, RETRY, std::thread::sleep, |link| match link {
                 teleop::device::Link::Opened => {
-                    tracing::info!(device = %path.display(), "opened");
+                    tracing::info!(device = %name, "opened");
                     deliver(&tx, DeviceNews::Opened, &mut dropped)
                 }
                 teleop::device::Link::Bytes(b) => {
@@ -92,7 +94,7 @@ pub fn spawn(path: PathBuf) -> std::io::Result<(Receiver<DeviceNews>, Ready)> {
                     ControlFlow::Continue(())
                 }
                 teleop::device::Link::Lost(e) => {
-                    tracing::warn!(device = %path.display(), "lost: {e}");
+                    tracing::warn!(device = %name, "lost: {e}");
                     deliver(&tx, DeviceNews::Lost, &mut dropped)
                 }
             });

@@ -10,6 +10,7 @@ use clap::Parser;
 
 mod core;
 mod device;
+mod evdev_device;
 mod ports;
 
 /// The loop's period: the controller's.
@@ -24,6 +25,10 @@ struct Args {
     /// master device writes to.
     #[arg(long, default_value = "/dev/input/js0")]
     device: std::path::PathBuf,
+    /// Read an evdev gamepad (`/dev/input/eventN`) instead, its axes and
+    /// buttons numbered as joydev numbers them, so the same mapping serves.
+    #[arg(long, conflicts_with = "device")]
+    evdev: Option<std::path::PathBuf>,
     /// The device's mapping (TOML); default: a generic gamepad's.
     #[arg(long)]
     mapping: Option<std::path::PathBuf>,
@@ -54,12 +59,19 @@ fn main() -> Result<()> {
     };
     let node = node::open_node(&args.service.domain()?, "teleop")?;
     let instance_id = msgs::InstanceName::parse("teleop")?.id();
-    let news = device::spawn(args.device.clone()).context("starting the device's thread")?;
+    let news = match &args.evdev {
+        Some(path) => {
+            let name = format!("{} (evdev)", path.display());
+            device::spawn(evdev_device::EvdevPath(path.clone()), name)
+        }
+        None => device::spawn(args.device.clone(), args.device.display().to_string()),
+    }
+    .context("starting the device's thread")?;
     let mut process = node::Process::new(
         core::TeleopCore::new(mapping, limits, mode, instance_id),
         ports::Ports::open(&node, news)?,
     );
-    tracing::info!(device = %args.device.display(), "teleop ready: DISABLED");
+    tracing::info!("teleop ready: DISABLED");
     // The device's input is taken as it comes, not at the next period.
     process.run_woken(&node, PERIOD, |p| &p.device_ready);
     Ok(())
