@@ -90,7 +90,7 @@ impl Arbiter {
                     (o.instance_id, o.lease_epoch) == (h.instance_id, h.epoch)
                         && now_ns.saturating_sub(o.header.sample_time_ns) <= SILENT_AFTER_NS
                 });
-                match (fresh, self.last) {
+                let led = match (fresh, self.last) {
                     (Some(o), _) => Reference {
                         chi_ref_m: o.chi_ref_m,
                         chi_ref_rate_m_per_s: o.chi_ref_rate_m_per_s,
@@ -102,6 +102,10 @@ impl Arbiter {
                         ..with_header(last, generated)
                     },
                     (None, None) => *generated,
+                };
+                Reference {
+                    leader_id: h.instance_id,
+                    ..led
                 }
             }
             None => match self.handback {
@@ -154,6 +158,7 @@ mod tests {
             chi_ref_rate_m_per_s: [0.001, 0.001],
             run_epoch_ns: 1,
             input_ns: 0,
+            leader_id: 0,
         }
     }
 
@@ -189,6 +194,8 @@ mod tests {
         let chosen = a.choose(11 * MS, &generated(11 * MS, 3e-3), Some(&holder));
         assert_eq!(chosen.chi_ref_m, [4e-3; 2]);
         assert_eq!(chosen.input_ns, holder.input_ns, "its input can be timed");
+        assert_eq!(chosen.leader_id, 7, "and says whose it is");
+        assert_eq!(g.leader_id, 0, "the generator's is nobody's");
         // The holder asking again keeps its epoch.
         assert_eq!(a.request(7, 11 * MS, &g), grant);
         // Another asks and is granted: the first's samples no longer count.

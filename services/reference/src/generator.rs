@@ -105,6 +105,7 @@ impl node::Core for Generator {
             chi_ref_rate_m_per_s: r.map(|x| x.1),
             run_epoch_ns: self.epoch_ns,
             input_ns: 0,
+            leader_id: 0,
         };
     }
 }

@@ -18,6 +18,9 @@ const STATE_EVERY: u64 = 10;
 /// A lease request unanswered for this many cycles is sent again: one
 /// sent before the reference process saw this client is not delivered.
 const LEASE_RETRY_CYCLES: u32 = 100;
+/// Held, yet the system's reference named another leader this many cycles
+/// in a row: the lease is gone (the reference process restarted).
+const LEASE_LOST_CYCLES: u32 = 50;
 
 /// What the device's thread reports.
 #[derive(Debug, Clone, Copy)]
@@ -74,8 +77,14 @@ impl Default for Outputs {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Lease {
     None,
-    Asked { cycles: u32 },
-    Held { epoch: u64 },
+    Asked {
+        cycles: u32,
+    },
+    /// `foreign`: cycles in a row the system's reference named another.
+    Held {
+        epoch: u64,
+        foreign: u32,
+    },
 }
 
 pub struct TeleopCore {
@@ -190,6 +199,7 @@ impl TeleopCore {
                 tracing::info!(epoch = g.lease_epoch, "teleop leads the reference");
                 self.lease = Lease::Held {
                     epoch: g.lease_epoch,
+                    foreign: 0,
                 };
             }
             None => {
@@ -199,6 +209,25 @@ impl TeleopCore {
                     out.lease_request = Some(self.instance_id);
                 }
             }
+        }
+    }
+
+    /// Held while the system's reference stops naming this process: the
+    /// lease is gone (a restarted reference process knows no holder), so
+    /// teleoperation is DISABLED, to be enabled again, and follows the
+    /// system's reference from where it is.
+    fn watch_lease(&mut self, reference: Option<&msgs::Reference>) {
+        let Lease::Held { foreign, .. } = &mut self.lease else {
+            return;
+        };
+        match reference {
+            Some(r) if r.leader_id != self.instance_id => *foreign += 1,
+            _ => *foreign = 0,
+        }
+        if *foreign >= LEASE_LOST_CYCLES {
+            tracing::warn!("the reference lease is lost (did reference restart?): DISABLED");
+            self.lease = Lease::None;
+            let _ = self.motion.command(Command::Disable);
         }
     }
 
@@ -248,9 +277,10 @@ impl node::Core for TeleopCore {
             self.answer(command, out);
         }
         self.follow_grant(inputs.grant, out);
+        self.watch_lease(inputs.reference.as_ref());
         // A device lost while disabled, or a pause: the lease stays, so the
         // tip holds where this process left it.
-        let Lease::Held { epoch } = self.lease else {
+        let Lease::Held { epoch, .. } = self.lease else {
             if let Some(r) = inputs.reference {
                 self.motion.rebase(r.chi_ref_m.map(|x| x * 1e3));
             }

@@ -4,7 +4,8 @@
 //! lease, and the system's reference follows the stick only while the
 //! deadman is held, holds within a cycle when it is released, holds
 //! through an unplug (FAULT) and a replug (DISABLED, no jump), skips bytes
-//! that are no events, and fades back to the generator when disabled.
+//! that are no events, notices the lease lost when reference restarts, and
+//! fades back to the generator when disabled.
 
 use std::io::Write;
 use std::time::{Duration, Instant};
@@ -236,6 +237,21 @@ fn the_operator_drives_the_systems_reference_only_with_the_deadman_held() {
         device.write_all(&stick(0.5, false)).unwrap()
     });
     assert_eq!(w.since(unplugged), ([0.0; 2], 0.0));
+
+    // The reference process restarted while teleop leads: the new one
+    // knows no holder, and teleop, seeing its id gone from the system's
+    // reference, is DISABLED (not leading) until enabled again; then it
+    // leads again.
+    let mut rig = rig;
+    rig.kill("reference");
+    rig.start_one(Start::new("reference", &[]));
+    w.until(
+        "DISABLED after the lease was lost",
+        Duration::from_secs(5),
+        |s| s.state == 0 && s.leading == 0,
+    );
+    assert_eq!(w.command(msgs::TeleopCommand::ENABLE).state, 1);
+    w.until("leading again", Duration::from_secs(3), |s| s.leading == 1);
 
     // Disabled: the generator's reference again, through a fade.
     assert_eq!(w.command(msgs::TeleopCommand::DISABLE).state, 0);

@@ -165,6 +165,7 @@ impl RigLoop {
             chi_ref_rate_m_per_s: reference.chi_ref_rate_m_per_s,
             run_epoch_ns: 0,
             input_ns: 0,
+            leader_id: 0,
         });
         self.inputs.shape = out.ads.map(|a| msgs::AdsShape {
             header: msgs::Header {

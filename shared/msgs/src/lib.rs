@@ -345,7 +345,7 @@ impl Default for I2cResponse {
 #[derive(
     Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
 )]
-#[type_name("capstan.Reference.v3")]
+#[type_name("capstan.Reference.v4")]
 #[repr(C)]
 pub struct Reference {
     pub header: Header,
@@ -358,6 +358,10 @@ pub struct Reference {
     /// ns (0: the generator's, no operator's), so the input's way to the
     /// motors can be timed.
     pub input_ns: u64,
+    /// Whose reference this is: the `reference/lease` holder's instance
+    /// id, or 0 for the generator's. A teleop process that holds the lease
+    /// and stops seeing its id here has lost it (the reference restarted).
+    pub leader_id: u64,
 }
 
 /// `teleop/reference`: the operator's reference, which `reference`

@@ -130,6 +130,7 @@ mod tests {
             chi_ref_rate_m_per_s: [3e-3, 0.0],
             run_epoch_ns: 0,
             input_ns: t_ns / 2,
+            leader_id: 0,
         }
     }
 
@@ -163,6 +164,7 @@ mod tests {
                 chi_ref_rate_m_per_s: [-4.0 * t_s, 0.0],
                 run_epoch_ns: 0,
                 input_ns: 0,
+                leader_id: 0,
             }
         };
         let mut h = ReferenceHistory::default();
