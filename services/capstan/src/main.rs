@@ -2,6 +2,7 @@
 
 mod bench;
 mod calibrate;
+mod drive;
 mod fault;
 mod inspect;
 mod keys;
@@ -80,6 +81,15 @@ enum Command {
         domain: String,
         #[command(flatten)]
         live: live::LiveArgs,
+    },
+    /// Lead the system's reference with a CSV trajectory
+    /// (`time_s,chi_ref_dof1_mm,chi_ref_dof2_mm`) through the reference
+    /// lease, from where the reference stands, then give it back.
+    Drive {
+        #[arg(long)]
+        csv: PathBuf,
+        #[command(flatten)]
+        target: target::Target,
     },
     /// Every service alive or dead, and each topic's rate and last sample age.
     Status {
@@ -378,6 +388,7 @@ fn main() -> Result<()> {
         ),
         Command::Replay(args) => replay(args),
         Command::Up { domain, live } => live::up(&domain, &live),
+        Command::Drive { csv, target } => drive::run(&csv, &target.domain()?),
         Command::Status { target, json } => inspect::status(&target.domain()?, json),
         Command::Fault { command, target } => fault::run(command, &target.domain()?),
         Command::Echo {

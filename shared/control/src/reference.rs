@@ -204,6 +204,11 @@ impl CsvTrajectory {
     }
 
     /// Position and rate of each DOF at `t_s`.
+    /// The last row's time, s: held after.
+    pub fn duration_s(&self) -> f64 {
+        self.times_s.last().copied().unwrap_or(0.0)
+    }
+
     pub fn at(&self, t_s: f64) -> [(f64, f64); 2] {
         let i = self.times_s.partition_point(|&x| x <= t_s);
         if i == 0 || i == self.times_s.len() {
