@@ -6,8 +6,7 @@ use crate::output::write_json;
 use crate::system::{self, Spec, System};
 use anyhow::{bail, Context, Result};
 use control::Scheme;
-use eval::experiment::{table, ExperimentReport, SchemeResult};
-use eval::metrics::metrics;
+use eval::experiment::{table, ExperimentReport};
 use eval::pace::{self, Pace};
 use eval::run::Trace;
 use eval::RigScenario;
@@ -159,17 +158,9 @@ pub fn experiment(
         .into_iter()
         .filter(|&t| t < duration_s)
         .collect();
-    let report = |traces: &[Trace]| ExperimentReport {
-        scenario: scenario.clone(),
-        seed: live.seed,
-        schemes: schemes
-            .iter()
-            .zip(traces)
-            .map(|(&name, t)| SchemeResult {
-                name,
-                metrics: metrics(t, &onsets),
-            })
-            .collect(),
+    let report = |traces: &[Trace]| {
+        let runs = schemes.iter().copied().zip(traces);
+        ExperimentReport::scored(scenario.clone(), live.seed, runs, &onsets)
     };
     let (live_report, offline_report) = (report(&traces), report(&offline));
     print_comparison(duration_s, &live_report, &offline_report);

@@ -35,6 +35,19 @@ fn load_calibration(path: Option<&Path>, scenario: &Scenario) -> Result<control:
     })
 }
 
+/// What an offline run runs on: the scenario, the gains and the
+/// calibration, each from its file or the default.
+fn load_run(
+    scenario: Option<&Path>,
+    calibration: Option<&Path>,
+    out: &Outputs,
+) -> Result<(Scenario, Gains, control::Calibration)> {
+    let scenario = load_scenario(scenario)?;
+    let gains = load_gains(out.gains.as_deref())?;
+    let cal = load_calibration(calibration, &scenario)?;
+    Ok((scenario, gains, cal))
+}
+
 pub fn experiment(
     scenario: Option<&Path>,
     seed: u64,
@@ -42,9 +55,7 @@ pub fn experiment(
     out: &Outputs,
 ) -> Result<()> {
     out.check_writable()?;
-    let scenario = load_scenario(scenario)?;
-    let gains = load_gains(out.gains.as_deref())?;
-    let cal = load_calibration(calibration, &scenario)?;
+    let (scenario, gains, cal) = load_run(scenario, calibration, out)?;
     let (report, traces) = run_experiment(&scenario, &cal, &gains, seed);
     print!("{}", table(&report));
     if let Some(p) = &out.json {
@@ -73,9 +84,7 @@ pub fn operator(
         .with_context(|| format!("reading the operator trace {}", trace.display()))?;
     let parsed =
         teleop::OperatorTrace::parse(&text).with_context(|| trace.display().to_string())?;
-    let scenario = load_scenario(scenario)?;
-    let gains = load_gains(out.gains.as_deref())?;
-    let cal = load_calibration(calibration, &scenario)?;
+    let (scenario, gains, cal) = load_run(scenario, calibration, out)?;
     let r = eval::operator::run_operator(&parsed, &scenario, &cal, &gains, seed);
     print!("{}", table(&r.experiment));
     for (s, holds) in r.experiment.schemes.iter().zip(&r.holds) {

@@ -12,8 +12,7 @@ use crate::output::write_json;
 use crate::system::{self, System};
 use anyhow::{bail, Context, Result};
 use control::Scheme;
-use eval::experiment::{table, ExperimentReport, SchemeResult};
-use eval::metrics::metrics;
+use eval::experiment::{table, ExperimentReport};
 use eval::pace::{self, Pace};
 use eval::session::{Session, SessionLog};
 use iceoryx2::service::ipc::Service as Ipc;
@@ -63,17 +62,8 @@ pub fn experiment(
         .into_iter()
         .filter(|&t| t < duration_s)
         .collect();
-    let report = ExperimentReport {
-        scenario: scenario.clone(),
-        seed: live.seed,
-        schemes: runs
-            .iter()
-            .map(|r| SchemeResult {
-                name: r.scheme,
-                metrics: metrics(&r.session.trace, &onsets),
-            })
-            .collect(),
-    };
+    let scored = runs.iter().map(|r| (r.scheme, &r.session.trace));
+    let report = ExperimentReport::scored(scenario.clone(), live.seed, scored, &onsets);
     println!(
         "live, driven by {} for {duration_s} s per scheme:",
         plan.label()

@@ -52,22 +52,32 @@ pub fn run_experiment(
         .map(|&s| run_scheme(scenario, endoscope, cal, gains, s, seed))
         .collect();
     let onsets = scenario.change_onsets_s();
-    let schemes = Scheme::ALL
-        .iter()
-        .zip(&traces)
-        .map(|(&name, t)| SchemeResult {
-            name,
-            metrics: metrics(t, &onsets),
-        })
-        .collect();
-    (
-        ExperimentReport {
-            scenario: scenario.clone(),
+    let runs = Scheme::ALL.iter().copied().zip(&traces);
+    let report = ExperimentReport::scored(scenario.clone(), seed, runs, &onsets);
+    (report, traces)
+}
+
+impl ExperimentReport {
+    /// Each scheme's run scored, the configuration changing at `onsets_s`.
+    pub fn scored<'a>(
+        scenario: Scenario,
+        seed: u64,
+        runs: impl IntoIterator<Item = (Scheme, &'a Trace)>,
+        onsets_s: &[f64],
+    ) -> Self {
+        let schemes = runs
+            .into_iter()
+            .map(|(name, t)| SchemeResult {
+                name,
+                metrics: metrics(t, onsets_s),
+            })
+            .collect();
+        Self {
+            scenario,
             seed,
             schemes,
-        },
-        traces,
-    )
+        }
+    }
 }
 
 /// The report as an aligned text table.

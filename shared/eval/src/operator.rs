@@ -8,8 +8,7 @@
 //! docs/results.md; `capstan experiment --live --operator` measures the
 //! same on the running system.
 
-use crate::experiment::{ExperimentReport, SchemeResult};
-use crate::metrics::metrics;
+use crate::experiment::ExperimentReport;
 use crate::run::{run_with_reference, Trace};
 use crate::session::HoldScore;
 use control::{Calibration, Gains, Reference, Scheme, Schemes};
@@ -114,20 +113,9 @@ pub fn run_operator(
         .collect();
     let onsets = scenario.change_onsets_s();
     let holds = traces.iter().map(|t| holds_of(t, &operator)).collect();
-    let schemes = Scheme::ALL
-        .iter()
-        .zip(&traces)
-        .map(|(&name, t)| SchemeResult {
-            name,
-            metrics: metrics(t, &onsets),
-        })
-        .collect();
+    let runs = Scheme::ALL.iter().copied().zip(&traces);
     OperatorReport {
-        experiment: ExperimentReport {
-            scenario,
-            seed,
-            schemes,
-        },
+        experiment: ExperimentReport::scored(scenario, seed, runs, &onsets),
         holds,
     }
 }
