@@ -68,9 +68,7 @@ impl RemoteMaster {
     ) -> Result<MasterOutput, Dropped> {
         self.freshness.check(s.sent_unix_ns, now_unix_ns)?;
         match self.last {
-            Some((last, _)) if s.seq <= last => {
-                return Err(Dropped::OutOfOrder { seq: s.seq, last })
-            }
+            Some((last, _)) if s.seq <= last => Err(Dropped::OutOfOrder { seq: s.seq, last }),
             Some(_) => {
                 let events = self.changes(s, now_ms);
                 self.last = Some((s.seq, now_unix_ns));
