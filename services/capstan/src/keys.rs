@@ -6,7 +6,6 @@
 use anyhow::{bail, Context, Result};
 use std::io::{Read, Write};
 use std::os::fd::AsRawFd;
-use std::path::Path;
 use std::time::{Duration, Instant};
 use teleop::keys::Keyboard;
 
@@ -19,10 +18,9 @@ const HELP: &str = "capstan teleop --keys: space holds the deadman (press again,
 other key, to let go), arrows move, c clutches, m switches the mode, q quits.\r\n\
 Enable teleop first: capstan teleop enable\r\n";
 
-pub fn run(device: &Path, mapping: &teleop::Mapping) -> Result<()> {
+pub fn run(fifo: &mut impl Write, device: &str, mapping: &teleop::Mapping) -> Result<()> {
     let stdin = std::io::stdin();
     let raw = RawTerminal::enter(stdin.as_raw_fd())?;
-    let mut fifo = crate::master::open(device)?;
     let mut keyboard = Keyboard::new(mapping);
     let mut out = Vec::new();
     let opening: Vec<u8> = keyboard
@@ -31,7 +29,7 @@ pub fn run(device: &Path, mapping: &teleop::Mapping) -> Result<()> {
         .flat_map(|e| e.to_bytes())
         .collect();
     fifo.write_all(&opening)
-        .with_context(|| format!("writing to {}", device.display()))?;
+        .with_context(|| format!("writing to {}", device))?;
     print!("{HELP}");
     std::io::stdout().flush()?;
     let start = Instant::now();
@@ -49,7 +47,7 @@ pub fn run(device: &Path, mapping: &teleop::Mapping) -> Result<()> {
         keyboard.tick(now_s, |e| out.extend(e.to_bytes()));
         if !out.is_empty() {
             fifo.write_all(&out)
-                .with_context(|| format!("writing to {} (did teleop stop?)", device.display()))?;
+                .with_context(|| format!("writing to {} (did teleop stop?)", device))?;
         }
     }
     drop(raw);

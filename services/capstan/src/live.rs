@@ -397,7 +397,12 @@ impl Runs<'_> {
             self.announce()?;
             self.wait_until(self.epoch_ns - SWITCH_BEFORE.as_nanos() as u64)?;
             let request = switch_request(Some(scheme), None)?;
-            request_switch(&self.bench.node, request, "the active controller")?;
+            let who = "the active controller";
+            accepted(
+                request_switch(&self.bench.node, request, who)?,
+                request,
+                who,
+            )?;
         }
         Ok(())
     }
@@ -540,13 +545,29 @@ fn record(
 
 /// `capstan switch`: the active controller changes scheme at its next
 /// cycle, bumpless; or the named instance takes the lease.
-pub fn switch(scheme: Option<Scheme>, instance: Option<&str>, domain: &node::Domain) -> Result<()> {
+pub fn switch(
+    scheme: Option<Scheme>,
+    instance: Option<&str>,
+    via: crate::remote::Via,
+) -> Result<()> {
     let request = switch_request(scheme, instance)?;
     let who = instance.map_or("the active controller".to_string(), |n| {
         format!("instance {n}")
     });
-    let node = observer(domain, "capstan-switch")?;
-    request_switch(&node, request, &who).with_context(|| format!("in domain {domain}"))?;
+    let reply = match via {
+        crate::remote::Via::Local(domain) => {
+            let node = observer(domain, "capstan-switch")?;
+            request_switch(&node, request, &who).with_context(|| format!("in domain {domain}"))?
+        }
+        crate::remote::Via::Remote(link) => {
+            match link.command(remote::message::Request::Switch(request))? {
+                remote::message::Reply::Switch(r) => r,
+                remote::message::Reply::Refused(why) => bail!("{who}: {why}"),
+                other => bail!("{who}: the gateway answered {other:?}"),
+            }
+        }
+    };
+    accepted(reply, request, &who)?;
     let scheme = scheme.map_or(String::new(), |s| format!(" runs {s}"));
     let lease = if instance.is_some() {
         " takes the lease"
@@ -572,37 +593,34 @@ fn switch_request(scheme: Option<Scheme>, instance: Option<&str>) -> Result<msgs
     })
 }
 
-/// Sends `request` and waits up to 2 s for `who` to accept it.
+/// Sends `request` and waits up to 2 s for the answer.
 fn request_switch(
     node: &iceoryx2::node::Node<Ipc>,
     request: msgs::SwitchRequest,
     who: &str,
-) -> Result<()> {
+) -> Result<msgs::SwitchReply> {
     let client = msgs::client::<msgs::SwitchRequest, msgs::SwitchReply>(
         node,
         msgs::service::CONTROLLER_SWITCH,
     )?;
-    let pending = client
-        .send_copy(request)
-        .map_err(|e| anyhow::anyhow!("sending the switch request: {e:?}"))?;
+    node::ask(&client, request, Duration::from_secs(2))
+        .map_err(|e| anyhow::anyhow!("sending the switch request: {e}"))?
+        .ok_or_else(|| anyhow::anyhow!("{who} did not answer within 2 s"))
+}
+
+/// Whether `who` took `request`, and why not.
+fn accepted(reply: msgs::SwitchReply, request: msgs::SwitchRequest, who: &str) -> Result<()> {
     let scheme = Scheme::ALL
         .get(usize::from(request.scheme))
         .map_or("the scheme".into(), |s| s.to_string());
-    let deadline = Instant::now() + Duration::from_secs(2);
-    while Instant::now() < deadline {
-        if let Ok(Some(reply)) = pending.receive() {
-            return match (reply.accepted, reply.reason) {
-                (1, _) => Ok(()),
-                (_, msgs::SwitchReply::NEEDS_SENSING) => {
-                    bail!("{scheme} needs ads/shape, which this system does not publish yet")
-                }
-                (_, msgs::SwitchReply::UNSAFE) => {
-                    bail!("{who} refused: {scheme} is known to be unsafe on the live system")
-                }
-                (_, r) => bail!("{who} refused (reason {r})"),
-            };
+    match (reply.accepted, reply.reason) {
+        (1, _) => Ok(()),
+        (_, msgs::SwitchReply::NEEDS_SENSING) => {
+            bail!("{scheme} needs ads/shape, which this system does not publish yet")
         }
-        std::thread::sleep(Duration::from_millis(2));
+        (_, msgs::SwitchReply::UNSAFE) => {
+            bail!("{who} refused: {scheme} is known to be unsafe on the live system")
+        }
+        (_, r) => bail!("{who} refused (reason {r})"),
     }
-    bail!("{who} did not answer within 2 s")
 }

@@ -2,6 +2,7 @@
 
 mod bench;
 mod calibrate;
+mod certs;
 mod drive;
 mod fault;
 mod inspect;
@@ -11,6 +12,7 @@ mod master;
 mod offline;
 mod operator;
 mod output;
+mod remote;
 mod replay;
 mod report;
 mod system;
@@ -95,6 +97,8 @@ enum Command {
     Status {
         #[command(flatten)]
         target: target::Target,
+        #[command(flatten)]
+        remote: remote::RemoteArgs,
         #[arg(long)]
         json: bool,
     },
@@ -106,6 +110,8 @@ enum Command {
         /// Stop after this many samples.
         #[arg(long)]
         count: Option<u64>,
+        #[command(flatten)]
+        remote: remote::RemoteArgs,
     },
     /// The full evaluation: subjects x tools x schemes x trials, with ANOVA.
     Study {
@@ -131,6 +137,8 @@ enum Command {
         instance: Option<String>,
         #[command(flatten)]
         target: target::Target,
+        #[command(flatten)]
+        remote: remote::RemoteArgs,
     },
     /// Teleoperation's state: enable it (the tip follows the master device
     /// while its deadman is held), disable it, or read it.
@@ -158,6 +166,14 @@ enum Command {
         mapping: Option<PathBuf>,
         #[command(flatten)]
         target: target::Target,
+        #[command(flatten)]
+        remote: remote::RemoteArgs,
+    },
+    /// The system's own certificate authority and its machines'
+    /// certificates, for the gateway's mutual TLS.
+    Certs {
+        #[command(subcommand)]
+        command: certs::CertsCommand,
     },
     /// Run the calibration protocol for the scenario's endoscope and tool
     /// and write the calibration file the controller loads: `--live` on
@@ -342,7 +358,16 @@ fn main() -> Result<()> {
             scheme,
             instance,
             target,
-        } => live::switch(scheme, instance.as_deref(), &target.domain()?),
+            remote,
+        } => match remote.link(false)? {
+            Some(link) => live::switch(scheme, instance.as_deref(), remote::Via::Remote(&link)),
+            None => live::switch(
+                scheme,
+                instance.as_deref(),
+                remote::Via::Local(&target.domain()?),
+            ),
+        },
+        Command::Certs { command } => certs::run(&command),
         Command::Teleop {
             action,
             keys,
@@ -351,25 +376,42 @@ fn main() -> Result<()> {
             device,
             mapping,
             target,
+            remote,
         } => {
-            let domain = target.domain()?;
-            match (action, play) {
-                (Some(action), _) => teleop::command(action, &domain),
-                (None, Some(trace)) => {
-                    let trace: &std::path::Path = &trace;
-                    let device = teleop::master_device(device, &domain)?;
-                    let plan = operator::OperatorPlan {
-                        trace: Some(trace),
-                        duration_s: None,
-                        unplug: None,
-                    };
-                    let (replay, _) = operator::load_replay(&plan)?;
-                    master::play_forever(&device, replay, repeat)
+            // A console outlives a cut network; a one-shot command does not.
+            let link = remote.link(action.is_none())?;
+            let replay = |trace: &std::path::Path| {
+                let plan = operator::OperatorPlan {
+                    trace: Some(trace),
+                    duration_s: None,
+                    unplug: None,
+                };
+                operator::load_replay(&plan).map(|(r, _)| r)
+            };
+            let mapping = || ::teleop::Mapping::load(mapping.as_deref());
+            match (action, play, link) {
+                (Some(action), _, Some(link)) => {
+                    teleop::command(action, remote::Via::Remote(&link))
                 }
-                (None, None) => {
+                (Some(action), _, None) => {
+                    teleop::command(action, remote::Via::Local(&target.domain()?))
+                }
+                (None, Some(trace), Some(link)) => {
+                    master::play_remote(&link, replay(&trace)?, repeat)
+                }
+                (None, Some(trace), None) => {
+                    let device = teleop::master_device(device, &target.domain()?)?;
+                    master::play_forever(&device, replay(&trace)?, repeat)
+                }
+                (None, None, Some(link)) => {
+                    let mut device = remote::RemoteDevice::open(&link)?;
+                    keys::run(&mut device, "the gateway", &mapping()?)
+                }
+                (None, None, None) => {
                     debug_assert!(keys);
-                    let device = teleop::master_device(device, &domain)?;
-                    keys::run(&device, &::teleop::Mapping::load(mapping.as_deref())?)
+                    let path = teleop::master_device(device, &target.domain()?)?;
+                    let mut device = master::open(&path)?;
+                    keys::run(&mut device, &path.display().to_string(), &mapping()?)
                 }
             }
         }
@@ -389,13 +431,27 @@ fn main() -> Result<()> {
         Command::Replay(args) => replay(args),
         Command::Up { domain, live } => live::up(&domain, &live),
         Command::Drive { csv, target } => drive::run(&csv, &target.domain()?),
-        Command::Status { target, json } => inspect::status(&target.domain()?, json),
+        Command::Status {
+            target,
+            remote,
+            json,
+        } => match remote.link(false)? {
+            Some(link) => inspect::print_status(&link.status()?, json),
+            None => inspect::status(&target.domain()?, json),
+        },
         Command::Fault { command, target } => fault::run(command, &target.domain()?),
         Command::Echo {
             topic,
             target,
             count,
-        } => inspect::echo(&target.domain()?, &topic, count),
+            remote,
+        } => match remote.link(true)? {
+            Some(link) => {
+                node::signals::install();
+                link.echo(&topic, count)
+            }
+            None => inspect::echo(&target.domain()?, &topic, count),
+        },
     }
 }
 

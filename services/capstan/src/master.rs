@@ -6,8 +6,6 @@
 use anyhow::{bail, Context, Result};
 use std::fs::File;
 use std::io::Write;
-use std::os::fd::AsRawFd;
-use std::os::unix::fs::OpenOptionsExt;
 use std::path::{Path, PathBuf};
 use std::sync::mpsc::{channel, Receiver, Sender};
 use std::time::{Duration, Instant};
@@ -159,44 +157,30 @@ pub fn play_forever(fifo: &Path, mut replay: Replay, repeat: bool) -> Result<()>
     }
 }
 
-/// Opens the FIFO for writing once its reader has: a FIFO opened without
-/// a reader would block, so it is opened without blocking, retried, and
-/// then set to block, as a device's writes do.
-pub(crate) fn open(fifo: &Path) -> Result<File> {
-    let deadline = Instant::now() + OPEN_WITHIN;
+/// `capstan teleop --play TRACE --remote ...`: the simulated master device
+/// on a console, playing to the system's gateway; a cut network is the
+/// gateway's to notice (the tip holds), and play goes on through it.
+pub fn play_remote(link: &crate::remote::Link, mut replay: Replay, repeat: bool) -> Result<()> {
+    let mut device = crate::remote::RemoteDevice::open(link)?;
+    device.write_all(&replay.opening_at(0.0))?;
+    eprintln!("playing to the gateway");
     loop {
-        match std::fs::OpenOptions::new()
-            .write(true)
-            .custom_flags(libc::O_NONBLOCK)
-            .open(fifo)
-        {
-            Ok(f) => return blocking(f),
-            // ENXIO: nobody reads it yet.
-            Err(e) if e.raw_os_error() == Some(libc::ENXIO) && Instant::now() < deadline => {
-                std::thread::sleep(Duration::from_millis(10));
-            }
-            Err(e) => {
-                return Err(e).with_context(|| {
-                    format!(
-                        "opening the master device {} (is the teleop process reading it?)",
-                        fifo.display()
-                    )
-                })
-            }
+        replay.rewind();
+        let start = Instant::now() + Duration::from_secs(1);
+        replay::play(&mut device, &mut replay, start, f64::INFINITY)?;
+        if !repeat {
+            return Ok(());
         }
     }
 }
 
-fn blocking(f: File) -> Result<File> {
-    let fd = f.as_raw_fd();
-    // SAFETY: `fd` is open for the calls' duration; F_GETFL and F_SETFL
-    // only read and set its status flags.
-    let ok = unsafe {
-        let flags = libc::fcntl(fd, libc::F_GETFL);
-        flags >= 0 && libc::fcntl(fd, libc::F_SETFL, flags & !libc::O_NONBLOCK) == 0
-    };
-    if !ok {
-        return Err(std::io::Error::last_os_error()).context("setting the master device to block");
-    }
-    Ok(f)
+/// Opens the FIFO for writing once its reader has, its writes blocking
+/// as a device's do.
+pub(crate) fn open(fifo: &Path) -> Result<File> {
+    node::fifo::open_writer(fifo, OPEN_WITHIN, true).with_context(|| {
+        format!(
+            "opening the master device {} (is the teleop process reading it?)",
+            fifo.display()
+        )
+    })
 }

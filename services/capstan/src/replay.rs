@@ -83,7 +83,7 @@ pub fn replay(log: &Path, domain: &node::Domain, speed: f64, topics: &[String]) 
         bail!("--speed {speed}: expected above 0 and at most {MAX_SPEED} (1 is as logged)");
     }
     let node = node::open_node(domain, "capstan-replay")?;
-    let live = crate::inspect::alive_services(&node)?;
+    let live = tap::status::alive_services(&node)?;
     if let Some(s) = live.iter().find(|s| s.as_str() != "logger") {
         bail!(
             "domain {domain}: {s} is running there; a replay beside live services would feed them recorded samples: replay into a domain of its own (--domain)"

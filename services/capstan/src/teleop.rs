@@ -3,7 +3,7 @@
 
 use anyhow::{bail, Context, Result};
 use std::path::PathBuf;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 /// The deployed system's master device FIFO (the sim profile makes it).
 const DEPLOYED_DEVICE: &str = "/run/capstan/master.fifo";
@@ -43,14 +43,27 @@ fn state_name(code: u8) -> &'static str {
     ::teleop::OperatingState::from_code(code).map_or("UNKNOWN", ::teleop::OperatingState::crtk)
 }
 
-pub fn command(action: Action, domain: &node::Domain) -> Result<()> {
-    let command = match action {
-        Action::Enable => msgs::TeleopCommand::ENABLE,
-        Action::Disable => msgs::TeleopCommand::DISABLE,
-        Action::Status => msgs::TeleopCommand::STATUS,
+pub fn command(action: Action, via: crate::remote::Via) -> Result<()> {
+    let command = msgs::TeleopCommand {
+        command: match action {
+            Action::Enable => msgs::TeleopCommand::ENABLE,
+            Action::Disable => msgs::TeleopCommand::DISABLE,
+            Action::Status => msgs::TeleopCommand::STATUS,
+        },
     };
-    let node = crate::live::observer(domain, "capstan-teleop")?;
-    let reply = ask(&node, command).with_context(|| format!("in domain {domain}"))?;
+    let reply = match via {
+        crate::remote::Via::Local(domain) => {
+            let node = crate::live::observer(domain, "capstan-teleop")?;
+            ask(&node, command).with_context(|| format!("in domain {domain}"))?
+        }
+        crate::remote::Via::Remote(link) => {
+            match link.command(remote::message::Request::Teleop(command))? {
+                remote::message::Reply::Teleop(r) => r,
+                remote::message::Reply::Refused(why) => bail!("teleop: {why}"),
+                other => bail!("teleop: the gateway answered {other:?}"),
+            }
+        }
+    };
     let state = state_name(reply.state);
     if reply.accepted == 0 {
         bail!(
@@ -64,21 +77,13 @@ pub fn command(action: Action, domain: &node::Domain) -> Result<()> {
 /// Sends `command` and waits up to 2 s for teleop's reply.
 fn ask(
     node: &iceoryx2::node::Node<iceoryx2::prelude::ipc::Service>,
-    command: u8,
+    command: msgs::TeleopCommand,
 ) -> Result<msgs::TeleopReply> {
     let client = msgs::client::<msgs::TeleopCommand, msgs::TeleopReply>(
         node,
         msgs::service::TELEOP_COMMAND,
     )?;
-    let pending = client
-        .send_copy(msgs::TeleopCommand { command })
-        .map_err(|e| anyhow::anyhow!("sending the teleop command: {e:?}"))?;
-    let deadline = Instant::now() + Duration::from_secs(2);
-    while Instant::now() < deadline {
-        if let Ok(Some(reply)) = pending.receive() {
-            return Ok(*reply);
-        }
-        std::thread::sleep(Duration::from_millis(2));
-    }
-    bail!("teleop did not answer within 2 s: is it running?")
+    node::ask(&client, command, Duration::from_secs(2))
+        .map_err(|e| anyhow::anyhow!("sending the teleop command: {e}"))?
+        .ok_or_else(|| anyhow::anyhow!("teleop did not answer within 2 s: is it running?"))
 }

@@ -12,6 +12,7 @@ mod bounded;
 pub mod config;
 pub mod domain;
 pub mod event;
+pub mod fifo;
 pub mod realtime;
 pub mod shell;
 pub mod signals;
@@ -135,6 +136,28 @@ pub fn init_tracing() {
         .try_init();
 }
 
+/// [`init_tracing`], and `layer` beside it: what the gateway uses to count
+/// the refusals its libraries log below `info`. `layer` must filter itself
+/// (`Layer::with_filter`): an unfiltered one would enable every callsite.
+pub fn init_tracing_with<L>(layer: L)
+where
+    L: tracing_subscriber::Layer<tracing_subscriber::Registry> + Send + Sync + 'static,
+{
+    use tracing_subscriber::prelude::*;
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    use std::io::IsTerminal;
+    let fmt = tracing_subscriber::fmt::layer()
+        .with_ansi(std::io::stderr().is_terminal())
+        .with_writer(std::io::stderr)
+        .with_filter(filter);
+    // A second call (tests) keeps the first subscriber.
+    let _ = tracing_subscriber::registry()
+        .with(layer)
+        .with(fmt)
+        .try_init();
+}
+
 /// An iceoryx2 node named `name` in `domain`. Creating it removes what dead
 /// nodes of the domain left behind (their shared memory), so a restarted
 /// service never trips over its crashed predecessor.
@@ -176,4 +199,26 @@ impl EpochArgs {
 /// seconds; negative before the start.
 pub fn scenario_time_s(epoch_ns: u64, now_ns: u64) -> f64 {
     (i128::from(now_ns) - i128::from(epoch_ns)) as f64 * 1e-9
+}
+
+/// Sends `request` on `client` and waits up to `within` for the answer;
+/// `None` if none came (the server is not running, or too slow).
+pub fn ask<Req, Resp>(
+    client: &iceoryx2::port::client::Client<ipc::Service, Req, (), Resp, ()>,
+    request: Req,
+    within: std::time::Duration,
+) -> Result<Option<Resp>, String>
+where
+    Req: std::fmt::Debug + ZeroCopySend + Copy,
+    Resp: std::fmt::Debug + ZeroCopySend + Copy,
+{
+    let pending = client.send_copy(request).map_err(|e| format!("{e:?}"))?;
+    let deadline = std::time::Instant::now() + within;
+    while std::time::Instant::now() < deadline {
+        if let Ok(Some(reply)) = pending.receive() {
+            return Ok(Some(*reply));
+        }
+        std::thread::sleep(std::time::Duration::from_millis(1));
+    }
+    Ok(None)
 }

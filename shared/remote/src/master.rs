@@ -87,6 +87,12 @@ impl RemoteMaster {
         }
     }
 
+    /// The device lost what was sent (it could not be opened or written):
+    /// the next fresh snapshot plugs it in again with the whole state.
+    pub fn forget(&mut self) {
+        self.last = None;
+    }
+
     /// Unplugs a console that has been silent (or only stale) too long.
     pub fn tick(&mut self, now_unix_ns: u64) -> MasterOutput {
         match self.last {

@@ -6,6 +6,7 @@
 //! (what `capstan replay` does with a log).
 
 mod seq;
+pub mod status;
 
 pub use seq::SeqTracker;
 
@@ -27,6 +28,8 @@ pub enum TapError {
     Decode { topic: String, message: String },
     #[error("topic {topic}: sending: {message}")]
     Send { topic: String, message: String },
+    #[error("listing the nodes: {0}")]
+    Nodes(String),
 }
 
 /// One received sample, type-erased.

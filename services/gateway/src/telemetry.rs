@@ -1,0 +1,124 @@
+//! Telemetry out: each chosen topic read through a tap (its samples as
+//! JSON), the newest sent at the topic's configured rate. Each message
+//! carries the gateway's count of what it sent on its key as the zenoh
+//! attachment, so a receiver counts what the network lost; samples lost
+//! before the gateway are counted here by their sequence numbers.
+
+use anyhow::Result;
+use remote::Decimator;
+use serde_json::json;
+use tap::{Open, SeqTracker, Tap};
+use zlink::zenoh::qos::CongestionControl;
+use zlink::zenoh::Wait;
+
+/// How often a topic nobody publishes yet is looked for again.
+const RETRY_NS: u64 = 1_000_000_000;
+
+pub struct Lane {
+    topic: &'static str,
+    tap: Option<Box<dyn Tap>>,
+    retry_ns: u64,
+    publisher: zlink::zenoh::pubsub::Publisher<'static>,
+    decimator: Decimator,
+    newest: Vec<u8>,
+    fresh: bool,
+    seq: SeqTracker,
+    sent: u64,
+    put_errors: u64,
+}
+
+impl Lane {
+    pub fn short(&self) -> &'static str {
+        self.topic.trim_start_matches("capstan/")
+    }
+
+    pub fn counts(&self) -> serde_json::Value {
+        json!({
+            "received": self.seq.received(),
+            "lost_before": self.seq.lost(),
+            "sent": self.sent,
+            "put_errors": self.put_errors,
+        })
+    }
+}
+
+pub struct Telemetry {
+    lanes: Vec<Lane>,
+}
+
+impl Telemetry {
+    pub fn open(
+        node: &node::IpcNode,
+        session: &zlink::zenoh::Session,
+        config: &remote::GatewayConfig,
+    ) -> Result<Self> {
+        let keys = config.keys();
+        let mut lanes = vec![];
+        for (topic, hz) in config.telemetry_topics() {
+            let key = keys.telemetry(topic);
+            let publisher = session
+                .declare_publisher(key.clone())
+                // A slow network loses telemetry, never holds the gateway.
+                .congestion_control(CongestionControl::Drop)
+                .express(true)
+                .wait()
+                .map_err(|e| anyhow::anyhow!("publishing {key}: {e}"))?;
+            lanes.push(Lane {
+                topic,
+                tap: tap::open(node, topic, Open::OrCreate).ok(),
+                retry_ns: 0,
+                publisher,
+                decimator: Decimator::new(hz),
+                newest: Vec::with_capacity(1024),
+                fresh: false,
+                seq: SeqTracker::default(),
+                sent: 0,
+                put_errors: 0,
+            });
+        }
+        Ok(Self { lanes })
+    }
+
+    pub fn lanes(&self) -> &[Lane] {
+        &self.lanes
+    }
+
+    /// Takes what every topic has, and sends what is due; returns how
+    /// many went out.
+    pub fn pass(&mut self, node: &node::IpcNode, now_ns: u64) -> u64 {
+        let mut sent = 0;
+        for lane in &mut self.lanes {
+            if lane.tap.is_none() && now_ns >= lane.retry_ns {
+                lane.retry_ns = now_ns + RETRY_NS;
+                lane.tap = tap::open(node, lane.topic, Open::OrCreate).ok();
+            }
+            let Some(t) = lane.tap.as_mut() else { continue };
+            let (newest, fresh, seq) = (&mut lane.newest, &mut lane.fresh, &mut lane.seq);
+            let drained = t.drain(&mut |r| {
+                seq.observe(r.publisher, r.header.seq);
+                newest.clear();
+                newest.extend_from_slice(r.json);
+                *fresh = true;
+            });
+            if let Err(e) = drained {
+                tracing::warn!("{e}: reopening the topic");
+                lane.tap = None;
+                continue;
+            }
+            if lane.fresh && lane.decimator.due(now_ns) {
+                lane.fresh = false;
+                lane.sent += 1;
+                let put = lane
+                    .publisher
+                    .put(lane.newest.clone())
+                    .attachment(lane.sent.to_le_bytes().to_vec())
+                    .wait();
+                match put {
+                    Ok(()) => sent += 1,
+                    Err(_) => lane.put_errors += 1,
+                }
+            }
+        }
+        sent
+    }
+}
