@@ -62,7 +62,7 @@ fn validity(params: &mut CertificateParams, days: u32) -> Result<()> {
     Ok(())
 }
 
-fn make_ca(dir: &Path, days: u32) -> Result<()> {
+pub(crate) fn make_ca(dir: &Path, days: u32) -> Result<()> {
     let (cert_path, key_path) = (dir.join("ca.pem"), dir.join("ca.key"));
     refuse_to_overwrite(&[&cert_path, &key_path])?;
     let key = KeyPair::generate().context("making the CA's key")?;
@@ -81,7 +81,7 @@ fn make_ca(dir: &Path, days: u32) -> Result<()> {
     Ok(())
 }
 
-fn issue(dir: &Path, name: &str, hosts: &[String], days: u32) -> Result<()> {
+pub(crate) fn issue(dir: &Path, name: &str, hosts: &[String], days: u32) -> Result<()> {
     if name.is_empty()
         || !name
             .bytes()

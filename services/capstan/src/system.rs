@@ -340,7 +340,7 @@ fn stop_child(child: &mut Child) -> Option<ExitStatus> {
 }
 
 /// The service binary `name` beside this executable.
-fn service_binary(name: &str) -> Result<PathBuf> {
+pub(crate) fn service_binary(name: &str) -> Result<PathBuf> {
     let exe = std::env::current_exe().context("locating the capstan executable")?;
     let path = exe.with_file_name(name);
     if !path.exists() {

@@ -1,6 +1,10 @@
 //! The console's joystick rebuilt on the SBC. Snapshots in, the events a
 //! joystick would have sent out, for the teleop process to read as its
-//! device. Stale snapshots are dropped; a console silent for longer than
+//! device. Each fresh snapshot re-sends the axes, as a real stick's
+//! jitter does, so that teleop's own rule (a deflected stick that goes
+//! quiet pauses) sees the console's silence too; buttons go out only when
+//! they change, since a press is an edge. Stale snapshots are dropped; a
+//! console silent for longer than
 //! the silence limit is an unplugged device (teleop's FAULT: the tip
 //! holds), and its return is a device plugged in (DISABLED until an
 //! explicit enable), exactly the rules of a local stick.
@@ -12,12 +16,12 @@ use teleop::js_event::{JsEvent, JsKind};
 /// What the device should do after a snapshot or a tick.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum MasterOutput {
-    /// Nothing changed.
+    /// Nothing to send.
     Nothing,
     /// Open the device and report this state (INIT events), as a stick
     /// does when plugged in.
     Plug(Vec<JsEvent>),
-    /// These changes happened.
+    /// The axes as they stand, and the buttons that changed.
     Events(Vec<JsEvent>),
     /// Close the device: the console is gone.
     Unplug,
@@ -121,10 +125,13 @@ impl RemoteMaster {
     }
 
     fn changes(&mut self, s: &InputSnapshot, now_ms: u32) -> Vec<JsEvent> {
-        let mut out = vec![];
-        diff(&mut self.axes, &s.axes, |n, v| {
-            out.push(event(JsKind::Axis, n, v, false, now_ms));
-        });
+        let mut out: Vec<JsEvent> = s
+            .axes
+            .iter()
+            .enumerate()
+            .map(|(n, &v)| event(JsKind::Axis, n, v, false, now_ms))
+            .collect();
+        self.axes = s.axes.clone();
         let mut buttons: Vec<i16> = self.buttons.iter().map(|&b| i16::from(b)).collect();
         let wanted: Vec<i16> = s.buttons.iter().map(|&b| i16::from(b)).collect();
         diff(&mut buttons, &wanted, |n, v| {
@@ -192,14 +199,17 @@ mod tests {
     }
 
     #[test]
-    fn only_changes_go_out_after() {
+    fn axes_go_out_each_snapshot_buttons_when_they_change() {
         let mut m = master();
         m.on_snapshot(&snap(0, 1000, &[0, 0], &[0, 0]), 1000 * MS, 0)
             .unwrap();
-        assert_eq!(
-            m.on_snapshot(&snap(1, 1020, &[0, 0], &[0, 0]), 1020 * MS, 0),
-            Ok(MasterOutput::Nothing)
-        );
+        let out = m
+            .on_snapshot(&snap(1, 1020, &[0, 0], &[0, 0]), 1020 * MS, 0)
+            .unwrap();
+        let MasterOutput::Events(e) = out else {
+            panic!("{out:?}")
+        };
+        assert!(e.iter().all(|e| e.kind == JsKind::Axis), "{e:?}");
         let out = m
             .on_snapshot(&snap(2, 1040, &[0, 900], &[1, 0]), 1040 * MS, 40)
             .unwrap();
@@ -212,7 +222,11 @@ mod tests {
             .collect();
         assert_eq!(
             got,
-            [(JsKind::Axis, 1, 900, false), (JsKind::Button, 0, 1, false)]
+            [
+                (JsKind::Axis, 0, 0, false),
+                (JsKind::Axis, 1, 900, false),
+                (JsKind::Button, 0, 1, false)
+            ]
         );
     }
 
@@ -228,9 +242,12 @@ mod tests {
         let out = m
             .on_snapshot(&snap(2, 1190, &[0], &[1]), 1200 * MS, 0)
             .unwrap();
+        let MasterOutput::Events(e) = out else {
+            panic!("{out:?}")
+        };
         assert!(
-            matches!(out, MasterOutput::Events(ref e) if e.len() == 1),
-            "{out:?}"
+            e.iter().any(|e| e.kind == JsKind::Button && e.value == 1),
+            "{e:?}"
         );
     }
 

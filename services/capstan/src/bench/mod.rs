@@ -5,7 +5,10 @@
 mod control_loop;
 mod host;
 mod ipc;
+mod netem;
+mod netns;
 mod probe;
+mod remote;
 pub(crate) mod summary;
 mod teleop;
 
@@ -32,6 +35,10 @@ pub enum BenchCommand {
     /// to the first command frame written that follows it, on the live
     /// system driven by the simulated master device.
     Teleop(teleop::TeleopArgs),
+    /// Capstan across two machines on one (network namespaces "sbc" and
+    /// "console", TLS): telemetry and command latency, a cut link, delay
+    /// and loss, and the peers that must be refused. Root only.
+    Remote(remote::RemoteArgs),
     /// The sending side of `bench ipc` (started by it).
     #[command(hide = true)]
     IpcPeer(ipc::PeerArgs),
@@ -45,6 +52,7 @@ pub fn run(command: &BenchCommand) -> Result<()> {
         BenchCommand::Ipc(args) => ipc::run(args),
         BenchCommand::Loop(args) => control_loop::run(args),
         BenchCommand::Teleop(args) => teleop::run(args),
+        BenchCommand::Remote(args) => remote::run(args),
         BenchCommand::IpcPeer(args) => ipc::peer(args),
         BenchCommand::Hog(args) => control_loop::hog(args),
     }
