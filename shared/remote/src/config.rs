@@ -243,3 +243,16 @@ mod tests {
         }
     }
 }
+
+#[cfg(test)]
+mod shipped {
+    #[test]
+    fn the_deployed_file_is_valid_and_says_what_the_defaults_say() {
+        let text = include_str!("../../../deploy/etc/capstan/gateway.toml");
+        let c = super::GatewayConfig::from_toml(text).unwrap();
+        assert_eq!(c.telemetry, super::default_telemetry());
+        let d = super::Input::default();
+        assert_eq!((c.input.max_age_ms, c.input.silence_ms), (d.max_age_ms, d.silence_ms));
+        assert_eq!(c.input.device, d.device);
+    }
+}

@@ -144,6 +144,8 @@ fn bench(link: &Link, domain: &str, dir: &Path, seconds: f64) -> Result<Value> {
     let measured = measure(&mut watch, &mut stick, &telemetry, seconds)?;
     eprintln!("cutting the link for {} s", CUT.as_secs());
     let partition = partition(link, &mut watch, &mut stick, &console, &telemetry)?;
+    let header = "t_ns,tip_dof1_mm,reference_dof1_mm,teleop_reference_dof1_mm,teleop_state,hold,teleop_leading,leader_id\n";
+    std::fs::write(dir.join("partition-trace.csv"), header.to_string() + &watch.trace.join("\n"))?;
     eprintln!("{} ms delay and {} % loss", DELAY.as_millis(), LOSS * 100.0);
     let impaired = impaired(link, &mut watch, &mut stick, &telemetry, &delay)?;
     drop(delay);
@@ -206,27 +208,27 @@ fn expect_teleop(link: &console::Link, command: u8, state: &str) -> Result<()> {
 
 /// What the SBC's processes publish, watched here through iceoryx2 (the
 /// machine is one, so the clock is too).
+/// A subscriber on the system's iceoryx2 domain.
+type Sub<T> = iceoryx2::port::subscriber::Subscriber<iceoryx2::prelude::ipc::Service, T, ()>;
+
 struct Watch {
-    truth: iceoryx2::port::subscriber::Subscriber<iceoryx2::prelude::ipc::Service, msgs::Truth, ()>,
-    states: iceoryx2::port::subscriber::Subscriber<
-        iceoryx2::prelude::ipc::Service,
-        msgs::MotorState,
-        (),
-    >,
-    teleop: iceoryx2::port::subscriber::Subscriber<
-        iceoryx2::prelude::ipc::Service,
-        msgs::TeleopState,
-        (),
-    >,
-    controller: iceoryx2::port::subscriber::Subscriber<
-        iceoryx2::prelude::ipc::Service,
-        msgs::ControllerStatus,
-        (),
-    >,
+    truth: Sub<msgs::Truth>,
+    states: Sub<msgs::MotorState>,
+    teleop: Sub<msgs::TeleopState>,
+    controller: Sub<msgs::ControllerStatus>,
+    reference: Sub<msgs::Reference>,
+    /// The system's reference and whose it is.
+    system_reference: Option<(msgs::Reference, u64)>,
+    /// What [`Watch::drift`] saw, each poll (written beside the JSON).
+    trace: Vec<String>,
     tip_m: Option<[f64; msgs::DOFS]>,
     teleop_state: Option<u8>,
     /// Teleop's hold (0: the tip may move).
     hold: Option<u8>,
+    /// The operator's reference, as teleop publishes it.
+    reference_m: Option<[f64; msgs::DOFS]>,
+    /// Whether teleop's reference is the system's.
+    leading: Option<bool>,
     scheme: Option<u8>,
     /// Input arrivals and their first frames written: (input_ns, wire_ns).
     inputs: Vec<(u64, u64)>,
@@ -240,9 +242,14 @@ impl Watch {
             states: msgs::subscriber(node, MOTOR_STATE)?,
             teleop: msgs::subscriber(node, TELEOP_STATE)?,
             controller: msgs::subscriber(node, CONTROLLER_STATUS)?,
+            reference: msgs::subscriber(node, REFERENCE)?,
+            system_reference: None,
+            trace: vec![],
             tip_m: None,
             teleop_state: None,
             hold: None,
+            reference_m: None,
+            leading: None,
             scheme: None,
             inputs: vec![],
         })
@@ -261,6 +268,11 @@ impl Watch {
         while let Ok(Some(s)) = self.teleop.receive() {
             self.teleop_state = Some(s.state);
             self.hold = Some(s.hold);
+            self.reference_m = Some(s.reference_m);
+            self.leading = Some(s.leading == 1);
+        }
+        while let Ok(Some(r)) = self.reference.receive() {
+            self.system_reference = Some((*r, r.leader_id));
         }
         while let Ok(Some(s)) = self.controller.receive() {
             if s.active == 1 {
@@ -308,6 +320,19 @@ impl Watch {
                 }
             }
             each(self);
+            let mm = |v: Option<[f64; msgs::DOFS]>| v.map_or(f64::NAN, |v| v[0] * 1e3);
+            let (sys, leader) = self.system_reference.map_or((f64::NAN, 0), |(r, l)| (r.chi_ref_m[0] * 1e3, l));
+            self.trace.push(format!(
+                "{},{:.4},{:.4},{:.4},{},{},{},{}",
+                node::monotonic_ns(),
+                mm(self.tip_m),
+                sys,
+                mm(self.reference_m),
+                self.teleop_state.unwrap_or(u8::MAX),
+                self.hold.unwrap_or(u8::MAX),
+                u8::from(self.leading == Some(true)),
+                leader
+            ));
             std::thread::sleep(Duration::from_millis(2));
         }
         (worst, states)
@@ -568,7 +593,11 @@ fn partition(
     let hold_after_ms = cut.elapsed().as_secs_f64() * 1e3;
     watch.poll();
     let moved_before_hold_mm = distance_mm(watch.tip_m.unwrap_or_default(), at_cut);
+    let reference_at_hold = watch.reference_m.unwrap_or_default();
+    let tip_at_hold = watch.tip_m.unwrap_or_default();
     let (drift_mm, states) = watch.drift(CUT.saturating_sub(cut.elapsed()), |_| {});
+    let reference_moved_mm = distance_mm(watch.reference_m.unwrap_or_default(), reference_at_hold);
+    let lag_at_hold_mm = distance_mm(tip_at_hold, reference_at_hold);
     link.cut(false)?;
     held?;
     // Back: the console reconnects by itself and its input plugs the
@@ -580,8 +609,14 @@ fn partition(
         |w| w.teleop_state == Some(0),
     );
     let reconnect_s = back.elapsed().as_secs_f64();
-    let (moved_while_waiting_mm, waiting) = watch.drift(Duration::from_secs(2), |_| {});
-    let stayed_disabled = reconnected.is_ok() && waiting.iter().all(|&s| s == 0);
+    // The stick is still over: were teleop leading, the tip would follow
+    // it. (The generator's reference leads while teleop is DISABLED.)
+    let mut led_while_disabled = false;
+    let (moved_while_waiting_mm, waiting) = watch.drift(Duration::from_secs(2), |w| {
+        led_while_disabled |= w.leading == Some(true);
+    });
+    let stayed_disabled =
+        reconnected.is_ok() && waiting.iter().all(|&s| s == 0) && !led_while_disabled;
     let plugs_after = gateway_count(telemetry, "/input/plugs");
     expect_teleop(console, msgs::TeleopCommand::ENABLE, "ENABLED")?;
     let (moved_after_enable_mm, _) = watch.drift(Duration::from_secs(2), |_| {});
@@ -592,13 +627,16 @@ fn partition(
         "drift_mm": drift_mm,
         "hold_after_ms": hold_after_ms,
         "moved_before_hold_mm": moved_before_hold_mm,
+        "reference_moved_while_held_mm": reference_moved_mm,
+        "tip_behind_reference_at_hold_mm": lag_at_hold_mm,
         "states_while_cut": states.iter().map(name).collect::<Vec<_>>(),
         "reconnected": reconnected.is_ok(),
         "reconnect_s": reconnect_s,
         "gateway_plugs": [plugs_before, plugs_after],
         "moved_while_disabled_mm": moved_while_waiting_mm,
+        "operator_reference_moved_while_disabled_mm": followed_mm,
         "moved_after_enable_mm": moved_after_enable_mm,
-        "resumed_only_after_enable": stayed_disabled && moved_while_waiting_mm < 0.1 && moved_after_enable_mm > 0.1,
+        "resumed_only_after_enable": stayed_disabled && moved_after_enable_mm > 0.1,
     }))
 }
 
