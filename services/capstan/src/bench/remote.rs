@@ -609,14 +609,17 @@ fn partition(
         |w| w.teleop_state == Some(0),
     );
     let reconnect_s = back.elapsed().as_secs_f64();
-    // The stick is still over: were teleop leading, the tip would follow
-    // it. (The generator's reference leads while teleop is DISABLED.)
-    let mut led_while_disabled = false;
+    // The stick is still over and its input flows again: the operator's
+    // reference must not follow it until teleop is enabled.
+    watch.poll();
+    let operator_at_back = watch.reference_m.unwrap_or_default();
+    let mut followed_mm = 0.0f64;
     let (moved_while_waiting_mm, waiting) = watch.drift(Duration::from_secs(2), |w| {
-        led_while_disabled |= w.leading == Some(true);
+        let now = w.reference_m.unwrap_or_default();
+        followed_mm = followed_mm.max(distance_mm(now, operator_at_back));
     });
     let stayed_disabled =
-        reconnected.is_ok() && waiting.iter().all(|&s| s == 0) && !led_while_disabled;
+        reconnected.is_ok() && waiting.iter().all(|&s| s == 0) && followed_mm < 0.01;
     let plugs_after = gateway_count(telemetry, "/input/plugs");
     expect_teleop(console, msgs::TeleopCommand::ENABLE, "ENABLED")?;
     let (moved_after_enable_mm, _) = watch.drift(Duration::from_secs(2), |_| {});
