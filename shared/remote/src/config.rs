@@ -252,7 +252,10 @@ mod shipped {
         let c = super::GatewayConfig::from_toml(text).unwrap();
         assert_eq!(c.telemetry, super::default_telemetry());
         let d = super::Input::default();
-        assert_eq!((c.input.max_age_ms, c.input.silence_ms), (d.max_age_ms, d.silence_ms));
+        assert_eq!(
+            (c.input.max_age_ms, c.input.silence_ms),
+            (d.max_age_ms, d.silence_ms)
+        );
         assert_eq!(c.input.device, d.device);
     }
 }

@@ -30,6 +30,8 @@ const QUEUE: u16 = 7;
 const DELAY: Duration = Duration::from_millis(100);
 const LOSS: f64 = 0.05;
 const CUT: Duration = Duration::from_secs(5);
+/// After a configuration change's onset, how long until the tube is still.
+const TUBE_SETTLES_S: f64 = 6.0;
 const TELEMETRY_P99_TARGET_NS: u64 = 1_000_000;
 const COMMAND_P99_TARGET_NS: u64 = 2_000_000;
 
@@ -142,13 +144,29 @@ fn bench(link: &Link, domain: &str, dir: &Path, seconds: f64) -> Result<Value> {
 
     eprintln!("measuring telemetry and commands for {seconds} s");
     let measured = measure(&mut watch, &mut stick, &telemetry, seconds)?;
-    eprintln!("cutting the link for {} s", CUT.as_secs());
-    let partition = partition(link, &mut watch, &mut stick, &console, &telemetry)?;
-    let header = "t_ns,tip_dof1_mm,reference_dof1_mm,teleop_reference_dof1_mm,teleop_state,hold,teleop_leading,leader_id\n";
-    std::fs::write(dir.join("partition-trace.csv"), header.to_string() + &watch.trace.join("\n"))?;
     eprintln!("{} ms delay and {} % loss", DELAY.as_millis(), LOSS * 100.0);
     let impaired = impaired(link, &mut watch, &mut stick, &telemetry, &delay)?;
     drop(delay);
+    // The cut shows the network's rule, not the schemes' answer to a
+    // moving tube: it waits for the scenario's last configuration change
+    // to settle (and reports Phi_L over the cut).
+    let scenario = setup::Scenario::load(spec.scenario.as_deref())?;
+    let last_change_s = scenario.change_onsets_s().into_iter().fold(0.0, f64::max);
+    let still_from_ns = spec.epoch_ns + ((last_change_s + TUBE_SETTLES_S) * 1e9) as u64;
+    let wait = still_from_ns.saturating_sub(node::monotonic_ns());
+    eprintln!(
+        "cutting the link for {} s ({:.0} s on, once the tube is still)",
+        CUT.as_secs(),
+        wait as f64 * 1e-9
+    );
+    std::thread::sleep(Duration::from_nanos(wait));
+    enabled(&mut watch, &console)?;
+    let partition = partition(link, &mut watch, &mut stick, &console, &telemetry)?;
+    let header = "t_ns,tip_dof1_mm,reference_dof1_mm,teleop_reference_dof1_mm,teleop_state,hold,teleop_leading,leader_id,phi_l_deg\n";
+    std::fs::write(
+        dir.join("partition-trace.csv"),
+        header.to_string() + &watch.trace.join("\n"),
+    )?;
     eprintln!("peers that must be refused");
     let refused = refusals(
         &mut watch,
@@ -193,6 +211,18 @@ impl Drop for Killed {
     }
 }
 
+/// Teleop ENABLED again, if the link's troubles left it unplugged.
+fn enabled(watch: &mut Watch, console: &console::Link) -> Result<()> {
+    watch.poll();
+    if !matches!(watch.teleop_state, Some(1 | 2)) {
+        watch.until(Duration::from_secs(5), "teleop to see the console", |w| {
+            w.teleop_state == Some(0)
+        })?;
+        expect_teleop(console, msgs::TeleopCommand::ENABLE, "ENABLED")?;
+    }
+    Ok(())
+}
+
 fn expect_teleop(link: &console::Link, command: u8, state: &str) -> Result<()> {
     match link.command(Request::Teleop(msgs::TeleopCommand { command }))? {
         Reply::Teleop(r) if r.accepted == 1 => {
@@ -222,6 +252,7 @@ struct Watch {
     /// What [`Watch::drift`] saw, each poll (written beside the JSON).
     trace: Vec<String>,
     tip_m: Option<[f64; msgs::DOFS]>,
+    phi_l_rad: Option<f64>,
     teleop_state: Option<u8>,
     /// Teleop's hold (0: the tip may move).
     hold: Option<u8>,
@@ -246,6 +277,7 @@ impl Watch {
             system_reference: None,
             trace: vec![],
             tip_m: None,
+            phi_l_rad: None,
             teleop_state: None,
             hold: None,
             reference_m: None,
@@ -258,6 +290,7 @@ impl Watch {
     fn poll(&mut self) {
         while let Ok(Some(t)) = self.truth.receive() {
             self.tip_m = Some(t.chi_out_m);
+            self.phi_l_rad = Some(t.phi_l_rad);
         }
         while let Ok(Some(s)) = self.states.receive() {
             if s.input_ns != 0 && self.inputs.last().is_none_or(|&(i, _)| i != s.input_ns) {
@@ -321,9 +354,11 @@ impl Watch {
             }
             each(self);
             let mm = |v: Option<[f64; msgs::DOFS]>| v.map_or(f64::NAN, |v| v[0] * 1e3);
-            let (sys, leader) = self.system_reference.map_or((f64::NAN, 0), |(r, l)| (r.chi_ref_m[0] * 1e3, l));
+            let (sys, leader) = self
+                .system_reference
+                .map_or((f64::NAN, 0), |(r, l)| (r.chi_ref_m[0] * 1e3, l));
             self.trace.push(format!(
-                "{},{:.4},{:.4},{:.4},{},{},{},{}",
+                "{},{:.4},{:.4},{:.4},{},{},{},{},{:.2}",
                 node::monotonic_ns(),
                 mm(self.tip_m),
                 sys,
@@ -331,7 +366,8 @@ impl Watch {
                 self.teleop_state.unwrap_or(u8::MAX),
                 self.hold.unwrap_or(u8::MAX),
                 u8::from(self.leading == Some(true)),
-                leader
+                leader,
+                self.phi_l_rad.unwrap_or(f64::NAN).to_degrees()
             ));
             std::thread::sleep(Duration::from_millis(2));
         }
@@ -595,7 +631,11 @@ fn partition(
     let moved_before_hold_mm = distance_mm(watch.tip_m.unwrap_or_default(), at_cut);
     let reference_at_hold = watch.reference_m.unwrap_or_default();
     let tip_at_hold = watch.tip_m.unwrap_or_default();
-    let (drift_mm, states) = watch.drift(CUT.saturating_sub(cut.elapsed()), |_| {});
+    let (mut phi_min, mut phi_max) = (f64::INFINITY, f64::NEG_INFINITY);
+    let (drift_mm, states) = watch.drift(CUT.saturating_sub(cut.elapsed()), |w| {
+        let phi = w.phi_l_rad.unwrap_or(f64::NAN).to_degrees();
+        (phi_min, phi_max) = (phi_min.min(phi), phi_max.max(phi));
+    });
     let reference_moved_mm = distance_mm(watch.reference_m.unwrap_or_default(), reference_at_hold);
     let lag_at_hold_mm = distance_mm(tip_at_hold, reference_at_hold);
     link.cut(false)?;
@@ -628,6 +668,7 @@ fn partition(
     Ok(json!({
         "cut_s": CUT.as_secs_f64(),
         "drift_mm": drift_mm,
+        "phi_l_moved_deg": phi_max - phi_min,
         "hold_after_ms": hold_after_ms,
         "moved_before_hold_mm": moved_before_hold_mm,
         "reference_moved_while_held_mm": reference_moved_mm,
@@ -719,13 +760,7 @@ fn refusals(
     let foreign_ca = foreign.link(false).is_err();
     // The console lets go: the tip holds where it is (teleop enabled
     // again first, if the impaired link left it unplugged).
-    watch.poll();
-    if !matches!(watch.teleop_state, Some(1 | 2)) {
-        watch.until(Duration::from_secs(5), "teleop to see the console", |w| {
-            w.teleop_state == Some(0)
-        })?;
-        expect_teleop(console, msgs::TeleopCommand::ENABLE, "ENABLED")?;
-    }
+    enabled(watch, console)?;
     stick.deadman(true)?;
     std::thread::sleep(Duration::from_millis(300));
     stick.deadman(false)?;
