@@ -771,26 +771,11 @@ fn refusals(
     )?;
     let scheme_before = watch.scheme;
     let monitor = monitor.link(false)?.context("a monitor's session")?;
-    let mut rogue = RemoteDevice::open(&monitor)?;
-    let mapping = teleop::Mapping::generic_gamepad();
-    let over: Vec<u8> = [
-        (JsKind::Button, mapping.deadman_button, 1),
-        (JsKind::Axis, mapping.x.axis, 32767),
-    ]
-    .iter()
-    .flat_map(|&(kind, number, value)| {
-        JsEvent {
-            time_ms: 0,
-            value,
-            kind,
-            init: false,
-            number,
-        }
-        .to_bytes()
-    })
-    .collect();
-    rogue.write_all(&over)?;
-    let enable = monitor.command(Request::Teleop(msgs::TeleopCommand {
+    // The monitor's own stick: the deadman held and the stick right over.
+    let mut rogue = Stick::open(&monitor)?;
+    rogue.deadman(true)?;
+    rogue.deflect(1.0)?;
+    let disable = monitor.command(Request::Teleop(msgs::TeleopCommand {
         command: msgs::TeleopCommand::DISABLE,
     }));
     let switch = monitor.command(Request::Switch(msgs::SwitchRequest {
@@ -803,7 +788,7 @@ fn refusals(
     std::thread::sleep(Duration::from_secs(2));
     let tls_after = gateway_count(telemetry, "/refused/tls").unwrap_or(0);
     let acl = telemetry.gateway().map(|g| g["refused"].clone());
-    let monitor_denied = enable.is_err()
+    let monitor_denied = disable.is_err()
         && switch.is_err()
         && moved_mm < 0.01
         && states.iter().all(|&s| s == 1)
