@@ -1,48 +1,26 @@
 //! Operator commands in: a console's query on the command key, stamped by
 //! its sender, passed to the process that answers it locally (teleop,
 //! the controller) only while fresh, and that process's own reply sent
-//! back. On a thread of its own, with an iceoryx2 node of its own.
+//! back.
 
 use crate::counters::Counters;
-use anyhow::{Context, Result};
+use anyhow::Result;
 use remote::message::{Command, Reply, Request};
 use remote::Freshness;
 use std::time::Duration;
-use zlink::zenoh::Wait;
 
 pub fn spawn(
     domain: node::Domain,
-    session: zlink::zenoh::Session,
+    session: &zlink::zenoh::Session,
     config: &remote::GatewayConfig,
     counters: Counters,
 ) -> Result<()> {
-    let key = config.keys().command();
-    let queryable = session
-        .declare_queryable(key.clone())
-        .wait()
-        .map_err(|e| anyhow::anyhow!("answering {key}: {e}"))?;
     let freshness = Freshness::from_ms(config.input.max_age_ms);
     let within = Duration::from_millis(config.input.answer_within_ms);
-    std::thread::Builder::new()
-        .name("commands".into())
-        .spawn(move || {
-            let node = match node::open_node(&domain, "capstan-gateway-commands") {
-                Ok(n) => n,
-                Err(e) => return tracing::error!("commands: {e}"),
-            };
-            while let Ok(query) = queryable.recv() {
-                let bytes = query
-                    .payload()
-                    .map(|p| p.to_bytes().to_vec())
-                    .unwrap_or_default();
-                let reply = answer(&node, &bytes, freshness, within, &counters);
-                if let Err(e) = query.reply(query.key_expr().clone(), reply.encode()).wait() {
-                    tracing::warn!("commands: replying: {e}");
-                }
-            }
-        })
-        .context("starting the commands thread")?;
-    Ok(())
+    let key = config.keys().command();
+    crate::queries::answer("commands", domain, session, key, move |node, bytes| {
+        answer(node, bytes, freshness, within, &counters).encode()
+    })
 }
 
 fn answer(

@@ -15,6 +15,7 @@ mod commands;
 mod counters;
 mod device;
 mod input;
+mod queries;
 mod refusals;
 mod status;
 mod telemetry;
@@ -49,8 +50,8 @@ fn main() -> Result<()> {
     let session = zlink::open(zlink::gateway_config(&config)?)
         .with_context(|| format!("listening on {}", config.listen.join(", ")))?;
     let counters = counters::Counters::default();
-    status::spawn(domain.clone(), session.clone(), keys.status())?;
-    commands::spawn(domain.clone(), session.clone(), &config, counters.clone())?;
+    status::spawn(domain.clone(), &session, keys.status())?;
+    commands::spawn(domain.clone(), &session, &config, counters.clone())?;
     input::spawn(session.clone(), &config, counters.clone())?;
     let node = node::open_node(&domain, "gateway")?;
     let mut telemetry = telemetry::Telemetry::open(&node, &session, &config)?;

@@ -154,12 +154,10 @@ fn diff(old: &mut Vec<i16>, new: &[i16], mut changed: impl FnMut(usize, i16)) {
 }
 
 fn event(kind: JsKind, number: usize, value: i16, init: bool, time_ms: u32) -> JsEvent {
+    let number = u8::try_from(number).unwrap_or(u8::MAX);
     JsEvent {
-        time_ms,
-        value,
-        kind,
         init,
-        number: u8::try_from(number).unwrap_or(u8::MAX),
+        ..JsEvent::change(kind, number, value, time_ms)
     }
 }
 

@@ -31,6 +31,18 @@ pub struct JsEvent {
 }
 
 impl JsEvent {
+    /// A change of `number` to `value`, as a device sends it (not the
+    /// state it reports on open).
+    pub fn change(kind: JsKind, number: u8, value: i16, time_ms: u32) -> Self {
+        Self {
+            time_ms,
+            value,
+            kind,
+            init: false,
+            number,
+        }
+    }
+
     /// The eight bytes the kernel writes.
     pub fn to_bytes(self) -> [u8; EVENT_BYTES] {
         let kind = match self.kind {

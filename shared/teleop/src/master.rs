@@ -50,13 +50,7 @@ mod tests {
     use super::*;
 
     fn event(kind: JsKind, number: u8, value: i16) -> JsEvent {
-        JsEvent {
-            time_ms: 0,
-            value,
-            kind,
-            init: false,
-            number,
-        }
+        JsEvent::change(kind, number, value, 0)
     }
 
     #[test]

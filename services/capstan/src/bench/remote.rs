@@ -410,16 +410,7 @@ impl Stick {
     fn send(&mut self, events: &[(JsKind, u8, i16)]) -> Result<()> {
         let bytes: Vec<u8> = events
             .iter()
-            .flat_map(|&(kind, number, value)| {
-                JsEvent {
-                    time_ms: 0,
-                    value,
-                    kind,
-                    init: false,
-                    number,
-                }
-                .to_bytes()
-            })
+            .flat_map(|&(kind, number, value)| JsEvent::change(kind, number, value, 0).to_bytes())
             .collect();
         self.device.write_all(&bytes)?;
         Ok(())
