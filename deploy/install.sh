@@ -39,7 +39,7 @@ case "$profile" in
 esac
 [ "$(id -u)" -eq 0 ] || { echo "install.sh: must run as root" >&2; exit 1; }
 
-services=(motor-io ads change-detector reference teleop controller logger)
+services=(motor-io ads change-detector reference teleop controller logger gateway)
 binaries=("${services[@]}" capstan)
 [ "$profile" = sim ] && binaries+=(rig-sim)
 for b in "${binaries[@]}"; do
@@ -87,6 +87,10 @@ done
 ln -sf /usr/lib/capstan/capstan "$root/usr/bin/capstan"
 
 install -d -m 0755 "$etc"
+# The gateway's certificates (ca.pem, sbc.pem, sbc.key from `capstan
+# certs`, docs/network.md): the services' user's alone.
+install -d -m 0700 "$etc/certs"
+in_root chown capstan:capstan /etc/capstan/certs
 for f in "$here"/etc/capstan/*; do
   name="$(basename "$f")"
   if [ ! -e "$etc/$name" ]; then
@@ -97,8 +101,8 @@ for f in "$here"/etc/capstan/*; do
 done
 
 install -m 0644 "$here"/systemd/capstan.target "$here"/systemd/capstan-*.service "$units/"
-# Drop-ins: what every unit shares (capstan-.service.d) and the real-time
-# settings of motor-io and the controller.
+# Drop-ins: what every unit shares (capstan-.service.d), the real-time
+# settings of motor-io and the controller, the gateway's network policy.
 for d in "$here"/systemd/capstan-*.service.d; do
   install -d -m 0755 "$units/$(basename "$d")"
   install -m 0644 "$d"/*.conf "$units/$(basename "$d")/"

@@ -309,6 +309,7 @@ impl LiveBench {
             service_logs: Some(run_dir.join("logs")),
             calibration: Some(self.modules_file.clone()),
             bench: Some((setup.length_m, setup.phi_l_deg)),
+            gateway: None,
         };
         let node = node::open_node(&node::Domain::new(&domain)?, "capstan-calibrate")?;
         let ports = Ports::open(&node)?;

@@ -36,6 +36,26 @@ pub struct LiveArgs {
     /// rig's, `data/calibration-sim.toml`; `capstan calibrate --live` makes one).
     #[arg(long)]
     pub calibration: Option<PathBuf>,
+    /// Start the gateway too, with this config (`gateway.toml`; certificates
+    /// from `capstan certs`): consoles and monitors reach the system over
+    /// the network.
+    #[arg(long, value_name = "CONFIG")]
+    pub gateway: Option<PathBuf>,
+}
+
+impl LiveArgs {
+    /// The default system (seed 1, the paper's scenario) under `scheme`,
+    /// as the benches run it.
+    pub fn with_scheme(scheme: Scheme) -> Self {
+        Self {
+            scheme,
+            seed: 1,
+            scenario: None,
+            log: None,
+            calibration: None,
+            gateway: None,
+        }
+    }
 }
 
 /// Time the services get to come up before scenario time 0.
@@ -57,6 +77,7 @@ pub(crate) fn spec(domain: &str, live: &LiveArgs, service_logs: Option<PathBuf>)
         service_logs,
         calibration: live.calibration.clone(),
         bench: None,
+        gateway: live.gateway.clone(),
     }
 }
 

@@ -492,6 +492,7 @@ fn experiment(a: ExperimentArgs) -> Result<()> {
         scenario: a.scenario,
         log: a.log,
         calibration: a.calibration,
+        gateway: None,
     };
     if let Some(trace) = &a.operator {
         let plan = operator::OperatorPlan {

@@ -32,6 +32,8 @@ pub struct Spec {
     /// `Phi_L` deg) and start only the rig's side: `rig-sim`, `motor-io`
     /// and `ads`, for `capstan calibrate --live` to command.
     pub bench: Option<(f64, f64)>,
+    /// The gateway's config (`gateway.toml`); `None` runs no gateway.
+    pub gateway: Option<PathBuf>,
 }
 
 /// Each service's command line (`--domain` aside).
@@ -151,6 +153,10 @@ impl Spec {
                 None => return Ok(None),
             },
             "controller" => self.controller_args(),
+            "gateway" => match &self.gateway {
+                Some(config) => strings(["--config", &config.to_string_lossy()]),
+                None => return Ok(None),
+            },
             other => bail!("no command line for process {other}"),
         }))
     }
@@ -378,6 +384,7 @@ mod tests {
             service_logs: None,
             calibration: None,
             bench: None,
+            gateway: Some(dir.join("gateway.toml")),
         }
     }
 
@@ -390,9 +397,14 @@ mod tests {
             let args = spec.args(process.name).unwrap();
             assert!(args.is_some(), "{} would not start", process.name);
         }
-        let without_log = Spec { log: None, ..spec };
-        assert_eq!(without_log.args("logger").unwrap(), None);
-        assert!(without_log.args("gateway").is_err(), "an unknown process");
+        let without = Spec {
+            log: None,
+            gateway: None,
+            ..spec
+        };
+        assert_eq!(without.args("logger").unwrap(), None);
+        assert_eq!(without.args("gateway").unwrap(), None);
+        assert!(without.args("viz").is_err(), "an unknown process");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -147,7 +147,14 @@ fn loop_reports_each_setup_and_every_process() {
     let setups = report["setups"].as_array().unwrap();
     assert_eq!(
         names(setups, "setup"),
-        ["default", "fifo", "hog", "fifo+hog"]
+        [
+            "default",
+            "fifo",
+            "hog",
+            "fifo+hog",
+            "gateway",
+            "fifo+gateway"
+        ]
     );
     let cpus = report["machine"]["cpus"].as_f64().unwrap();
     for s in setups {
@@ -155,11 +162,11 @@ fn loop_reports_each_setup_and_every_process() {
         ran_through(s, 1.0);
         loop_is_whole(s, name);
         let processes = s["processes"].as_array().unwrap();
-        assert_eq!(
-            names(processes, "name"),
-            msgs::graph::process_names().collect::<Vec<_>>(),
-            "{name}"
-        );
+        let expected: Vec<&str> = match s["gateway"].as_bool().unwrap() {
+            true => msgs::graph::process_names().collect(),
+            false => msgs::graph::essential_names().collect(),
+        };
+        assert_eq!(names(processes, "name"), expected, "{name}");
         for p in processes {
             assert!(p["rss_kib"].as_u64().unwrap() > 0, "{name}: {p}");
             let cpu = p["cpu_percent"].as_f64().unwrap();

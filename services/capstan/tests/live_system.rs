@@ -19,7 +19,7 @@ fn status(domain: &str) -> serde_json::Value {
 
 fn all_alive(status: &serde_json::Value) -> bool {
     let nodes = status["nodes"].as_array().unwrap();
-    msgs::graph::process_names().all(|n| {
+    msgs::graph::essential_names().all(|n| {
         nodes
             .iter()
             .any(|x| x["name"] == *n && x["state"] == "alive")
@@ -55,6 +55,7 @@ fn differs_from_the_graph(status: &serde_json::Value) -> Option<String> {
     let graph = |topic: &str, writes: bool| -> Vec<String> {
         let mut names: Vec<String> = msgs::graph::PROCESSES
             .iter()
+            .filter(|p| !p.optional)
             .filter(|p| match writes {
                 true => p.writes.contains(&topic),
                 false => p.reads.contains(&topic),

@@ -26,7 +26,6 @@ fn yes(v: &serde_json::Value, pointer: &str) -> bool {
 }
 
 #[test]
-#[ignore = "the gateway aborts in about one run in four: zenoh-link-tls 1.10 reads and writes one rustls connection from two tasks at once (an UnsafeCell, unicast.rs), and rustls's error clone then allocates a garbage length; run with --ignored until that race is fixed"]
 fn a_console_in_another_namespace_drives_watches_and_the_edge_refuses_who_it_must() {
     // SAFETY: geteuid has no preconditions.
     assert_eq!(

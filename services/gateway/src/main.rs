@@ -9,6 +9,7 @@
 use anyhow::{Context, Result};
 use clap::Parser;
 use std::path::PathBuf;
+use std::process::ExitCode;
 use std::time::Duration;
 
 mod commands;
@@ -35,26 +36,60 @@ struct Args {
     service: node::ServiceArgs,
 }
 
-fn main() -> Result<()> {
+/// The exit status when the config or the certificates cannot be used
+/// (sysexits' EX_CONFIG): the unit does not restart on it
+/// (`RestartPreventExitStatus=`), since a restart would fail the same way.
+const EX_CONFIG: u8 = 78;
+
+fn main() -> ExitCode {
     let refusals = refusals::Refusals::default();
     node::init_tracing_with(refusals.layer());
     let args = Args::parse();
+    let (config, zenoh_config) = match configure(&args) {
+        Ok(configured) => configured,
+        Err(e) => {
+            eprintln!("Error: {e:?}");
+            return ExitCode::from(EX_CONFIG);
+        }
+    };
+    match run(&args, &config, zenoh_config, refusals) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("Error: {e:?}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// The gateway's config and zenoh's, each field and certificate checked.
+fn configure(args: &Args) -> Result<(remote::GatewayConfig, zlink::zenoh::Config)> {
     let path = args
         .service
         .config
         .clone()
         .unwrap_or_else(|| PathBuf::from(DEPLOYED_CONFIG));
     let config = load(&path)?;
+    let zenoh_config = zlink::gateway_config(&config)
+        .with_context(|| format!("{}: the zenoh session it describes", path.display()))?;
+    Ok((config, zenoh_config))
+}
+
+fn run(
+    args: &Args,
+    config: &remote::GatewayConfig,
+    zenoh_config: zlink::zenoh::Config,
+    refusals: refusals::Refusals,
+) -> Result<()> {
     let keys = config.keys();
     let domain = args.service.domain()?;
-    let session = zlink::open(zlink::gateway_config(&config)?)
+    let session = zlink::open(zenoh_config)
         .with_context(|| format!("listening on {}", config.listen.join(", ")))?;
     let counters = counters::Counters::default();
     status::spawn(domain.clone(), &session, keys.status())?;
-    commands::spawn(domain.clone(), &session, &config, counters.clone())?;
-    input::spawn(session.clone(), &config, counters.clone())?;
+    commands::spawn(domain.clone(), &session, config, counters.clone())?;
+    input::spawn(session.clone(), config, counters.clone())?;
     let node = node::open_node(&domain, "gateway")?;
-    let mut telemetry = telemetry::Telemetry::open(&node, &session, &config)?;
+    let mut telemetry = telemetry::Telemetry::open(&node, &session, config)?;
     let mut report = counters::Report::open(&session, &keys, counters, refusals)?;
     let wake = msgs::listener(&node, msgs::service::MOTOR_STATE_READY)?;
     tracing::info!(

@@ -19,10 +19,12 @@ pub struct Process {
     pub on_bench: bool,
     /// Only the simulated rig runs it.
     pub simulated_only: bool,
+    /// Started only when asked for: the system is whole without it.
+    pub optional: bool,
 }
 
 /// The processes, in the order they start (each needs only those before).
-pub const PROCESSES: [Process; 8] = [
+pub const PROCESSES: [Process; 9] = [
     Process {
         name: "rig-sim",
         does: "the simulated endoscope rig: truth plant, board on a pseudo-terminal, IMU register maps",
@@ -30,6 +32,7 @@ pub const PROCESSES: [Process; 8] = [
         reads: &[SIM_I2C_REQUEST.name, EXPERIMENT_RUN.name],
         on_bench: true,
         simulated_only: true,
+        optional: false,
     },
     Process {
         name: "motor-io",
@@ -38,6 +41,7 @@ pub const PROCESSES: [Process; 8] = [
         reads: &[MOTOR_COMMAND.name, MOTOR_COMMAND_READY.name],
         on_bench: true,
         simulated_only: false,
+        optional: false,
     },
     Process {
         name: "ads",
@@ -46,6 +50,7 @@ pub const PROCESSES: [Process; 8] = [
         reads: &[SIM_I2C.name],
         on_bench: true,
         simulated_only: false,
+        optional: false,
     },
     Process {
         name: "change-detector",
@@ -54,6 +59,7 @@ pub const PROCESSES: [Process; 8] = [
         reads: &[ADS_SHAPE.name],
         on_bench: false,
         simulated_only: false,
+        optional: false,
     },
     Process {
         name: "reference",
@@ -66,6 +72,7 @@ pub const PROCESSES: [Process; 8] = [
         ],
         on_bench: false,
         simulated_only: false,
+        optional: false,
     },
     Process {
         name: "teleop",
@@ -79,6 +86,7 @@ pub const PROCESSES: [Process; 8] = [
         reads: &[REFERENCE.name, REFERENCE_LEASE.name],
         on_bench: false,
         simulated_only: false,
+        optional: false,
     },
     Process {
         name: "logger",
@@ -87,6 +95,7 @@ pub const PROCESSES: [Process; 8] = [
         reads: TOPICS,
         on_bench: false,
         simulated_only: false,
+        optional: false,
     },
     Process {
         name: "controller",
@@ -108,6 +117,27 @@ pub const PROCESSES: [Process; 8] = [
         ],
         on_bench: false,
         simulated_only: false,
+        optional: false,
+    },
+    Process {
+        name: "gateway",
+        does: "the system on the network (zenoh, mutual TLS): telemetry out, a console's input and commands in",
+        writes: &[],
+        reads: &[
+            MOTOR_STATE.name,
+            MOTOR_STATE_READY.name,
+            REFERENCE.name,
+            ADS_SHAPE.name,
+            CONFIG_STATE.name,
+            CONTROLLER_STATUS.name,
+            TELEOP_STATE.name,
+            TRUTH.name,
+            TELEOP_COMMAND.name,
+            CONTROLLER_SWITCH.name,
+        ],
+        on_bench: false,
+        simulated_only: false,
+        optional: true,
     },
 ];
 
@@ -125,11 +155,18 @@ pub const CLI: Process = Process {
     ],
     on_bench: false,
     simulated_only: false,
+    optional: false,
 };
 
 /// The names of [`PROCESSES`], in start order.
 pub fn process_names() -> impl DoubleEndedIterator<Item = &'static str> {
     PROCESSES.iter().map(|p| p.name)
+}
+
+/// The names of the processes every running system has (not the
+/// [`Process::optional`] ones), in start order.
+pub fn essential_names() -> impl DoubleEndedIterator<Item = &'static str> {
+    PROCESSES.iter().filter(|p| !p.optional).map(|p| p.name)
 }
 
 /// The process named `name`.

@@ -76,8 +76,9 @@ pub struct Container {
 
 impl Container {
     /// A fresh copy of the cached root file system, Capstan installed into
-    /// it with `deploy/install.sh --profile PROFILE`, booted.
-    pub fn install_and_boot(tag: &str, profile: &str) -> Self {
+    /// it with `deploy/install.sh --profile PROFILE`, `before_boot` given
+    /// the root file system (to add what an administrator would), booted.
+    pub fn install_and_boot(tag: &str, profile: &str, before_boot: impl FnOnce(&Path)) -> Self {
         let root = std::env::temp_dir().join(format!("capstan-{tag}-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&root);
         run(Command::new("cp")
@@ -90,6 +91,7 @@ impl Container {
             .arg(&root)
             .arg("--bin-dir")
             .arg(bin_dir()));
+        before_boot(&root);
         Self::boot(root)
     }
 

@@ -10,9 +10,14 @@
 //! unplugged, frozen and saturated, a broken controller's NaN and absurd
 //! commands, a rogue publisher on `motor/command` and NaN `ads/shape`
 //! samples, each survived without a restart; a full log disk stops nothing.
+//! The gateway, the one unit on the network, serves a console outside the
+//! container, and a certificate it cannot use fails it without a restart
+//! loop.
 
 use deployment::Container;
 use msgs::graph::process_names;
+use std::path::Path;
+use std::process::Command;
 use std::time::Duration;
 
 fn unit(service: &str) -> String {
@@ -77,7 +82,8 @@ fn active(c: &Container, service: &str) -> bool {
 
 #[test]
 fn deployed_under_systemd_it_comes_up_tracks_and_survives_every_service_failing() {
-    let c = Container::install_and_boot("deploy", "sim");
+    let certs = testkit::scratch_dir("deploy-certs");
+    let c = Container::install_and_boot("deploy", "sim", |root| certificates(root, &certs));
     c.wait_until("capstan.target active", Duration::from_secs(60), || {
         c.property("capstan.target", "ActiveState") == "active"
             && process_names().all(|s| active(&c, s))
@@ -87,6 +93,8 @@ fn deployed_under_systemd_it_comes_up_tracks_and_survives_every_service_failing(
     // As an operator would, let the freshly booted system settle first.
     std::thread::sleep(Duration::from_secs(5));
     assert_tracks(&c, "deployed");
+    a_console_outside_reads_telemetry(&certs);
+    a_bad_certificate_fails_the_gateway_without_a_restart_loop(&c);
     drives_through_teleop(&c);
 
     let mut silenced = survives_every_service_killed(&c);
@@ -130,6 +138,109 @@ fn units_verify_clean_and_are_confined(c: &Container) {
         eprintln!("security exposure of {}: {exposure:.1}", unit(s));
         assert!(exposure <= 4.5, "{}: exposure {exposure}:\n{text}", unit(s));
     }
+}
+
+/// Where a console outside the container dials the deployed gateway (the
+/// container shares the host's network; the gateway's shipped config
+/// listens on every address).
+const GATEWAY: &str = "tls/127.0.0.1:7447";
+
+/// The system's CA and certificates, made on the host as an administrator
+/// would (`capstan certs`): the SBC's, for 127.0.0.1, installed in the
+/// container's /etc/capstan/certs for the services' user; the console's
+/// kept in `dir`, on the host.
+fn certificates(root: &Path, dir: &Path) {
+    let capstan = deployment::bin_dir().join("capstan");
+    for args in [
+        &["ca"][..],
+        &["issue", "sbc", "--host", "127.0.0.1"],
+        &["issue", "console"],
+    ] {
+        testkit::succeed(
+            Command::new(&capstan)
+                .arg("certs")
+                .args(args)
+                .arg("--dir")
+                .arg(dir),
+        );
+    }
+    let installed = root.join("etc/capstan/certs");
+    for file in ["ca.pem", "sbc.pem", "sbc.key"] {
+        std::fs::copy(dir.join(file), installed.join(file)).unwrap();
+    }
+    testkit::succeed(Command::new("chroot").arg(root).args([
+        "chown",
+        "-R",
+        "capstan:capstan",
+        "/etc/capstan/certs",
+    ]));
+}
+
+/// `capstan ARGS` on the host, a console reaching the deployed system
+/// through its gateway; given 30 s.
+fn console(certs: &Path, args: &[&str]) -> String {
+    let out = testkit::succeed(
+        Command::new("timeout")
+            .arg("30")
+            .arg(deployment::bin_dir().join("capstan"))
+            .args(args)
+            .args(["--remote", GATEWAY, "--identity", "console", "--certs"])
+            .arg(certs),
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+/// A console outside the container reads the deployed system's telemetry
+/// and its status through the gateway: the gateway alone is on the
+/// network, and through it the system is.
+fn a_console_outside_reads_telemetry(certs: &Path) {
+    let seqs: Vec<u64> = console(certs, &["echo", "motor/state", "--count", "50"])
+        .lines()
+        .map(|l| {
+            let state: serde_json::Value = serde_json::from_str(l).unwrap();
+            state["header"]["seq"].as_u64().unwrap()
+        })
+        .collect();
+    assert_eq!(seqs.len(), 50, "50 motor states through the gateway");
+    assert!(
+        seqs.windows(2).all(|w| w[1] > w[0]),
+        "the motor states arrive in order: {seqs:?}"
+    );
+    let status: serde_json::Value =
+        serde_json::from_str(&console(certs, &["status", "--json"])).unwrap();
+    for service in process_names() {
+        let alive = status["nodes"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|n| n["name"] == service && n["state"] == "alive");
+        assert!(alive, "{service} alive, as the console sees it: {status}");
+    }
+    eprintln!("a console outside the container read 50 motor states, seq {seqs:?}");
+}
+
+/// The gateway's key overwritten with garbage: the restarted gateway fails
+/// at once with EX_CONFIG, naming the key, and systemd does not restart it
+/// over and over; the key back, it starts again.
+fn a_bad_certificate_fails_the_gateway_without_a_restart_loop(c: &Container) {
+    let (key, kept) = ("/etc/capstan/certs/sbc.key", "/etc/capstan/sbc.key.kept");
+    let gateway = unit("gateway");
+    c.must(&["cp", "-p", key, kept]);
+    c.must(&["sh", "-c", &format!("echo not-a-key > {key}")]);
+    let before = restarts(c, "gateway");
+    let _ = c.exec(&["systemctl", "restart", &gateway]);
+    c.wait_until("the gateway failed", Duration::from_secs(10), || {
+        c.property(&gateway, "ActiveState") == "failed"
+    });
+    assert_eq!(c.property(&gateway, "ExecMainStatus"), "78", "EX_CONFIG");
+    std::thread::sleep(Duration::from_secs(3));
+    assert_eq!(restarts(c, "gateway"), before, "no restart loop");
+    assert_eq!(c.property(&gateway, "ActiveState"), "failed");
+    let journal = c.must(&["journalctl", "--no-pager", "-u", &gateway]);
+    assert!(journal.contains(key), "the error names the key:\n{journal}");
+    c.must(&["mv", kept, key]);
+    c.must(&["systemctl", "restart", &gateway]);
+    assert!(active(c, "gateway"));
 }
 
 /// The sim profile's simulated master device (not a process of the graph:

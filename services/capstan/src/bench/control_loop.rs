@@ -1,9 +1,10 @@
 //! `capstan bench loop`: the control loop on the live system (rig-sim's
 //! board at 1 kHz, motor-io, the controller running the mixed scheme, and
-//! the rest as `capstan up` starts them), watched on `motor/state`, in four
+//! the rest as `capstan up` starts them), watched on `motor/state`, in six
 //! set-ups: as started, with the loop's processes under `SCHED_FIFO` and
-//! pinned as the deployed units pin them, and each with a CPU hog spinning
-//! on the second core.
+//! pinned as the deployed units pin them, each with a CPU hog spinning on
+//! the second core, and each with the gateway and a console on loopback
+//! (watching the motor state, playing the operator trace as its stick).
 
 use super::probe::LoopReport;
 use super::LiveRun;
@@ -47,15 +48,34 @@ const SETTLE: Duration = Duration::from_secs(2);
 struct Setup {
     fifo: bool,
     hog: bool,
+    gateway: bool,
 }
 
 impl Setup {
+    /// In the order they run: each against the one before it, in one run.
+    const ALL: [Setup; 6] = [
+        Setup::of(false, false, false),
+        Setup::of(true, false, false),
+        Setup::of(false, true, false),
+        Setup::of(true, true, false),
+        Setup::of(false, false, true),
+        Setup::of(true, false, true),
+    ];
+
+    const fn of(fifo: bool, hog: bool, gateway: bool) -> Self {
+        Self { fifo, hog, gateway }
+    }
+
     fn name(self) -> &'static str {
-        match (self.fifo, self.hog) {
-            (false, false) => "default",
-            (true, false) => "fifo",
-            (false, true) => "hog",
-            (true, true) => "fifo+hog",
+        match (self.fifo, self.hog, self.gateway) {
+            (false, false, false) => "default",
+            (true, false, false) => "fifo",
+            (false, true, false) => "hog",
+            (true, true, false) => "fifo+hog",
+            (false, false, true) => "gateway",
+            (true, false, true) => "fifo+gateway",
+            (false, true, true) => "hog+gateway",
+            (true, true, true) => "fifo+hog+gateway",
         }
     }
 }
@@ -74,6 +94,7 @@ struct SetupReport {
     setup: &'static str,
     fifo: bool,
     hog: bool,
+    gateway: bool,
     seconds: u32,
     #[serde(flatten)]
     loop_: LoopReport,
@@ -85,8 +106,7 @@ pub fn run(args: &LoopArgs) -> Result<()> {
         crate::output::check_writable(path)?;
     }
     let mut reports = vec![];
-    for (fifo, hog) in [(false, false), (true, false), (false, true), (true, true)] {
-        let setup = Setup { fifo, hog };
+    for setup in Setup::ALL {
         eprintln!("{}: {} s...", setup.name(), args.seconds);
         let r = measure(setup, args.seconds)?;
         print_report(&r);
@@ -128,12 +148,13 @@ fn print_report(r: &SetupReport) {
 
 fn measure(setup: Setup, seconds: u32) -> Result<SetupReport> {
     let domain = format!(
-        "loop{}{}{}",
+        "loop{}{}{}{}",
         std::process::id(),
         u8::from(setup.fifo),
-        u8::from(setup.hog)
+        u8::from(setup.hog),
+        u8::from(setup.gateway)
     );
-    let mut run = LiveRun::start(&domain, control::Scheme::Mixed)?;
+    let mut run = LiveRun::start(&domain, control::Scheme::Mixed, setup.gateway)?;
     let outcome = watch(&mut run, setup, seconds);
     run.stop();
     outcome
@@ -180,6 +201,7 @@ fn watch(run: &mut LiveRun, setup: Setup, seconds: u32) -> Result<SetupReport> {
         setup: setup.name(),
         fifo: setup.fifo,
         hog: setup.hog,
+        gateway: setup.gateway,
         seconds,
         loop_: probe?,
         processes,

@@ -3,6 +3,7 @@
 //! measured, where and what limits it).
 
 mod control_loop;
+mod edge;
 mod host;
 mod ipc;
 mod netem;
@@ -80,27 +81,34 @@ struct LiveRun {
     node: iceoryx2::node::Node<Ipc>,
     states: Subscriber<Ipc, msgs::MotorState, ()>,
     log: Option<PathBuf>,
+    /// The gateway's console, when the run has one.
+    edge: Option<edge::Edge>,
 }
 
 impl LiveRun {
-    fn start(domain: &str, scheme: control::Scheme) -> Result<Self> {
-        let args = LiveArgs {
-            scheme,
-            seed: 1,
-            scenario: None,
-            log: None,
-            calibration: None,
-        };
-        let spec = live::spec(domain, &args, Some(system::run_dir(domain).join("logs")));
+    /// The system under `scheme`; `with_edge`, its gateway too, on
+    /// loopback, with a console watching and playing the operator trace.
+    fn start(domain: &str, scheme: control::Scheme, with_edge: bool) -> Result<Self> {
+        let args = LiveArgs::with_scheme(scheme);
+        let mut spec = live::spec(domain, &args, Some(system::run_dir(domain).join("logs")));
+        let edge_dir = spec.run_dir.join("edge");
+        let mut edge = with_edge
+            .then(|| edge::Edge::prepare(&edge_dir, &spec.master_device()))
+            .transpose()?;
+        spec.gateway = edge.as_ref().map(|e| e.config.clone());
         let node = live::observer(&live::own_domain(domain)?, "capstan-bench")?;
         let states = msgs::subscriber(&node, msgs::service::MOTOR_STATE)?;
         let mut system = System::start(&spec)?;
         live::wait_until_commanding(Some(&mut system), &node)?;
+        if let Some(edge) = &mut edge {
+            edge.connect_console()?;
+        }
         Ok(Self {
             system,
             node,
             states,
             log: spec.log,
+            edge,
         })
     }
 
@@ -124,10 +132,14 @@ impl LiveRun {
                 anyhow::bail!("interrupted");
             }
         }
+        if let Some(edge) = &mut self.edge {
+            edge.ensure_running()?;
+        }
         Ok(probe.report(host::CpuTimes::now().steal_percent_since(&host)))
     }
 
-    fn stop(self) {
+    fn stop(mut self) {
+        drop(self.edge.take());
         for (name, status) in self.system.stop() {
             if !status.is_some_and(|s| s.success()) {
                 eprintln!("{name} did not stop cleanly: {status:?}");

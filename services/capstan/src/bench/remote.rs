@@ -8,6 +8,7 @@
 //! adds 100 ms delay and 5 % loss; and tries the peers that must be
 //! refused. The two-machine test asserts on its JSON.
 
+use super::edge::{self, SYSTEM};
 use super::netem::Delay;
 use super::netns::{Link, Side};
 use super::summary::Summary;
@@ -24,7 +25,6 @@ use std::time::{Duration, Instant};
 use teleop::js_event::{JsEvent, JsKind};
 use zlink::zenoh::Wait;
 
-const SYSTEM: &str = "bench";
 const PORT: u16 = 7447;
 const QUEUE: u16 = 7;
 const DELAY: Duration = Duration::from_millis(100);
@@ -65,67 +65,36 @@ pub fn run(args: &RemoteArgs) -> Result<()> {
     Ok(())
 }
 
-/// The certificates a run needs: the system's CA, the SBC's, a console's
-/// and a monitor's; and a console certificate of another CA (beside the
+/// The certificates a run needs (the system's CA, the SBC's, a console's
+/// and a monitor's), and a console certificate of another CA (beside the
 /// system's CA, so that it trusts the gateway and only it is refused).
 fn make_certs(dir: &Path, sbc_ip: &str) -> Result<(PathBuf, PathBuf)> {
-    let certs = dir.join("certs");
-    let foreign = dir.join("foreign");
-    for d in [&certs, &foreign] {
-        let _ = std::fs::remove_dir_all(d);
-    }
-    crate::certs::make_ca(&certs, 30)?;
-    crate::certs::issue(&certs, "sbc", &[sbc_ip.to_string()], 30)?;
-    crate::certs::issue(&certs, "console", &[], 30)?;
-    crate::certs::issue(&certs, "monitor", &[], 30)?;
+    let (certs, foreign) = (dir.join("certs"), dir.join("foreign"));
+    edge::make_certs(&certs, sbc_ip)?;
+    let _ = std::fs::remove_dir_all(&foreign);
     crate::certs::make_ca(&foreign, 30)?;
     crate::certs::issue(&foreign, "console", &[], 30)?;
     std::fs::copy(certs.join("ca.pem"), foreign.join("ca.pem"))?;
     Ok((certs, foreign))
 }
 
-fn gateway_toml(dir: &Path, certs: &Path, sbc_ip: &str, device: &Path) -> Result<PathBuf> {
-    let path = dir.join("gateway.toml");
-    let p = |f: &str| certs.join(f).to_string_lossy().into_owned();
-    let text = format!(
-        "system = \"{SYSTEM}\"\nlisten = [\"tls/{sbc_ip}:{PORT}\"]\n\n[tls]\nca = {:?}\ncertificate = {:?}\nkey = {:?}\n\n[access]\nconsoles = [\"console\"]\n\n[input]\ndevice = {:?}\nmax_age_ms = 150\nsilence_ms = 300\nanswer_within_ms = 2000\n",
-        p("ca.pem"),
-        p("sbc.pem"),
-        p("sbc.key"),
-        device.to_string_lossy()
-    );
-    std::fs::write(&path, text)?;
-    Ok(path)
-}
-
 fn bench(link: &Link, domain: &str, dir: &Path, seconds: f64) -> Result<Value> {
     let (certs, foreign) = make_certs(dir, &link.sbc_ip)?;
     // The SBC: the live system and its gateway start in its namespace.
     link.enter(Side::Sbc)?;
-    let live = crate::live::LiveArgs {
-        scheme: control::Scheme::Mixed,
-        seed: 1,
-        scenario: None,
-        log: None,
-        calibration: None,
-    };
+    let live = crate::live::LiveArgs::with_scheme(control::Scheme::Mixed);
     let mut spec = crate::live::spec(domain, &live, Some(dir.join("logs")));
     spec.log = None;
-    let config = gateway_toml(dir, &certs, &link.sbc_ip, &spec.master_device())?;
+    let endpoint = format!("tls/{}:{PORT}", link.sbc_ip);
+    let device = spec.master_device();
+    spec.gateway = Some(edge::gateway_toml(dir, &certs, &endpoint, &device)?);
     let node = crate::live::observer(&crate::live::own_domain(domain)?, "capstan-bench")?;
     let mut watch = Watch::open(&node)?;
     let mut sys = System::start(&spec)?;
-    let gateway = std::process::Command::new(system::service_binary("gateway")?)
-        .args(["--domain", domain, "--config", &config.to_string_lossy()])
-        .stderr(std::fs::File::create(dir.join("gateway.log"))?)
-        .spawn()
-        .context("starting the gateway")?;
-    let _gateway = Killed(gateway);
     crate::live::wait_until_commanding(Some(&mut sys), &node)?;
     let delay = Delay::start(link, QUEUE, DELAY)?;
     // The console: this process, from here on.
     link.enter(Side::Console)?;
-    let endpoint = format!("tls/{}:{PORT}", link.sbc_ip);
     let args = |certs: &Path, identity: &str| console::RemoteArgs {
         remote: Some(endpoint.clone()),
         certs: certs.to_path_buf(),
@@ -199,16 +168,6 @@ fn bench(link: &Link, domain: &str, dir: &Path, seconds: f64) -> Result<Value> {
         },
         "machine": super::machine(),
     }))
-}
-
-/// A child killed with the run.
-struct Killed(std::process::Child);
-
-impl Drop for Killed {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
 }
 
 /// Teleop ENABLED again, if the link's troubles left it unplugged.

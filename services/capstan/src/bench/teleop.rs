@@ -36,13 +36,7 @@ pub fn run(args: &TeleopArgs) -> Result<()> {
         unplug: None,
     };
     let (replay, duration_s) = operator::load_replay(&plan)?;
-    let live = LiveArgs {
-        scheme: control::Scheme::Mixed,
-        seed: 1,
-        scenario: None,
-        log: None,
-        calibration: None,
-    };
+    let live = LiveArgs::with_scheme(control::Scheme::Mixed);
     let runs = operator::sessions(&live, &[live.scheme], replay, duration_s, None)?;
     let ns: Vec<u64> = runs
         .iter()
