@@ -1,8 +1,9 @@
 //! Telemetry out: each chosen topic read through a tap (its samples as
 //! JSON), the newest sent at the topic's configured rate. Each message
-//! carries the gateway's count of what it sent on its key as the zenoh
-//! attachment, so a receiver counts what the network lost; samples lost
-//! before the gateway are counted here by their sequence numbers.
+//! carries a `remote::message::TelemetryStamp` as the zenoh attachment
+//! (the send count on its key, so a receiver counts what the network
+//! lost; the put's time); samples lost before the gateway are counted here
+//! by their sequence numbers.
 
 use anyhow::Result;
 use remote::Decimator;
@@ -93,25 +94,30 @@ impl Telemetry {
                 lane.tap = tap::open(node, lane.topic, Open::OrCreate).ok();
             }
             let Some(t) = lane.tap.as_mut() else { continue };
-            let (newest, fresh, seq) = (&mut lane.newest, &mut lane.fresh, &mut lane.seq);
-            let drained = t.drain(&mut |r| {
-                seq.observe(r.publisher, r.header.seq);
-                newest.clear();
-                newest.extend_from_slice(r.json);
-                *fresh = true;
-            });
-            if let Err(e) = drained {
-                tracing::warn!("{e}: reopening the topic");
-                lane.tap = None;
-                continue;
+            let seq = &mut lane.seq;
+            let mut count = |header: msgs::Header, publisher| {
+                seq.observe(publisher, header.seq);
+            };
+            match t.take(&mut count) {
+                Ok(taken) => lane.fresh |= taken > 0,
+                Err(e) => {
+                    tracing::warn!("{e}: reopening the topic");
+                    lane.tap = None;
+                    continue;
+                }
             }
-            if lane.fresh && lane.decimator.due(now_ns) {
+            // Only the sample sent is turned into JSON.
+            if lane.fresh && lane.decimator.due(now_ns) && t.newest_json(&mut lane.newest) {
                 lane.fresh = false;
                 lane.sent += 1;
+                let stamp = remote::message::TelemetryStamp {
+                    sent: lane.sent,
+                    put_monotonic_ns: node::monotonic_ns(),
+                };
                 let put = lane
                     .publisher
                     .put(lane.newest.clone())
-                    .attachment(lane.sent.to_le_bytes().to_vec())
+                    .attachment(stamp.encode().to_vec())
                     .wait();
                 match put {
                     Ok(()) => sent += 1,

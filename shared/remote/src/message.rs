@@ -117,9 +117,49 @@ impl Reply {
     }
 }
 
+/// The zenoh attachment of each telemetry message: the gateway's count of
+/// what it sent on the key (a receiver counts what the network lost), and
+/// its CLOCK_MONOTONIC just before the put (on one machine, a receiver
+/// splits a sample's age into the SBC's part and the network's).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TelemetryStamp {
+    pub sent: u64,
+    pub put_monotonic_ns: u64,
+}
+
+impl TelemetryStamp {
+    pub fn encode(&self) -> [u8; 16] {
+        let mut out = [0; 16];
+        out[..8].copy_from_slice(&self.sent.to_le_bytes());
+        out[8..].copy_from_slice(&self.put_monotonic_ns.to_le_bytes());
+        out
+    }
+
+    /// `None` unless `bytes` is one stamp.
+    pub fn decode(bytes: &[u8]) -> Option<Self> {
+        let bytes: [u8; 16] = bytes.try_into().ok()?;
+        let word = |i: usize| u64::from_le_bytes(bytes[i..i + 8].try_into().unwrap_or_default());
+        Some(Self {
+            sent: word(0),
+            put_monotonic_ns: word(8),
+        })
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_telemetry_stamp_round_trips_and_nothing_else_decodes() {
+        let s = TelemetryStamp {
+            sent: 42,
+            put_monotonic_ns: u64::MAX - 1,
+        };
+        assert_eq!(TelemetryStamp::decode(&s.encode()), Some(s));
+        assert_eq!(TelemetryStamp::decode(&[0; 8]), None);
+        assert_eq!(TelemetryStamp::decode(&[]), None);
+    }
 
     #[test]
     fn messages_round_trip() {

@@ -62,6 +62,14 @@ pub trait Tap {
     fn port_nodes(&self) -> PortNodes;
     /// Hands every buffered sample to `f`, oldest first; returns how many.
     fn drain(&mut self, f: &mut dyn FnMut(Received<'_>)) -> Result<usize, TapError>;
+    /// Takes every buffered sample, oldest first, handing each one's header
+    /// and publisher to `f`, and keeps a copy of the newest; returns how
+    /// many. With [`Tap::newest_json`], a reader that sends only the newest
+    /// (the gateway) serialises once per send, not once per sample.
+    fn take(&mut self, f: &mut dyn FnMut(Header, u128)) -> Result<usize, TapError>;
+    /// The newest sample [`Tap::take`] kept, as JSON into `out` (cleared
+    /// first); false if it kept none.
+    fn newest_json(&self, out: &mut Vec<u8>) -> bool;
 }
 
 struct Typed<T: Stamped> {
@@ -69,6 +77,16 @@ struct Typed<T: Stamped> {
     factory: iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>,
     subscriber: Subscriber<ipc::Service, T, ()>,
     json: Vec<u8>,
+    newest: Option<T>,
+}
+
+impl<T: Stamped> Typed<T> {
+    fn receive(&self) -> Result<Option<iceoryx2::sample::Sample<ipc::Service, T, ()>>, TapError> {
+        self.subscriber.receive().map_err(|e| TapError::Receive {
+            topic: self.topic.into(),
+            message: format!("{e:?}"),
+        })
+    }
 }
 
 impl<T: Stamped> Tap for Typed<T> {
@@ -105,14 +123,27 @@ impl<T: Stamped> Tap for Typed<T> {
         nodes
     }
 
+    fn take(&mut self, f: &mut dyn FnMut(Header, u128)) -> Result<usize, TapError> {
+        let mut count = 0;
+        while let Some(sample) = self.receive()? {
+            f(*sample.payload().header(), sample.origin().value());
+            self.newest = Some(*sample.payload());
+            count += 1;
+        }
+        Ok(count)
+    }
+
+    fn newest_json(&self, out: &mut Vec<u8>) -> bool {
+        out.clear();
+        self.newest
+            .as_ref()
+            .is_some_and(|n| serde_json::to_writer(out, n).is_ok())
+    }
+
     fn drain(&mut self, f: &mut dyn FnMut(Received<'_>)) -> Result<usize, TapError> {
         let mut count = 0;
         loop {
-            let sample = self.subscriber.receive().map_err(|e| TapError::Receive {
-                topic: self.topic.into(),
-                message: format!("{e:?}"),
-            })?;
-            let Some(sample) = sample else {
+            let Some(sample) = self.receive()? else {
                 return Ok(count);
             };
             self.json.clear();
@@ -162,6 +193,7 @@ fn typed<T: Stamped>(
         factory,
         subscriber,
         json: Vec::with_capacity(1024),
+        newest: None,
     }))
 }
 

@@ -50,3 +50,37 @@ fn bad_json_and_unknown_topics_are_named() {
         "{err}"
     );
 }
+
+#[test]
+fn take_counts_every_sample_and_keeps_the_newest_for_json() {
+    let domain = node::Domain::new(&format!("sinktake{}", std::process::id())).unwrap();
+    let node = node::open_node(&domain, "test-sink").unwrap();
+    let mut tap = tap::open(&node, "config/state", Open::OrCreate).unwrap();
+    let mut sink = tap::sink(&node, "config/state").unwrap();
+    let mut json = vec![1];
+    assert!(!tap.newest_json(&mut json), "nothing taken yet");
+    assert!(json.is_empty());
+    let state = |seq: u64| msgs::ConfigState {
+        header: msgs::Header {
+            seq,
+            sample_time_ns: seq * 1_000,
+        },
+        phi_l_rad: seq as f64,
+        settled: 1,
+        onset_time_ns: 0,
+        magnitude_rad: 0.0,
+    };
+    for seq in 1..=3 {
+        sink.send_json(&serde_json::to_vec(&state(seq)).unwrap(), 0)
+            .unwrap();
+    }
+    let mut seqs = vec![];
+    assert_eq!(tap.take(&mut |h, _| seqs.push(h.seq)).unwrap(), 3);
+    assert_eq!(seqs, [1, 2, 3]);
+    assert!(tap.newest_json(&mut json));
+    assert_eq!(json, serde_json::to_vec(&state(3)).unwrap());
+    // Nothing new: the newest is still the one kept.
+    assert_eq!(tap.take(&mut |_, _| {}).unwrap(), 0);
+    assert!(tap.newest_json(&mut json));
+    assert_eq!(json, serde_json::to_vec(&state(3)).unwrap());
+}

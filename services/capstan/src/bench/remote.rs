@@ -15,7 +15,7 @@ use super::summary::Summary;
 use crate::remote::{self as console, RemoteDevice};
 use crate::system::{self, System};
 use anyhow::{bail, Context, Result};
-use remote::message::{Reply, Request};
+use remote::message::{Reply, Request, TelemetryStamp};
 use serde_json::{json, Value};
 use std::collections::BTreeMap;
 use std::io::Write;
@@ -398,6 +398,8 @@ struct Received {
     lost: BTreeMap<String, u64>,
     last_sent: BTreeMap<String, u64>,
     motor_age_ns: Vec<u64>,
+    /// Per motor state: sample to the gateway's put, put to arrival.
+    motor_hops_ns: Vec<[u64; 2]>,
     gateway: Option<Value>,
 }
 
@@ -422,19 +424,22 @@ impl TelemetryLog {
                 let key = sample.key_expr().as_str().to_string();
                 let bytes = sample.payload().to_bytes();
                 let mut r = r.lock().unwrap_or_else(|p| p.into_inner());
+                let stamp = sample
+                    .attachment()
+                    .and_then(|a| TelemetryStamp::decode(&a.to_bytes()));
                 if key == motor {
                     if let Some(t) = sample_time_ns(&bytes) {
                         r.motor_age_ns.push(now.saturating_sub(t));
+                        if let Some(s) = stamp {
+                            let put = s.put_monotonic_ns;
+                            r.motor_hops_ns
+                                .push([put.saturating_sub(t), now.saturating_sub(put)]);
+                        }
                     }
                 } else if key == gateway {
                     r.gateway = serde_json::from_slice(&bytes).ok();
                 }
-                let sent = sample
-                    .attachment()
-                    .map(|a| a.to_bytes())
-                    .and_then(|b| <[u8; 8]>::try_from(&b[..]).ok())
-                    .map(u64::from_le_bytes);
-                if let Some(sent) = sent {
+                if let Some(sent) = stamp.map(|s| s.sent) {
                     if let Some(last) = r.last_sent.insert(key.clone(), sent) {
                         *r.lost.entry(key.clone()).or_default() += sent.saturating_sub(last + 1);
                     }
@@ -460,6 +465,7 @@ impl TelemetryLog {
             r.count.clear();
             r.lost.clear();
             r.motor_age_ns.clear();
+            r.motor_hops_ns.clear();
         });
     }
 
@@ -539,6 +545,8 @@ fn measure(
     stick.deflect(0.0)?;
     let elapsed = start.elapsed().as_secs_f64();
     let ages = telemetry.with(|r| std::mem::take(&mut r.motor_age_ns));
+    let hops = telemetry.with(|r| std::mem::take(&mut r.motor_hops_ns));
+    let hop = |i: usize| Summary::of(hops.iter().map(|h| h[i]).collect());
     let summary = Summary::of(ages);
     let command = Summary::of(latencies);
     let figure = |s: &Option<Summary>, target: u64| match s {
@@ -547,8 +555,15 @@ fn measure(
         }
         None => Value::Null,
     };
+    let mut telemetry_figure = figure(&summary, TELEMETRY_P99_TARGET_NS);
+    if let Some(t) = telemetry_figure.as_object_mut() {
+        // Where the age goes: the SBC's share (motor-io's publish to the
+        // gateway's put), the network's (the put to the console's callback).
+        t.insert("to_put".into(), json!(hop(0)));
+        t.insert("put_to_console".into(), json!(hop(1)));
+    }
     Ok(Measured {
-        telemetry: figure(&summary, TELEMETRY_P99_TARGET_NS),
+        telemetry: telemetry_figure,
         rates: telemetry.rates(elapsed),
         command: json!({ "steps": step, "timed": figure(&command, COMMAND_P99_TARGET_NS) }),
     })
