@@ -41,6 +41,8 @@ const FIFO: [(&str, i32, usize); 3] = [
 ];
 /// The hog's CPU: the second of the two.
 const HOG_CPU: usize = 1;
+/// Where the deployed units that are not the loop's run.
+pub(super) const HOUSEKEEPING_CPU: usize = 0;
 /// Settling after start-up (and after a change of policy) before watching.
 const SETTLE: Duration = Duration::from_secs(2);
 
@@ -52,14 +54,16 @@ struct Setup {
 }
 
 impl Setup {
-    /// In the order they run: each against the one before it, in one run.
+    /// In the order they run: each gateway set-up right after the one it
+    /// adds to, so that the host's load drifts as little as it can between
+    /// the two compared.
     const ALL: [Setup; 6] = [
         Setup::of(false, false, false),
+        Setup::of(false, false, true),
         Setup::of(true, false, false),
+        Setup::of(true, false, true),
         Setup::of(false, true, false),
         Setup::of(true, true, false),
-        Setup::of(false, false, true),
-        Setup::of(true, false, true),
     ];
 
     const fn of(fifo: bool, hog: bool, gateway: bool) -> Self {
@@ -173,6 +177,14 @@ fn watch(run: &mut LiveRun, setup: Setup, seconds: u32) -> Result<SetupReport> {
             .with_context(|| format!("SCHED_FIFO for {name} (needs root or CAP_SYS_NICE)"))?;
         }
     }
+    if setup.fifo && setup.gateway {
+        // On the housekeeping core, as its unit's CPUAffinity= puts it.
+        let gateway = pids.iter().find(|(n, _)| *n == "gateway").map(|p| p.1);
+        pin(
+            gateway.context("the gateway is not running")?,
+            HOUSEKEEPING_CPU,
+        )?;
+    }
     let hog = setup.hog.then(spawn_hog).transpose()?;
     std::thread::sleep(SETTLE);
     let before: Vec<_> = pids.iter().map(|&(_, pid)| cpu_ticks(pid)).collect();
@@ -211,14 +223,7 @@ fn watch(run: &mut LiveRun, setup: Setup, seconds: u32) -> Result<SetupReport> {
 /// Every thread of `pid` under `SCHED_FIFO` at `priority` on `cpu`, as
 /// systemd's `CPUSchedulingPolicy=fifo` and `CPUAffinity=` put a service.
 fn set_fifo(pid: u32, priority: i32, cpu: usize) -> Result<()> {
-    let tasks = std::fs::read_dir(format!("/proc/{pid}/task"))
-        .with_context(|| format!("listing the threads of {pid}"))?;
-    for task in tasks {
-        let tid: libc::pid_t = task?
-            .file_name()
-            .to_string_lossy()
-            .parse()
-            .context("a thread id")?;
+    for tid in threads(pid)? {
         let param = libc::sched_param {
             sched_priority: priority,
         };
@@ -229,20 +234,45 @@ fn set_fifo(pid: u32, priority: i32, cpu: usize) -> Result<()> {
                 std::io::Error::last_os_error()
             );
         }
-        // SAFETY: a zeroed cpu_set_t is a valid empty set, and `cpu` (0 or
-        // 1, from FIFO) is far below CPU_SETSIZE.
-        let set = unsafe {
-            let mut set: libc::cpu_set_t = std::mem::zeroed();
-            libc::CPU_SET(cpu, &mut set);
-            set
-        };
-        // SAFETY: plain syscall with a valid set of the right size.
-        if unsafe { libc::sched_setaffinity(tid, std::mem::size_of_val(&set), &set) } != 0 {
-            bail!(
-                "sched_setaffinity({tid}, CPU {cpu}): {}",
-                std::io::Error::last_os_error()
-            );
-        }
+        pin_thread(tid, cpu)?;
+    }
+    Ok(())
+}
+
+/// Every thread of `pid` on `cpu` (threads it starts later inherit it), as
+/// `CPUAffinity=` puts a service.
+fn pin(pid: u32, cpu: usize) -> Result<()> {
+    threads(pid)?
+        .into_iter()
+        .try_for_each(|tid| pin_thread(tid, cpu))
+}
+
+fn threads(pid: u32) -> Result<Vec<libc::pid_t>> {
+    let tasks = std::fs::read_dir(format!("/proc/{pid}/task"))
+        .with_context(|| format!("listing the threads of {pid}"))?;
+    tasks
+        .map(|task| {
+            let name = task?.file_name();
+            name.to_string_lossy().parse().context("a thread id")
+        })
+        .collect()
+}
+
+/// `tid` on `cpu` alone (0 or 1 here, far below `CPU_SETSIZE`).
+fn pin_thread(tid: libc::pid_t, cpu: usize) -> Result<()> {
+    // SAFETY: a zeroed cpu_set_t is a valid empty set, and `cpu` is far
+    // below CPU_SETSIZE.
+    let set = unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        libc::CPU_SET(cpu, &mut set);
+        set
+    };
+    // SAFETY: plain syscall with a valid set of the right size.
+    if unsafe { libc::sched_setaffinity(tid, std::mem::size_of_val(&set), &set) } != 0 {
+        bail!(
+            "sched_setaffinity({tid}, CPU {cpu}): {}",
+            std::io::Error::last_os_error()
+        );
     }
     Ok(())
 }

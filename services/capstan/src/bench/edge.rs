@@ -95,8 +95,24 @@ impl Edge {
     }
 
     fn capstan(&self, args: &[String]) -> Result<Child> {
+        use std::os::unix::process::CommandExt;
         let exe = std::env::current_exe().context("finding the capstan binary")?;
-        Command::new(exe)
+        let mut command = Command::new(exe);
+        // SAFETY: between fork and exec the child makes one system call on
+        // itself and allocates nothing.
+        unsafe {
+            // Off the loop's core, all its threads: a console is another
+            // machine, not a neighbour of the real-time loop.
+            command.pre_exec(|| {
+                let mut set: libc::cpu_set_t = std::mem::zeroed();
+                libc::CPU_SET(super::control_loop::HOUSEKEEPING_CPU, &mut set);
+                match libc::sched_setaffinity(0, std::mem::size_of_val(&set), &set) {
+                    0 => Ok(()),
+                    _ => Err(std::io::Error::last_os_error()),
+                }
+            });
+        }
+        command
             .args(args)
             .args(["--remote", &self.endpoint, "--system", SYSTEM])
             .arg("--certs")
