@@ -149,11 +149,11 @@ fn loop_reports_each_setup_and_every_process() {
         names(setups, "setup"),
         [
             "default",
-            "fifo",
-            "hog",
-            "fifo+hog",
             "gateway",
-            "fifo+gateway"
+            "fifo",
+            "fifo+gateway",
+            "hog",
+            "fifo+hog"
         ]
     );
     let cpus = report["machine"]["cpus"].as_f64().unwrap();
