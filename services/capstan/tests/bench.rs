@@ -178,3 +178,15 @@ fn loop_reports_each_setup_and_every_process() {
         }
     }
 }
+
+#[test]
+fn zenoh_times_every_put_to_its_callback() {
+    let dir = testkit::scratch_dir("bench-zenoh");
+    let report = bench(
+        &["zenoh", "--messages", "200", "--hz", "200"],
+        &dir.join("zenoh.json"),
+    );
+    assert_eq!(report["messages"], 200);
+    // Over TLS on loopback nothing is lost: each put is timed.
+    latency_is_whole(&report["put_to_callback"], "zenoh", 200..=200);
+}

@@ -277,7 +277,7 @@ fn pin_thread(tid: libc::pid_t, cpu: usize) -> Result<()> {
     Ok(())
 }
 
-fn spawn_hog() -> Result<Child> {
+pub(super) fn spawn_hog() -> Result<Child> {
     let exe = std::env::current_exe().context("finding the capstan binary")?;
     Command::new(exe)
         .args(["bench", "hog", "--cpu", &HOG_CPU.to_string()])

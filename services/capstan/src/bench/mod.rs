@@ -12,6 +12,7 @@ mod probe;
 mod remote;
 pub(crate) mod summary;
 mod teleop;
+mod zenoh;
 
 use crate::live::{self, LiveArgs};
 use crate::system::{self, System};
@@ -40,6 +41,9 @@ pub enum BenchCommand {
     /// "console", TLS): telemetry and command latency, a cut link, delay
     /// and loss, and the peers that must be refused. Root only.
     Remote(remote::RemoteArgs),
+    /// zenoh alone, as the gateway and a console use it (mutual TLS, on
+    /// loopback, nothing else running): each telemetry put to its callback.
+    Zenoh(zenoh::ZenohArgs),
     /// The sending side of `bench ipc` (started by it).
     #[command(hide = true)]
     IpcPeer(ipc::PeerArgs),
@@ -54,6 +58,7 @@ pub fn run(command: &BenchCommand) -> Result<()> {
         BenchCommand::Loop(args) => control_loop::run(args),
         BenchCommand::Teleop(args) => teleop::run(args),
         BenchCommand::Remote(args) => remote::run(args),
+        BenchCommand::Zenoh(args) => zenoh::run(args),
         BenchCommand::IpcPeer(args) => ipc::peer(args),
         BenchCommand::Hog(args) => control_loop::hog(args),
     }
