@@ -9,7 +9,6 @@ use anyhow::Result;
 use remote::Decimator;
 use serde_json::json;
 use tap::{Open, SeqTracker, Tap};
-use zlink::zenoh::qos::CongestionControl;
 use zlink::zenoh::Wait;
 
 /// How often a topic nobody publishes yet is looked for again.
@@ -57,13 +56,7 @@ impl Telemetry {
         let mut lanes = vec![];
         for (topic, hz) in config.telemetry_topics() {
             let key = keys.telemetry(topic);
-            let publisher = session
-                .declare_publisher(key.clone())
-                // A slow network loses telemetry, never holds the gateway.
-                .congestion_control(CongestionControl::Drop)
-                .express(true)
-                .wait()
-                .map_err(|e| anyhow::anyhow!("publishing {key}: {e}"))?;
+            let publisher = zlink::telemetry_publisher(session, key)?;
             lanes.push(Lane {
                 topic,
                 tap: tap::open(node, topic, Open::OrCreate).ok(),

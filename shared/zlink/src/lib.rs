@@ -31,6 +31,8 @@ pub enum LinkError {
     ConfigFile { path: PathBuf, message: String },
     #[error("opening the zenoh session: {0}")]
     Open(String),
+    #[error("publishing {key}: {message}")]
+    Publish { key: String, message: String },
 }
 
 /// A peer's certificate chain: the CA's certificate, its own, its key.
@@ -218,4 +220,23 @@ pub fn open(config: zenoh::Config) -> Result<zenoh::Session, LinkError> {
     zenoh::open(config)
         .wait()
         .map_err(|e| LinkError::Open(e.to_string()))
+}
+
+/// A telemetry publisher as the gateway declares one: a slow network loses
+/// telemetry (congestion control drops) and never holds the sender;
+/// express, so no batching waits on a sample.
+pub fn telemetry_publisher(
+    session: &zenoh::Session,
+    key: String,
+) -> Result<zenoh::pubsub::Publisher<'static>, LinkError> {
+    use zenoh::Wait;
+    session
+        .declare_publisher(key.clone())
+        .congestion_control(zenoh::qos::CongestionControl::Drop)
+        .express(true)
+        .wait()
+        .map_err(|e| LinkError::Publish {
+            key,
+            message: e.to_string(),
+        })
 }

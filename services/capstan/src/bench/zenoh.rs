@@ -1,7 +1,8 @@
 //! `capstan bench zenoh`: zenoh alone, as the gateway and a console use it
 //! (the gateway's router config with mutual TLS and its access control, a
 //! client with a console's certificate), on loopback in this one process,
-//! with nothing else running: each telemetry put timed to the subscriber's
+//! with nothing else running: each put on the gateway's kind of telemetry
+//! publisher (`zlink::telemetry_publisher`) timed to the subscriber's
 //! callback. It tells the network edge's own cost from the system's and the
 //! machine's; `--awake` keeps the second CPU busy meanwhile, since on a
 //! virtual machine an idle vCPU's wake-up is part of every hop.
@@ -13,7 +14,6 @@ use remote::message::TelemetryStamp;
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
-use zlink::zenoh::qos::CongestionControl;
 use zlink::zenoh::Wait;
 
 /// About a motor state's JSON.
@@ -100,12 +100,7 @@ fn measure(args: &ZenohArgs) -> Result<Option<Summary>> {
         })
         .wait()
         .map_err(|e| anyhow::anyhow!("subscribing to {key}: {e}"))?;
-    let publisher = router
-        .declare_publisher(key.clone())
-        .congestion_control(CongestionControl::Drop)
-        .express(true)
-        .wait()
-        .map_err(|e| anyhow::anyhow!("publishing {key}: {e}"))?;
+    let publisher = zlink::telemetry_publisher(&router, key.clone())?;
     std::thread::sleep(DISCOVERY);
     let period = Duration::from_secs_f64(1.0 / args.hz);
     let start = Instant::now();
