@@ -20,7 +20,6 @@ pub struct Lane {
     retry_ns: u64,
     publisher: zlink::zenoh::pubsub::Publisher<'static>,
     decimator: Decimator,
-    newest: Vec<u8>,
     fresh: bool,
     seq: SeqTracker,
     sent: u64,
@@ -63,7 +62,6 @@ impl Telemetry {
                 retry_ns: 0,
                 publisher,
                 decimator: Decimator::new(hz),
-                newest: Vec::with_capacity(1024),
                 fresh: false,
                 seq: SeqTracker::default(),
                 sent: 0,
@@ -99,8 +97,10 @@ impl Telemetry {
                     continue;
                 }
             }
-            // Only the sample sent is turned into JSON.
-            if lane.fresh && lane.decimator.due(now_ns) && t.newest_json(&mut lane.newest) {
+            // Only the sample sent is turned into JSON, straight into the
+            // buffer the put takes.
+            let mut json = Vec::new();
+            if lane.fresh && lane.decimator.due(now_ns) && t.newest_json(&mut json) {
                 lane.fresh = false;
                 lane.sent += 1;
                 let stamp = remote::message::TelemetryStamp {
@@ -109,7 +109,7 @@ impl Telemetry {
                 };
                 let put = lane
                     .publisher
-                    .put(lane.newest.clone())
+                    .put(json)
                     .attachment(stamp.encode().to_vec())
                     .wait();
                 match put {
