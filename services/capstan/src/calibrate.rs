@@ -310,6 +310,7 @@ impl LiveBench {
             calibration: Some(self.modules_file.clone()),
             bench: Some((setup.length_m, setup.phi_l_deg)),
             gateway: None,
+            viz: None,
         };
         let node = node::open_node(&node::Domain::new(&domain)?, "capstan-calibrate")?;
         let ports = Ports::open(&node)?;

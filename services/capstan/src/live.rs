@@ -41,6 +41,10 @@ pub struct LiveArgs {
     /// the network.
     #[arg(long, value_name = "CONFIG")]
     pub gateway: Option<PathBuf>,
+    /// Serve the live view for Foxglove on HOST:PORT (`capstan up` serves
+    /// it on 127.0.0.1:8765 unless --no-viz).
+    #[arg(long, value_name = "HOST:PORT")]
+    pub viz_addr: Option<String>,
 }
 
 impl LiveArgs {
@@ -54,9 +58,13 @@ impl LiveArgs {
             log: None,
             calibration: None,
             gateway: None,
+            viz_addr: None,
         }
     }
 }
+
+/// Where `capstan up` serves the live view: where Foxglove looks first.
+pub const DEFAULT_VIZ_ADDR: &str = "127.0.0.1:8765";
 
 /// Time the services get to come up before scenario time 0.
 const START_MARGIN: Duration = Duration::from_secs(3);
@@ -78,6 +86,7 @@ pub(crate) fn spec(domain: &str, live: &LiveArgs, service_logs: Option<PathBuf>)
         calibration: live.calibration.clone(),
         bench: None,
         gateway: live.gateway.clone(),
+        viz: live.viz_addr.clone(),
     }
 }
 
@@ -128,6 +137,9 @@ pub fn up(domain: &str, live: &LiveArgs) -> Result<()> {
             .collect::<Vec<_>>()
             .join(", ")
     );
+    if let Some(addr) = &spec.viz {
+        println!("live view: open ws://{addr} in Foxglove (layout: deploy/foxglove/capstan.json)");
+    }
     if let Some(log) = &spec.log {
         println!("logging to {}; Ctrl-C stops", log.display());
     }
@@ -417,13 +429,10 @@ impl Runs<'_> {
         if self.count > 0 || self.system.is_none() {
             self.announce()?;
             self.wait_until(self.epoch_ns - SWITCH_BEFORE.as_nanos() as u64)?;
-            let request = switch_request(Some(scheme), None)?;
+            let request = remote::operator::switch_request(Some(scheme), None)?;
             let who = "the active controller";
-            accepted(
-                request_switch(&self.bench.node, request, who)?,
-                request,
-                who,
-            )?;
+            let reply = request_switch(&self.bench.node, request, who)?;
+            remote::operator::switch_outcome(reply, request, who).map_err(anyhow::Error::msg)?;
         }
         Ok(())
     }
@@ -571,7 +580,7 @@ pub fn switch(
     instance: Option<&str>,
     via: crate::remote::Via,
 ) -> Result<()> {
-    let request = switch_request(scheme, instance)?;
+    let request = remote::operator::switch_request(scheme, instance)?;
     let who = instance.map_or("the active controller".to_string(), |n| {
         format!("instance {n}")
     });
@@ -588,7 +597,7 @@ pub fn switch(
             }
         }
     };
-    accepted(reply, request, &who)?;
+    remote::operator::switch_outcome(reply, request, &who).map_err(anyhow::Error::msg)?;
     let scheme = scheme.map_or(String::new(), |s| format!(" runs {s}"));
     let lease = if instance.is_some() {
         " takes the lease"
@@ -597,21 +606,6 @@ pub fn switch(
     };
     println!("{who}{lease}{scheme} from its next cycle");
     Ok(())
-}
-
-/// The `controller/switch` request for `scheme` (or none: keep it) and the
-/// instance that should take the lease (or none: whichever holds it).
-fn switch_request(scheme: Option<Scheme>, instance: Option<&str>) -> Result<msgs::SwitchRequest> {
-    let instance_id = match instance {
-        Some(name) => msgs::InstanceName::parse(name)?.id(),
-        None if scheme.is_none() => bail!("say what to switch: a SCHEME, or --instance NAME"),
-        None => 0,
-    };
-    Ok(msgs::SwitchRequest {
-        instance_id,
-        scheme: scheme.map_or(msgs::SwitchRequest::KEEP_SCHEME, Scheme::code),
-        take_lease: u8::from(instance.is_some()),
-    })
 }
 
 /// Sends `request` and waits up to 2 s for the answer.
@@ -627,21 +621,4 @@ fn request_switch(
     node::ask(&client, request, Duration::from_secs(2))
         .map_err(|e| anyhow::anyhow!("sending the switch request: {e}"))?
         .ok_or_else(|| anyhow::anyhow!("{who} did not answer within 2 s"))
-}
-
-/// Whether `who` took `request`, and why not.
-fn accepted(reply: msgs::SwitchReply, request: msgs::SwitchRequest, who: &str) -> Result<()> {
-    let scheme = Scheme::ALL
-        .get(usize::from(request.scheme))
-        .map_or("the scheme".into(), |s| s.to_string());
-    match (reply.accepted, reply.reason) {
-        (1, _) => Ok(()),
-        (_, msgs::SwitchReply::NEEDS_SENSING) => {
-            bail!("{scheme} needs ads/shape, which this system does not publish yet")
-        }
-        (_, msgs::SwitchReply::UNSAFE) => {
-            bail!("{who} refused: {scheme} is known to be unsafe on the live system")
-        }
-        (_, r) => bail!("{who} refused (reason {r})"),
-    }
 }

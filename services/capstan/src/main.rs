@@ -83,6 +83,9 @@ enum Command {
         domain: String,
         #[command(flatten)]
         live: live::LiveArgs,
+        /// Run no live view (by default it serves on 127.0.0.1:8765).
+        #[arg(long, conflicts_with = "viz_addr")]
+        no_viz: bool,
     },
     /// Lead the system's reference with a CSV trajectory
     /// (`time_s,chi_ref_dof1_mm,chi_ref_dof2_mm`) through the reference
@@ -429,7 +432,16 @@ fn main() -> Result<()> {
             plots.as_deref(),
         ),
         Command::Replay(args) => replay(args),
-        Command::Up { domain, live } => live::up(&domain, &live),
+        Command::Up {
+            domain,
+            mut live,
+            no_viz,
+        } => {
+            if !no_viz && live.viz_addr.is_none() {
+                live.viz_addr = Some(live::DEFAULT_VIZ_ADDR.into());
+            }
+            live::up(&domain, &live)
+        }
         Command::Drive { csv, target } => drive::run(&csv, &target.domain()?),
         Command::Status {
             target,
@@ -493,6 +505,7 @@ fn experiment(a: ExperimentArgs) -> Result<()> {
         log: a.log,
         calibration: a.calibration,
         gateway: None,
+        viz_addr: None,
     };
     if let Some(trace) = &a.operator {
         let plan = operator::OperatorPlan {

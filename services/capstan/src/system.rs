@@ -34,6 +34,8 @@ pub struct Spec {
     pub bench: Option<(f64, f64)>,
     /// The gateway's config (`gateway.toml`); `None` runs no gateway.
     pub gateway: Option<PathBuf>,
+    /// Where the live view serves (HOST:PORT); `None` runs none.
+    pub viz: Option<String>,
 }
 
 /// Each service's command line (`--domain` aside).
@@ -157,8 +159,21 @@ impl Spec {
                 Some(config) => strings(["--config", &config.to_string_lossy()]),
                 None => return Ok(None),
             },
+            "viz" => match &self.viz {
+                Some(addr) => self.viz_args(addr),
+                None => return Ok(None),
+            },
             other => bail!("no command line for process {other}"),
         }))
+    }
+
+    /// The view draws the scenario's endoscope and reads the controller's
+    /// calibration.
+    fn viz_args(&self, addr: &str) -> Vec<String> {
+        let mut args = strings(["--viz-addr", addr]);
+        args.extend(self.scenario_args());
+        args.extend(self.calibration_args());
+        args
     }
 
     fn controller_args(&self) -> Vec<String> {
@@ -385,6 +400,7 @@ mod tests {
             calibration: None,
             bench: None,
             gateway: Some(dir.join("gateway.toml")),
+            viz: Some("127.0.0.1:0".into()),
         }
     }
 
@@ -400,11 +416,13 @@ mod tests {
         let without = Spec {
             log: None,
             gateway: None,
+            viz: None,
             ..spec
         };
         assert_eq!(without.args("logger").unwrap(), None);
         assert_eq!(without.args("gateway").unwrap(), None);
-        assert!(without.args("viz").is_err(), "an unknown process");
+        assert_eq!(without.args("viz").unwrap(), None);
+        assert!(without.args("plotter").is_err(), "an unknown process");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

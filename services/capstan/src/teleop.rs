@@ -38,11 +38,6 @@ pub enum Action {
     Status,
 }
 
-/// The CRTK name of a `teleop/state` state code.
-fn state_name(code: u8) -> &'static str {
-    ::teleop::OperatingState::from_code(code).map_or("UNKNOWN", ::teleop::OperatingState::crtk)
-}
-
 pub fn command(action: Action, via: crate::remote::Via) -> Result<()> {
     let command = msgs::TeleopCommand {
         command: match action {
@@ -64,12 +59,7 @@ pub fn command(action: Action, via: crate::remote::Via) -> Result<()> {
             }
         }
     };
-    let state = state_name(reply.state);
-    if reply.accepted == 0 {
-        bail!(
-            "teleop refused: it is {state} (the master device is gone: reconnect it, then enable)"
-        );
-    }
+    let state = remote::operator::teleop_outcome(reply).map_err(anyhow::Error::msg)?;
     println!("{state}");
     Ok(())
 }

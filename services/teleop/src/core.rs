@@ -96,7 +96,11 @@ pub struct TeleopCore {
     lease: Lease,
     input_ns: u64,
     last_ns: Option<u64>,
-    seq: u64,
+    /// Cycles run: the state goes out every [`STATE_EVERY`]th.
+    cycle: u64,
+    /// Each publisher numbers its own samples (+1 per sample sent).
+    state_seq: u64,
+    operator_seq: u64,
     last_state: Option<(OperatingState, Option<Hold>, bool)>,
 }
 
@@ -115,7 +119,9 @@ impl TeleopCore {
             lease: Lease::None,
             input_ns: 0,
             last_ns: None,
-            seq: 0,
+            cycle: 0,
+            state_seq: 0,
+            operator_seq: 0,
             last_state: None,
         }
     }
@@ -239,9 +245,13 @@ impl TeleopCore {
         if changed {
             tracing::info!(state = step.state.crtk(), hold = ?step.hold, leading, "teleop state");
         }
-        (changed || self.seq.is_multiple_of(STATE_EVERY)).then(|| TeleopState {
+        if !(changed || self.cycle.is_multiple_of(STATE_EVERY)) {
+            return None;
+        }
+        self.state_seq += 1;
+        Some(TeleopState {
             header: msgs::Header {
-                seq: self.seq,
+                seq: self.state_seq,
                 sample_time_ns: now_ns,
             },
             state: step.state.code(),
@@ -266,7 +276,7 @@ impl node::Core for TeleopCore {
     type Outputs = Outputs;
 
     fn step(&mut self, now_ns: u64, inputs: &Inputs, out: &mut Outputs) {
-        self.seq += 1;
+        self.cycle += 1;
         out.replies.clear();
         out.lease_request = None;
         out.operator = None;
@@ -294,9 +304,10 @@ impl node::Core for TeleopCore {
             .map_or(0.0, |l| now_ns.saturating_sub(l) as f64 * 1e-9);
         self.last_ns = Some(now_ns);
         let step = self.motion.step(now_ns as f64 * 1e-9, &self.master, dt_s);
+        self.operator_seq += 1;
         out.operator = Some(OperatorReference {
             header: msgs::Header {
-                seq: self.seq,
+                seq: self.operator_seq,
                 sample_time_ns: now_ns,
             },
             chi_ref_m: step.reference_mm.map(|x| x * 1e-3),
@@ -306,5 +317,26 @@ impl node::Core for TeleopCore {
             input_ns: self.input_ns,
         });
         out.state = self.state_message(now_ns, &step);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use node::Core;
+
+    #[test]
+    fn the_state_s_samples_are_numbered_one_by_one_though_it_goes_out_every_tenth_cycle() {
+        let mapping = Mapping::load(None).unwrap();
+        let limits = Limits::for_workspace(-10.0, 10.0);
+        let mut core = TeleopCore::new(mapping, limits, Mode::Rate, 1);
+        let (inputs, mut out) = (Inputs::default(), Outputs::default());
+        let mut seqs = Vec::new();
+        for cycle in 0..100u64 {
+            core.step(cycle * 1_000_000, &inputs, &mut out);
+            seqs.extend(out.state.map(|s| s.header.seq));
+        }
+        assert!(seqs.len() >= 10 && seqs.len() < 20, "{} states", seqs.len());
+        assert_eq!(seqs, (1..=seqs.len() as u64).collect::<Vec<_>>());
     }
 }

@@ -95,6 +95,12 @@ impl LookupTable {
     pub fn t_out_for_chi_n(&self, chi_out_m: f64) -> f64 {
         interpolate_unsorted(&self.chi_out_m, &self.t_out_n, chi_out_m)
     }
+
+    /// The bending angle that gives a distal displacement (the table read
+    /// backwards): where a reference would put the tip.
+    pub fn theta_for_chi_rad(&self, chi_out_m: f64) -> f64 {
+        interpolate_unsorted(&self.chi_out_m, &self.theta_rad, chi_out_m)
+    }
 }
 
 fn interpolate(xs: &[f64], ys: &[f64], x: f64) -> f64 {
@@ -128,6 +134,8 @@ mod tests {
         assert!((t.chi_out_m(0.5) - 1.5e-3).abs() < 1e-15);
         assert!((t.chi_out_m(3.0) - 11e-3).abs() < 1e-15);
         assert!((t.t_out_for_chi_n(5e-3) - 7.0).abs() < 1e-12);
+        assert!((t.theta_for_chi_rad(5e-3) - 1.5).abs() < 1e-12);
+        assert!((t.theta_for_chi_rad(t.chi_out_m(0.3)) - 0.3).abs() < 1e-12);
     }
 
     #[test]

@@ -24,7 +24,7 @@ pub struct Process {
 }
 
 /// The processes, in the order they start (each needs only those before).
-pub const PROCESSES: [Process; 9] = [
+pub const PROCESSES: [Process; 10] = [
     Process {
         name: "rig-sim",
         does: "the simulated endoscope rig: truth plant, board on a pseudo-terminal, IMU register maps",
@@ -122,6 +122,26 @@ pub const PROCESSES: [Process; 9] = [
     Process {
         name: "gateway",
         does: "the system on the network (zenoh, mutual TLS): telemetry out, a console's input and commands in",
+        writes: &[],
+        reads: &[
+            MOTOR_STATE.name,
+            MOTOR_STATE_READY.name,
+            REFERENCE.name,
+            ADS_SHAPE.name,
+            CONFIG_STATE.name,
+            CONTROLLER_STATUS.name,
+            TELEOP_STATE.name,
+            TRUTH.name,
+            TELEOP_COMMAND.name,
+            CONTROLLER_SWITCH.name,
+        ],
+        on_bench: false,
+        simulated_only: false,
+        optional: true,
+    },
+    Process {
+        name: "viz",
+        does: "the live view for Foxglove (WebSocket): plots, a 3D scene, state, a log; the operator's actions as services",
         writes: &[],
         reads: &[
             MOTOR_STATE.name,

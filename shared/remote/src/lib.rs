@@ -12,6 +12,7 @@ mod freshness;
 mod keys;
 mod master;
 pub mod message;
+pub mod operator;
 
 pub use config::{GatewayConfig, GatewayConfigError};
 pub use decimate::Decimator;

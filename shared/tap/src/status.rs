@@ -8,7 +8,7 @@ use iceoryx2::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::time::{Duration, Instant};
 
-#[derive(Debug, Clone, Serialize, Deserialize)]
+#[derive(Debug, Clone, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct NodeReport {
     #[serde(skip)]
     id: Option<iceoryx2::identifiers::UniqueNodeId>,
@@ -18,7 +18,7 @@ pub struct NodeReport {
     pub pid: Option<u32>,
 }
 
-#[derive(Debug, Clone, Serialize, Deserialize)]
+#[derive(Debug, Clone, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct TopicReport {
     pub topic: String,
     pub type_name: Option<String>,
@@ -33,7 +33,7 @@ pub struct TopicReport {
     pub subscriber_nodes: Vec<String>,
 }
 
-#[derive(Debug, Clone, Serialize, Deserialize)]
+#[derive(Debug, Clone, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct StatusReport {
     pub domain: String,
     pub nodes: Vec<NodeReport>,
