@@ -39,7 +39,7 @@ case "$profile" in
 esac
 [ "$(id -u)" -eq 0 ] || { echo "install.sh: must run as root" >&2; exit 1; }
 
-services=(motor-io ads change-detector reference teleop controller logger gateway)
+services=(motor-io ads change-detector reference teleop controller logger gateway viz)
 binaries=("${services[@]}" capstan)
 [ "$profile" = sim ] && binaries+=(rig-sim)
 for b in "${binaries[@]}"; do
@@ -102,7 +102,8 @@ done
 
 install -m 0644 "$here"/systemd/capstan.target "$here"/systemd/capstan-*.service "$units/"
 # Drop-ins: what every unit shares (capstan-.service.d), the real-time
-# settings of motor-io and the controller, the gateway's network policy.
+# settings of motor-io and the controller, the gateway's and the live
+# view's network policies.
 for d in "$here"/systemd/capstan-*.service.d; do
   install -d -m 0755 "$units/$(basename "$d")"
   install -m 0644 "$d"/*.conf "$units/$(basename "$d")/"

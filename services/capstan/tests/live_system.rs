@@ -19,7 +19,7 @@ fn status(domain: &str) -> serde_json::Value {
 
 fn all_alive(status: &serde_json::Value) -> bool {
     let nodes = status["nodes"].as_array().unwrap();
-    msgs::graph::essential_names().all(|n| {
+    msgs::graph::essential_names().chain(["viz"]).all(|n| {
         nodes
             .iter()
             .any(|x| x["name"] == *n && x["state"] == "alive")
@@ -55,7 +55,8 @@ fn differs_from_the_graph(status: &serde_json::Value) -> Option<String> {
     let graph = |topic: &str, writes: bool| -> Vec<String> {
         let mut names: Vec<String> = msgs::graph::PROCESSES
             .iter()
-            .filter(|p| !p.optional)
+            // `capstan up` runs the live view, not the gateway.
+            .filter(|p| !p.optional || p.name == "viz")
             .filter(|p| match writes {
                 true => p.writes.contains(&topic),
                 false => p.reads.contains(&topic),
@@ -89,9 +90,22 @@ fn up_brings_every_service_up_and_the_log_holds_every_topic_without_gaps() {
     let domain = format!("up{}", std::process::id());
     let dir = testkit::scratch_dir("up");
     let log = dir.join("run.mcap");
+    // The live view too, on a port of its own (tests run side by side).
+    let viz = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap();
     let up = Proc::spawn(
         std::path::Path::new(CAPSTAN),
-        &["up", "--domain", &domain, "--log", &log.to_string_lossy()],
+        &[
+            "up",
+            "--domain",
+            &domain,
+            "--log",
+            &log.to_string_lossy(),
+            "--viz-addr",
+            &viz.to_string(),
+        ],
     );
     let deadline = Instant::now() + Duration::from_secs(20);
     // Up, and every port open: a node is alive before its ports exist.
@@ -130,7 +144,15 @@ fn up_brings_every_service_up_and_the_log_holds_every_topic_without_gaps() {
     let contents = mcap_log::read(&bytes).unwrap();
     assert!(contents.complete, "a stopped logger finishes its file");
     let mut seqs: HashMap<&str, Vec<u64>> = HashMap::new();
+    // Per channel: each message's log time, and how far it lies from its
+    // sample's own stamp.
+    let mut log_times: HashMap<&str, Vec<(u64, i128)>> = HashMap::new();
     for m in &contents.messages {
+        let offset = i128::from(m.log_time_ns) - i128::from(m.publish_time_ns);
+        log_times
+            .entry(&m.topic)
+            .or_default()
+            .push((m.log_time_ns, offset));
         let json: serde_json::Value = serde_json::from_slice(&m.json).unwrap();
         let version = m
             .schema_name
@@ -150,7 +172,29 @@ fn up_brings_every_service_up_and_the_log_holds_every_topic_without_gaps() {
         .or_default()
         .push(json["header"]["seq"].as_u64().unwrap());
     }
+    for (topic, times) in &log_times {
+        let back = times.windows(2).filter(|w| w[1].0 < w[0].0).count();
+        assert_eq!(back, 0, "{topic}: log time went back {back} times");
+    }
     for topic in live {
+        // Each sample logged at its own time (in Unix time), not at the
+        // logger's poll: distinct, and one offset from the sample's stamp.
+        let times = &log_times[topic];
+        let offset = times[0].1;
+        let off = times.iter().filter(|t| t.1 != offset).count();
+        assert_eq!(
+            off,
+            0,
+            "{topic}: {off} of {} log times not their sample's",
+            times.len()
+        );
+        let unix_now = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .unwrap();
+        assert!(
+            times[0].0.abs_diff(unix_now.as_nanos() as u64) < 600_000_000_000,
+            "{topic}: not Unix time"
+        );
         let s = &seqs[topic];
         assert!(s.len() > 1000, "{topic}: only {} messages logged", s.len());
         let gaps = s.windows(2).filter(|w| w[1] != w[0] + 1).count();

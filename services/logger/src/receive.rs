@@ -5,7 +5,6 @@
 use crate::logbook::{Arrival, Inputs, Logbook, Outputs};
 use crate::writer::Record;
 use std::sync::mpsc::{SyncSender, TrySendError};
-use std::time::SystemTime;
 use tap::{SeqTracker, Tap};
 
 pub struct Ports {
@@ -14,6 +13,11 @@ pub struct Ports {
     /// This poll's samples, until the write hands them to the queue.
     staged: Vec<Record>,
     dropped: u64,
+    /// Each message's log time is its sample's own, in Unix time.
+    clock: node::UnixClock,
+    /// Per channel, the last log time given: never gone back (a topic
+    /// with two publishers interleaves their stamps).
+    last_log_ns: Vec<u64>,
     /// A topic that could not be read: the logger stops with it.
     pub failure: Option<tap::TapError>,
 }
@@ -21,10 +25,12 @@ pub struct Ports {
 impl Ports {
     pub fn new(taps: Vec<Box<dyn Tap>>, tx: SyncSender<Record>) -> Self {
         Self {
+            last_log_ns: vec![0; taps.len()],
             taps,
             tx,
             staged: vec![],
             dropped: 0,
+            clock: node::UnixClock::now(),
             failure: None,
         }
     }
@@ -54,10 +60,12 @@ impl Ports {
 impl node::Ports<Logbook> for Ports {
     fn read(&mut self, inputs: &mut Inputs) {
         inputs.arrivals.clear();
-        let log_time_ns = wall_clock_ns();
         for (channel, t) in self.taps.iter_mut().enumerate() {
-            let staged = &mut self.staged;
+            let (staged, clock) = (&mut self.staged, &self.clock);
+            let last_log_ns = &mut self.last_log_ns[channel];
             let drained = t.drain(&mut |r| {
+                let log_time_ns = clock.unix_ns(r.header.sample_time_ns).max(*last_log_ns);
+                *last_log_ns = log_time_ns;
                 inputs.arrivals.push(Arrival {
                     channel,
                     publisher: r.publisher,
@@ -87,10 +95,4 @@ impl node::Ports<Logbook> for Ports {
             self.report(seqs);
         }
     }
-}
-
-pub fn wall_clock_ns() -> u64 {
-    SystemTime::now()
-        .duration_since(SystemTime::UNIX_EPOCH)
-        .map_or(0, |d| d.as_nanos() as u64)
 }

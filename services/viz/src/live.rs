@@ -7,7 +7,7 @@ use crate::channels::{at, Channels};
 use crate::events::{Event, Level, Watch};
 use crate::feeds::Feed;
 use crate::scene::{self, Dimensions, SceneInput};
-use crate::views::{Latest, Stats, UnixClock};
+use crate::views::{FoxgloveTime, Latest, Stats, UnixClock};
 use control::lookup::LookupTable;
 use foxglove::messages::{log, Log};
 use msgs::service as topics;

@@ -3,7 +3,7 @@
 //! second; the main loop must not wait for it).
 
 use crate::channels::{topic, JsonChannel};
-use crate::views::{Services, UnixClock};
+use crate::views::{FoxgloveTime, Services, UnixClock};
 use std::time::Duration;
 
 /// One report a second: each takes half of it.

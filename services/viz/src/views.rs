@@ -10,6 +10,8 @@ use msgs::{AdsShape, ConfigState, ControllerStatus, MotorState, Reference, Teleo
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
+pub use node::UnixClock;
+
 /// A time as Foxglove reads one.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, JsonSchema)]
 pub struct Time {
@@ -26,31 +28,13 @@ impl Time {
     }
 }
 
-/// CLOCK_MONOTONIC (every sample's clock) to Unix time (Foxglove's), by
-/// the offset between the two when the view started: a later step of the
-/// wall clock does not bend the plots.
-#[derive(Debug, Clone, Copy)]
-pub struct UnixClock {
-    offset_ns: i128,
+/// Every sample's CLOCK_MONOTONIC stamp as a Foxglove time.
+pub trait FoxgloveTime {
+    fn time(&self, monotonic_ns: u64) -> Time;
 }
 
-impl UnixClock {
-    pub fn now() -> Self {
-        let unix_ns = std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map_or(0, |d| d.as_nanos() as i128);
-        Self::with_offset(unix_ns - i128::from(node::monotonic_ns()))
-    }
-
-    pub fn with_offset(offset_ns: i128) -> Self {
-        Self { offset_ns }
-    }
-
-    pub fn unix_ns(&self, monotonic_ns: u64) -> u64 {
-        (i128::from(monotonic_ns) + self.offset_ns).clamp(0, i128::from(u64::MAX)) as u64
-    }
-
-    pub fn time(&self, monotonic_ns: u64) -> Time {
+impl FoxgloveTime for UnixClock {
+    fn time(&self, monotonic_ns: u64) -> Time {
         Time::from_unix_ns(self.unix_ns(monotonic_ns))
     }
 }
@@ -407,7 +391,5 @@ mod tests {
                 nsec: 500_000_000
             }
         );
-        let clock = UnixClock::with_offset(-10);
-        assert_eq!(clock.unix_ns(5), 0);
     }
 }

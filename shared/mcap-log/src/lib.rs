@@ -43,8 +43,8 @@ impl<W: Write + Seek> McapLog<W> {
     }
 
     /// Appends one message to channel number `channel`. `log_time_ns` is
-    /// wall-clock time (what viewers show); `publish_time_ns` the sample's
-    /// CLOCK_MONOTONIC stamp.
+    /// the sample's own time in Unix time (what viewers show);
+    /// `publish_time_ns` its CLOCK_MONOTONIC stamp.
     pub fn write(
         &mut self,
         channel: usize,

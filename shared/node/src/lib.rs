@@ -17,6 +17,9 @@ pub mod realtime;
 pub mod shell;
 pub mod signals;
 pub mod systemd;
+mod unix_clock;
+
+pub use unix_clock::UnixClock;
 
 pub use bounded::Bounded;
 pub use config::{load_toml, parse_in_range, ConfigError, RangeError};
@@ -123,17 +126,11 @@ pub fn monotonic_ns() -> u64 {
         .saturating_add(ts.tv_nsec as u64)
 }
 
-/// Starts logging to stderr (`RUST_LOG` overrides the `info` default).
+/// Starts logging: under systemd to the journal (levels become its
+/// priorities, an event's fields its own `F_`-prefixed fields), elsewhere
+/// to stderr. `RUST_LOG` overrides the `info` default.
 pub fn init_tracing() {
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
-    // A second call (tests) keeps the first subscriber.
-    use std::io::IsTerminal;
-    let _ = tracing_subscriber::fmt()
-        .with_env_filter(filter)
-        .with_ansi(std::io::stderr().is_terminal())
-        .with_writer(std::io::stderr)
-        .try_init();
+    init_tracing_with(tracing_subscriber::layer::Identity::new());
 }
 
 /// [`init_tracing`], and `layer` beside it: what the gateway uses to count
@@ -146,16 +143,34 @@ where
     use tracing_subscriber::prelude::*;
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
-    use std::io::IsTerminal;
-    let fmt = tracing_subscriber::fmt::layer()
-        .with_ansi(std::io::stderr().is_terminal())
-        .with_writer(std::io::stderr)
-        .with_filter(filter);
+    let output = match journal() {
+        Some(journal) => journal.with_filter(filter).boxed(),
+        None => {
+            use std::io::IsTerminal;
+            tracing_subscriber::fmt::layer()
+                .with_ansi(std::io::stderr().is_terminal())
+                .with_writer(std::io::stderr)
+                .with_filter(filter)
+                .boxed()
+        }
+    };
     // A second call (tests) keeps the first subscriber.
     let _ = tracing_subscriber::registry()
-        .with(layer)
-        .with(fmt)
+        .with(vec![layer.boxed(), output])
         .try_init();
+}
+
+/// The journal, when systemd connected our output to it (it says so in
+/// `JOURNAL_STREAM`) and its socket opens.
+fn journal() -> Option<tracing_journald::Layer> {
+    std::env::var_os("JOURNAL_STREAM")?;
+    match tracing_journald::layer() {
+        Ok(layer) => Some(layer),
+        Err(e) => {
+            eprintln!("the journal's socket: {e}; logging to stderr");
+            None
+        }
+    }
 }
 
 /// An iceoryx2 node named `name` in `domain`. Creating it removes what dead

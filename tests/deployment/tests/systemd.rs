@@ -12,7 +12,8 @@
 //! samples, each survived without a restart; a full log disk stops nothing.
 //! The gateway, the one unit on the network, serves a console outside the
 //! container, and a certificate it cannot use fails it without a restart
-//! loop.
+//! loop. The live view serves Foxglove on the loopback, and the services
+//! log to the journal with its priorities and their fields.
 
 use deployment::Container;
 use msgs::graph::process_names;
@@ -95,6 +96,8 @@ fn deployed_under_systemd_it_comes_up_tracks_and_survives_every_service_failing(
     assert_tracks(&c, "deployed");
     a_console_outside_reads_telemetry(&certs);
     a_bad_certificate_fails_the_gateway_without_a_restart_loop(&c);
+    the_live_view_serves_foxglove_on_the_loopback();
+    services_log_structured_fields_to_the_journal(&c);
     drives_through_teleop(&c);
 
     let mut silenced = survives_every_service_killed(&c);
@@ -217,6 +220,72 @@ fn a_console_outside_reads_telemetry(certs: &Path) {
         assert!(alive, "{service} alive, as the console sees it: {status}");
     }
     eprintln!("a console outside the container read 50 motor states, seq {seqs:?}");
+}
+
+/// A Foxglove client on the host (the container shares its network)
+/// reaches the deployed live view on 127.0.0.1:8765, the shipped address,
+/// and is told the server's name and channels.
+fn the_live_view_serves_foxglove_on_the_loopback() {
+    use tungstenite::client::IntoClientRequest;
+    let mut request = "ws://127.0.0.1:8765".into_client_request().unwrap();
+    request
+        .headers_mut()
+        .insert("Sec-WebSocket-Protocol", "foxglove.sdk.v1".parse().unwrap());
+    let (mut socket, _) = tungstenite::connect(request).expect("the live view on 127.0.0.1:8765");
+    let mut ops = Vec::new();
+    while ops.len() < 2 {
+        if let tungstenite::Message::Text(text) = socket.read().unwrap() {
+            let m: serde_json::Value = serde_json::from_str(&text).unwrap();
+            ops.push(m["op"].as_str().unwrap().to_string());
+            if m["op"] == "serverInfo" {
+                assert!(m["name"].as_str().unwrap().starts_with("capstan"), "{m}");
+            }
+        }
+    }
+    assert_eq!(ops[0], "serverInfo");
+    assert!(ops.contains(&"advertise".to_string()), "{ops:?}");
+    eprintln!("a Foxglove client on the host was served by the deployed live view: {ops:?}");
+}
+
+/// Under systemd the services log to the journal natively: a level is a
+/// PRIORITY (info is 5, notice; warn 4), an event's fields are fields of
+/// the entry (`F_` and the name upcased), and the code's place is there.
+fn services_log_structured_fields_to_the_journal(c: &Container) {
+    let journal = c.must(&[
+        "journalctl",
+        "--no-pager",
+        "-o",
+        "json",
+        "-u",
+        &unit("motor-io"),
+    ]);
+    let entries: Vec<serde_json::Value> = journal
+        .lines()
+        .filter_map(|l| serde_json::from_str(l).ok())
+        .collect();
+    let ready = entries
+        .iter()
+        .find(|e| {
+            e["MESSAGE"]
+                .as_str()
+                .is_some_and(|m| m.contains("motor-io ready"))
+        })
+        .unwrap_or_else(|| panic!("no 'motor-io ready' among {} entries", entries.len()));
+    assert_eq!(ready["PRIORITY"], "5", "info as notice: {ready}");
+    assert_eq!(
+        ready["F_PORT"], "/run/capstan/board.tty",
+        "the port as a field: {ready}"
+    );
+    assert!(
+        ready["CODE_FILE"].is_string() && ready["TARGET"].is_string(),
+        "{ready}"
+    );
+    let warned = entries.iter().any(|e| e["PRIORITY"] == "4");
+    eprintln!(
+        "motor-io's journal: {} entries, 'ready' with F_PORT={}, a warning among them: {warned}",
+        entries.len(),
+        ready["F_PORT"]
+    );
 }
 
 /// The gateway's key overwritten with garbage: the restarted gateway fails
