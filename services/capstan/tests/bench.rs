@@ -150,8 +150,10 @@ fn loop_reports_each_setup_and_every_process() {
         [
             "default",
             "gateway",
+            "viz",
             "fifo",
             "fifo+gateway",
+            "fifo+viz",
             "hog",
             "fifo+hog"
         ]
@@ -162,10 +164,23 @@ fn loop_reports_each_setup_and_every_process() {
         ran_through(s, 1.0);
         loop_is_whole(s, name);
         let processes = s["processes"].as_array().unwrap();
-        let expected: Vec<&str> = match s["gateway"].as_bool().unwrap() {
-            true => msgs::graph::process_names().collect(),
-            false => msgs::graph::essential_names().collect(),
-        };
+        let beside = s["beside"].as_str().unwrap();
+        let expected: Vec<&str> = msgs::graph::process_names()
+            .filter(|p| {
+                let process = msgs::graph::process(p).unwrap();
+                !process.optional
+                    || (*p == "gateway" && beside == "gateway")
+                    || (*p == "viz" && beside == "live_view")
+            })
+            .collect();
+        if beside == "live_view" {
+            // The client read what the view sent: some 900 messages a second.
+            let read = s["viewer_messages"].as_u64().unwrap();
+            assert!(
+                read > 100,
+                "{name}: the Foxglove client read {read} messages"
+            );
+        }
         assert_eq!(names(processes, "name"), expected, "{name}");
         for p in processes {
             assert!(p["rss_kib"].as_u64().unwrap() > 0, "{name}: {p}");

@@ -1,10 +1,12 @@
 //! `capstan bench loop`: the control loop on the live system (rig-sim's
 //! board at 1 kHz, motor-io, the controller running the mixed scheme, and
-//! the rest as `capstan up` starts them), watched on `motor/state`, in six
+//! the rest as `capstan up` starts them), watched on `motor/state`, in eight
 //! set-ups: as started, with the loop's processes under `SCHED_FIFO` and
 //! pinned as the deployed units pin them, each with a CPU hog spinning on
-//! the second core, and each with the gateway and a console on loopback
-//! (watching the motor state, playing the operator trace as its stick).
+//! the second core; and each without a hog beside the gateway and a console
+//! on loopback (watching the motor state, playing the operator trace as its
+//! stick), and beside the live view with a Foxglove client reading every
+//! channel.
 
 use super::probe::LoopReport;
 use super::LiveRun;
@@ -46,40 +48,70 @@ pub(super) const HOUSEKEEPING_CPU: usize = 0;
 /// Settling after start-up (and after a change of policy) before watching.
 const SETTLE: Duration = Duration::from_secs(2);
 
+/// What runs beside the system, besides the loop.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub(super) enum Beside {
+    Nothing,
+    /// The gateway, with a console on loopback.
+    Gateway,
+    /// The live view, with a Foxglove client reading every channel.
+    LiveView,
+}
+
 #[derive(Debug, Clone, Copy, Serialize)]
 struct Setup {
     fifo: bool,
     hog: bool,
-    gateway: bool,
+    beside: Beside,
 }
 
 impl Setup {
-    /// In the order they run: each gateway set-up right after the one it
-    /// adds to, so that the host's load drifts as little as it can between
-    /// the two compared.
-    const ALL: [Setup; 6] = [
-        Setup::of(false, false, false),
-        Setup::of(false, false, true),
-        Setup::of(true, false, false),
-        Setup::of(true, false, true),
-        Setup::of(false, true, false),
-        Setup::of(true, true, false),
+    /// In the order they run: each set-up with something beside right
+    /// after the one it adds to, so that the host's load drifts as little
+    /// as it can between the two compared.
+    const ALL: [Setup; 8] = [
+        Setup::of(false, false, Beside::Nothing),
+        Setup::of(false, false, Beside::Gateway),
+        Setup::of(false, false, Beside::LiveView),
+        Setup::of(true, false, Beside::Nothing),
+        Setup::of(true, false, Beside::Gateway),
+        Setup::of(true, false, Beside::LiveView),
+        Setup::of(false, true, Beside::Nothing),
+        Setup::of(true, true, Beside::Nothing),
     ];
 
-    const fn of(fifo: bool, hog: bool, gateway: bool) -> Self {
-        Self { fifo, hog, gateway }
+    const fn of(fifo: bool, hog: bool, beside: Beside) -> Self {
+        Self { fifo, hog, beside }
     }
 
-    fn name(self) -> &'static str {
-        match (self.fifo, self.hog, self.gateway) {
-            (false, false, false) => "default",
-            (true, false, false) => "fifo",
-            (false, true, false) => "hog",
-            (true, true, false) => "fifo+hog",
-            (false, false, true) => "gateway",
-            (true, false, true) => "fifo+gateway",
-            (false, true, true) => "hog+gateway",
-            (true, true, true) => "fifo+hog+gateway",
+    fn name(self) -> String {
+        let mut parts = vec![];
+        if self.fifo {
+            parts.push("fifo");
+        }
+        if self.hog {
+            parts.push("hog");
+        }
+        match self.beside {
+            Beside::Nothing => {}
+            Beside::Gateway => parts.push("gateway"),
+            Beside::LiveView => parts.push("viz"),
+        }
+        if parts.is_empty() {
+            "default".into()
+        } else {
+            parts.join("+")
+        }
+    }
+
+    /// Its process, which `--fifo` pins to the housekeeping core as its
+    /// unit's `CPUAffinity=` does.
+    fn beside_process(self) -> Option<&'static str> {
+        match self.beside {
+            Beside::Nothing => None,
+            Beside::Gateway => Some("gateway"),
+            Beside::LiveView => Some("viz"),
         }
     }
 }
@@ -95,14 +127,17 @@ struct ProcessUse {
 
 #[derive(Debug, Serialize)]
 struct SetupReport {
-    setup: &'static str,
+    setup: String,
     fifo: bool,
     hog: bool,
-    gateway: bool,
+    beside: Beside,
     seconds: u32,
     #[serde(flatten)]
     loop_: LoopReport,
     processes: Vec<ProcessUse>,
+    /// Messages the Foxglove client read over the window (beside the live
+    /// view).
+    viewer_messages: Option<u64>,
 }
 
 pub fn run(args: &LoopArgs) -> Result<()> {
@@ -139,6 +174,9 @@ fn print_report(r: &SetupReport) {
         println!("  frame to command  {}", a.line());
     }
     println!("  deadline misses   {}", r.loop_.deadline_misses);
+    if let Some(n) = r.viewer_messages {
+        println!("  Foxglove client   {n} messages read");
+    }
     if let Some(steal) = r.loop_.steal_percent {
         println!("  hypervisor steal  {steal:.0} % of the CPU time");
     }
@@ -156,9 +194,9 @@ fn measure(setup: Setup, seconds: u32) -> Result<SetupReport> {
         std::process::id(),
         u8::from(setup.fifo),
         u8::from(setup.hog),
-        u8::from(setup.gateway)
+        setup.beside as u8
     );
-    let mut run = LiveRun::start(&domain, control::Scheme::Mixed, setup.gateway)?;
+    let mut run = LiveRun::start(&domain, control::Scheme::Mixed, setup.beside)?;
     let outcome = watch(&mut run, setup, seconds);
     run.stop();
     outcome
@@ -177,11 +215,11 @@ fn watch(run: &mut LiveRun, setup: Setup, seconds: u32) -> Result<SetupReport> {
             .with_context(|| format!("SCHED_FIFO for {name} (needs root or CAP_SYS_NICE)"))?;
         }
     }
-    if setup.fifo && setup.gateway {
+    if let (true, Some(name)) = (setup.fifo, setup.beside_process()) {
         // On the housekeeping core, as its unit's CPUAffinity= puts it.
-        let gateway = pids.iter().find(|(n, _)| *n == "gateway").map(|p| p.1);
+        let pid = pids.iter().find(|(n, _)| *n == name).map(|p| p.1);
         pin(
-            gateway.context("the gateway is not running")?,
+            pid.with_context(|| format!("{name} is not running"))?,
             HOUSEKEEPING_CPU,
         )?;
     }
@@ -189,8 +227,14 @@ fn watch(run: &mut LiveRun, setup: Setup, seconds: u32) -> Result<SetupReport> {
     std::thread::sleep(SETTLE);
     let before: Vec<_> = pids.iter().map(|&(_, pid)| cpu_ticks(pid)).collect();
     let start = Instant::now();
+    let viewed_before = run.viewer.as_ref().map(|v| v.received());
     let probe = run.watch(Duration::from_secs(u64::from(seconds)));
     let wall_s = start.elapsed().as_secs_f64();
+    let viewer_messages = run
+        .viewer
+        .as_ref()
+        .zip(viewed_before)
+        .map(|(v, before)| v.received() - before);
     let processes = pids
         .iter()
         .zip(before)
@@ -213,10 +257,11 @@ fn watch(run: &mut LiveRun, setup: Setup, seconds: u32) -> Result<SetupReport> {
         setup: setup.name(),
         fifo: setup.fifo,
         hog: setup.hog,
-        gateway: setup.gateway,
+        beside: setup.beside,
         seconds,
         loop_: probe?,
         processes,
+        viewer_messages,
     })
 }
 
@@ -258,8 +303,9 @@ fn threads(pid: u32) -> Result<Vec<libc::pid_t>> {
         .collect()
 }
 
-/// `tid` on `cpu` alone (0 or 1 here, far below `CPU_SETSIZE`).
-fn pin_thread(tid: libc::pid_t, cpu: usize) -> Result<()> {
+/// `tid` (0: the calling thread) on `cpu` alone (0 or 1 here, far below
+/// `CPU_SETSIZE`).
+pub(super) fn pin_thread(tid: libc::pid_t, cpu: usize) -> Result<()> {
     // SAFETY: a zeroed cpu_set_t is a valid empty set, and `cpu` is far
     // below CPU_SETSIZE.
     let set = unsafe {

@@ -413,7 +413,7 @@ fn connect(path: &Path) -> Result<UnixDatagram> {
 /// `motor/state`.
 fn through_the_processes(seconds: u32) -> Result<LoopReport> {
     let domain = format!("ipcloop{}", std::process::id());
-    let mut run = super::LiveRun::start(&domain, control::Scheme::Mixed, false)?;
+    let mut run = super::LiveRun::start(&domain, control::Scheme::Mixed, super::Beside::Nothing)?;
     let report = run.watch(Duration::from_secs(u64::from(seconds)))?;
     run.stop();
     Ok(report)

@@ -12,11 +12,13 @@ mod probe;
 mod remote;
 pub(crate) mod summary;
 mod teleop;
+mod viewer;
 mod zenoh;
 
 use crate::live::{self, LiveArgs};
 use crate::system::{self, System};
 use anyhow::Result;
+use control_loop::Beside;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::service::ipc::Service as Ipc;
 use probe::{LoopProbe, LoopReport};
@@ -88,19 +90,25 @@ struct LiveRun {
     log: Option<PathBuf>,
     /// The gateway's console, when the run has one.
     edge: Option<edge::Edge>,
+    /// The live view's Foxglove client, when the run has one.
+    viewer: Option<viewer::Viewer>,
 }
 
 impl LiveRun {
-    /// The system under `scheme`; `with_edge`, its gateway too, on
-    /// loopback, with a console watching and playing the operator trace.
-    fn start(domain: &str, scheme: control::Scheme, with_edge: bool) -> Result<Self> {
+    /// The system under `scheme`, and `beside` it the gateway on loopback
+    /// with a console watching and playing the operator trace, or the live
+    /// view with a Foxglove client reading everything.
+    fn start(domain: &str, scheme: control::Scheme, beside: Beside) -> Result<Self> {
         let args = LiveArgs::with_scheme(scheme);
         let mut spec = live::spec(domain, &args, Some(system::run_dir(domain).join("logs")));
         let edge_dir = spec.run_dir.join("edge");
-        let mut edge = with_edge
+        let mut edge = (beside == Beside::Gateway)
             .then(|| edge::Edge::prepare(&edge_dir, &spec.master_device()))
             .transpose()?;
         spec.gateway = edge.as_ref().map(|e| e.config.clone());
+        if beside == Beside::LiveView {
+            spec.viz = Some(format!("127.0.0.1:{}", edge::free_port()?));
+        }
         let node = live::observer(&live::own_domain(domain)?, "capstan-bench")?;
         let states = msgs::subscriber(&node, msgs::service::MOTOR_STATE)?;
         let mut system = System::start(&spec)?;
@@ -108,12 +116,18 @@ impl LiveRun {
         if let Some(edge) = &mut edge {
             edge.connect_console()?;
         }
+        let viewer = spec
+            .viz
+            .as_deref()
+            .map(viewer::Viewer::connect)
+            .transpose()?;
         Ok(Self {
             system,
             node,
             states,
             log: spec.log,
             edge,
+            viewer,
         })
     }
 
@@ -140,11 +154,15 @@ impl LiveRun {
         if let Some(edge) = &mut self.edge {
             edge.ensure_running()?;
         }
+        if let Some(viewer) = &mut self.viewer {
+            viewer.ensure_running()?;
+        }
         Ok(probe.report(host::CpuTimes::now().steal_percent_since(&host)))
     }
 
     fn stop(mut self) {
         drop(self.edge.take());
+        drop(self.viewer.take());
         for (name, status) in self.system.stop() {
             if !status.is_some_and(|s| s.success()) {
                 eprintln!("{name} did not stop cleanly: {status:?}");
