@@ -24,8 +24,13 @@ mod scene;
 mod status;
 mod views;
 
-/// The longest the loop sleeps with no motor state to wake it.
-const IDLE: Duration = Duration::from_millis(10);
+/// The view's pace: twice its fastest channel's rate, so a wake-up a
+/// little early never skips a send. (Woken by every motor state, 1 kHz,
+/// it used a tenth of a core for a screen's 100 Hz.) The subscribers'
+/// 64-sample buffers hold more than a period of the 1 kHz topics.
+fn pace(config: &config::VizConfig) -> Duration {
+    Duration::from_secs_f64(0.5 / config.rate_hz.max(config.scene_rate_hz))
+}
 
 /// The exit status when the config, scenario, calibration or certificate
 /// cannot be used (sysexits' EX_CONFIG): the unit does not restart on it.
@@ -135,7 +140,7 @@ fn run(args: &Args, setup: Setup) -> Result<()> {
         requests_refused,
     )?;
     status::spawn(domain.clone())?;
-    let wake = msgs::listener(&node, msgs::service::MOTOR_STATE_READY)?;
+    let mut ticker = node::Ticker::new(pace(&setup.config));
     let scheme = if setup.config.tls.is_some() {
         "wss"
     } else {
@@ -147,8 +152,7 @@ fn run(args: &Args, setup: Setup) -> Result<()> {
         setup.config.scene_rate_hz
     );
     node::shell::run_loop(&node, || {
-        // Woken by each motor state: the views follow the loop's clock.
-        node::event::wait_for(&wake, IDLE);
+        ticker.wait();
         let sent = view.pass(node::monotonic_ns(), server.client_count());
         Ok::<_, std::convert::Infallible>(node::shell::Pass::Cycled(sent))
     })

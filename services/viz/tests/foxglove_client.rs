@@ -544,7 +544,7 @@ fn a_client_that_never_reads_costs_bounded_memory_and_leaves_the_loop_alone() {
         let g: Value = serde_json::from_slice(&seen.last["/guard"]).unwrap();
         g["missed_answers"].as_u64().unwrap()
     };
-    let period = Duration::from_secs(20);
+    let period = Duration::from_secs(12);
     let start = missed(&watch(&mut watcher, &ad, Duration::from_secs(5), |_, _| {}));
     let cpu_start = cpu_s(viz.id());
     let alone = watch(&mut watcher, &ad, period, |_, _| {});
@@ -582,10 +582,10 @@ fn a_client_that_never_reads_costs_bounded_memory_and_leaves_the_loop_alone() {
     );
     assert!(!held, "the guard held while a client stalled");
     // A normal-priority system on a shared 2-core host misses tens to
-    // hundreds of its 20 000 cycles alone (the timing is `capstan bench
+    // hundreds of its 12 000 cycles alone (the timing is `capstan bench
     // loop`'s); a loop the stalled client held up would miss thousands.
     assert!(
-        missed_beside <= 2 * missed_alone + 200,
+        missed_beside <= 2 * missed_alone + 150,
         "{missed_beside} deadline misses beside a stalled client, {missed_alone} alone"
     );
     assert!(

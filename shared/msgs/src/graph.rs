@@ -145,7 +145,6 @@ pub const PROCESSES: [Process; 10] = [
         writes: &[],
         reads: &[
             MOTOR_STATE.name,
-            MOTOR_STATE_READY.name,
             REFERENCE.name,
             ADS_SHAPE.name,
             CONFIG_STATE.name,

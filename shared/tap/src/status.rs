@@ -138,9 +138,10 @@ fn topics(node: &Node<ipc::Service>, nodes: &[NodeReport]) -> Result<Vec<TopicRe
     while start.elapsed() < LISTEN {
         for ((_, t), (count, newest)) in taps.iter_mut().zip(counts.iter_mut().zip(&mut newest)) {
             if let Some(t) = t {
-                t.drain(&mut |r| {
+                // Counted, not serialised: a report listens to every 1 kHz topic.
+                t.take(&mut |header, _| {
                     *count += 1;
-                    *newest = Some(newest.unwrap_or(0).max(r.header.sample_time_ns));
+                    *newest = Some(newest.unwrap_or(0).max(header.sample_time_ns));
                 })?;
             }
         }
