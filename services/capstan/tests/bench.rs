@@ -7,7 +7,13 @@
 
 use std::process::Command;
 
+/// One bench at a time, as each is meant to run: `bench zenoh` times
+/// zenoh with nothing else running, and beside `bench loop`'s systems its
+/// congestion-dropping publisher lost a put on a loaded 2-core host.
+static ONE_BENCH: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 fn bench(args: &[&str], json: &std::path::Path) -> serde_json::Value {
+    let _one = ONE_BENCH.lock().unwrap_or_else(|e| e.into_inner());
     testkit::sibling_binary(env!("CARGO_BIN_EXE_capstan"), "rig-sim");
     let out = Command::new(env!("CARGO_BIN_EXE_capstan"))
         .arg("bench")
