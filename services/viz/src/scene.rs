@@ -218,7 +218,7 @@ fn entity(
 fn strip(points: &[V3], thickness_m: f64, color: Color) -> LinePrimitive {
     LinePrimitive {
         r#type: line_primitive::Type::LineStrip as i32,
-        pose: Some(identity()),
+        pose: Some(pose_at([0.0; 3])),
         thickness: thickness_m,
         scale_invariant: false,
         points: points
@@ -236,14 +236,7 @@ fn strip(points: &[V3], thickness_m: f64, color: Color) -> LinePrimitive {
 
 fn sphere(at: V3, size_m: f64, color: Color) -> SpherePrimitive {
     SpherePrimitive {
-        pose: Some(Pose {
-            position: Some(Vector3 {
-                x: at[0],
-                y: at[1],
-                z: at[2],
-            }),
-            orientation: Some(unit_quaternion()),
-        }),
+        pose: Some(pose_at(at)),
         size: Some(Vector3 {
             x: size_m,
             y: size_m,
@@ -255,14 +248,7 @@ fn sphere(at: V3, size_m: f64, color: Color) -> SpherePrimitive {
 
 fn label(at: V3, text: String) -> TextPrimitive {
     TextPrimitive {
-        pose: Some(Pose {
-            position: Some(Vector3 {
-                x: at[0],
-                y: at[1],
-                z: at[2],
-            }),
-            orientation: Some(unit_quaternion()),
-        }),
+        pose: Some(pose_at(at)),
         billboard: true,
         font_size: 14.0,
         scale_invariant: true,
@@ -271,9 +257,14 @@ fn label(at: V3, text: String) -> TextPrimitive {
     }
 }
 
-fn identity() -> Pose {
+/// At `at`, unrotated.
+fn pose_at(at: V3) -> Pose {
     Pose {
-        position: Some(Vector3::default()),
+        position: Some(Vector3 {
+            x: at[0],
+            y: at[1],
+            z: at[2],
+        }),
         orientation: Some(unit_quaternion()),
     }
 }
